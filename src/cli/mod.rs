@@ -1,0 +1,89 @@
+//! The command line: clap arguments → resolved inputs → engine calls. `main` maps errors to exit
+//! codes (1: bad data or a failed step, 2: bad usage).
+
+mod calibrate;
+mod project_cmd;
+
+use clap::{Parser, Subcommand};
+use std::path::PathBuf;
+
+/// aviary — identity-consistent 3D trajectories of similar small birds from synchronized videos.
+#[derive(Debug, Parser)]
+#[command(name = "aviary", version, about, long_about = None)]
+pub struct Cli {
+    #[command(subcommand)]
+    pub command: Option<Command>,
+}
+
+#[derive(Debug, Subcommand)]
+pub enum Command {
+    /// Open the desktop app (the default when no command is given).
+    Gui {
+        /// A project folder (or its project.toml) to open.
+        project: Option<PathBuf>,
+    },
+    /// Create a new project folder, optionally with cameras.
+    New {
+        /// The folder to create.
+        dir: PathBuf,
+        /// Project name (default: the folder's name).
+        #[arg(long)]
+        name: Option<String>,
+        /// A camera source: a video file, a frame folder or a frame pattern; repeat for each
+        /// camera. The camera is named after the file (or give NAME=PATH).
+        #[arg(long = "camera", value_name = "[NAME=]PATH")]
+        cameras: Vec<String>,
+    },
+    /// Check a project: its files parse, every camera's source opens and agrees with project.toml.
+    Check {
+        project: PathBuf,
+        /// Also decode every frame to verify the containers' frame counts (slow).
+        #[arg(long)]
+        count_frames: bool,
+        #[arg(long)]
+        json: bool,
+    },
+    /// Camera calibration.
+    Calibrate {
+        #[command(subcommand)]
+        command: calibrate::CalibrateCommand,
+    },
+}
+
+/// Runs a parsed command line.
+pub fn run(cli: Cli) -> anyhow::Result<()> {
+    match cli.command {
+        None => open_gui(None),
+        Some(Command::Gui { project }) => open_gui(project),
+        Some(Command::New { dir, name, cameras }) => project_cmd::new_project(&dir, name, &cameras),
+        Some(Command::Check { project, count_frames, json }) => project_cmd::check(&project, count_frames, json),
+        Some(Command::Calibrate { command }) => calibrate::run(command),
+    }
+}
+
+#[cfg(feature = "gui")]
+fn open_gui(project: Option<PathBuf>) -> anyhow::Result<()> {
+    crate::gui::run(project)
+}
+
+#[cfg(not(feature = "gui"))]
+fn open_gui(_project: Option<PathBuf>) -> anyhow::Result<()> {
+    Err(crate::Error::Usage(
+        "this aviary was built without the desktop app (feature 'gui'); use its commands, see `aviary --help`".into(),
+    )
+    .into())
+}
+
+/// Whether an error is the user's usage mistake (exit code 2) rather than bad data (1).
+pub fn exit_code(err: &anyhow::Error) -> i32 {
+    match err.downcast_ref::<crate::Error>() {
+        Some(crate::Error::Usage(_)) => 2,
+        _ => 1,
+    }
+}
+
+/// Prints a value as pretty JSON on stdout.
+pub(crate) fn print_json<T: serde::Serialize>(value: &T) -> anyhow::Result<()> {
+    println!("{}", serde_json::to_string_pretty(value)?);
+    Ok(())
+}

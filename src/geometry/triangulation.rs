@@ -1,0 +1,149 @@
+//! N-view triangulation: linear DLT on undistorted normalised coordinates, optional refinement of
+//! the reprojection error, per-view residuals, and rejection of views that disagree.
+
+use super::camera::Camera;
+use super::lsq;
+use crate::config::TriangulationConfig;
+use nalgebra::{DMatrix, Point2, Point3};
+use serde::Serialize;
+
+/// One camera's observation of a point.
+#[derive(Debug, Clone, Copy)]
+pub struct ViewObservation<'a> {
+    pub camera: &'a Camera,
+    /// Index of the camera in the caller's list; reported back in the result.
+    pub camera_index: usize,
+    /// Observed (distorted) pixel.
+    pub pixel: Point2<f64>,
+}
+
+/// A triangulated point with its per-view agreement.
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct Triangulated {
+    pub point_in_world: [f64; 3],
+    /// Camera indices used for the final estimate.
+    pub used_views: Vec<usize>,
+    /// Reprojection residual of each used view, pixels (same order as `used_views`).
+    pub residuals_px: Vec<f64>,
+    /// Camera indices dropped because they disagreed with the others.
+    pub rejected_views: Vec<usize>,
+    /// Mean reprojection residual over the used views, pixels.
+    pub mean_residual_px: f64,
+}
+
+/// Linear triangulation (DLT) of normalised, undistorted observations. Returns `None` when the
+/// system is degenerate or the point lands at infinity.
+pub fn dlt(views: &[ViewObservation<'_>]) -> Option<Point3<f64>> {
+    if views.len() < 2 {
+        return None;
+    }
+    let mut a = DMatrix::<f64>::zeros(2 * views.len(), 4);
+    for (i, v) in views.iter().enumerate() {
+        let xn = v.camera.normalized_from_pixel(&v.pixel);
+        let r = v.camera.camera_from_world_rotation();
+        let t = v.camera.tvec;
+        let row = |k: usize| [r[(k, 0)], r[(k, 1)], r[(k, 2)], t[k]];
+        let (p1, p2, p3) = (row(0), row(1), row(2));
+        for c in 0..4 {
+            a[(2 * i, c)] = xn.x * p3[c] - p1[c];
+            a[(2 * i + 1, c)] = xn.y * p3[c] - p2[c];
+        }
+    }
+    // Normalise rows so each view weighs alike.
+    for mut row in a.row_iter_mut() {
+        let n = row.norm();
+        if n > 0.0 {
+            row /= n;
+        }
+    }
+    let svd = (a.transpose() * &a).symmetric_eigen();
+    let (imin, _) = svd.eigenvalues.iter().enumerate().min_by(|x, y| x.1.total_cmp(y.1))?;
+    let x = svd.eigenvectors.column(imin);
+    if x[3].abs() < 1e-12 {
+        return None;
+    }
+    let p = Point3::new(x[0] / x[3], x[1] / x[3], x[2] / x[3]);
+    p.coords.iter().all(|v| v.is_finite()).then_some(p)
+}
+
+fn residuals(views: &[ViewObservation<'_>], p: &Point3<f64>) -> Vec<f64> {
+    views
+        .iter()
+        .map(|v| match v.camera.project(p) {
+            Some(q) => (q - v.pixel).norm(),
+            None => f64::INFINITY,
+        })
+        .collect()
+}
+
+fn refine(views: &[ViewObservation<'_>], start: Point3<f64>) -> Point3<f64> {
+    let sol = lsq::minimize(
+        start.coords.as_slice(),
+        |p, out| {
+            let p = Point3::new(p[0], p[1], p[2]);
+            for v in views {
+                let pc = v.camera.point_in_camera(&p);
+                let q = if pc.z > 1e-9 {
+                    v.camera.pixel_from_normalized(&nalgebra::Vector2::new(pc.x / pc.z, pc.y / pc.z))
+                } else {
+                    Point2::new(f64::NAN, f64::NAN)
+                };
+                out.push(q.x - v.pixel.x);
+                out.push(q.y - v.pixel.y);
+            }
+        },
+        50,
+    );
+    let refined = Point3::new(sol.params[0], sol.params[1], sol.params[2]);
+    let before: f64 = residuals(views, &start).iter().map(|r| r * r).sum();
+    if sol.cost.is_finite() && sol.cost <= before {
+        refined
+    } else {
+        start
+    }
+}
+
+/// Largest angle between any two views' rays to `p`, degrees.
+fn max_ray_angle_deg(views: &[ViewObservation<'_>], p: &Point3<f64>) -> f64 {
+    let dirs: Vec<_> = views.iter().map(|v| (p - v.camera.centre_in_world()).normalize()).collect();
+    let mut best = 0.0f64;
+    for i in 0..dirs.len() {
+        for j in i + 1..dirs.len() {
+            best = best.max(dirs[i].dot(&dirs[j]).clamp(-1.0, 1.0).acos().to_degrees());
+        }
+    }
+    best
+}
+
+/// Triangulates from 2..N views. While the worst view's residual exceeds
+/// `config.max_view_residual_px` and more than two views remain, that view is dropped and the
+/// point re-estimated. Returns `None` when fewer than two usable views remain, the point lies
+/// behind a camera, or the rays are nearly parallel.
+pub fn triangulate(views: &[ViewObservation<'_>], config: &TriangulationConfig) -> Option<Triangulated> {
+    let mut active: Vec<ViewObservation<'_>> = views.to_vec();
+    let mut rejected = Vec::new();
+    loop {
+        let mut p = dlt(&active)?;
+        if config.refine {
+            p = refine(&active, p);
+        }
+        let res = residuals(&active, &p);
+        let (worst, worst_res) = res.iter().enumerate().max_by(|a, b| a.1.total_cmp(b.1)).map(|(i, r)| (i, *r))?;
+        if worst_res > config.max_view_residual_px && active.len() > 2 {
+            rejected.push(active[worst].camera_index);
+            active.remove(worst);
+            continue;
+        }
+        if !worst_res.is_finite() || max_ray_angle_deg(&active, &p) < config.min_ray_angle_deg {
+            return None;
+        }
+        let mean = res.iter().sum::<f64>() / res.len() as f64;
+        return Some(Triangulated {
+            point_in_world: [p.x, p.y, p.z],
+            used_views: active.iter().map(|v| v.camera_index).collect(),
+            residuals_px: res,
+            rejected_views: rejected,
+            mean_residual_px: mean,
+        });
+    }
+}

@@ -1,0 +1,233 @@
+//! Calibration against OpenCV's reference numbers (../shared/reference/calib) and synthetic truth.
+
+use crate::common::{calib_ref, enclosure_rig, tempdir, Rng};
+use aviary::calib::bundle::{adjust, Observation};
+use aviary::calib::extrinsics::{solve_pose, PointCorrespondence};
+use aviary::calib::intrinsics::{calibrate, corners_from_images, read_corner_csv, Chessboard};
+use aviary::config::CalibrationConfig;
+use aviary::geometry::LensModel;
+use aviary::project::points::enclosure_corners;
+use nalgebra::{Point2, Point3, Vector3};
+use serde_json::Value;
+use std::collections::BTreeMap;
+
+fn expected() -> Value {
+    let text = std::fs::read_to_string(calib_ref().join("expected/opencv_left_calibration.json")).unwrap();
+    serde_json::from_str(&text).unwrap()
+}
+
+fn board() -> Chessboard {
+    Chessboard::parse("9x6", 0.025).unwrap()
+}
+
+#[test]
+fn chessboard_images_reproduce_opencv_reference_within_tolerance() {
+    let exp = expected();
+    let flags0 = &exp["left_calibrateCamera_flags0"];
+    let d = corners_from_images(&calib_ref().join("images"), &board(), &CalibrationConfig::default()).unwrap();
+    let (views, size, missing) = (d.views, d.image_size, d.missing);
+    assert!(missing.is_empty(), "board not found in {missing:?}");
+    assert_eq!(views.len(), 13);
+    assert_eq!(size, (640, 480));
+    let result = calibrate(&views, size, missing).unwrap();
+    let rms_ref = flags0["rms_returned_by_calibrateCamera"].as_f64().unwrap();
+    assert!((result.rms_px - 0.4087).abs() < 0.01, "RMS {} (reference {rms_ref})", result.rms_px);
+    let k = &flags0["K"];
+    for (r, c) in [(0, 0), (1, 1), (0, 2), (1, 2)] {
+        let want = k[r][c].as_f64().unwrap();
+        assert!((result.k[r][c] - want).abs() < 0.5, "K[{r}][{c}] = {} vs {want}", result.k[r][c]);
+    }
+}
+
+#[test]
+fn corner_csvs_reproduce_opencv_reference_to_1e_6() {
+    let exp = expected();
+    let flags0 = &exp["left_calibrateCamera_flags0"];
+    let mut files: Vec<_> =
+        std::fs::read_dir(calib_ref().join("corners")).unwrap().flatten().map(|e| e.path()).collect();
+    files.sort();
+    let views: Vec<_> = files.iter().map(|f| read_corner_csv(f).unwrap()).collect();
+    assert_eq!(views.len(), 13);
+    let result = calibrate(&views, (640, 480), Vec::new()).unwrap();
+    let rms_ref = flags0["rms_returned_by_calibrateCamera"].as_f64().unwrap();
+    assert!((result.rms_px - rms_ref).abs() < 1e-6, "RMS {} vs {rms_ref}", result.rms_px);
+    for r in 0..3 {
+        for c in 0..3 {
+            let want = flags0["K"][r][c].as_f64().unwrap();
+            assert!((result.k[r][c] - want).abs() < 1e-6, "K[{r}][{c}] = {} vs {want}", result.k[r][c]);
+        }
+    }
+    for (i, want) in flags0["dist(k1,k2,p1,p2,k3)"].as_array().unwrap().iter().enumerate() {
+        let want = want.as_f64().unwrap();
+        assert!((result.dist[i] - want).abs() < 1e-6, "dist[{i}] = {} vs {want}", result.dist[i]);
+    }
+    for (i, want) in flags0["per_view_rms_px"].as_array().unwrap().iter().enumerate() {
+        let want = want.as_f64().unwrap();
+        assert!((result.per_view_rms_px[i] - want).abs() < 1e-5, "view {i}: {} vs {want}", result.per_view_rms_px[i]);
+    }
+}
+
+#[test]
+fn pnp_on_a_real_view_matches_opencv_solvepnp() {
+    let exp = expected();
+    let flags0 = &exp["left_calibrateCamera_flags0"];
+    let pnp = &exp["solvePnP_real_left01.jpg"];
+    let view = read_corner_csv(&calib_ref().join("corners/left01.csv")).unwrap();
+    let k = nalgebra::Matrix3::from_fn(|r, c| flags0["K"][r][c].as_f64().unwrap());
+    let mut cam = aviary::geometry::Camera::new("left", 640, 480, k);
+    cam.dist = flags0["dist(k1,k2,p1,p2,k3)"].as_array().unwrap().iter().map(|v| v.as_f64().unwrap()).collect();
+    let points: Vec<PointCorrespondence> = view
+        .object_points
+        .iter()
+        .zip(&view.image_points)
+        .enumerate()
+        .map(|(i, (o, p))| PointCorrespondence {
+            name: format!("c{i}"),
+            point_in_world: Point3::from(*o),
+            pixel: Point2::new(p[0], p[1]),
+        })
+        .collect();
+    let sol = solve_pose(&cam, &points).unwrap();
+    for i in 0..3 {
+        let rv = pnp["rvec"][i].as_f64().unwrap();
+        let tv = pnp["tvec_m"][i].as_f64().unwrap();
+        assert!((sol.rvec[i] - rv).abs() < 1e-5, "rvec[{i}] {} vs {rv}", sol.rvec[i]);
+        assert!((sol.tvec[i] - tv).abs() < 1e-6, "tvec[{i}] {} vs {tv}", sol.tvec[i]);
+    }
+    let rms = pnp["reproj_rms_px"].as_f64().unwrap();
+    assert!((sol.rms_px - rms).abs() < 1e-5, "rms {} vs {rms}", sol.rms_px);
+}
+
+fn corner_clicks(cam: &aviary::geometry::Camera, noise_px: f64, rng: &mut Rng) -> Vec<PointCorrespondence> {
+    let (w, l, h) = aviary::project::points::ENCLOSURE_DIMENSIONS_M;
+    enclosure_corners(w, l, h)
+        .iter()
+        .filter_map(|wp| {
+            let q = cam.project(&wp.position())?;
+            cam.contains(&q).then(|| PointCorrespondence {
+                name: wp.name.clone(),
+                point_in_world: wp.position(),
+                pixel: Point2::new(q.x + noise_px * rng.normal(), q.y + noise_px * rng.normal()),
+            })
+        })
+        .collect()
+}
+
+#[test]
+fn pnp_recovers_synthetic_poses_from_enclosure_corners() {
+    let mut rng = Rng::new(7);
+    for model in [LensModel::Standard, LensModel::Fisheye] {
+        for truth in enclosure_rig(model) {
+            let clicks = corner_clicks(&truth, 0.0, &mut rng);
+            assert!(clicks.len() >= 4, "{} sees {} corners", truth.name, clicks.len());
+            let mut guess = truth.clone();
+            guess.rvec = Vector3::zeros();
+            guess.tvec = Vector3::zeros();
+            let sol = solve_pose(&guess, &clicks).unwrap();
+            assert!(sol.rms_px < 1e-6, "{} rms {}", truth.name, sol.rms_px);
+            let centre = {
+                let mut c = truth.clone();
+                c.rvec = Vector3::from(sol.rvec);
+                c.tvec = Vector3::from(sol.tvec);
+                c.centre_in_world()
+            };
+            assert!((centre - truth.centre_in_world()).norm() < 1e-6);
+        }
+    }
+}
+
+#[test]
+fn pnp_refuses_too_few_and_degenerate_points() {
+    let mut rng = Rng::new(8);
+    let cam = enclosure_rig(LensModel::Standard).remove(4);
+    let clicks = corner_clicks(&cam, 0.0, &mut rng);
+    let err = solve_pose(&cam, &clicks[..3]).unwrap_err().to_string();
+    assert!(err.contains("at least 4"), "{err}");
+    // Four points on one line (a single bar of the frame).
+    let line: Vec<PointCorrespondence> = (0..5)
+        .map(|i| {
+            let p = Point3::new(0.0, i as f64 * 1.0, 0.0);
+            let q = cam.project(&p).unwrap_or(Point2::new(100.0 + i as f64, 200.0 + 2.0 * i as f64));
+            PointCorrespondence { name: format!("bar{i}"), point_in_world: p, pixel: q }
+        })
+        .collect();
+    let err = solve_pose(&cam, &line).unwrap_err().to_string();
+    assert!(err.contains("collinear"), "{err}");
+    let mut nan = clicks.clone();
+    nan[0].pixel.x = f64::NAN;
+    assert!(solve_pose(&cam, &nan).unwrap_err().to_string().contains("non-finite"));
+}
+
+#[test]
+fn bundle_adjustment_recovers_poses_and_landmarks() {
+    let mut rng = Rng::new(9);
+    let truth = enclosure_rig(LensModel::Standard);
+    let (w, l, h) = aviary::project::points::ENCLOSURE_DIMENSIONS_M;
+    let known: BTreeMap<String, Point3<f64>> =
+        enclosure_corners(w, l, h).into_iter().map(|p| (p.name.clone(), p.position())).collect();
+    // Landmarks on the frame's bars and floor, unknown to the solver.
+    let landmarks: Vec<(String, Point3<f64>)> = (0..30)
+        .map(|i| (format!("lm{i}"), Point3::new(rng.range(0.0, w), rng.range(0.0, l), rng.range(0.0, h))))
+        .collect();
+    let noise = 0.3;
+    let mut observations = Vec::new();
+    for (ci, cam) in truth.iter().enumerate() {
+        for (name, p) in known.iter().map(|(n, p)| (n.clone(), *p)).chain(landmarks.iter().cloned()) {
+            if let Some(q) = cam.project(&p).filter(|q| cam.contains(q)) {
+                observations.push(Observation {
+                    camera_index: ci,
+                    name,
+                    pixel: Point2::new(q.x + noise * rng.normal(), q.y + noise * rng.normal()),
+                });
+            }
+        }
+    }
+    // Start from poses off by a few centimetres and ~1 degree.
+    let mut cameras = truth.clone();
+    for c in &mut cameras {
+        c.rvec += Vector3::new(0.015, -0.01, 0.012);
+        c.tvec += Vector3::new(0.04, -0.03, 0.05);
+    }
+    let report = adjust(&mut cameras, &known, &observations, &CalibrationConfig::default()).unwrap();
+    assert!(report.rms_before_px > 10.0, "perturbation too small: {}", report.rms_before_px);
+    assert!(report.rms_after_px < 0.5, "rms after {} px (noise {noise} px)", report.rms_after_px);
+    for (c, t) in cameras.iter().zip(&truth) {
+        let d = (c.centre_in_world() - t.centre_in_world()).norm();
+        assert!(d < 0.01, "{}: centre off by {d} m", c.name);
+    }
+    for (name, p) in &landmarks {
+        if let Some(est) = report.estimated_points.get(name) {
+            let d = (Point3::from(*est) - p).norm();
+            assert!(d < 0.01, "{name}: off by {d} m");
+        }
+    }
+    assert!(report.estimated_points.len() >= 25);
+}
+
+#[test]
+fn no_chessboard_in_any_image_is_a_clear_error() {
+    let dir = tempdir();
+    let blank = opencv::core::Mat::new_rows_cols_with_default(
+        480,
+        640,
+        opencv::core::CV_8UC1,
+        opencv::core::Scalar::all(128.0),
+    )
+    .unwrap();
+    for i in 0..3 {
+        opencv::imgcodecs::imwrite_def(dir.path().join(format!("blank{i}.png")), &blank).unwrap();
+    }
+    let d = corners_from_images(dir.path(), &board(), &CalibrationConfig::default()).unwrap();
+    let (views, size, missing) = (d.views, d.image_size, d.missing);
+    assert!(views.is_empty());
+    assert_eq!(missing.len(), 3);
+    let err = calibrate(&views, size, missing).unwrap_err().to_string();
+    assert!(err.contains("not found in any image"), "{err}");
+}
+
+#[test]
+fn bad_chessboard_pattern_is_a_usage_error() {
+    assert!(Chessboard::parse("9by6", 0.025).is_err());
+    assert!(Chessboard::parse("1x6", 0.025).is_err());
+    assert!(Chessboard::parse("9x6", -1.0).is_err());
+}

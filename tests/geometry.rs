@@ -1,0 +1,194 @@
+//! Camera model against OpenCV, and triangulation against synthetic ground truth.
+
+use crate::common::{enclosure_rig, Rng};
+use aviary::config::TriangulationConfig;
+use aviary::geometry::{triangulate, Camera, LensModel, ViewObservation};
+use nalgebra::{Point2, Point3};
+use opencv::core::{Mat, Point2d, Point3d, Vector};
+use opencv::prelude::*;
+
+fn k_mat(cam: &Camera) -> Mat {
+    Mat::from_slice_2d(&[
+        [cam.k[(0, 0)], cam.k[(0, 1)], cam.k[(0, 2)]],
+        [cam.k[(1, 0)], cam.k[(1, 1)], cam.k[(1, 2)]],
+        [cam.k[(2, 0)], cam.k[(2, 1)], cam.k[(2, 2)]],
+    ])
+    .unwrap()
+}
+
+fn vec_mat(v: &[f64]) -> Mat {
+    Mat::from_slice(v).unwrap().try_clone().unwrap()
+}
+
+fn world_points(rng: &mut Rng, n: usize) -> Vec<Point3<f64>> {
+    (0..n).map(|_| Point3::new(rng.range(0.2, 2.2), rng.range(0.5, 4.0), rng.range(0.1, 2.0))).collect()
+}
+
+#[test]
+fn projection_matches_opencv_standard_model() {
+    let mut rng = Rng::new(1);
+    for cam in enclosure_rig(LensModel::Standard) {
+        let pts = world_points(&mut rng, 50);
+        let obj: Vector<Point3d> = pts.iter().map(|p| Point3d::new(p.x, p.y, p.z)).collect();
+        let mut out = Vector::<Point2d>::new();
+        opencv::calib3d::project_points_def(
+            &obj,
+            &vec_mat(cam.rvec.as_slice()),
+            &vec_mat(cam.tvec.as_slice()),
+            &k_mat(&cam),
+            &vec_mat(&cam.dist),
+            &mut out,
+        )
+        .unwrap();
+        for (p, q) in pts.iter().zip(out.iter()) {
+            let ours = cam.project(p).unwrap();
+            assert!((ours.x - q.x).abs() < 1e-6 && (ours.y - q.y).abs() < 1e-6, "{} vs {:?}", ours, q);
+        }
+    }
+}
+
+#[test]
+fn projection_matches_opencv_fisheye_model() {
+    let mut rng = Rng::new(2);
+    for cam in enclosure_rig(LensModel::Fisheye) {
+        let pts = world_points(&mut rng, 50);
+        let obj: Vector<Point3d> = pts.iter().map(|p| Point3d::new(p.x, p.y, p.z)).collect();
+        let mut out = Vector::<Point2d>::new();
+        opencv::calib3d::fisheye_project_points_vec_def(
+            &obj,
+            &mut out,
+            &vec_mat(cam.rvec.as_slice()),
+            &vec_mat(cam.tvec.as_slice()),
+            &k_mat(&cam),
+            &vec_mat(&cam.dist),
+        )
+        .unwrap();
+        for (p, q) in pts.iter().zip(out.iter()) {
+            let ours = cam.project(p).unwrap();
+            assert!((ours.x - q.x).abs() < 1e-6 && (ours.y - q.y).abs() < 1e-6, "{} vs {:?}", ours, q);
+        }
+    }
+}
+
+#[test]
+fn undistortion_inverts_distortion_and_matches_opencv() {
+    let mut rng = Rng::new(3);
+    let cam = &enclosure_rig(LensModel::Standard)[0];
+    // Pixels the lens can produce: project ideal points spread over the field of view.
+    let pixels: Vec<Point2<f64>> = (0..100)
+        .map(|_| cam.pixel_from_normalized(&nalgebra::Vector2::new(rng.range(-1.3, 1.3), rng.range(-0.75, 0.75))))
+        .collect();
+    let src: Vector<Point2d> = pixels.iter().map(|p| Point2d::new(p.x, p.y)).collect();
+    let mut dst = Vector::<Point2d>::new();
+    let criteria = opencv::core::TermCriteria::new(3, 100, 1e-14).unwrap();
+    opencv::calib3d::undistort_points_iter(
+        &src,
+        &mut dst,
+        &k_mat(cam),
+        &vec_mat(&cam.dist),
+        &Mat::default(),
+        &Mat::default(),
+        criteria,
+    )
+    .unwrap();
+    for (p, q) in pixels.iter().zip(dst.iter()) {
+        let n = cam.normalized_from_pixel(p);
+        // Round trip through our forward model.
+        let back = cam.pixel_from_normalized(&n);
+        assert!((back - p).norm() < 1e-8, "round trip {back} vs {p}");
+        assert!((n.x - q.x).abs() < 1e-6 && (n.y - q.y).abs() < 1e-6, "ours {n:?} vs OpenCV {q:?}");
+    }
+}
+
+fn observe(cams: &[Camera], p: &Point3<f64>) -> Vec<(usize, Point2<f64>)> {
+    cams.iter().enumerate().filter_map(|(i, c)| c.project(p).filter(|q| c.contains(q)).map(|q| (i, q))).collect()
+}
+
+#[test]
+fn triangulation_recovers_exact_points_from_two_to_five_views() {
+    let cams = enclosure_rig(LensModel::Standard);
+    let mut rng = Rng::new(4);
+    let cfg = TriangulationConfig::default();
+    for p in world_points(&mut rng, 200) {
+        let obs = observe(&cams, &p);
+        for n in 2..=obs.len() {
+            let views: Vec<ViewObservation> = obs[..n]
+                .iter()
+                .map(|(i, q)| ViewObservation { camera: &cams[*i], camera_index: *i, pixel: *q })
+                .collect();
+            let t = triangulate(&views, &cfg).expect("triangulates");
+            let err = (Point3::from(t.point_in_world) - p).norm();
+            assert!(err < 1e-6, "{n} views: error {err} m");
+            assert!(t.residuals_px.iter().all(|r| *r < 1e-4));
+            assert!(t.rejected_views.is_empty());
+        }
+    }
+}
+
+#[test]
+fn triangulation_with_pixel_noise_is_accurate_and_refinement_helps() {
+    let cams = enclosure_rig(LensModel::Fisheye);
+    let mut rng = Rng::new(5);
+    let (mut sum_dlt, mut sum_ref, mut count) = (0.0, 0.0, 0);
+    for p in world_points(&mut rng, 300) {
+        let obs = observe(&cams, &p);
+        if obs.len() < 3 {
+            continue;
+        }
+        let noisy: Vec<(usize, Point2<f64>)> =
+            obs.iter().map(|(i, q)| (*i, Point2::new(q.x + rng.normal(), q.y + rng.normal()))).collect();
+        let views: Vec<ViewObservation> =
+            noisy.iter().map(|(i, q)| ViewObservation { camera: &cams[*i], camera_index: *i, pixel: *q }).collect();
+        let lin = triangulate(&views, &TriangulationConfig { refine: false, ..Default::default() }).unwrap();
+        let refd = triangulate(&views, &TriangulationConfig::default()).unwrap();
+        sum_dlt += lin.residuals_px.iter().map(|r| r * r).sum::<f64>();
+        sum_ref += refd.residuals_px.iter().map(|r| r * r).sum::<f64>();
+        let err = (Point3::from(refd.point_in_world) - p).norm();
+        assert!(err < 0.02, "1 px noise gave {err} m of error");
+        count += 1;
+    }
+    assert!(count > 100);
+    assert!(sum_ref <= sum_dlt + 1e-9, "refinement must not increase reprojection error: {sum_ref} > {sum_dlt}");
+}
+
+#[test]
+fn triangulation_drops_a_view_that_disagrees() {
+    let cams = enclosure_rig(LensModel::Standard);
+    let p = Point3::new(1.0, 2.0, 1.2);
+    let mut obs = observe(&cams, &p);
+    assert!(obs.len() >= 4);
+    let bad_cam = obs[1].0;
+    obs[1].1.x += 80.0; // a mismatched bird in one view
+    let views: Vec<ViewObservation> =
+        obs.iter().map(|(i, q)| ViewObservation { camera: &cams[*i], camera_index: *i, pixel: *q }).collect();
+    let t = triangulate(&views, &TriangulationConfig::default()).unwrap();
+    assert_eq!(t.rejected_views, vec![bad_cam]);
+    assert!((Point3::from(t.point_in_world) - p).norm() < 1e-6);
+}
+
+#[test]
+fn triangulation_refuses_degenerate_input() {
+    let cams = enclosure_rig(LensModel::Standard);
+    let p = Point3::new(1.0, 2.0, 1.2);
+    let q = cams[0].project(&p).unwrap();
+    let one = [ViewObservation { camera: &cams[0], camera_index: 0, pixel: q }];
+    assert!(triangulate(&one, &TriangulationConfig::default()).is_none(), "one view cannot triangulate");
+    // The same camera twice: parallel rays.
+    let twice = [one[0], ViewObservation { camera: &cams[0], camera_index: 1, pixel: q }];
+    assert!(triangulate(&twice, &TriangulationConfig::default()).is_none(), "parallel rays must be refused");
+}
+
+#[test]
+fn invalid_cameras_are_reported() {
+    let mut cam = enclosure_rig(LensModel::Standard).remove(0);
+    cam.k[(0, 0)] = 0.0;
+    let (field, msg) = cam.validate().unwrap_err();
+    assert_eq!(field, "K");
+    assert!(msg.contains("not invertible"), "{msg}");
+    let mut cam = enclosure_rig(LensModel::Standard).remove(0);
+    cam.dist[1] = f64::NAN;
+    assert_eq!(cam.validate().unwrap_err().0, "dist");
+    let mut cam = enclosure_rig(LensModel::Fisheye).remove(0);
+    cam.dist.push(0.1);
+    assert!(cam.validate().unwrap_err().1.contains("do not fit"));
+}

@@ -1,0 +1,13 @@
+//! The one integration-test binary (OpenCV links once). Each module tests one area against known
+//! truth: OpenCV reference numbers, synthetic ground truth, or files in ../shared.
+
+mod common;
+
+mod calibration;
+mod cli;
+mod formats;
+mod geometry;
+#[cfg(feature = "gui")]
+mod gui;
+mod project;
+mod video;
