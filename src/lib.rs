@@ -23,6 +23,7 @@ pub mod config;
 pub mod error;
 pub mod geometry;
 pub mod io;
+pub mod landmarks;
 pub mod project;
 pub mod video;
 

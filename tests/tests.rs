@@ -9,5 +9,6 @@ mod formats;
 mod geometry;
 #[cfg(feature = "gui")]
 mod gui;
+mod landmarks;
 mod project;
 mod video;
