@@ -20,10 +20,14 @@
 pub mod calib;
 pub mod cli;
 pub mod config;
+pub mod detect;
 pub mod error;
+pub mod features;
 pub mod geometry;
 pub mod io;
 pub mod landmarks;
+pub mod matching;
+pub mod pipeline;
 pub mod project;
 pub mod video;
 

@@ -10,5 +10,6 @@ mod geometry;
 #[cfg(feature = "gui")]
 mod gui;
 mod landmarks;
+mod matching;
 mod project;
 mod video;

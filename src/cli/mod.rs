@@ -2,6 +2,7 @@
 //! codes (1: bad data or a failed step, 2: bad usage).
 
 mod calibrate;
+mod match_cmd;
 mod project_cmd;
 
 use clap::{Parser, Subcommand};
@@ -43,6 +44,22 @@ pub enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// Cross-view matching statistics: keypoints, matches, rejection by each rule, and precision /
+    /// recall against ground truth when the project has it.
+    Match {
+        project: PathBuf,
+        /// Frame range `a..b` (end exclusive).
+        #[arg(long, value_name = "A..B")]
+        frames: Option<String>,
+        /// Only this camera pair, `A,B`.
+        #[arg(long, value_name = "A,B")]
+        pair: Option<String>,
+        /// Associate box centres without SIFT (the fast path).
+        #[arg(long)]
+        fast: bool,
+        #[arg(long)]
+        json: bool,
+    },
     /// Camera calibration.
     Calibrate {
         #[command(subcommand)]
@@ -58,6 +75,9 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Some(Command::New { dir, name, cameras }) => project_cmd::new_project(&dir, name, &cameras),
         Some(Command::Check { project, count_frames, json }) => project_cmd::check(&project, count_frames, json),
         Some(Command::Calibrate { command }) => calibrate::run(command),
+        Some(Command::Match { project, frames, pair, fast, json }) => {
+            match_cmd::run(&project, frames.as_deref(), pair.as_deref(), fast, json)
+        }
     }
 }
 

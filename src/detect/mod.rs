@@ -1,0 +1,189 @@
+//! Detections: bird boxes per camera and frame, in the project's own CSV format
+//! `frame,xmin,ymin,xmax,ymax,confidence` (pixels, frame = the camera's own frame index).
+
+use crate::io::{read_csv, write_csv};
+use crate::{Error, Result};
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
+use std::path::Path;
+
+/// One detected box, pixels.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Detection {
+    pub xmin: f64,
+    pub ymin: f64,
+    pub xmax: f64,
+    pub ymax: f64,
+    pub confidence: f64,
+}
+
+impl Detection {
+    pub fn centre_px(&self) -> [f64; 2] {
+        [(self.xmin + self.xmax) / 2.0, (self.ymin + self.ymax) / 2.0]
+    }
+    pub fn width_px(&self) -> f64 {
+        self.xmax - self.xmin
+    }
+    pub fn height_px(&self) -> f64 {
+        self.ymax - self.ymin
+    }
+}
+
+#[derive(Debug, Serialize, Deserialize)]
+struct Row {
+    frame: usize,
+    xmin: f64,
+    ymin: f64,
+    xmax: f64,
+    ymax: f64,
+    confidence: f64,
+}
+
+/// A camera's detections: frame → boxes (in file order; the index is the box's id in that frame).
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct DetectionTable {
+    pub frames: BTreeMap<usize, Vec<Detection>>,
+}
+
+impl DetectionTable {
+    /// Reads the project's detection CSV; a missing file is an error naming it.
+    pub fn load(path: &Path) -> Result<Self> {
+        let rows: Vec<Row> = read_csv(path)?;
+        let mut frames: BTreeMap<usize, Vec<Detection>> = BTreeMap::new();
+        for (i, r) in rows.into_iter().enumerate() {
+            let line = format!("line {}", i + 2);
+            if ![r.xmin, r.ymin, r.xmax, r.ymax, r.confidence].iter().all(|v| v.is_finite()) {
+                return Err(Error::parse(path, line, "non-finite coordinate or confidence"));
+            }
+            if r.xmax <= r.xmin || r.ymax <= r.ymin {
+                return Err(Error::parse(
+                    path,
+                    line,
+                    format!("empty box: xmax {} ≤ xmin {} or ymax {} ≤ ymin {}", r.xmax, r.xmin, r.ymax, r.ymin),
+                ));
+            }
+            frames.entry(r.frame).or_default().push(Detection {
+                xmin: r.xmin,
+                ymin: r.ymin,
+                xmax: r.xmax,
+                ymax: r.ymax,
+                confidence: r.confidence,
+            });
+        }
+        Ok(Self { frames })
+    }
+
+    pub fn save(&self, path: &Path) -> Result<()> {
+        let rows: Vec<Row> = self
+            .frames
+            .iter()
+            .flat_map(|(f, dets)| {
+                dets.iter().map(move |d| Row {
+                    frame: *f,
+                    xmin: d.xmin,
+                    ymin: d.ymin,
+                    xmax: d.xmax,
+                    ymax: d.ymax,
+                    confidence: d.confidence,
+                })
+            })
+            .collect();
+        write_csv(path, &rows)
+    }
+
+    /// The boxes of one frame (empty when none).
+    pub fn frame(&self, frame: usize) -> &[Detection] {
+        self.frames.get(&frame).map(|v| v.as_slice()).unwrap_or(&[])
+    }
+}
+
+/// Ground-truth identities of detection boxes (written by `aviary synth`):
+/// `frame,det_index,bird_id` with `bird_id` empty for a false positive.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct DetectionTruth {
+    pub frames: BTreeMap<usize, Vec<Option<u32>>>,
+}
+
+#[derive(Debug, Deserialize)]
+struct TruthRow {
+    frame: usize,
+    det_index: usize,
+    bird_id: Option<u32>,
+}
+
+impl DetectionTruth {
+    pub fn load(path: &Path) -> Result<Self> {
+        let rows: Vec<TruthRow> = read_csv(path)?;
+        let mut frames: BTreeMap<usize, Vec<Option<u32>>> = BTreeMap::new();
+        for (i, r) in rows.into_iter().enumerate() {
+            let ids = frames.entry(r.frame).or_default();
+            if ids.len() <= r.det_index {
+                ids.resize(r.det_index + 1, None);
+            }
+            if ids[r.det_index].is_some() {
+                return Err(Error::parse(
+                    path,
+                    format!("line {}", i + 2),
+                    format!("detection {} of frame {} listed twice", r.det_index, r.frame),
+                ));
+            }
+            ids[r.det_index] = r.bird_id;
+        }
+        Ok(Self { frames })
+    }
+
+    /// Bird id of box `index` in `frame`, `None` for a false positive or unknown.
+    pub fn bird(&self, frame: usize, index: usize) -> Option<u32> {
+        self.frames.get(&frame).and_then(|v| v.get(index).copied().flatten())
+    }
+}
+
+/// Imports YOLOv5 `detect.py --save-csv` output (`Frame,Path,Extra,Label,Confidence,xmin,ymin,xmax,ymax`,
+/// frames counted from 1). `labels` keeps only those labels (empty: keep all — the base COCO model
+/// labels small birds with many wrong classes).
+pub fn import_yolov5_csv(path: &Path, labels: &[String]) -> Result<DetectionTable> {
+    #[derive(Deserialize)]
+    #[serde(rename_all = "PascalCase")]
+    struct YoloRow {
+        frame: usize,
+        #[allow(dead_code)]
+        path: String,
+        #[allow(dead_code)]
+        extra: String,
+        label: String,
+        confidence: f64,
+        #[serde(rename = "xmin")]
+        xmin: f64,
+        #[serde(rename = "ymin")]
+        ymin: f64,
+        #[serde(rename = "xmax")]
+        xmax: f64,
+        #[serde(rename = "ymax")]
+        ymax: f64,
+    }
+    let rows: Vec<YoloRow> = read_csv(path)?;
+    let mut frames: BTreeMap<usize, Vec<Detection>> = BTreeMap::new();
+    for (i, r) in rows.into_iter().enumerate() {
+        let line = format!("line {}", i + 2);
+        if r.frame == 0 {
+            return Err(Error::parse(path, line, "YOLOv5 frames count from 1; found frame 0"));
+        }
+        if !labels.is_empty() && !labels.contains(&r.label) {
+            continue;
+        }
+        if r.xmax <= r.xmin
+            || r.ymax <= r.ymin
+            || ![r.xmin, r.ymin, r.xmax, r.ymax, r.confidence].iter().all(|v| v.is_finite())
+        {
+            return Err(Error::parse(path, line, "invalid box"));
+        }
+        frames.entry(r.frame - 1).or_default().push(Detection {
+            xmin: r.xmin,
+            ymin: r.ymin,
+            xmax: r.xmax,
+            ymax: r.ymax,
+            confidence: r.confidence,
+        });
+    }
+    Ok(DetectionTable { frames })
+}

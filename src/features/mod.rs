@@ -1,0 +1,128 @@
+//! Per-camera features of one frame: the paper's masks (Canny edges inside each detection box,
+//! filled laterally row by row) and SIFT keypoints restricted to them, each keypoint tagged with
+//! the box it belongs to. SIFT runs on a padded crop around each box, not the whole frame.
+
+pub mod mask;
+
+use crate::config::{FeatureConfig, SiftInput};
+use crate::detect::Detection;
+use crate::Result;
+use opencv::core::{KeyPoint, Mat, MatTraitConst, Ptr, Rect, Vector, CV_32F, CV_8UC1};
+use opencv::features2d::SIFT;
+use opencv::prelude::*;
+use opencv::{core, imgproc};
+
+/// A keypoint in full-frame pixel coordinates and the detection box it belongs to.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Keypoint {
+    pub x_px: f64,
+    pub y_px: f64,
+    pub size_px: f64,
+    pub angle_deg: f64,
+    pub response: f64,
+    pub box_index: usize,
+}
+
+/// All keypoints of one camera's frame with their descriptors (row i ↔ keypoint i, 128 × f32).
+pub struct FrameFeatures {
+    pub keypoints: Vec<Keypoint>,
+    pub descriptors: Mat,
+}
+
+impl FrameFeatures {
+    pub fn empty() -> Self {
+        Self { keypoints: Vec::new(), descriptors: Mat::default() }
+    }
+}
+
+/// Owns a SIFT detector (create once per thread, reuse across frames).
+pub struct FeatureExtractor {
+    sift: Ptr<SIFT>,
+    config: FeatureConfig,
+}
+
+impl FeatureExtractor {
+    pub fn new(config: &FeatureConfig) -> Result<Self> {
+        let sift = SIFT::create(
+            0,
+            config.sift_octave_layers,
+            config.sift_contrast_threshold,
+            config.sift_edge_threshold,
+            config.sift_sigma,
+        )?;
+        Ok(Self { sift, config: config.clone() })
+    }
+
+    /// Converts a BGR frame to grey (SIFT and Canny work on grey).
+    pub fn grey(frame: &Mat) -> Result<Mat> {
+        if frame.channels() == 1 {
+            return Ok(frame.clone());
+        }
+        let mut grey = Mat::default();
+        imgproc::cvt_color_def(frame, &mut grey, imgproc::COLOR_BGR2GRAY)?;
+        Ok(grey)
+    }
+
+    /// Keypoints and descriptors of every box of one frame (grey image).
+    pub fn extract(&mut self, grey: &Mat, boxes: &[Detection]) -> Result<FrameFeatures> {
+        let (w, h) = (grey.cols(), grey.rows());
+        let mut keypoints = Vec::new();
+        let mut rows = Vector::<Mat>::new();
+        for (box_index, det) in boxes.iter().enumerate() {
+            let Some(bx) = mask::box_rect(det, w, h) else { continue };
+            let pad = self.config.crop_padding_px.max(0);
+            let crop_rect = Rect::new((bx.x - pad).max(0), (bx.y - pad).max(0), 0, 0);
+            let x1 = (bx.x + bx.width + pad).min(w);
+            let y1 = (bx.y + bx.height + pad).min(h);
+            let crop_rect = Rect::new(crop_rect.x, crop_rect.y, x1 - crop_rect.x, y1 - crop_rect.y);
+            let crop = Mat::roi(grey, crop_rect)?.try_clone()?;
+            // The box's lateral-fill mask, placed in crop coordinates.
+            let box_in_crop = Rect::new(bx.x - crop_rect.x, bx.y - crop_rect.y, bx.width, bx.height);
+            let box_grey = Mat::roi(&crop, box_in_crop)?.try_clone()?;
+            let fill = mask::lateral_fill(&box_grey, self.config.canny_low, self.config.canny_high)?;
+            let mut crop_mask =
+                Mat::new_rows_cols_with_default(crop.rows(), crop.cols(), CV_8UC1, core::Scalar::all(0.0))?;
+            {
+                let mut dst = Mat::roi_mut(&mut crop_mask, box_in_crop)?;
+                fill.copy_to(&mut dst)?;
+            }
+            if core::count_non_zero(&crop_mask)? == 0 {
+                continue;
+            }
+            let image = match self.config.sift_input {
+                SiftInput::GreyUnderMask => crop,
+                SiftInput::MaskImage => crop_mask.clone(),
+            };
+            let mut kps = Vector::<KeyPoint>::new();
+            let mut desc = Mat::default();
+            self.sift.detect_and_compute(&image, &crop_mask, &mut kps, &mut desc, false)?;
+            if kps.is_empty() {
+                continue;
+            }
+            let mut order: Vec<usize> = (0..kps.len()).collect();
+            if self.config.max_keypoints_per_box > 0 && order.len() > self.config.max_keypoints_per_box {
+                order.sort_by(|a, b| kps.get(*b).unwrap().response().total_cmp(&kps.get(*a).unwrap().response()));
+                order.truncate(self.config.max_keypoints_per_box);
+            }
+            for i in order {
+                let kp = kps.get(i)?;
+                keypoints.push(Keypoint {
+                    x_px: kp.pt().x as f64 + crop_rect.x as f64,
+                    y_px: kp.pt().y as f64 + crop_rect.y as f64,
+                    size_px: kp.size() as f64,
+                    angle_deg: kp.angle() as f64,
+                    response: kp.response() as f64,
+                    box_index,
+                });
+                rows.push(desc.row(i as i32)?.try_clone()?);
+            }
+        }
+        let mut descriptors = Mat::default();
+        if !rows.is_empty() {
+            core::vconcat(&rows, &mut descriptors)?;
+        } else {
+            descriptors = Mat::new_rows_cols_with_default(0, 128, CV_32F, core::Scalar::all(0.0))?;
+        }
+        Ok(FrameFeatures { keypoints, descriptors })
+    }
+}

@@ -1,0 +1,213 @@
+//! Matching statistics (the paper's Tables 2–3, and more): keypoints per camera, matches and the
+//! share rejected by each rule, and — with ground truth — precision and recall of matches, of box
+//! correspondences and of multi-view bird observations.
+
+use super::associate::BirdObservation;
+use super::pair::{MatchFate, PairMatches};
+use serde::Serialize;
+use std::collections::BTreeMap;
+
+/// Running min / max / mean / std (Welford).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Default)]
+pub struct Summary {
+    pub count: usize,
+    pub min: f64,
+    pub max: f64,
+    pub mean: f64,
+    pub std: f64,
+    #[serde(skip)]
+    m2: f64,
+}
+
+impl Summary {
+    pub fn add(&mut self, v: f64) {
+        if self.count == 0 {
+            self.min = v;
+            self.max = v;
+        }
+        self.count += 1;
+        self.min = self.min.min(v);
+        self.max = self.max.max(v);
+        let d = v - self.mean;
+        self.mean += d / self.count as f64;
+        self.m2 += d * (v - self.mean);
+        self.std = if self.count > 1 { (self.m2 / (self.count - 1) as f64).sqrt() } else { 0.0 };
+    }
+}
+
+/// Match counts of a pair (one frame or accumulated).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Default)]
+pub struct MatchStats {
+    /// Putative matches after the ratio test / cross-check.
+    pub initial: usize,
+    pub kept: usize,
+    pub rejected_landmark: usize,
+    pub rejected_epipolar: usize,
+    pub rejected_both: usize,
+    /// With truth: putative matches linking boxes of the same bird.
+    pub correct_initial: usize,
+    /// With truth: kept matches linking boxes of the same bird.
+    pub correct_kept: usize,
+    pub box_correspondences: usize,
+    pub correct_box_correspondences: usize,
+    pub has_truth: bool,
+}
+
+impl MatchStats {
+    pub fn add(&mut self, o: &MatchStats) {
+        self.initial += o.initial;
+        self.kept += o.kept;
+        self.rejected_landmark += o.rejected_landmark;
+        self.rejected_epipolar += o.rejected_epipolar;
+        self.rejected_both += o.rejected_both;
+        self.correct_initial += o.correct_initial;
+        self.correct_kept += o.correct_kept;
+        self.box_correspondences += o.box_correspondences;
+        self.correct_box_correspondences += o.correct_box_correspondences;
+        self.has_truth |= o.has_truth;
+    }
+
+    /// Correct kept / all kept.
+    pub fn precision(&self) -> Option<f64> {
+        (self.has_truth && self.kept > 0).then(|| self.correct_kept as f64 / self.kept as f64)
+    }
+
+    /// Correct kept / all correct putative matches.
+    pub fn recall(&self) -> Option<f64> {
+        (self.has_truth && self.correct_initial > 0).then(|| self.correct_kept as f64 / self.correct_initial as f64)
+    }
+
+    /// Correct putative / all putative (what the ratio test alone achieves).
+    pub fn initial_precision(&self) -> Option<f64> {
+        (self.has_truth && self.initial > 0).then(|| self.correct_initial as f64 / self.initial as f64)
+    }
+
+    pub fn kept_fraction(&self) -> f64 {
+        if self.initial == 0 {
+            0.0
+        } else {
+            self.kept as f64 / self.initial as f64
+        }
+    }
+
+    pub fn box_precision(&self) -> Option<f64> {
+        (self.has_truth && self.box_correspondences > 0)
+            .then(|| self.correct_box_correspondences as f64 / self.box_correspondences as f64)
+    }
+}
+
+/// Counts one pair's frame; `bird(camera, box)` gives the true bird of a box when known.
+pub fn pair_stats(p: &PairMatches, bird: &dyn Fn(usize, usize) -> Option<Option<u32>>) -> MatchStats {
+    let mut s = MatchStats::default();
+    let truth = |cam: usize, b: usize| bird(cam, b);
+    s.has_truth = truth(p.camera_a, 0).is_some() || truth(p.camera_b, 0).is_some();
+    let same = |a: usize, b: usize| -> bool {
+        match (truth(p.camera_a, a).flatten(), truth(p.camera_b, b).flatten()) {
+            (Some(x), Some(y)) => x == y,
+            _ => false,
+        }
+    };
+    for m in &p.matches {
+        s.initial += 1;
+        let ok = same(m.box_a, m.box_b);
+        s.correct_initial += ok as usize;
+        match m.fate {
+            MatchFate::Kept => {
+                s.kept += 1;
+                s.correct_kept += ok as usize;
+            }
+            MatchFate::RejectedLandmark => s.rejected_landmark += 1,
+            MatchFate::RejectedEpipolar => s.rejected_epipolar += 1,
+            MatchFate::RejectedBoth => s.rejected_both += 1,
+        }
+    }
+    for c in &p.correspondences {
+        s.box_correspondences += 1;
+        s.correct_box_correspondences += same(c.box_a, c.box_b) as usize;
+    }
+    s
+}
+
+/// Multi-view observation counts.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Default)]
+pub struct ObservationStats {
+    pub observations: usize,
+    /// All views of the observation show the same true bird.
+    pub correct: usize,
+    pub views: usize,
+    pub has_truth: bool,
+}
+
+impl ObservationStats {
+    pub fn precision(&self) -> Option<f64> {
+        (self.has_truth && self.observations > 0).then(|| self.correct as f64 / self.observations as f64)
+    }
+
+    pub fn add(&mut self, o: &ObservationStats) {
+        self.observations += o.observations;
+        self.correct += o.correct;
+        self.views += o.views;
+        self.has_truth |= o.has_truth;
+    }
+}
+
+pub fn observation_stats(
+    obs: &[BirdObservation],
+    bird: &dyn Fn(usize, usize) -> Option<Option<u32>>,
+) -> ObservationStats {
+    let mut s = ObservationStats::default();
+    for o in obs {
+        s.observations += 1;
+        s.views += o.views.len();
+        s.has_truth |= o.views.iter().any(|(c, b)| bird(*c, *b).is_some());
+        let ids: Vec<Option<u32>> = o.views.iter().map(|(c, b)| bird(*c, *b).flatten()).collect();
+        if ids[0].is_some() && ids.iter().all(|i| *i == ids[0]) {
+            s.correct += 1;
+        }
+    }
+    s
+}
+
+/// Statistics of a whole run of `aviary match`.
+#[derive(Debug, Clone, PartialEq, Serialize, Default)]
+pub struct RunMatchStats {
+    pub frames: usize,
+    /// Keypoints per frame, by camera name.
+    pub keypoints: BTreeMap<String, Summary>,
+    /// Per pair "A,B".
+    pub pairs: BTreeMap<String, PairReport>,
+    pub all_pairs: PairReport,
+    pub observations: ObservationStats,
+    pub warnings: Vec<String>,
+}
+
+/// A pair's accumulated counts and the rates derived from them.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Default)]
+pub struct PairReport {
+    pub counts: MatchStats,
+    pub kept_fraction: f64,
+    pub rejected_landmark_fraction: f64,
+    pub rejected_epipolar_fraction: f64,
+    pub rejected_both_fraction: f64,
+    pub initial_precision: Option<f64>,
+    pub precision: Option<f64>,
+    pub recall: Option<f64>,
+    pub box_precision: Option<f64>,
+}
+
+impl PairReport {
+    pub fn from_counts(c: MatchStats) -> Self {
+        let f = |n: usize| if c.initial == 0 { 0.0 } else { n as f64 / c.initial as f64 };
+        Self {
+            counts: c,
+            kept_fraction: c.kept_fraction(),
+            rejected_landmark_fraction: f(c.rejected_landmark),
+            rejected_epipolar_fraction: f(c.rejected_epipolar),
+            rejected_both_fraction: f(c.rejected_both),
+            initial_precision: c.initial_precision(),
+            precision: c.precision(),
+            recall: c.recall(),
+            box_precision: c.box_precision(),
+        }
+    }
+}

@@ -1,0 +1,330 @@
+//! The per-frame engine shared by the CLI and the GUI: detections → masks/keypoints → matches →
+//! box correspondences → multi-view bird observations → triangulated 3D points. All parameters
+//! come from the project's one `EngineConfig`.
+
+use crate::calib::CalibrationSet;
+use crate::config::EngineConfig;
+use crate::detect::{DetectionTable, DetectionTruth};
+use crate::features::{FeatureExtractor, FrameFeatures};
+use crate::geometry::{triangulate, Camera, ViewObservation};
+use crate::matching::stats::{observation_stats, pair_stats, MatchStats, ObservationStats};
+use crate::matching::{associate, BirdObservation, PairContext, PairMatches};
+use crate::project::{ImagePoints, Project};
+use crate::video::{open_camera, FrameSource};
+use crate::{Error, Result};
+use nalgebra::Point2;
+use opencv::core::Mat;
+use rayon::prelude::*;
+use serde::Serialize;
+use std::collections::BTreeMap;
+
+/// A bird triangulated from several views.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct ReconstructedBird {
+    pub position_m: [f64; 3],
+    /// `(camera_index, box_index)` of the views used.
+    pub views: Vec<(usize, usize)>,
+    /// Reprojection residual per used view, pixels.
+    pub residuals_px: Vec<f64>,
+    pub mean_residual_px: f64,
+    /// Views that disagreed and were dropped.
+    pub rejected_views: Vec<(usize, usize)>,
+}
+
+/// A box seen in one camera only (2D evidence for the tracker).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct SingleView {
+    pub camera_index: usize,
+    pub box_index: usize,
+    pub pixel: [f64; 2],
+}
+
+/// Everything the engine found in one synchronized frame.
+#[derive(Debug, Clone, Serialize)]
+pub struct FrameResult {
+    pub frame: usize,
+    /// Keypoints per camera.
+    pub keypoints: Vec<usize>,
+    pub pairs: Vec<PairMatches>,
+    pub observations: Vec<BirdObservation>,
+    pub birds: Vec<ReconstructedBird>,
+    pub singles: Vec<SingleView>,
+}
+
+/// Static state of a run: cameras, detections, landmark/epipolar context of each pair.
+pub struct Pipeline {
+    pub config: EngineConfig,
+    pub camera_names: Vec<String>,
+    pub frame_offsets: Vec<i64>,
+    /// Calibrated cameras in project order (`None` when a camera has no calibration).
+    pub cameras: Vec<Option<Camera>>,
+    pub detections: Vec<DetectionTable>,
+    pub truth: Vec<Option<DetectionTruth>>,
+    pub pairs: Vec<PairContext>,
+    extractors: Vec<FeatureExtractor>,
+    /// Cameras that take part in at least one pair.
+    pub involved: Vec<bool>,
+    pub warnings: Vec<String>,
+}
+
+impl Pipeline {
+    /// Loads everything a run needs from the project. `only_pair` limits matching to two cameras.
+    pub fn new(project: &Project, only_pair: Option<(usize, usize)>) -> Result<Self> {
+        let config = project.spec.params.clone();
+        let layout = project.layout();
+        let calibration =
+            if layout.calibration.exists() { Some(CalibrationSet::load(&layout.calibration)?) } else { None };
+        let landmarks = ImagePoints::load(&layout.landmarks)?;
+        let mut cameras = Vec::new();
+        let mut detections = Vec::new();
+        let mut truth = Vec::new();
+        let mut warnings = Vec::new();
+        for cam in &project.spec.cameras {
+            let calibrated = calibration.as_ref().and_then(|c| c.camera(&cam.name)).cloned();
+            if calibrated.is_none() && (config.matching.epipolar_rule || config.matching.box_centre_association) {
+                warnings
+                    .push(format!("camera '{}' has no calibration: epipolar checks and 3D points skip it", cam.name));
+            }
+            cameras.push(calibrated);
+            let det_path = layout.detections(&cam.name);
+            let index = detections.len();
+            let needed = only_pair.is_none_or(|(x, y)| x == index || y == index);
+            if !det_path.exists() {
+                if needed {
+                    return Err(Error::Usage(format!(
+                        "camera '{}' has no detections yet ({}); run `aviary detect` or import a CSV, or limit the run with --pair",
+                        cam.name,
+                        det_path.display()
+                    )));
+                }
+                detections.push(DetectionTable::default());
+            } else {
+                detections.push(DetectionTable::load(&det_path)?);
+            }
+            let truth_path = layout.detections_dir.join(format!("{}_truth.csv", cam.name));
+            truth.push(if truth_path.exists() { Some(DetectionTruth::load(&truth_path)?) } else { None });
+        }
+        let mut pairs = Vec::new();
+        let n = project.spec.cameras.len();
+        for a in 0..n {
+            for b in a + 1..n {
+                if only_pair.is_some_and(|(x, y)| !((x == a && y == b) || (x == b && y == a))) {
+                    continue;
+                }
+                let (ca, cb) = (&project.spec.cameras[a], &project.spec.cameras[b]);
+                let calibrated = match (&cameras[a], &cameras[b]) {
+                    (Some(x), Some(y)) => Some((x, y)),
+                    _ => None,
+                };
+                let ctx = PairContext::new(
+                    a,
+                    b,
+                    &landmarks.placed(&ca.name),
+                    &landmarks.placed(&cb.name),
+                    (ca.width, ca.height),
+                    (cb.width, cb.height),
+                    calibrated,
+                    &config.matching,
+                )
+                .map_err(|e| Error::Geometry(format!("pair {},{}: {e:#}", ca.name, cb.name)))?;
+                for w in &ctx.warnings {
+                    warnings.push(format!("pair {},{}: {w}", ca.name, cb.name));
+                }
+                pairs.push(ctx);
+            }
+        }
+        let extractors = (0..n).map(|_| FeatureExtractor::new(&config.features)).collect::<Result<Vec<_>>>()?;
+        let involved = (0..n).map(|c| pairs.iter().any(|p| p.camera_a == c || p.camera_b == c)).collect();
+        Ok(Self {
+            config,
+            camera_names: project.spec.cameras.iter().map(|c| c.name.clone()).collect(),
+            frame_offsets: project.spec.cameras.iter().map(|c| c.frame_offset).collect(),
+            cameras,
+            detections,
+            truth,
+            pairs,
+            extractors,
+            involved,
+            warnings,
+        })
+    }
+
+    /// The camera's own frame index of a project frame (`None` before its first frame).
+    pub fn camera_frame(&self, camera: usize, frame: usize) -> Option<usize> {
+        usize::try_from(frame as i64 + self.frame_offsets[camera]).ok()
+    }
+
+    /// Whether the SIFT path needs decoded frames (the box-centre fast path does not).
+    pub fn needs_images(&self) -> bool {
+        !self.config.matching.box_centre_association
+    }
+
+    /// Runs one frame. `images[c]` is camera c's decoded BGR frame (ignored on the fast path).
+    pub fn process(&mut self, frame: usize, images: &[Option<Mat>]) -> Result<FrameResult> {
+        let n = self.camera_names.len();
+        let boxes: Vec<_> = (0..n)
+            .map(|c| self.camera_frame(c, frame).map(|f| self.detections[c].frame(f).to_vec()).unwrap_or_default())
+            .collect();
+        let mut pairs = Vec::with_capacity(self.pairs.len());
+        let mut keypoints = vec![0; n];
+        if self.config.matching.box_centre_association {
+            for ctx in &self.pairs {
+                pairs.push(ctx.associate_centres(&boxes[ctx.camera_a], &boxes[ctx.camera_b], &self.config.matching));
+            }
+        } else {
+            let features: Vec<FrameFeatures> = self
+                .extractors
+                .par_iter_mut()
+                .enumerate()
+                .map(|(c, ex)| match images.get(c).and_then(|m| m.as_ref()).filter(|_| self.involved[c]) {
+                    Some(img) => FeatureExtractor::grey(img).and_then(|g| ex.extract(&g, &boxes[c])),
+                    None => Ok(FrameFeatures::empty()),
+                })
+                .collect::<Result<_>>()?;
+            for (c, f) in features.iter().enumerate() {
+                keypoints[c] = f.keypoints.len();
+            }
+            let config = &self.config.matching;
+            pairs = self
+                .pairs
+                .par_iter()
+                .map(|ctx| {
+                    ctx.match_frame(
+                        &features[ctx.camera_a],
+                        &features[ctx.camera_b],
+                        &boxes[ctx.camera_a],
+                        &boxes[ctx.camera_b],
+                        config,
+                    )
+                })
+                .collect::<Result<_>>()?;
+        }
+        let counts: Vec<usize> = boxes.iter().map(|b| b.len()).collect();
+        let observations = associate(&pairs, &counts);
+        let mut birds = Vec::new();
+        let mut used = vec![vec![false; 0]; n];
+        for (c, b) in boxes.iter().enumerate() {
+            used[c] = vec![false; b.len()];
+        }
+        for obs in &observations {
+            let views: Vec<ViewObservation<'_>> = obs
+                .views
+                .iter()
+                .filter_map(|&(c, b)| {
+                    let cam = self.cameras[c].as_ref()?;
+                    let p = boxes[c][b].centre_px();
+                    Some(ViewObservation { camera: cam, camera_index: c, pixel: Point2::new(p[0], p[1]) })
+                })
+                .collect();
+            let box_of = |c: usize| obs.views.iter().find(|v| v.0 == c).map(|v| v.1).unwrap_or(0);
+            if let Some(t) = triangulate(&views, &self.config.triangulation) {
+                for &c in &t.used_views {
+                    used[c][box_of(c)] = true;
+                }
+                birds.push(ReconstructedBird {
+                    position_m: t.point_in_world,
+                    views: t.used_views.iter().map(|&c| (c, box_of(c))).collect(),
+                    residuals_px: t.residuals_px.clone(),
+                    mean_residual_px: t.mean_residual_px,
+                    rejected_views: t.rejected_views.iter().map(|&c| (c, box_of(c))).collect(),
+                });
+            }
+        }
+        let mut singles = Vec::new();
+        for (c, b) in boxes.iter().enumerate() {
+            for (i, d) in b.iter().enumerate() {
+                if !used[c][i] {
+                    singles.push(SingleView { camera_index: c, box_index: i, pixel: d.centre_px() });
+                }
+            }
+        }
+        Ok(FrameResult { frame, keypoints, pairs, observations, birds, singles })
+    }
+
+    /// The true bird of a box, when the project has truth for that camera: `Some(None)` is a
+    /// known false positive, `None` means no truth.
+    pub fn truth_of(&self, frame: usize, camera: usize, index: usize) -> Option<Option<u32>> {
+        let t = self.truth.get(camera)?.as_ref()?;
+        let f = self.camera_frame(camera, frame)?;
+        Some(t.bird(f, index))
+    }
+}
+
+/// Decodes the project's cameras frame by frame.
+pub struct FrameReader {
+    sources: Vec<Box<dyn FrameSource>>,
+    offsets: Vec<i64>,
+}
+
+impl FrameReader {
+    pub fn open(project: &Project) -> Result<Self> {
+        let sources = project.spec.cameras.iter().map(|c| open_camera(project, c)).collect::<Result<Vec<_>>>()?;
+        Ok(Self { sources, offsets: project.spec.cameras.iter().map(|c| c.frame_offset).collect() })
+    }
+
+    /// Synchronized frames available in every camera.
+    pub fn frame_count(&self) -> usize {
+        self.sources
+            .iter()
+            .zip(&self.offsets)
+            .map(|(s, o)| (s.info().frame_count as i64 - o).max(0) as usize)
+            .min()
+            .unwrap_or(0)
+    }
+
+    /// Decodes one project frame of every camera (in parallel across cameras).
+    pub fn read(&mut self, frame: usize) -> Result<Vec<Option<Mat>>> {
+        let offsets = self.offsets.clone();
+        self.sources
+            .par_iter_mut()
+            .zip(offsets)
+            .map(|(s, off)| {
+                let f = frame as i64 + off;
+                if f < 0 {
+                    return Ok(None);
+                }
+                s.read(f as usize).map(Some)
+            })
+            .collect()
+    }
+}
+
+/// Accumulates the statistics of many frames.
+#[derive(Default)]
+pub struct StatsAccumulator {
+    pub stats: crate::matching::RunMatchStats,
+    pair_counts: BTreeMap<String, MatchStats>,
+    all: MatchStats,
+    observations: ObservationStats,
+}
+
+impl StatsAccumulator {
+    pub fn add(&mut self, pipeline: &Pipeline, result: &FrameResult) {
+        self.stats.frames += 1;
+        for (c, k) in result.keypoints.iter().enumerate().filter(|(c, _)| pipeline.involved[*c]) {
+            self.stats
+                .keypoints
+                .entry(pipeline.camera_names[c].clone())
+                .or_default()
+                .add(*k as f64);
+        }
+        let frame = result.frame;
+        let bird = |c: usize, b: usize| pipeline.truth_of(frame, c, b);
+        for p in &result.pairs {
+            let s = pair_stats(p, &bird);
+            let key = format!("{},{}", pipeline.camera_names[p.camera_a], pipeline.camera_names[p.camera_b]);
+            self.pair_counts.entry(key).or_default().add(&s);
+            self.all.add(&s);
+        }
+        self.observations.add(&observation_stats(&result.observations, &bird));
+    }
+
+    pub fn finish(mut self, pipeline: &Pipeline) -> crate::matching::RunMatchStats {
+        use crate::matching::stats::PairReport;
+        self.stats.pairs = self.pair_counts.into_iter().map(|(k, v)| (k, PairReport::from_counts(v))).collect();
+        self.stats.all_pairs = PairReport::from_counts(self.all);
+        self.stats.observations = self.observations;
+        self.stats.warnings = pipeline.warnings.clone();
+        self.stats
+    }
+}

@@ -1,0 +1,289 @@
+//! Cross-view matching: each stage against known truth (synthetic geometry, a real frame warped by
+//! a known homography), and bad input.
+
+use crate::common::{enclosure_rig, repo, tempdir, Rng};
+use aviary::config::{FeatureConfig, MatchingConfig, SiftInput};
+use aviary::detect::Detection;
+use aviary::features::FeatureExtractor;
+use aviary::geometry::LensModel;
+use aviary::matching::assign::max_assignment;
+use aviary::matching::associate;
+use aviary::matching::pair::{vote, Epipolar};
+use aviary::matching::stats::pair_stats;
+use aviary::matching::{BoxCorrespondence, MatchFate, PairContext, PairMatches, ViewMatch};
+use nalgebra::Point3;
+use opencv::core::{Mat, MatTraitConst, Size};
+
+#[test]
+fn assignment_maximises_the_total_not_first_come() {
+    // Greedy would take (0,0)=5 first and be left with (1,1)=0; the optimum is 4+4.
+    let scores = vec![vec![5, 4], vec![4, 0]];
+    let mut a = max_assignment(&scores);
+    a.sort();
+    assert_eq!(a, vec![(0, 1), (1, 0)]);
+    // Rectangular in both directions, zero scores are not assignments.
+    assert_eq!(max_assignment(&[vec![0, 0, 3]]), vec![(0, 2)]);
+    let mut t = max_assignment(&[vec![1], vec![7], vec![0]]);
+    t.sort();
+    assert_eq!(t, vec![(1, 0)]);
+}
+
+fn vm(box_a: usize, box_b: usize, fate: MatchFate) -> ViewMatch {
+    ViewMatch {
+        keypoint_a: 0,
+        keypoint_b: 0,
+        box_a,
+        box_b,
+        a_px: [0.0; 2],
+        b_px: [0.0; 2],
+        ratio: 0.5,
+        sampson_px: None,
+        fate,
+    }
+}
+
+#[test]
+fn votes_count_only_kept_matches() {
+    let matches = vec![
+        vm(0, 1, MatchFate::Kept),
+        vm(0, 1, MatchFate::Kept),
+        vm(0, 0, MatchFate::RejectedLandmark),
+        vm(0, 0, MatchFate::RejectedLandmark),
+        vm(0, 0, MatchFate::RejectedLandmark),
+        vm(1, 0, MatchFate::Kept),
+    ];
+    let c = vote(&matches, 2, 2, 1);
+    assert_eq!(
+        c,
+        vec![BoxCorrespondence { box_a: 0, box_b: 1, votes: 2 }, BoxCorrespondence { box_a: 1, box_b: 0, votes: 1 }]
+    );
+    assert_eq!(vote(&matches, 2, 2, 2).len(), 1, "min_votes filters weak pairs");
+}
+
+fn pm(a: usize, b: usize, corr: &[(usize, usize, usize)]) -> PairMatches {
+    PairMatches {
+        camera_a: a,
+        camera_b: b,
+        matches: Vec::new(),
+        correspondences: corr.iter().map(|&(x, y, v)| BoxCorrespondence { box_a: x, box_b: y, votes: v }).collect(),
+    }
+}
+
+#[test]
+fn association_joins_views_and_never_puts_two_boxes_of_one_camera_together() {
+    // Bird 0: cam0 box0, cam1 box0, cam2 box1. A weak wrong edge cam2 box0 — cam1 box0.
+    let pairs = vec![pm(0, 1, &[(0, 0, 9)]), pm(1, 2, &[(0, 1, 7), (1, 0, 5)]), pm(0, 2, &[(0, 1, 8)])];
+    let obs = associate(&pairs, &[1, 2, 2]);
+    assert_eq!(obs.len(), 2);
+    assert_eq!(obs[0].views, vec![(0, 0), (1, 0), (2, 1)]);
+    assert_eq!(obs[1].views, vec![(1, 1), (2, 0)]);
+    // A conflicting chain: cam0 box0 ~ cam1 box0 ~ cam2 box0 ~ cam0 box1 — the weakest link breaks.
+    let pairs = vec![pm(0, 1, &[(0, 0, 9)]), pm(1, 2, &[(0, 0, 8)]), pm(0, 2, &[(1, 0, 2)])];
+    let obs = associate(&pairs, &[2, 1, 1]);
+    assert_eq!(obs.len(), 1);
+    assert_eq!(obs[0].views, vec![(0, 0), (1, 0), (2, 0)]);
+}
+
+#[test]
+fn sampson_distance_is_zero_for_true_correspondences_and_large_for_others() {
+    let rig = enclosure_rig(LensModel::Fisheye);
+    let epi = Epipolar::new(&rig[0], &rig[3]).unwrap();
+    let mut rng = Rng::new(11);
+    let mut wrong_big = 0;
+    let mut n = 0;
+    for _ in 0..200 {
+        let p = Point3::new(rng.range(0.3, 2.1), rng.range(0.5, 4.0), rng.range(0.2, 2.0));
+        let q = Point3::new(rng.range(0.3, 2.1), rng.range(0.5, 4.0), rng.range(0.2, 2.0));
+        let (Some(a), Some(b), Some(bq)) = (rig[0].project(&p), rig[3].project(&p), rig[3].project(&q)) else {
+            continue;
+        };
+        if !(rig[0].contains(&a) && rig[3].contains(&b) && rig[3].contains(&bq)) {
+            continue;
+        }
+        n += 1;
+        assert!(epi.sampson_px([a.x, a.y], [b.x, b.y]) < 1e-6);
+        wrong_big += (epi.sampson_px([a.x, a.y], [bq.x, bq.y]) > 4.0) as usize;
+    }
+    assert!(n > 50);
+    assert!(wrong_big as f64 > 0.85 * n as f64, "only {wrong_big}/{n} wrong pairs are far from the epipolar line");
+}
+
+/// A real frame and the same frame warped by a known homography, with boxes on textured spots.
+fn warped_pair() -> (Mat, Mat, Vec<Detection>, Vec<Detection>, nalgebra::Matrix3<f64>) {
+    let img = opencv::imgcodecs::imread(
+        repo().join("../shared/data/real-encl4/first-frames/GoPro3_frame_0000.jpg"),
+        opencv::imgcodecs::IMREAD_COLOR,
+    )
+    .unwrap();
+    let h = nalgebra::Matrix3::new(0.97, 0.04, 25.0, -0.03, 1.01, 12.0, 1.5e-5, -1.0e-5, 1.0);
+    let hm = Mat::from_slice_2d(&[
+        [h[(0, 0)], h[(0, 1)], h[(0, 2)]],
+        [h[(1, 0)], h[(1, 1)], h[(1, 2)]],
+        [h[(2, 0)], h[(2, 1)], h[(2, 2)]],
+    ])
+    .unwrap();
+    let mut warped = Mat::default();
+    opencv::imgproc::warp_perspective_def(&img, &mut warped, &hm, Size::new(img.cols(), img.rows())).unwrap();
+    let map = |x: f64, y: f64| {
+        let v = h * nalgebra::Vector3::new(x, y, 1.0);
+        (v.x / v.z, v.y / v.z)
+    };
+    let mut boxes_a = Vec::new();
+    let mut boxes_b = Vec::new();
+    let mut rng = Rng::new(5);
+    while boxes_a.len() < 20 {
+        let (x, y) = (rng.range(150.0, 1650.0), rng.range(150.0, 850.0));
+        let a = Detection { xmin: x, ymin: y, xmax: x + 60.0, ymax: y + 50.0, confidence: 0.9 };
+        if boxes_a.iter().any(|b: &Detection| (b.xmin - x).abs() < 70.0 && (b.ymin - y).abs() < 60.0) {
+            continue;
+        }
+        let corners = [map(a.xmin, a.ymin), map(a.xmax, a.ymin), map(a.xmin, a.ymax), map(a.xmax, a.ymax)];
+        let b = Detection {
+            xmin: corners.iter().map(|c| c.0).fold(f64::INFINITY, f64::min),
+            ymin: corners.iter().map(|c| c.1).fold(f64::INFINITY, f64::min),
+            xmax: corners.iter().map(|c| c.0).fold(f64::NEG_INFINITY, f64::max),
+            ymax: corners.iter().map(|c| c.1).fold(f64::NEG_INFINITY, f64::max),
+            confidence: 0.9,
+        };
+        boxes_a.push(a);
+        boxes_b.push(b);
+    }
+    (img, warped, boxes_a, boxes_b, h)
+}
+
+#[test]
+fn sift_matching_with_the_landmark_rule_on_a_real_textured_frame() {
+    let (img, warped, boxes_a, mut boxes_b, h) = warped_pair();
+    // Shuffle view B's boxes so box indices differ between views (truth: permutation).
+    boxes_b.reverse();
+    let truth_b = |j: usize| boxes_b.len() - 1 - j;
+    let mut ex = FeatureExtractor::new(&FeatureConfig::default()).unwrap();
+    let fa = ex.extract(&FeatureExtractor::grey(&img).unwrap(), &boxes_a).unwrap();
+    let fb = ex.extract(&FeatureExtractor::grey(&warped).unwrap(), &boxes_b).unwrap();
+    assert!(fa.keypoints.len() > 100, "{} keypoints", fa.keypoints.len());
+    assert_eq!(fa.descriptors.rows() as usize, fa.keypoints.len());
+    // Every keypoint lies inside its own box.
+    for k in &fa.keypoints {
+        let b = boxes_a[k.box_index];
+        assert!(k.x_px >= b.xmin - 1.0 && k.x_px <= b.xmax + 1.0 && k.y_px >= b.ymin - 1.0 && k.y_px <= b.ymax + 1.0);
+    }
+    // Landmarks: a grid in A and its image in B.
+    let mut la = Vec::new();
+    let mut lb = Vec::new();
+    for i in 0..6 {
+        for j in 0..4 {
+            let (x, y) = (160.0 + 320.0 * i as f64, 130.0 + 270.0 * j as f64);
+            let v = h * nalgebra::Vector3::new(x, y, 1.0);
+            la.push((format!("lm{i}{j}"), x, y));
+            lb.push((format!("lm{i}{j}"), v.x / v.z, v.y / v.z));
+        }
+    }
+    let bird = |cam: usize, b: usize| Some(Some(if cam == 0 { b as u32 } else { truth_b(b) as u32 }));
+    let no_rule = MatchingConfig { landmark_rule: false, epipolar_rule: false, ..Default::default() };
+    let ctx = PairContext::new(0, 1, &la, &lb, (1920, 1080), (1920, 1080), None, &no_rule).unwrap();
+    let plain = pair_stats(&ctx.match_frame(&fa, &fb, &boxes_a, &boxes_b, &no_rule).unwrap(), &bird);
+    let with_rule = MatchingConfig { epipolar_rule: false, ..Default::default() };
+    let ctx = PairContext::new(0, 1, &la, &lb, (1920, 1080), (1920, 1080), None, &with_rule).unwrap();
+    assert!(ctx.voronoi_a.is_some());
+    let pm = ctx.match_frame(&fa, &fb, &boxes_a, &boxes_b, &with_rule).unwrap();
+    let ruled = pair_stats(&pm, &bird);
+    assert!(plain.initial > 50);
+    assert!(ruled.precision().unwrap() >= plain.precision().unwrap(), "{ruled:?} vs {plain:?}");
+    assert!(ruled.precision().unwrap() > 0.97, "precision {:?}", ruled.precision());
+    assert!(ruled.recall().unwrap() > 0.8, "recall {:?}", ruled.recall());
+    assert!(ruled.box_precision().unwrap() > 0.99, "box precision {:?}", ruled.box_precision());
+    let boxes_with_keypoints = (0..boxes_a.len()).filter(|i| fa.keypoints.iter().any(|k| k.box_index == *i)).count();
+    eprintln!("{ruled:?} plain {plain:?} boxes with keypoints {boxes_with_keypoints}");
+    assert!(
+        ruled.box_correspondences as f64 >= 0.8 * boxes_with_keypoints as f64,
+        "{} correspondences for {boxes_with_keypoints} textured boxes",
+        ruled.box_correspondences
+    );
+    // The paper's variant: SIFT on the mask image itself runs and tags keypoints the same way.
+    let mut paper =
+        FeatureExtractor::new(&FeatureConfig { sift_input: SiftInput::MaskImage, ..Default::default() }).unwrap();
+    let fm = paper.extract(&FeatureExtractor::grey(&img).unwrap(), &boxes_a).unwrap();
+    assert!(fm.keypoints.iter().all(|k| k.box_index < boxes_a.len()));
+}
+
+/// Birds as boxes in a calibrated rig: (boxes per camera, truth per camera).
+fn rig_scene(seed: u64, birds: usize) -> (Vec<aviary::geometry::Camera>, Vec<Vec<Detection>>, Vec<Vec<u32>>) {
+    let rig = enclosure_rig(LensModel::Standard);
+    let mut rng = Rng::new(seed);
+    let points: Vec<Point3<f64>> =
+        (0..birds).map(|_| Point3::new(rng.range(0.3, 2.1), rng.range(0.4, 4.1), rng.range(0.2, 2.2))).collect();
+    let mut boxes = vec![Vec::new(); rig.len()];
+    let mut truth = vec![Vec::new(); rig.len()];
+    for (c, cam) in rig.iter().enumerate() {
+        for (i, p) in points.iter().enumerate() {
+            let Some(q) = cam.project(p).filter(|q| cam.contains(q)) else { continue };
+            let half = 9000.0 / cam.point_in_camera(p).z / 100.0;
+            let (jx, jy) = (rng.normal() * 0.5, rng.normal() * 0.5);
+            boxes[c].push(Detection {
+                xmin: q.x - half + jx,
+                ymin: q.y - half + jy,
+                xmax: q.x + half + jx,
+                ymax: q.y + half + jy,
+                confidence: 0.9,
+            });
+            truth[c].push(i as u32);
+        }
+    }
+    (rig, boxes, truth)
+}
+
+#[test]
+fn box_centre_fast_path_associates_birds_across_five_views() {
+    let (rig, boxes, truth) = rig_scene(21, 12);
+    let cfg = MatchingConfig { landmark_rule: false, box_centre_association: true, ..Default::default() };
+    let mut pairs = Vec::new();
+    for a in 0..rig.len() {
+        for b in a + 1..rig.len() {
+            let ctx =
+                PairContext::new(a, b, &[], &[], (1920, 1080), (1920, 1080), Some((&rig[a], &rig[b])), &cfg).unwrap();
+            pairs.push(ctx.associate_centres(&boxes[a], &boxes[b], &cfg));
+        }
+    }
+    let counts: Vec<usize> = boxes.iter().map(|b| b.len()).collect();
+    let obs = associate(&pairs, &counts);
+    let correct =
+        obs.iter().filter(|o| o.views.iter().all(|(c, b)| truth[*c][*b] == truth[o.views[0].0][o.views[0].1])).count();
+    assert!(obs.len() >= 10, "{} observations", obs.len());
+    assert!(correct as f64 >= 0.8 * obs.len() as f64, "{correct}/{} correct", obs.len());
+}
+
+#[test]
+fn bad_input_falls_back_with_warnings_or_clear_errors() {
+    let rig = enclosure_rig(LensModel::Standard);
+    let cfg = MatchingConfig::default();
+    let two = vec![("a".to_string(), 10.0, 10.0), ("b".to_string(), 500.0, 500.0)];
+    // Too few common landmarks and no calibration: both rules fall back, with reasons.
+    let ctx = PairContext::new(0, 1, &two, &two, (1920, 1080), (1920, 1080), None, &cfg).unwrap();
+    assert!(ctx.voronoi_a.is_none() && ctx.epipolar.is_none());
+    assert_eq!(ctx.warnings.len(), 2, "{:?}", ctx.warnings);
+    // A landmark name present in one view only is left out of that pair's diagrams.
+    let three_a = vec![
+        ("a".to_string(), 10.0, 10.0),
+        ("b".to_string(), 500.0, 500.0),
+        ("c".to_string(), 900.0, 100.0),
+        ("only_a".to_string(), 5.0, 900.0),
+    ];
+    let three_b = vec![("a".to_string(), 20.0, 10.0), ("b".to_string(), 510.0, 500.0), ("c".to_string(), 910.0, 100.0)];
+    let ctx =
+        PairContext::new(0, 1, &three_a, &three_b, (1920, 1080), (1920, 1080), Some((&rig[0], &rig[1])), &cfg).unwrap();
+    assert_eq!(ctx.voronoi_a.as_ref().unwrap().cells().len(), 3);
+    // Landmarks outside the image are an explicit error.
+    let outside =
+        vec![("a".to_string(), 10.0, 10.0), ("b".to_string(), 5000.0, 500.0), ("c".to_string(), 900.0, 100.0)];
+    let err =
+        PairContext::new(0, 1, &outside, &outside, (1920, 1080), (1920, 1080), None, &cfg).err().unwrap().to_string();
+    assert!(err.contains("outside"), "{err}");
+    // Boxes outside the image and frames without detections give no features, not a panic.
+    let mut ex = FeatureExtractor::new(&FeatureConfig::default()).unwrap();
+    let grey =
+        Mat::new_rows_cols_with_default(480, 640, opencv::core::CV_8UC1, opencv::core::Scalar::all(90.0)).unwrap();
+    let out = Detection { xmin: 700.0, ymin: 10.0, xmax: 760.0, ymax: 60.0, confidence: 1.0 };
+    assert!(ex.extract(&grey, &[out]).unwrap().keypoints.is_empty());
+    assert!(ex.extract(&grey, &[]).unwrap().keypoints.is_empty());
+    let _ = tempdir();
+}
