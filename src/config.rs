@@ -10,6 +10,7 @@ use serde::{Deserialize, Serialize};
 pub struct EngineConfig {
     pub calibration: CalibrationConfig,
     pub triangulation: TriangulationConfig,
+    pub tracking: TrackingConfig,
 }
 
 /// Chessboard intrinsics, PnP extrinsics and bundle adjustment.
@@ -65,5 +66,98 @@ pub struct TriangulationConfig {
 impl Default for TriangulationConfig {
     fn default() -> Self {
         Self { refine: true, max_view_residual_px: 15.0, min_ray_angle_deg: 1.0 }
+    }
+}
+
+/// How tracks and observations are paired each frame.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum AssignmentMethod {
+    /// Global minimum-cost assignment (Kuhn–Munkres) on Mahalanobis costs — the default.
+    #[default]
+    Hungarian,
+    /// The paper's baseline: each prediction takes its nearest observation (Euclidean), nearest
+    /// pairs first, inside the same gate. Kept to show what the global assignment improves.
+    Greedy,
+}
+
+/// 3D multi-bird tracking: Kalman filter, gating, lifecycle, gap closing and ID-switch candidates.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct TrackingConfig {
+    /// Pairing of predictions and observations each frame (`"hungarian"` or `"greedy"`).
+    pub assignment: AssignmentMethod,
+    /// Power spectral density of the white jerk driving the constant-acceleration model, m²/s⁵.
+    /// Default 400: lets a bird go from perched to 5 m/s within a few frames without losing it.
+    pub jerk_psd_m2_per_s5: f64,
+    /// Standard deviation of a triangulated position, per axis, metres. Default 0.015 (1–2 cm
+    /// with a 5-camera rig at 2–4 m).
+    pub position_std_m: f64,
+    /// Standard deviation of a single-view observation's pixel, per axis, pixels. Default 4.
+    pub pixel_std_px: f64,
+    /// Initial velocity uncertainty of a new track, per axis, m/s. Default 3 (birds fly 2–6 m/s).
+    pub initial_velocity_std_m_per_s: f64,
+    /// Initial acceleration uncertainty of a new track, per axis, m/s². Default 10.
+    pub initial_acceleration_std_m_per_s2: f64,
+    /// Mahalanobis gate for 3D observations (χ² with 3 degrees of freedom). Default 16.27, the
+    /// 99.9 % quantile.
+    pub gate_chi2_3d: f64,
+    /// Mahalanobis gate for single-view observations (χ² with 2 degrees of freedom). Default
+    /// 13.82, the 99.9 % quantile.
+    pub gate_chi2_2d: f64,
+    /// Hard cap on the distance between a prediction and a 3D observation, metres, whatever the
+    /// covariance says. Default 0.5.
+    pub max_gate_distance_m: f64,
+    /// A tentative track is confirmed after this many updates. Default 3.
+    pub confirm_hits: u32,
+    /// A tentative track is dropped after this many consecutive misses. Default 1.
+    pub tentative_max_misses: u32,
+    /// A confirmed track coasts (prediction only) through up to this many consecutive missed
+    /// frames and ends after one more. Default 10 (⅓ s at 30 fps); gap closing links longer gaps.
+    pub max_coast_frames: u32,
+    /// No new track starts within this distance of a track updated this frame, metres (a second
+    /// 3D point of the same bird). Default 0.04: two birds' centres are rarely closer.
+    pub birth_min_separation_m: f64,
+    /// Offline gap closing links a track end to a later track start at most this long after,
+    /// seconds; 0 disables it. Default 2.
+    pub gap_close_max_secs: f64,
+    /// Gap closing: the straight-line speed needed to bridge a gap may not exceed this, m/s.
+    /// Default 8 (above the 2–6 m/s flight speeds of small aviary birds).
+    pub gap_close_max_speed_m_per_s: f64,
+    /// Gap closing: Mahalanobis gate between the predicted and the observed start (χ², 3 dof).
+    /// Default 16.27.
+    pub gap_close_gate_chi2: f64,
+    /// Tracks (after gap closing) with fewer updates than this are dropped as clutter. Default 5.
+    pub min_track_hits: u32,
+    /// ID-switch candidates: two tracks closer than this form an encounter, metres. Default 0.12.
+    pub switch_close_distance_m: f64,
+    /// ID-switch candidates: a track moving faster than this between two rows jumped, m/s.
+    /// Default 12 (well above a small bird's flight speed).
+    pub max_plausible_speed_m_per_s: f64,
+}
+
+impl Default for TrackingConfig {
+    fn default() -> Self {
+        Self {
+            assignment: AssignmentMethod::Hungarian,
+            jerk_psd_m2_per_s5: 400.0,
+            position_std_m: 0.015,
+            pixel_std_px: 4.0,
+            initial_velocity_std_m_per_s: 3.0,
+            initial_acceleration_std_m_per_s2: 10.0,
+            gate_chi2_3d: 16.27,
+            gate_chi2_2d: 13.82,
+            max_gate_distance_m: 0.5,
+            confirm_hits: 3,
+            tentative_max_misses: 1,
+            max_coast_frames: 10,
+            birth_min_separation_m: 0.04,
+            gap_close_max_secs: 2.0,
+            gap_close_max_speed_m_per_s: 8.0,
+            gap_close_gate_chi2: 16.27,
+            min_track_hits: 5,
+            switch_close_distance_m: 0.12,
+            max_plausible_speed_m_per_s: 12.0,
+        }
     }
 }

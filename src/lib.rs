@@ -21,9 +21,11 @@ pub mod calib;
 pub mod cli;
 pub mod config;
 pub mod error;
+pub mod eval;
 pub mod geometry;
 pub mod io;
 pub mod project;
+pub mod track;
 pub mod video;
 
 #[cfg(feature = "gui")]

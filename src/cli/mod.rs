@@ -2,6 +2,7 @@
 //! codes (1: bad data or a failed step, 2: bad usage).
 
 mod calibrate;
+pub mod eval;
 mod project_cmd;
 
 use clap::{Parser, Subcommand};
@@ -48,6 +49,8 @@ pub enum Command {
         #[command(subcommand)]
         command: calibrate::CalibrateCommand,
     },
+    /// Tracking metrics (CLEAR-MOT, IDF1, HOTA, the paper's table) against ground truth.
+    Eval(eval::EvalArgs),
 }
 
 /// Runs a parsed command line.
@@ -58,6 +61,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Some(Command::New { dir, name, cameras }) => project_cmd::new_project(&dir, name, &cameras),
         Some(Command::Check { project, count_frames, json }) => project_cmd::check(&project, count_frames, json),
         Some(Command::Calibrate { command }) => calibrate::run(command),
+        Some(Command::Eval(args)) => eval::run(args),
     }
 }
 

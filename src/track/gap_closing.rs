@@ -1,0 +1,183 @@
+//! Offline gap closing: a track lost for longer than it may coast comes back as a new fragment;
+//! fragment ends are linked to later fragment starts by one global minimum-cost assignment (not
+//! greedily), then the gap is bridged by cubic Hermite interpolation.
+//!
+//! A link from the end of fragment *i* (last update at frame `e`, filter `(p_i, v_i)`) to the
+//! start of fragment *j* (first frame `s > e`, filter at its confirmation `(p_j, v_j)`, Δ seconds
+//! after `e`) is allowed when
+//! - the gap `s − e` is at most `gap_close_max_secs`,
+//! - the straight-line speed needed, |p_j(s) − p_i(e)| / ((s − e)/fps), is at most
+//!   `gap_close_max_speed_m_per_s`, and
+//! - the two extrapolations to the middle of the gap agree: r = (p_j − v_j Δ/2) − (p_i + v_i Δ/2)
+//!   has r ᵀ Σ⁻¹ r ≤ `gap_close_gate_chi2`, with Σ = P_i,pos + P_j,pos + (Δ/2)² (P_i,vel + P_j,vel)
+//!   + 2 (σ_a (Δ/2)² / 2)² I, σ_a = `initial_acceleration_std_m_per_s2` (unknown manoeuvres).
+//!
+//! Its cost is the negative log likelihood r ᵀ Σ⁻¹ r + ln det Σ.
+
+use super::assignment::{min_cost_assignment, CostMatrix};
+use super::kalman::Kalman3d;
+use super::{PointSource, TrackPoint, Trajectory};
+use crate::config::TrackingConfig;
+use nalgebra::{Matrix3, Point3, Vector3};
+use serde::{Deserialize, Serialize};
+
+/// A confirmed track as the online tracker ended it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Fragment {
+    pub fragment_id: u64,
+    /// Consecutive frames, ending with an update.
+    pub points: Vec<TrackPoint>,
+    pub hits: u32,
+    /// The filter after its last update.
+    pub end_filter: Kalman3d,
+    /// The frame of confirmation and the filter then.
+    pub start_frame_filter: (i64, Kalman3d),
+}
+
+/// One link made by gap closing.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct GapLink {
+    /// The final track it belongs to.
+    pub track_id: u64,
+    /// Last frame before the gap.
+    pub end_frame: i64,
+    /// First frame after the gap.
+    pub start_frame: i64,
+    pub gap_secs: f64,
+    pub mahalanobis_sq: f64,
+    pub implied_speed_m_per_s: f64,
+}
+
+struct Candidate {
+    mahalanobis_sq: f64,
+    cost: f64,
+    speed: f64,
+}
+
+fn link_candidate(a: &Fragment, b: &Fragment, cfg: &TrackingConfig, fps: f64) -> Option<Candidate> {
+    let end = a.points.last()?;
+    let start = b.points.first()?;
+    if start.frame <= end.frame {
+        return None;
+    }
+    let gap_secs = (start.frame - end.frame) as f64 / fps;
+    if gap_secs > cfg.gap_close_max_secs {
+        return None;
+    }
+    let speed = (start.position_m - end.position_m).norm() / gap_secs;
+    if speed > cfg.gap_close_max_speed_m_per_s {
+        return None;
+    }
+    let (conf_frame, conf) = &b.start_frame_filter;
+    let half = (*conf_frame - end.frame) as f64 / fps / 2.0;
+    let ai = &a.end_filter;
+    let forward = ai.position() + ai.velocity() * half;
+    let backward = conf.position() - conf.velocity() * half;
+    let r = backward - forward;
+    let vel_cov = |k: &Kalman3d| k.covariance.fixed_view::<3, 3>(3, 3).into_owned();
+    let acc = cfg.initial_acceleration_std_m_per_s2 * half * half / 2.0;
+    let sigma = ai.position_covariance()
+        + conf.position_covariance()
+        + (vel_cov(ai) + vel_cov(conf)) * half * half
+        + Matrix3::identity() * 2.0 * acc * acc;
+    let chol = sigma.cholesky()?;
+    let d2 = r.dot(&chol.solve(&r));
+    let ln_det = sigma.determinant().ln();
+    (d2.is_finite() && ln_det.is_finite() && d2 <= cfg.gap_close_gate_chi2).then_some(Candidate {
+        mahalanobis_sq: d2,
+        cost: d2 + ln_det,
+        speed,
+    })
+}
+
+/// Cubic Hermite position and velocity at `u` ∈ [0, 1] over an interval of `t` seconds.
+fn hermite(
+    p0: &Point3<f64>,
+    v0: &Vector3<f64>,
+    p1: &Point3<f64>,
+    v1: &Vector3<f64>,
+    t: f64,
+    u: f64,
+) -> (Point3<f64>, Vector3<f64>) {
+    let (u2, u3) = (u * u, u * u * u);
+    let h00 = 2.0 * u3 - 3.0 * u2 + 1.0;
+    let h10 = u3 - 2.0 * u2 + u;
+    let h01 = -2.0 * u3 + 3.0 * u2;
+    let h11 = u3 - u2;
+    let p = p0.coords * h00 + v0 * (h10 * t) + p1.coords * h01 + v1 * (h11 * t);
+    let d00 = 6.0 * u2 - 6.0 * u;
+    let d10 = 3.0 * u2 - 4.0 * u + 1.0;
+    let d01 = -6.0 * u2 + 6.0 * u;
+    let d11 = 3.0 * u2 - 2.0 * u;
+    let v = (p0.coords * d00 + p1.coords * d01) / t + v0 * d10 + v1 * d11;
+    (Point3::from(p), v)
+}
+
+/// Links fragments into trajectories (with `track_id` = index in the returned list) and returns
+/// the links made. With `gap_close_max_secs` = 0 every fragment is its own trajectory.
+pub fn close_gaps(mut fragments: Vec<Fragment>, cfg: &TrackingConfig, fps: f64) -> (Vec<Trajectory>, Vec<GapLink>) {
+    fragments.retain(|f| !f.points.is_empty());
+    fragments.sort_by_key(|f| (f.points[0].frame, f.fragment_id));
+    let n = fragments.len();
+    let mut next: Vec<Option<(usize, Candidate)>> = (0..n).map(|_| None).collect();
+    let mut has_prev = vec![false; n];
+    if cfg.gap_close_max_secs > 0.0 && n > 1 {
+        let mut cands: Vec<Vec<Option<Candidate>>> = Vec::with_capacity(n);
+        for a in &fragments {
+            cands.push(fragments.iter().map(|b| link_candidate(a, b, cfg, fps)).collect());
+        }
+        let costs = CostMatrix::from_fn(n, n, |i, j| cands[i][j].as_ref().map(|c| c.cost));
+        for p in min_cost_assignment(&costs) {
+            if let Some(c) = cands[p.row][p.col].take() {
+                next[p.row] = Some((p.col, c));
+                has_prev[p.col] = true;
+            }
+        }
+    }
+    let mut trajectories = Vec::new();
+    let mut links = Vec::new();
+    let mut used = vec![false; n];
+    for head in 0..n {
+        if has_prev[head] || used[head] {
+            continue;
+        }
+        let track_id = trajectories.len() as u64;
+        let mut points: Vec<TrackPoint> = Vec::new();
+        let mut cur = head;
+        loop {
+            used[cur] = true;
+            points.extend(fragments[cur].points.iter().cloned());
+            let Some((nxt, cand)) = next[cur].take() else {
+                break;
+            };
+            let end = points.last().cloned().expect("fragment has points");
+            let start = &fragments[nxt].points[0];
+            let start_velocity = fragments[nxt].start_frame_filter.1.velocity();
+            let span = (start.frame - end.frame) as f64 / fps;
+            for f in end.frame + 1..start.frame {
+                let u = (f - end.frame) as f64 / (start.frame - end.frame) as f64;
+                let (p, v) =
+                    hermite(&end.position_m, &end.velocity_m_per_s, &start.position_m, &start_velocity, span, u);
+                points.push(TrackPoint {
+                    frame: f,
+                    position_m: p,
+                    velocity_m_per_s: v,
+                    n_views: 0,
+                    reproj_px: None,
+                    source: PointSource::Bridged,
+                });
+            }
+            links.push(GapLink {
+                track_id,
+                end_frame: end.frame,
+                start_frame: start.frame,
+                gap_secs: span,
+                mahalanobis_sq: cand.mahalanobis_sq,
+                implied_speed_m_per_s: cand.speed,
+            });
+            cur = nxt;
+        }
+        trajectories.push(Trajectory { track_id, points });
+    }
+    (trajectories, links)
+}

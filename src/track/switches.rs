@@ -1,0 +1,162 @@
+//! Frames where identities may have been swapped, for a person to review worst first.
+//!
+//! Kinds and scores (higher is more suspicious):
+//! - `close_approach`: two tracks come within `switch_close_distance_m` (one candidate per
+//!   encounter, at the frame of closest approach). Score: 1 − d_min / `switch_close_distance_m`
+//!   (0…1), + 0.5 when either track was coasting or bridged during the encounter.
+//! - `crossing`: an encounter after which the tracks are on the other side of each other (the
+//!   separation vector at its end points against the one at its start). Score: 1 + the
+//!   close-approach score.
+//! - `speed_jump`: a track moves faster than `max_plausible_speed_m_per_s` between two
+//!   consecutive rows. Score: 1 + speed / `max_plausible_speed_m_per_s`.
+//! - `gap_link`: gap closing joined two fragments here. Score: the link's Mahalanobis² divided by
+//!   its gate (0…1), + 0.5 per second of gap.
+
+use super::gap_closing::GapLink;
+use super::{PointSource, Trajectory};
+use crate::config::TrackingConfig;
+use nalgebra::Vector3;
+use serde::{Deserialize, Serialize};
+use std::collections::{BTreeMap, HashMap};
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum SwitchKind {
+    CloseApproach,
+    Crossing,
+    SpeedJump,
+    GapLink,
+}
+
+/// One row of `id_switch_candidates.csv`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct IdSwitchCandidate {
+    pub frame: i64,
+    pub track_a: u64,
+    /// The other track of a two-track event.
+    pub track_b: Option<u64>,
+    pub kind: SwitchKind,
+    pub score: f64,
+}
+
+struct Encounter {
+    start_separation: Vector3<f64>,
+    last_separation: Vector3<f64>,
+    min_distance: f64,
+    min_frame: i64,
+    uncertain: bool,
+    last_frame: i64,
+}
+
+/// Every candidate, worst first (ties: earlier frame first).
+pub fn find_candidates(
+    trajectories: &[Trajectory],
+    links: &[GapLink],
+    cfg: &TrackingConfig,
+    fps: f64,
+) -> Vec<IdSwitchCandidate> {
+    let mut out = Vec::new();
+    let close = cfg.switch_close_distance_m;
+
+    // Points by frame.
+    let mut by_frame: BTreeMap<i64, Vec<(u64, &super::TrackPoint)>> = BTreeMap::new();
+    for t in trajectories {
+        for p in &t.points {
+            by_frame.entry(p.frame).or_default().push((t.track_id, p));
+        }
+    }
+    let mut open: HashMap<(u64, u64), Encounter> = HashMap::new();
+    let emit = |(a, b): (u64, u64), e: &Encounter, out: &mut Vec<IdSwitchCandidate>| {
+        let proximity = (1.0 - e.min_distance / close).clamp(0.0, 1.0) + if e.uncertain { 0.5 } else { 0.0 };
+        let crossed = e.start_separation.dot(&e.last_separation) < 0.0;
+        out.push(IdSwitchCandidate {
+            frame: e.min_frame,
+            track_a: a,
+            track_b: Some(b),
+            kind: if crossed { SwitchKind::Crossing } else { SwitchKind::CloseApproach },
+            score: if crossed { 1.0 + proximity } else { proximity },
+        });
+    };
+    for (&frame, points) in &by_frame {
+        for i in 0..points.len() {
+            for j in i + 1..points.len() {
+                let (mut a, mut pa) = points[i];
+                let (mut b, mut pb) = points[j];
+                if a > b {
+                    std::mem::swap(&mut a, &mut b);
+                    std::mem::swap(&mut pa, &mut pb);
+                }
+                let sep = pb.position_m - pa.position_m;
+                let d = sep.norm();
+                if d >= close {
+                    continue;
+                }
+                let uncertain = |p: &super::TrackPoint| matches!(p.source, PointSource::Coasted | PointSource::Bridged);
+                let e = open.entry((a, b)).or_insert(Encounter {
+                    start_separation: sep,
+                    last_separation: sep,
+                    min_distance: d,
+                    min_frame: frame,
+                    uncertain: false,
+                    last_frame: frame,
+                });
+                e.last_separation = sep;
+                e.last_frame = frame;
+                e.uncertain |= uncertain(pa) || uncertain(pb);
+                if d < e.min_distance {
+                    e.min_distance = d;
+                    e.min_frame = frame;
+                }
+            }
+        }
+        let ended: Vec<(u64, u64)> = open.iter().filter(|(_, e)| e.last_frame < frame).map(|(k, _)| *k).collect();
+        for k in ended {
+            if let Some(e) = open.remove(&k) {
+                emit(k, &e, &mut out);
+            }
+        }
+    }
+    let mut rest: Vec<_> = open.into_iter().collect();
+    rest.sort_by_key(|(k, _)| *k);
+    for (k, e) in rest {
+        emit(k, &e, &mut out);
+    }
+
+    for t in trajectories {
+        for w in t.points.windows(2) {
+            let dt = (w[1].frame - w[0].frame) as f64 / fps;
+            let speed = (w[1].position_m - w[0].position_m).norm() / dt;
+            if speed > cfg.max_plausible_speed_m_per_s {
+                out.push(IdSwitchCandidate {
+                    frame: w[1].frame,
+                    track_a: t.track_id,
+                    track_b: None,
+                    kind: SwitchKind::SpeedJump,
+                    score: 1.0 + speed / cfg.max_plausible_speed_m_per_s,
+                });
+            }
+        }
+    }
+    for l in links {
+        out.push(IdSwitchCandidate {
+            frame: l.start_frame,
+            track_a: l.track_id,
+            track_b: None,
+            kind: SwitchKind::GapLink,
+            score: (l.mahalanobis_sq / cfg.gap_close_gate_chi2).clamp(0.0, 1.0) + 0.5 * l.gap_secs,
+        });
+    }
+    sort_worst_first(&mut out);
+    out
+}
+
+/// Sorts candidates by decreasing score, then frame, then tracks.
+pub fn sort_worst_first(c: &mut [IdSwitchCandidate]) {
+    c.sort_by(|x, y| {
+        y.score
+            .total_cmp(&x.score)
+            .then(x.frame.cmp(&y.frame))
+            .then(x.track_a.cmp(&y.track_a))
+            .then(x.track_b.cmp(&y.track_b))
+    });
+}

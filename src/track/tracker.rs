@@ -1,0 +1,465 @@
+//! The online tracker (one call per frame) and its offline finish (gap closing, ID-switch
+//! candidates, summary).
+//!
+//! Lifecycle: every 3D observation that no track takes (and that is not a second point of a bird
+//! already updated this frame) starts a *tentative* track; `confirm_hits` updates confirm it;
+//! a tentative track missed more than `tentative_max_misses` times in a row is dropped as
+//! clutter. A confirmed track *coasts* (prediction only) through up to `max_coast_frames` missed
+//! frames and ends at the next miss; its trailing coasted frames are removed.
+
+use super::assignment::{greedy_assignment, min_cost_assignment, CostMatrix};
+use super::gap_closing::{close_gaps, Fragment, GapLink};
+use super::kalman::{Kalman3d, MotionModel};
+use super::switches::{find_candidates, IdSwitchCandidate};
+use super::{FrameObservations, PointSource, TrackPoint, Trajectory};
+use crate::config::{AssignmentMethod, TrackingConfig};
+use crate::eval::paper::ReprojectionStats;
+use crate::geometry::Camera;
+use crate::{Error, Result};
+use serde::{Deserialize, Serialize};
+
+/// A track being followed.
+#[derive(Debug, Clone)]
+struct LiveTrack {
+    fragment_id: u64,
+    filter: Kalman3d,
+    confirmed: bool,
+    hits: u32,
+    misses: u32,
+    points: Vec<TrackPoint>,
+    /// The filter after the last update (gap closing extrapolates from it).
+    last_update: Kalman3d,
+    /// The filter when the track was confirmed (gap closing extrapolates back from it).
+    at_confirmation: Option<(i64, Kalman3d)>,
+}
+
+impl LiveTrack {
+    fn into_fragment(mut self) -> Fragment {
+        while self.points.last().is_some_and(|p| p.source == PointSource::Coasted) {
+            self.points.pop();
+        }
+        let start = self.at_confirmation.unwrap_or_else(|| (self.points[0].frame, self.last_update.clone()));
+        Fragment {
+            fragment_id: self.fragment_id,
+            points: self.points,
+            hits: self.hits,
+            end_filter: self.last_update,
+            start_frame_filter: start,
+        }
+    }
+}
+
+/// Counters of one run.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct TrackingCounts {
+    pub frames: u64,
+    pub observations_3d: u64,
+    pub observations_single_view: u64,
+    /// Observations refused because a number in them was NaN or infinite.
+    pub rejected_non_finite: u64,
+    /// 3D observations that updated a track.
+    pub used_3d: u64,
+    /// Single-view pixels that updated a track.
+    pub used_single_view: u64,
+    pub tentative_tracks_started: u64,
+    pub tentative_tracks_dropped: u64,
+    pub fragments: u64,
+}
+
+/// Statistics of a finished run (`summary.json`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TrackingSummary {
+    pub assignment: AssignmentMethod,
+    pub fps: f64,
+    pub first_frame: Option<i64>,
+    pub last_frame: Option<i64>,
+    pub counts: TrackingCounts,
+    /// Final tracks written.
+    pub tracks: usize,
+    /// Fragment ends linked to later starts by gap closing.
+    pub gap_links: usize,
+    /// Tracks dropped after gap closing for having fewer than `min_track_hits` updates.
+    pub dropped_short_tracks: usize,
+    pub coasted_points: usize,
+    pub bridged_points: usize,
+    pub mean_track_secs: f64,
+    pub longest_track_secs: f64,
+    pub id_switch_candidates: usize,
+    /// Mean reprojection error of the triangulated rows written.
+    pub reprojection: ReprojectionStats,
+}
+
+/// What a run produces.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TrackingResult {
+    pub trajectories: Vec<Trajectory>,
+    pub links: Vec<GapLink>,
+    pub id_switch_candidates: Vec<IdSwitchCandidate>,
+    pub summary: TrackingSummary,
+}
+
+/// The online multi-bird tracker.
+#[derive(Debug, Clone)]
+pub struct Tracker {
+    config: TrackingConfig,
+    fps: f64,
+    model: MotionModel,
+    cameras: Vec<Camera>,
+    live: Vec<LiveTrack>,
+    finished: Vec<Fragment>,
+    next_fragment_id: u64,
+    first_frame: Option<i64>,
+    last_frame: Option<i64>,
+    counts: TrackingCounts,
+}
+
+fn check_config(c: &TrackingConfig, fps: f64) -> Result<()> {
+    let positive = [
+        ("fps", fps),
+        ("tracking.jerk_psd_m2_per_s5", c.jerk_psd_m2_per_s5),
+        ("tracking.position_std_m", c.position_std_m),
+        ("tracking.pixel_std_px", c.pixel_std_px),
+        ("tracking.initial_velocity_std_m_per_s", c.initial_velocity_std_m_per_s),
+        ("tracking.initial_acceleration_std_m_per_s2", c.initial_acceleration_std_m_per_s2),
+        ("tracking.gate_chi2_3d", c.gate_chi2_3d),
+        ("tracking.gate_chi2_2d", c.gate_chi2_2d),
+        ("tracking.max_gate_distance_m", c.max_gate_distance_m),
+        ("tracking.gap_close_max_speed_m_per_s", c.gap_close_max_speed_m_per_s),
+        ("tracking.gap_close_gate_chi2", c.gap_close_gate_chi2),
+        ("tracking.switch_close_distance_m", c.switch_close_distance_m),
+        ("tracking.max_plausible_speed_m_per_s", c.max_plausible_speed_m_per_s),
+    ];
+    for (name, v) in positive {
+        if !(v.is_finite() && v > 0.0) {
+            return Err(Error::Usage(format!("{name} must be a positive number, not {v}")));
+        }
+    }
+    let non_negative = [
+        ("tracking.birth_min_separation_m", c.birth_min_separation_m),
+        ("tracking.gap_close_max_secs", c.gap_close_max_secs),
+    ];
+    for (name, v) in non_negative {
+        if !(v.is_finite() && v >= 0.0) {
+            return Err(Error::Usage(format!("{name} must be a number ≥ 0, not {v}")));
+        }
+    }
+    if c.confirm_hits == 0 {
+        return Err(Error::Usage("tracking.confirm_hits must be at least 1".into()));
+    }
+    Ok(())
+}
+
+impl Tracker {
+    /// A tracker for frames at `fps`; `cameras` are the project's calibrated cameras, indexed as
+    /// the observations' `camera_index`.
+    pub fn new(config: &TrackingConfig, fps: f64, cameras: Vec<Camera>) -> Result<Self> {
+        check_config(config, fps)?;
+        Ok(Self {
+            config: config.clone(),
+            fps,
+            model: MotionModel::new(1.0 / fps, config.jerk_psd_m2_per_s5),
+            cameras,
+            live: Vec::new(),
+            finished: Vec::new(),
+            next_fragment_id: 0,
+            first_frame: None,
+            last_frame: None,
+            counts: TrackingCounts::default(),
+        })
+    }
+
+    /// Tracks alive now (tentative and confirmed).
+    pub fn live_tracks(&self) -> usize {
+        self.live.len()
+    }
+
+    /// Processes one frame. Frames must come in increasing order; skipped frame numbers count as
+    /// frames without observations.
+    pub fn step(&mut self, obs: &FrameObservations) -> Result<()> {
+        if let Some(last) = self.last_frame {
+            if obs.frame <= last {
+                return Err(Error::Usage(format!(
+                    "tracker: frame {} comes after frame {last}; frames must increase",
+                    obs.frame
+                )));
+            }
+            for skipped in last + 1..obs.frame {
+                self.advance(skipped);
+                self.finish_frame(&[]);
+            }
+        } else {
+            self.first_frame = Some(obs.frame);
+        }
+        self.last_frame = Some(obs.frame);
+        self.counts.frames += 1;
+        self.counts.observations_3d += obs.birds.len() as u64;
+        self.counts.observations_single_view += obs.single_view.len() as u64;
+
+        let birds: Vec<_> = obs.birds.iter().filter(|b| b.is_finite() && b.n_views >= 2).collect();
+        let singles: Vec<_> =
+            obs.single_view.iter().filter(|s| s.is_finite() && s.source.camera_index < self.cameras.len()).collect();
+        self.counts.rejected_non_finite += (obs.birds.iter().filter(|b| !b.is_finite()).count()
+            + obs.single_view.iter().filter(|s| !s.is_finite()).count())
+            as u64;
+
+        self.advance(obs.frame);
+        let cfg = &self.config;
+        let n_tracks = self.live.len();
+        let mut updated = vec![false; n_tracks];
+
+        // Stage 1: triangulated birds.
+        let costs = CostMatrix::from_fn(n_tracks, birds.len(), |t, b| {
+            let inn = self.live[t].filter.innovation_3d(&birds[b].position_m, cfg.position_std_m)?;
+            if inn.mahalanobis_sq > cfg.gate_chi2_3d || inn.distance > cfg.max_gate_distance_m {
+                return None;
+            }
+            Some(match cfg.assignment {
+                AssignmentMethod::Hungarian => inn.cost(),
+                AssignmentMethod::Greedy => inn.distance,
+            })
+        });
+        let pairs = match cfg.assignment {
+            AssignmentMethod::Hungarian => min_cost_assignment(&costs),
+            AssignmentMethod::Greedy => greedy_assignment(&costs),
+        };
+        let mut bird_used = vec![false; birds.len()];
+        for p in pairs {
+            let bird = birds[p.col];
+            let track = &mut self.live[p.row];
+            if track.filter.update_3d(&bird.position_m, cfg.position_std_m) {
+                updated[p.row] = true;
+                bird_used[p.col] = true;
+                self.counts.used_3d += 1;
+                track.points.push(TrackPoint {
+                    frame: obs.frame,
+                    position_m: track.filter.position(),
+                    velocity_m_per_s: track.filter.velocity(),
+                    n_views: bird.n_views as u32,
+                    reproj_px: bird.mean_reprojection_px(),
+                    source: PointSource::Triangulated,
+                });
+            }
+        }
+
+        // Stage 2: single-view pixels, camera by camera, for confirmed tracks still unmatched.
+        let mut single_residuals: Vec<Vec<f64>> = vec![Vec::new(); n_tracks];
+        for cam_index in 0..self.cameras.len() {
+            let in_cam: Vec<_> = singles.iter().filter(|s| s.source.camera_index == cam_index).collect();
+            if in_cam.is_empty() {
+                continue;
+            }
+            let camera = &self.cameras[cam_index];
+            let candidates: Vec<usize> = (0..n_tracks).filter(|&t| !updated[t] && self.live[t].confirmed).collect();
+            let costs = CostMatrix::from_fn(candidates.len(), in_cam.len(), |i, s| {
+                let inn =
+                    self.live[candidates[i]].filter.innovation_pixel(camera, &in_cam[s].pixel, cfg.pixel_std_px)?;
+                (inn.mahalanobis_sq <= cfg.gate_chi2_2d).then_some(match cfg.assignment {
+                    AssignmentMethod::Hungarian => inn.cost(),
+                    AssignmentMethod::Greedy => inn.distance,
+                })
+            });
+            let pairs = match cfg.assignment {
+                AssignmentMethod::Hungarian => min_cost_assignment(&costs),
+                AssignmentMethod::Greedy => greedy_assignment(&costs),
+            };
+            for p in pairs {
+                let t = candidates[p.row];
+                let track = &mut self.live[t];
+                let residual =
+                    track.filter.innovation_pixel(camera, &in_cam[p.col].pixel, cfg.pixel_std_px).map(|i| i.distance);
+                if let Some(residual) = residual {
+                    if track.filter.update_pixel(camera, &in_cam[p.col].pixel, cfg.pixel_std_px) {
+                        single_residuals[t].push(residual);
+                        self.counts.used_single_view += 1;
+                    }
+                }
+            }
+        }
+        for (t, residuals) in single_residuals.iter().enumerate() {
+            if residuals.is_empty() {
+                continue;
+            }
+            updated[t] = true;
+            let track = &mut self.live[t];
+            track.points.push(TrackPoint {
+                frame: obs.frame,
+                position_m: track.filter.position(),
+                velocity_m_per_s: track.filter.velocity(),
+                n_views: residuals.len() as u32,
+                reproj_px: Some(residuals.iter().sum::<f64>() / residuals.len() as f64),
+                source: PointSource::SingleView,
+            });
+        }
+
+        // Lifecycle of the tracks that were updated.
+        for (t, track) in self.live.iter_mut().enumerate() {
+            if updated[t] {
+                track.hits += 1;
+                track.misses = 0;
+                track.last_update = track.filter.clone();
+                if !track.confirmed && track.hits >= cfg.confirm_hits {
+                    track.confirmed = true;
+                    track.at_confirmation = Some((obs.frame, track.filter.clone()));
+                }
+            }
+        }
+
+        // Births from the birds nobody took.
+        let mut births = Vec::new();
+        for (b, bird) in birds.iter().enumerate() {
+            if bird_used[b] {
+                continue;
+            }
+            let near_updated = self.live.iter().enumerate().any(|(t, tr)| {
+                updated[t] && (tr.filter.position() - bird.position_m).norm() < cfg.birth_min_separation_m
+            });
+            if !near_updated {
+                births.push(*bird);
+            }
+        }
+        let updated_now = updated;
+        self.finish_frame(&updated_now);
+        for bird in births {
+            let filter = Kalman3d::new(
+                &bird.position_m,
+                self.config.position_std_m,
+                self.config.initial_velocity_std_m_per_s,
+                self.config.initial_acceleration_std_m_per_s2,
+            );
+            let id = self.next_fragment_id;
+            self.next_fragment_id += 1;
+            self.counts.tentative_tracks_started += 1;
+            let confirmed = self.config.confirm_hits <= 1;
+            self.live.push(LiveTrack {
+                fragment_id: id,
+                points: vec![TrackPoint {
+                    frame: obs.frame,
+                    position_m: bird.position_m,
+                    velocity_m_per_s: filter.velocity(),
+                    n_views: bird.n_views as u32,
+                    reproj_px: bird.mean_reprojection_px(),
+                    source: PointSource::Triangulated,
+                }],
+                last_update: filter.clone(),
+                at_confirmation: confirmed.then(|| (obs.frame, filter.clone())),
+                filter,
+                confirmed,
+                hits: 1,
+                misses: 0,
+            });
+            self.counts.used_3d += 1;
+        }
+        Ok(())
+    }
+
+    /// Predicts every live track to `frame`.
+    fn advance(&mut self, _frame: i64) {
+        for track in &mut self.live {
+            track.filter.predict(&self.model);
+        }
+    }
+
+    /// Misses for the tracks not updated (all of them when `updated` is empty): coast, drop or end.
+    fn finish_frame(&mut self, updated: &[bool]) {
+        let frame = self.last_frame.unwrap_or(0);
+        let cfg = &self.config;
+        let mut keep = Vec::with_capacity(self.live.len());
+        for (t, mut track) in std::mem::take(&mut self.live).into_iter().enumerate() {
+            if updated.get(t).copied().unwrap_or(false) {
+                keep.push(track);
+                continue;
+            }
+            track.misses += 1;
+            if !track.confirmed {
+                if track.misses > cfg.tentative_max_misses {
+                    self.counts.tentative_tracks_dropped += 1;
+                    continue;
+                }
+            } else if track.misses > cfg.max_coast_frames {
+                self.counts.fragments += 1;
+                self.finished.push(track.into_fragment());
+                continue;
+            }
+            let coasted_frame = track.points.last().map(|p| p.frame + 1).unwrap_or(frame);
+            track.points.push(TrackPoint {
+                frame: coasted_frame,
+                position_m: track.filter.position(),
+                velocity_m_per_s: track.filter.velocity(),
+                n_views: 0,
+                reproj_px: None,
+                source: PointSource::Coasted,
+            });
+            keep.push(track);
+        }
+        self.live = keep;
+    }
+
+    /// Ends every track, closes gaps, numbers the tracks and lists ID-switch candidates.
+    pub fn finish(mut self) -> TrackingResult {
+        for track in std::mem::take(&mut self.live) {
+            if track.confirmed {
+                self.counts.fragments += 1;
+                self.finished.push(track.into_fragment());
+            }
+        }
+        let cfg = &self.config;
+        let (mut trajectories, mut links) = close_gaps(std::mem::take(&mut self.finished), cfg, self.fps);
+        let before = trajectories.len();
+        trajectories.retain(|t| t.hits() >= cfg.min_track_hits as usize);
+        let dropped = before - trajectories.len();
+        trajectories.sort_by_key(|t| (t.first_frame(), t.last_frame(), t.track_id));
+        let mut renumber = std::collections::HashMap::new();
+        for (i, t) in trajectories.iter_mut().enumerate() {
+            renumber.insert(t.track_id, i as u64 + 1);
+            t.track_id = i as u64 + 1;
+        }
+        links.retain_mut(|l| match renumber.get(&l.track_id) {
+            Some(&id) => {
+                l.track_id = id;
+                true
+            }
+            None => false,
+        });
+        let candidates = find_candidates(&trajectories, &links, cfg, self.fps);
+        let secs: Vec<f64> =
+            trajectories.iter().map(|t| (t.last_frame() - t.first_frame() + 1) as f64 / self.fps).collect();
+        let count = |s: PointSource| trajectories.iter().flat_map(|t| &t.points).filter(|p| p.source == s).count();
+        let reproj: Vec<f64> = trajectories
+            .iter()
+            .flat_map(|t| &t.points)
+            .filter(|p| p.source == PointSource::Triangulated)
+            .filter_map(|p| p.reproj_px)
+            .collect();
+        let summary = TrackingSummary {
+            assignment: cfg.assignment,
+            fps: self.fps,
+            first_frame: self.first_frame,
+            last_frame: self.last_frame,
+            counts: self.counts.clone(),
+            tracks: trajectories.len(),
+            gap_links: links.len(),
+            dropped_short_tracks: dropped,
+            coasted_points: count(PointSource::Coasted),
+            bridged_points: count(PointSource::Bridged),
+            mean_track_secs: if secs.is_empty() { 0.0 } else { secs.iter().sum::<f64>() / secs.len() as f64 },
+            longest_track_secs: secs.iter().copied().fold(0.0, f64::max),
+            id_switch_candidates: candidates.len(),
+            reprojection: ReprojectionStats::from_values(&reproj),
+        };
+        TrackingResult { trajectories, links, id_switch_candidates: candidates, summary }
+    }
+}
+
+/// Runs the tracker over a whole sequence of frames.
+pub fn track_frames<'a>(
+    config: &TrackingConfig,
+    fps: f64,
+    cameras: Vec<Camera>,
+    frames: impl IntoIterator<Item = &'a FrameObservations>,
+) -> Result<TrackingResult> {
+    let mut tracker = Tracker::new(config, fps, cameras)?;
+    for f in frames {
+        tracker.step(f)?;
+    }
+    Ok(tracker.finish())
+}
