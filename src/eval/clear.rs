@@ -79,6 +79,45 @@ pub struct MotMetrics {
     pub idf1: f64,
 }
 
+impl MotMetrics {
+    /// Every metric by motmetrics' name (JSON writes NaN and ±∞ as null; this keeps them).
+    pub fn named(&self) -> Vec<(&'static str, f64)> {
+        vec![
+            ("num_frames", self.num_frames as f64),
+            ("num_matches", self.num_matches as f64),
+            ("num_switches", self.num_switches as f64),
+            ("num_transfer", self.num_transfer as f64),
+            ("num_ascend", self.num_ascend as f64),
+            ("num_migrate", self.num_migrate as f64),
+            ("num_false_positives", self.num_false_positives as f64),
+            ("num_misses", self.num_misses as f64),
+            ("num_detections", self.num_detections as f64),
+            ("num_objects", self.num_objects as f64),
+            ("num_predictions", self.num_predictions as f64),
+            ("num_unique_objects", self.num_unique_objects as f64),
+            ("mostly_tracked", self.mostly_tracked as f64),
+            ("partially_tracked", self.partially_tracked as f64),
+            ("mostly_lost", self.mostly_lost as f64),
+            ("num_fragmentations", self.num_fragmentations as f64),
+            ("motp", self.motp),
+            ("mota", self.mota),
+            ("precision", self.precision),
+            ("recall", self.recall),
+            ("idfp", self.idfp),
+            ("idfn", self.idfn),
+            ("idtp", self.idtp),
+            ("idp", self.idp),
+            ("idr", self.idr),
+            ("idf1", self.idf1),
+        ]
+    }
+
+    /// One metric by motmetrics' name.
+    pub fn get(&self, name: &str) -> Option<f64> {
+        self.named().into_iter().find(|(n, _)| *n == name).map(|(_, v)| v)
+    }
+}
+
 /// numpy's true_divide: x/0 is ±∞, 0/0 is NaN (motmetrics' `quiet_divide`).
 fn quiet_divide(a: f64, b: f64) -> f64 {
     a / b
@@ -110,8 +149,7 @@ impl MotAccumulator {
         let frame = f.frame;
         if no > 0 && nh > 0 {
             // 1. Keep previous correspondences that are still valid.
-            for i in 0..no {
-                let o = f.gt_ids[i];
+            for (i, &o) in f.gt_ids.iter().enumerate() {
                 let Some(&hprev) = self.m.get(&o) else { continue };
                 let Some(j) = (0..nh).find(|&j| !h_masked[j] && f.pred_ids[j] == hprev) else { continue };
                 if let Some(d) = f.distance(i, j) {
