@@ -23,12 +23,14 @@ pub mod config;
 pub mod detect;
 pub mod error;
 pub mod features;
+pub mod eval;
 pub mod geometry;
 pub mod io;
 pub mod landmarks;
 pub mod matching;
 pub mod pipeline;
 pub mod project;
+pub mod track;
 pub mod video;
 
 #[cfg(feature = "gui")]

@@ -3,6 +3,7 @@
 
 mod calibrate;
 mod match_cmd;
+pub mod eval;
 mod project_cmd;
 
 use clap::{Parser, Subcommand};
@@ -65,6 +66,8 @@ pub enum Command {
         #[command(subcommand)]
         command: calibrate::CalibrateCommand,
     },
+    /// Tracking metrics (CLEAR-MOT, IDF1, HOTA, the paper's table) against ground truth.
+    Eval(eval::EvalArgs),
 }
 
 /// Runs a parsed command line.
@@ -78,6 +81,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Some(Command::Match { project, frames, pair, fast, json }) => {
             match_cmd::run(&project, frames.as_deref(), pair.as_deref(), fast, json)
         }
+        Some(Command::Eval(args)) => eval::run(args),
     }
 }
 
