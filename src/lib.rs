@@ -24,6 +24,7 @@ pub mod error;
 pub mod geometry;
 pub mod io;
 pub mod project;
+pub mod synth;
 pub mod video;
 
 #[cfg(feature = "gui")]

@@ -10,4 +10,5 @@ mod geometry;
 #[cfg(feature = "gui")]
 mod gui;
 mod project;
+mod synth;
 mod video;

@@ -3,6 +3,7 @@
 
 mod calibrate;
 mod project_cmd;
+mod synth;
 
 use clap::{Parser, Subcommand};
 use std::path::PathBuf;
@@ -43,6 +44,9 @@ pub enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// Write the built-in synthetic aviary (videos, calibration, landmarks, ground truth,
+    /// simulated detections) as a ready-to-open project.
+    Synth(synth::SynthArgs),
     /// Camera calibration.
     Calibrate {
         #[command(subcommand)]
@@ -58,6 +62,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Some(Command::New { dir, name, cameras }) => project_cmd::new_project(&dir, name, &cameras),
         Some(Command::Check { project, count_frames, json }) => project_cmd::check(&project, count_frames, json),
         Some(Command::Calibrate { command }) => calibrate::run(command),
+        Some(Command::Synth(args)) => synth::run(args),
     }
 }
 

@@ -1,0 +1,297 @@
+//! The synthetic aviary against its own exact truth: the written project opens and checks, the
+//! calibration round-trips, landmark pixels land on the rendered frame bars, ground-truth points
+//! reproject inside the rendered silhouette boxes, the sparse (no-video) visibility agrees with
+//! the z-buffer, a seed reproduces bit-identically, and SIFT finds structure on a rendered frame
+//! comparable to the real footage. Scenes are small (480×270, a few birds, half a second).
+
+use crate::common::shared;
+use aviary::calib::CalibrationSet;
+use aviary::project::points::load_world_points;
+use aviary::project::{ImagePoint, ImagePoints, Project};
+use aviary::synth::render::{geometric_box, BirdShape, CameraRays};
+use aviary::synth::{generate, is_bar, Synth, SynthConfig};
+use opencv::core::{KeyPoint, Mat, Vector};
+use opencv::prelude::*;
+use opencv::{features2d, imgcodecs, imgproc};
+use std::path::{Path, PathBuf};
+use std::process::Command;
+use std::sync::OnceLock;
+
+fn small_config(seed: u64) -> SynthConfig {
+    SynthConfig { seed, birds: 8, duration_secs: 0.5, width_px: 480, height_px: 270, ..SynthConfig::default() }
+}
+
+/// One generated project shared by the tests that only read it.
+fn project_dir() -> &'static PathBuf {
+    static DIR: OnceLock<PathBuf> = OnceLock::new();
+    DIR.get_or_init(|| {
+        let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join(format!("synth-project-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        generate(&dir, &small_config(5), &|_| {}).expect("generate");
+        dir
+    })
+}
+
+fn files_of(dir: &Path) -> Vec<PathBuf> {
+    let mut out = Vec::new();
+    let mut stack = vec![dir.to_path_buf()];
+    while let Some(d) = stack.pop() {
+        for e in std::fs::read_dir(&d).unwrap().flatten() {
+            let p = e.path();
+            if p.is_dir() {
+                stack.push(p);
+            } else {
+                out.push(p.strip_prefix(dir).unwrap().to_path_buf());
+            }
+        }
+    }
+    out.sort();
+    out
+}
+
+#[test]
+fn the_written_project_opens_checks_and_its_calibration_round_trips() {
+    let dir = project_dir();
+    let project = Project::open(dir).unwrap();
+    assert_eq!(project.spec.cameras.len(), 5);
+    assert_eq!(project.spec.landmark_names.len(), 33);
+    let out = Command::new(env!("CARGO_BIN_EXE_aviary")).arg("check").arg(dir).output().unwrap();
+    assert!(out.status.success(), "{}{}", String::from_utf8_lossy(&out.stdout), String::from_utf8_lossy(&out.stderr));
+
+    // The calibration file holds exactly the cameras that rendered the scene.
+    let synth = Synth::new(&small_config(5)).unwrap();
+    let layout = project.layout();
+    let loaded = CalibrationSet::load(&layout.calibration).unwrap();
+    assert_eq!(loaded.cameras, synth.scene.cameras);
+
+    // Landmark pixels are the loaded cameras' projections of landmarks_3d.csv.
+    let truth = load_world_points(&dir.join("landmarks_3d.csv")).unwrap();
+    let clicks = ImagePoints::load(&layout.landmarks).unwrap();
+    let mut placed = 0;
+    for cam in &loaded.cameras {
+        for wp in &truth {
+            match clicks.get(&cam.name, &wp.name).expect("every camera lists every landmark") {
+                ImagePoint::Placed { x_px, y_px } => {
+                    let q = cam.project(&wp.position()).unwrap();
+                    assert!((q.x - x_px).abs() < 1e-9 && (q.y - y_px).abs() < 1e-9, "{} {}", cam.name, wp.name);
+                    placed += 1;
+                }
+                ImagePoint::Skipped => {}
+            }
+        }
+    }
+    assert!(placed >= 5 * 8, "only {placed} landmark placements over 5 cameras");
+
+    // Calibration clicks likewise, for the calibration points.
+    let points = load_world_points(&layout.calibration_points).unwrap();
+    assert!(points.len() >= 8);
+    let cal_clicks = ImagePoints::load(&layout.calibration_clicks).unwrap();
+    for cam in &loaded.cameras {
+        let n = cal_clicks.placed(&cam.name).len();
+        assert!(n >= 4, "{} sees only {n} calibration points", cam.name);
+    }
+
+    // Truth tables: every bird in every frame; detections linked to birds or marked false.
+    let gt3d = std::fs::read_to_string(dir.join("gt_3d.csv")).unwrap();
+    assert_eq!(gt3d.lines().count(), 1 + 15 * 8);
+    assert!(gt3d.lines().next().unwrap() == "frame,bird_id,x,y,z,state");
+    for cam in &project.spec.cameras {
+        let dets = std::fs::read_to_string(layout.detections(&cam.name)).unwrap();
+        assert_eq!(dets.lines().next().unwrap(), "frame,xmin,ymin,xmax,ymax,confidence");
+        let truth = std::fs::read_to_string(layout.detections_dir.join(format!("{}_truth.csv", cam.name))).unwrap();
+        let n_det = dets.lines().count() - 1;
+        let mut linked = std::collections::BTreeSet::new();
+        for line in truth.lines().skip(1) {
+            let f: Vec<&str> = line.split(',').collect();
+            linked.insert((f[0].parse::<usize>().unwrap(), f[1].parse::<usize>().unwrap()));
+            if !f[2].is_empty() {
+                assert!((1..=8).contains(&f[2].parse::<usize>().unwrap()));
+            }
+        }
+        assert_eq!(linked.len(), n_det, "{}: every detection has a truth row", cam.name);
+        let gt2d = std::fs::read_to_string(dir.join(format!("gt_2d_{}.csv", cam.name))).unwrap();
+        assert_eq!(gt2d.lines().next().unwrap(), "frame,bird_id,xmin,ymin,xmax,ymax,visible_fraction");
+    }
+}
+
+#[test]
+fn camera_rays_invert_the_calibrated_projection() {
+    let synth = Synth::new(&small_config(2)).unwrap();
+    for cam in &synth.scene.cameras {
+        let rays = CameraRays::new(cam);
+        for (u, v) in [(0.0, 0.0), (479.0, 269.0), (240.3, 135.7), (10.0, 260.0), (470.0, 5.0)] {
+            let ray = rays.ray(u, v).unwrap();
+            let q = cam.project(&(ray.origin + ray.dir * 2.0)).unwrap();
+            assert!((q.x - u).abs() < 1e-6 && (q.y - v).abs() < 1e-6, "{}: ({u},{v}) → {q}", cam.name);
+        }
+    }
+}
+
+#[test]
+fn landmark_pixels_land_on_the_rendered_frame_bars() {
+    let synth = Synth::new(&small_config(3)).unwrap();
+    let clicks = synth.image_points(&synth.scene.landmarks);
+    let mut checked = 0;
+    for (c, cam) in synth.scene.cameras.iter().enumerate() {
+        let view = synth.render_static(c, false);
+        for lm in &synth.scene.landmarks {
+            let Some(ImagePoint::Placed { x_px, y_px }) = clicks.get(&cam.name, &lm.name) else { continue };
+            let (x, y) = (x_px.round() as usize, y_px.round() as usize);
+            assert!(is_bar(&synth, &view, x, y), "{} {}: pixel ({x},{y}) is not a bar", cam.name, lm.name);
+            // The renderer's own ray through the landmark pixel first meets a bar that holds the
+            // joint, in front of the joint's centre.
+            let ray = synth.rays[c].ray(x_px, y_px).unwrap();
+            let (depth, prim) = synth.scene.depth(&ray);
+            let dist = (lm.position - cam.centre_in_world()).norm();
+            let prim = &synth.scene.primitives[prim.expect("a primitive")];
+            assert!(prim.shape.contains(&lm.position, 1e-9), "{} {}: another surface is seen", cam.name, lm.name);
+            assert!(depth <= dist + 1e-9, "{} {}: depth {depth} beyond {dist}", cam.name, lm.name);
+            checked += 1;
+        }
+    }
+    assert!(checked >= 40, "only {checked} landmarks checked");
+}
+
+#[test]
+fn ground_truth_points_reproject_inside_the_rendered_silhouette_boxes() {
+    let synth = Synth::new(&SynthConfig { birds: 12, ..small_config(4) }).unwrap();
+    let (mut full, mut partial, mut equal_small) = (0, 0, 0);
+    for (c, cam) in synth.scene.cameras.iter().enumerate() {
+        let view = synth.render_static(c, true);
+        let depth_only = synth.render_static(c, false);
+        assert_eq!(view.depth, depth_only.depth, "colour does not change the depth buffer");
+        for frame in [0, 7, 14] {
+            let rendered = synth.render_frame(c, &view, frame);
+            let sparse = synth.views_without_render(c, &depth_only, frame);
+            let poses = synth.poses(frame);
+            let shapes = synth.bird_shapes(frame);
+            for (v, s) in rendered.views.iter().zip(&sparse) {
+                // The sparse depth test agrees with the z-buffer: exactly for boxes it samples
+                // at every pixel, and always on whether the bird is seen.
+                assert_eq!(v.box_px.is_some(), s.box_px.is_some(), "{} frame {frame} bird {}", cam.name, v.index);
+                let Some(b) = v.box_px else { continue };
+                let sb = s.box_px.unwrap();
+                let g = geometric_box(cam, &shapes[v.index]).unwrap();
+                let side = (g[2].ceil() - g[0].floor()).max(g[3].ceil() - g[1].floor()) + 1.0;
+                if side <= synth.config.render.no_video_grid as f64 {
+                    assert_eq!(b, sb);
+                    assert!((v.visible_fraction - s.visible_fraction).abs() < 1e-12);
+                    equal_small += 1;
+                }
+                // The box is exactly the bird's pixels in the id buffer.
+                let id = (v.index + 1) as u16;
+                let w = view.width;
+                let inside = |x: usize, y: usize| rendered.bird_id[y * w + x] == id;
+                let (x0, y0) = ((b[0] + 0.5) as usize, (b[1] + 0.5) as usize);
+                let (x1, y1) = ((b[2] - 0.5) as usize, (b[3] - 0.5) as usize);
+                assert!((x0..=x1).any(|x| inside(x, y0)) && (x0..=x1).any(|x| inside(x, y1)));
+                assert!((y0..=y1).any(|y| inside(x0, y)) && (y0..=y1).any(|y| inside(x1, y)));
+                if v.visible_fraction >= 0.999 {
+                    // Fully visible: the 3D truth reprojects inside; the rendered silhouette lies
+                    // inside the analytic outline (pixel centres inside it), and the outline of
+                    // the body and head (parts wider than a pixel) inside the silhouette.
+                    let q = cam.project(&poses[v.index].position).unwrap();
+                    assert!(
+                        q.x >= b[0] - 1.0 && q.x <= b[2] + 1.0 && q.y >= b[1] - 1.0 && q.y <= b[3] + 1.0,
+                        "{} frame {frame} bird {}: {q} outside {b:?}",
+                        cam.name,
+                        v.index
+                    );
+                    let tol = 0.5 + 1e-9;
+                    assert!(
+                        b[0] >= g[0] - tol && b[1] >= g[1] - tol && b[2] <= g[2] + tol && b[3] <= g[3] + tol,
+                        "{} bird {}: silhouette {b:?} outside outline {g:?}",
+                        cam.name,
+                        v.index
+                    );
+                    let core = BirdShape { parts: shapes[v.index].parts[..2].to_vec(), ..shapes[v.index].clone() };
+                    let gc = geometric_box(cam, &core).unwrap();
+                    assert!(
+                        gc[0] >= b[0] - 1.0 && gc[1] >= b[1] - 1.0 && gc[2] <= b[2] + 1.0 && gc[3] <= b[3] + 1.0,
+                        "{} bird {}: body outline {gc:?} outside silhouette {b:?}",
+                        cam.name,
+                        v.index
+                    );
+                    full += 1;
+                } else {
+                    partial += 1;
+                }
+            }
+        }
+    }
+    assert!(full >= 20, "only {full} fully visible bird views");
+    assert!(equal_small >= 20, "only {equal_small} small boxes compared");
+    let _ = partial;
+}
+
+#[test]
+fn one_seed_reproduces_bit_identically_and_two_seeds_differ() {
+    let cfg = |seed| SynthConfig {
+        seed,
+        birds: 4,
+        duration_secs: 0.2,
+        cameras: 2,
+        width_px: 320,
+        height_px: 180,
+        ..SynthConfig::default()
+    };
+    let base = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join(format!("synth-seeds-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&base);
+    let dirs = [base.join("a/scene"), base.join("b/scene"), base.join("c/scene")];
+    generate(&dirs[0], &cfg(11), &|_| {}).unwrap();
+    generate(&dirs[1], &cfg(11), &|_| {}).unwrap();
+    generate(&dirs[2], &cfg(12), &|_| {}).unwrap();
+    let files = files_of(&dirs[0]);
+    assert_eq!(files, files_of(&dirs[1]));
+    assert!(files.iter().any(|f| f.extension().is_some_and(|e| e == "mp4" || e == "png")));
+    for f in &files {
+        let a = std::fs::read(dirs[0].join(f)).unwrap();
+        let b = std::fs::read(dirs[1].join(f)).unwrap();
+        assert!(a == b, "{} differs between two runs of one seed", f.display());
+    }
+    for f in ["gt_3d.csv", "calibration.json", "landmarks.csv", "birds.csv"] {
+        let a = std::fs::read(dirs[0].join(f)).unwrap();
+        let c = std::fs::read(dirs[2].join(f)).unwrap();
+        assert!(a != c, "{f} is the same for two seeds");
+    }
+    // A second generation into an existing project is refused, not overwritten.
+    let err = generate(&dirs[0], &cfg(11), &|_| {}).unwrap_err();
+    assert!(err.to_string().contains("already exists"), "{err}");
+    let _ = std::fs::remove_dir_all(&base);
+}
+
+fn sift_count(gray: &Mat) -> usize {
+    let mut sift = features2d::SIFT::create_def().unwrap();
+    let mut kps = Vector::<KeyPoint>::new();
+    sift.detect_def(gray, &mut kps).unwrap();
+    kps.len()
+}
+
+fn gray_resized(bgr: &Mat, w: i32, h: i32) -> Mat {
+    let mut small = Mat::default();
+    imgproc::resize(bgr, &mut small, opencv::core::Size::new(w, h), 0.0, 0.0, imgproc::INTER_AREA).unwrap();
+    let mut gray = Mat::default();
+    imgproc::cvt_color_def(&small, &mut gray, imgproc::COLOR_BGR2GRAY).unwrap();
+    gray
+}
+
+#[test]
+fn sift_finds_structure_on_a_rendered_frame_like_on_the_real_footage() {
+    let cfg = SynthConfig { width_px: 640, height_px: 360, birds: 20, ..small_config(6) };
+    let synth = Synth::new(&cfg).unwrap();
+    let mut synthetic = Vec::new();
+    let mut real = Vec::new();
+    for c in [0usize, 1, 2] {
+        let view = synth.render_static(c, true);
+        let frame = synth.render_frame(c, &view, 0);
+        let mat = aviary::synth::to_mat(&frame.bgr, cfg.width_px, cfg.height_px).unwrap();
+        synthetic.push(sift_count(&gray_resized(&mat, 640, 360)));
+        let path = shared().join(format!("data/real-encl4/first-frames/GoPro{}_frame_0000.jpg", c + 1));
+        let real_frame = imgcodecs::imread(&path, imgcodecs::IMREAD_COLOR).unwrap();
+        real.push(sift_count(&gray_resized(&real_frame, 640, 360)));
+    }
+    let (s, r): (usize, usize) = (synthetic.iter().sum(), real.iter().sum());
+    eprintln!("SIFT keypoints at 640×360: synthetic {synthetic:?}, real {real:?}");
+    assert!(synthetic.iter().all(|&n| n >= 200), "synthetic frames have too little texture: {synthetic:?}");
+    assert!(s * 3 >= r && s <= r * 3, "synthetic {s} vs real {r} keypoints differ by more than 3×");
+}
