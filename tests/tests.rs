@@ -13,4 +13,5 @@ mod gui;
 mod landmarks;
 mod matching;
 mod project;
+mod synth;
 mod video;

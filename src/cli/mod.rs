@@ -2,9 +2,10 @@
 //! codes (1: bad data or a failed step, 2: bad usage).
 
 mod calibrate;
-mod match_cmd;
 pub mod eval;
+mod match_cmd;
 mod project_cmd;
+mod synth;
 
 use clap::{Parser, Subcommand};
 use std::path::PathBuf;
@@ -61,6 +62,9 @@ pub enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// Write the built-in synthetic aviary (videos, calibration, landmarks, ground truth,
+    /// simulated detections) as a ready-to-open project.
+    Synth(synth::SynthArgs),
     /// Camera calibration.
     Calibrate {
         #[command(subcommand)]
@@ -82,6 +86,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
             match_cmd::run(&project, frames.as_deref(), pair.as_deref(), fast, json)
         }
         Some(Command::Eval(args)) => eval::run(args),
+        Some(Command::Synth(args)) => synth::run(args),
     }
 }
 

@@ -302,11 +302,7 @@ impl StatsAccumulator {
     pub fn add(&mut self, pipeline: &Pipeline, result: &FrameResult) {
         self.stats.frames += 1;
         for (c, k) in result.keypoints.iter().enumerate().filter(|(c, _)| pipeline.involved[*c]) {
-            self.stats
-                .keypoints
-                .entry(pipeline.camera_names[c].clone())
-                .or_default()
-                .add(*k as f64);
+            self.stats.keypoints.entry(pipeline.camera_names[c].clone()).or_default().add(*k as f64);
         }
         let frame = result.frame;
         let bird = |c: usize, b: usize| pipeline.truth_of(frame, c, b);
