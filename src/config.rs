@@ -137,7 +137,8 @@ pub enum LandmarkReference {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct MatchingConfig {
-    /// Lowe's ratio test: keep a match when best / second-best distance < this (Lowe: 0.8).
+    /// Lowe's ratio test: keep a match when best / second-best distance < this (Lowe suggests
+    /// 0.8; 0.7 measured better on the synthetic aviary's look-alike birds).
     pub ratio: f64,
     /// Keep only mutual best matches (the paper's code used crossCheck=True).
     pub cross_check: bool,
@@ -160,21 +161,26 @@ pub struct MatchingConfig {
     /// Fast path: largest Sampson distance of two box centres to pair them, pixels (box centres
     /// of one bird differ by part of a body length between views).
     pub centre_max_sampson_px: f64,
+    /// Joining views into one bird: the box centres of all its views must triangulate with every
+    /// view's residual under this, pixels (box centres of one bird agree to a few pixels; a wrong
+    /// pairing is off by a bird's distance). Needs calibration; 0 turns the check off.
+    pub association_max_residual_px: f64,
 }
 
 impl Default for MatchingConfig {
     fn default() -> Self {
         Self {
-            ratio: 0.8,
+            ratio: 0.7,
             cross_check: false,
             landmark_rule: true,
             landmark_reference: LandmarkReference::Keypoint,
             min_common_landmarks: 3,
             epipolar_rule: true,
-            max_sampson_px: 4.0,
+            max_sampson_px: 3.0,
             min_votes: 1,
             box_centre_association: false,
-            centre_max_sampson_px: 12.0,
+            centre_max_sampson_px: 8.0,
+            association_max_residual_px: 8.0,
         }
     }
 }

@@ -52,12 +52,17 @@ fn votes_count_only_kept_matches() {
         vm(0, 0, MatchFate::RejectedLandmark),
         vm(1, 0, MatchFate::Kept),
     ];
-    let c = vote(&matches, 2, 2, 1);
+    let any = |_: usize, _: usize| true;
+    let c = vote(&matches, 2, 2, 1, &any);
     assert_eq!(
         c,
         vec![BoxCorrespondence { box_a: 0, box_b: 1, votes: 2 }, BoxCorrespondence { box_a: 1, box_b: 0, votes: 1 }]
     );
-    assert_eq!(vote(&matches, 2, 2, 2).len(), 1, "min_votes filters weak pairs");
+    assert_eq!(vote(&matches, 2, 2, 2, &any).len(), 1, "min_votes filters weak pairs");
+    // A geometrically implausible pair gets no votes, so the assignment picks the other.
+    let not_01 = |a: usize, b: usize| !(a == 0 && b == 1);
+    let c = vote(&matches, 2, 2, 1, &not_01);
+    assert_eq!(c, vec![BoxCorrespondence { box_a: 1, box_b: 0, votes: 1 }]);
 }
 
 fn pm(a: usize, b: usize, corr: &[(usize, usize, usize)]) -> PairMatches {
@@ -178,7 +183,7 @@ fn sift_matching_with_the_landmark_rule_on_a_real_textured_frame() {
             lb.push((format!("lm{i}{j}"), v.x / v.z, v.y / v.z));
         }
     }
-    let bird = |cam: usize, b: usize| Some(Some(if cam == 0 { b as u32 } else { truth_b(b) as u32 }));
+    let bird = |cam: usize, b: usize| Some(vec![if cam == 0 { b as u32 } else { truth_b(b) as u32 }]);
     let no_rule = MatchingConfig { landmark_rule: false, epipolar_rule: false, ..Default::default() };
     let ctx = PairContext::new(0, 1, &la, &lb, (1920, 1080), (1920, 1080), None, &no_rule).unwrap();
     let plain = pair_stats(&ctx.match_frame(&fa, &fb, &boxes_a, &boxes_b, &no_rule).unwrap(), &bird);
@@ -286,4 +291,67 @@ fn bad_input_falls_back_with_warnings_or_clear_errors() {
     assert!(ex.extract(&grey, &[out]).unwrap().keypoints.is_empty());
     assert!(ex.extract(&grey, &[]).unwrap().keypoints.is_empty());
     let _ = tempdir();
+}
+
+/// A rendered synthetic aviary (20 look-alike birds, 5 cameras) shared by the tests below.
+fn synthetic_project() -> &'static std::path::PathBuf {
+    static DIR: std::sync::OnceLock<std::path::PathBuf> = std::sync::OnceLock::new();
+    DIR.get_or_init(|| {
+        let dir = std::env::temp_dir().join(format!("aviary-matching-synth-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        let mut cfg = aviary::synth::SynthConfig { seed: 7, birds: 20, duration_secs: 0.3, ..Default::default() };
+        cfg.render.static_samples = 1;
+        cfg.render.bird_samples = 1;
+        aviary::synth::generate(&dir, &cfg, &|_| {}).unwrap();
+        dir
+    })
+}
+
+fn run_matching(project: &aviary::project::Project) -> aviary::matching::RunMatchStats {
+    use aviary::pipeline::{FrameReader, Pipeline, StatsAccumulator};
+    let mut pipeline = Pipeline::new(project, None).unwrap();
+    let mut reader = FrameReader::open(project).unwrap();
+    let mut acc = StatsAccumulator::default();
+    for f in 0..reader.frame_count() {
+        let images = if pipeline.needs_images() { reader.read(f).unwrap() } else { Vec::new() };
+        let r = pipeline.process(f, &images).unwrap();
+        acc.add(&pipeline, &r);
+    }
+    acc.finish(&pipeline)
+}
+
+#[test]
+fn synthetic_aviary_meets_the_precision_and_recall_targets() {
+    let mut project = aviary::project::Project::open(synthetic_project()).unwrap();
+    project.spec.params.matching = MatchingConfig::default();
+    let both = run_matching(&project);
+    let r = &both.all_pairs;
+    eprintln!("both rules: {r:?}\nbirds {:?}", both.birds);
+    assert!(r.counts.initial > 1000, "{} putative matches", r.counts.initial);
+    assert!(r.precision.unwrap() >= 0.995, "match precision {:?}", r.precision);
+    assert!(r.recall.unwrap() >= 0.6, "match recall {:?}", r.recall);
+    assert!(both.birds.precision().unwrap() >= 0.99, "bird correspondences {:?}", both.birds);
+    // Each rule alone keeps more wrong matches than both together; the paper's rule alone is
+    // far from the target on look-alike birds.
+    project.spec.params.matching.epipolar_rule = false;
+    let landmark_only = run_matching(&project).all_pairs;
+    project.spec.params.matching = MatchingConfig { landmark_rule: false, ..MatchingConfig::default() };
+    let epipolar_only = run_matching(&project).all_pairs;
+    eprintln!("landmark only: {landmark_only:?}\nepipolar only: {epipolar_only:?}");
+    assert!(landmark_only.precision.unwrap() < r.precision.unwrap());
+    assert!(epipolar_only.precision.unwrap() <= r.precision.unwrap());
+}
+
+#[test]
+fn synthetic_aviary_fast_path_associates_birds_without_sift() {
+    let mut project = aviary::project::Project::open(synthetic_project()).unwrap();
+    project.spec.params.matching = MatchingConfig { box_centre_association: true, ..MatchingConfig::default() };
+    let stats = run_matching(&project);
+    eprintln!("fast path birds {:?}", stats.birds);
+    assert!(stats.birds.observations > 100);
+    // No target for the fast path: it must be clearly useful, and the SIFT path must beat it.
+    assert!(stats.birds.precision().unwrap() >= 0.9, "fast path bird correspondences {:?}", stats.birds);
+    project.spec.params.matching = MatchingConfig::default();
+    let sift = run_matching(&project);
+    assert!(sift.birds.precision().unwrap() > stats.birds.precision().unwrap());
 }

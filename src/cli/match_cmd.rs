@@ -71,21 +71,25 @@ pub fn run(path: &Path, frames: Option<&str>, pair: Option<&str>, fast: bool, js
     let opt = |v: Option<f64>| v.map(|x| format!("{x:.4}")).unwrap_or_else(|| "-".into());
     for (name, r) in stats.pairs.iter().chain([(&"all pairs".to_string(), &stats.all_pairs)]) {
         println!(
-            "  {name:<16} matches {:>6}  kept {}  rejected: landmark {}, epipolar {}, both {}  precision {}  recall {}  box precision {}",
+            "  {name:<16} matches {:>6}  kept {}  rejected: landmark {}, epipolar {}, both {}, cluster {}  precision {}  recall {}  box precision {}",
             r.counts.initial,
             pct(r.kept_fraction),
             pct(r.rejected_landmark_fraction),
             pct(r.rejected_epipolar_fraction),
             pct(r.rejected_both_fraction),
+            pct(r.rejected_cluster_fraction),
             opt(r.precision),
             opt(r.recall),
             opt(r.box_precision)
         );
     }
     println!(
-        "  multi-view observations {}  correct {}",
+        "  multi-view observations {}  correct {}   triangulated birds {} ({:.2} views each)  correct {}",
         stats.observations.observations,
-        opt(stats.observations.precision())
+        opt(stats.observations.precision()),
+        stats.birds.observations,
+        stats.birds.views as f64 / stats.birds.observations.max(1) as f64,
+        opt(stats.birds.precision())
     );
     Ok(())
 }

@@ -98,10 +98,11 @@ impl DetectionTable {
 }
 
 /// Ground-truth identities of detection boxes (written by `aviary synth`):
-/// `frame,det_index,bird_id` with `bird_id` empty for a false positive.
+/// `frame,det_index,bird_id` with `bird_id` empty for a false positive; a box that merges several
+/// birds is listed once per bird.
 #[derive(Debug, Clone, PartialEq, Default)]
 pub struct DetectionTruth {
-    pub frames: BTreeMap<usize, Vec<Option<u32>>>,
+    pub frames: BTreeMap<usize, Vec<Vec<u32>>>,
 }
 
 #[derive(Debug, Deserialize)]
@@ -114,27 +115,29 @@ struct TruthRow {
 impl DetectionTruth {
     pub fn load(path: &Path) -> Result<Self> {
         let rows: Vec<TruthRow> = read_csv(path)?;
-        let mut frames: BTreeMap<usize, Vec<Option<u32>>> = BTreeMap::new();
+        let mut frames: BTreeMap<usize, Vec<Vec<u32>>> = BTreeMap::new();
         for (i, r) in rows.into_iter().enumerate() {
             let ids = frames.entry(r.frame).or_default();
             if ids.len() <= r.det_index {
-                ids.resize(r.det_index + 1, None);
+                ids.resize(r.det_index + 1, Vec::new());
             }
-            if ids[r.det_index].is_some() {
-                return Err(Error::parse(
-                    path,
-                    format!("line {}", i + 2),
-                    format!("detection {} of frame {} listed twice", r.det_index, r.frame),
-                ));
+            if let Some(b) = r.bird_id {
+                if ids[r.det_index].contains(&b) {
+                    return Err(Error::parse(
+                        path,
+                        format!("line {}", i + 2),
+                        format!("bird {b} listed twice for detection {} of frame {}", r.det_index, r.frame),
+                    ));
+                }
+                ids[r.det_index].push(b);
             }
-            ids[r.det_index] = r.bird_id;
         }
         Ok(Self { frames })
     }
 
-    /// Bird id of box `index` in `frame`, `None` for a false positive or unknown.
-    pub fn bird(&self, frame: usize, index: usize) -> Option<u32> {
-        self.frames.get(&frame).and_then(|v| v.get(index).copied().flatten())
+    /// The birds inside box `index` of `frame` (empty for a false positive).
+    pub fn birds(&self, frame: usize, index: usize) -> &[u32] {
+        self.frames.get(&frame).and_then(|v| v.get(index)).map(|v| v.as_slice()).unwrap_or(&[])
     }
 }
 

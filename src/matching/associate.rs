@@ -39,6 +39,16 @@ impl Components {
 /// Returns observations with ≥ 2 views; boxes left alone are single-view observations (listed
 /// separately by the caller as 2D evidence).
 pub fn associate(pairs: &[PairMatches], boxes_per_camera: &[usize]) -> Vec<BirdObservation> {
+    associate_checked(pairs, boxes_per_camera, &|_| true)
+}
+
+/// As [`associate`], and an edge is taken only when `consistent` accepts the merged set of views
+/// (for example: their box centres triangulate to one point within a residual).
+pub fn associate_checked(
+    pairs: &[PairMatches],
+    boxes_per_camera: &[usize],
+    consistent: &dyn Fn(&[(usize, usize)]) -> bool,
+) -> Vec<BirdObservation> {
     let mut offsets = Vec::with_capacity(boxes_per_camera.len());
     let mut total = 0;
     for n in boxes_per_camera {
@@ -77,6 +87,11 @@ pub fn associate(pairs: &[PairMatches], boxes_per_camera: &[usize]) -> Vec<BirdO
         }
         let clash = comps.members[ru].keys().any(|cam| comps.members[rv].contains_key(cam));
         if clash {
+            continue;
+        }
+        let merged: Vec<(usize, usize)> =
+            comps.members[ru].iter().chain(comps.members[rv].iter()).map(|(c, b)| (*c, *b)).collect();
+        if !consistent(&merged) {
             continue;
         }
         let moved = std::mem::take(&mut comps.members[rv]);

@@ -10,6 +10,6 @@ pub mod knn;
 pub mod pair;
 pub mod stats;
 
-pub use associate::{associate, BirdObservation};
+pub use associate::{associate, associate_checked, BirdObservation};
 pub use pair::{BoxCorrespondence, MatchFate, PairContext, PairMatches, ViewMatch};
 pub use stats::{MatchStats, RunMatchStats};

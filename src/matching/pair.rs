@@ -21,6 +21,9 @@ pub enum MatchFate {
     RejectedEpipolar,
     /// Both rules rejected it.
     RejectedBoth,
+    /// It passed the rules but links two boxes that the clustering did not pair (it voted for a
+    /// losing box pair).
+    RejectedCluster,
 }
 
 /// A putative match with its fate, in both views' pixels.
@@ -178,9 +181,15 @@ impl PairContext {
     ) -> Result<PairMatches> {
         let raw =
             match_descriptors(&features_a.descriptors, &features_b.descriptors, config.ratio, config.cross_check)?;
-        let matches: Vec<ViewMatch> =
+        let mut matches: Vec<ViewMatch> =
             raw.iter().map(|m| self.judge(m, features_a, features_b, boxes_a, boxes_b, config)).collect();
-        let correspondences = vote(&matches, boxes_a.len(), boxes_b.len(), config.min_votes);
+        let plausible = |a: usize, b: usize| self.plausible_pair(&boxes_a[a], &boxes_b[b], config);
+        let correspondences = vote(&matches, boxes_a.len(), boxes_b.len(), config.min_votes, &plausible);
+        for m in matches.iter_mut().filter(|m| m.fate == MatchFate::Kept) {
+            if !correspondences.iter().any(|c| c.box_a == m.box_a && c.box_b == m.box_b) {
+                m.fate = MatchFate::RejectedCluster;
+            }
+        }
         Ok(PairMatches { camera_a: self.camera_a, camera_b: self.camera_b, matches, correspondences })
     }
 
@@ -223,6 +232,16 @@ impl PairContext {
         }
     }
 
+    /// Whether two boxes can show the same bird: their centres lie within
+    /// `centre_max_sampson_px` of each other's epipolar line (always true when uncalibrated or
+    /// when the epipolar rule is off).
+    pub fn plausible_pair(&self, a: &Detection, b: &Detection, config: &MatchingConfig) -> bool {
+        match (&self.epipolar, config.epipolar_rule) {
+            (Some(e), true) => e.sampson_px(a.centre_px(), b.centre_px()) <= config.centre_max_sampson_px,
+            _ => true,
+        }
+    }
+
     /// The SIFT-free fast path: pairs box centres by landmark cell and Sampson distance, one to
     /// one with the Hungarian method (score = margin under the threshold).
     pub fn associate_centres(
@@ -254,12 +273,26 @@ impl PairContext {
     }
 }
 
-/// Votes kept matches per (box A, box B) and resolves a one-to-one correspondence by assignment.
-pub fn vote(matches: &[ViewMatch], boxes_a: usize, boxes_b: usize, min_votes: usize) -> Vec<BoxCorrespondence> {
+/// Votes kept matches per (box A, box B) and resolves a one-to-one correspondence by
+/// assignment; box pairs that `plausible` refuses get no votes.
+pub fn vote(
+    matches: &[ViewMatch],
+    boxes_a: usize,
+    boxes_b: usize,
+    min_votes: usize,
+    plausible: &dyn Fn(usize, usize) -> bool,
+) -> Vec<BoxCorrespondence> {
     let mut votes = vec![vec![0i64; boxes_b]; boxes_a];
     for m in matches.iter().filter(|m| m.fate == MatchFate::Kept) {
         if m.box_a < boxes_a && m.box_b < boxes_b {
             votes[m.box_a][m.box_b] += 1;
+        }
+    }
+    for (a, row) in votes.iter_mut().enumerate() {
+        for (b, v) in row.iter_mut().enumerate() {
+            if *v > 0 && !plausible(a, b) {
+                *v = 0;
+            }
         }
     }
     max_assignment(&votes)

@@ -44,6 +44,8 @@ pub struct MatchStats {
     pub rejected_landmark: usize,
     pub rejected_epipolar: usize,
     pub rejected_both: usize,
+    /// Passed the rules but voted for a box pair the clustering did not keep.
+    pub rejected_cluster: usize,
     /// With truth: putative matches linking boxes of the same bird.
     pub correct_initial: usize,
     /// With truth: kept matches linking boxes of the same bird.
@@ -60,6 +62,7 @@ impl MatchStats {
         self.rejected_landmark += o.rejected_landmark;
         self.rejected_epipolar += o.rejected_epipolar;
         self.rejected_both += o.rejected_both;
+        self.rejected_cluster += o.rejected_cluster;
         self.correct_initial += o.correct_initial;
         self.correct_kept += o.correct_kept;
         self.box_correspondences += o.box_correspondences;
@@ -97,16 +100,21 @@ impl MatchStats {
 }
 
 /// Counts one pair's frame; `bird(camera, box)` gives the true bird of a box when known.
-pub fn pair_stats(p: &PairMatches, bird: &dyn Fn(usize, usize) -> Option<Option<u32>>) -> MatchStats {
+/// The truth of a box: `None` without truth, else the birds it shows (empty: false positive).
+pub type BoxTruth<'a> = &'a dyn Fn(usize, usize) -> Option<Vec<u32>>;
+
+fn share_bird(x: &Option<Vec<u32>>, y: &Option<Vec<u32>>) -> bool {
+    match (x, y) {
+        (Some(a), Some(b)) => a.iter().any(|i| b.contains(i)),
+        _ => false,
+    }
+}
+
+pub fn pair_stats(p: &PairMatches, bird: BoxTruth<'_>) -> MatchStats {
     let mut s = MatchStats::default();
     let truth = |cam: usize, b: usize| bird(cam, b);
     s.has_truth = truth(p.camera_a, 0).is_some() || truth(p.camera_b, 0).is_some();
-    let same = |a: usize, b: usize| -> bool {
-        match (truth(p.camera_a, a).flatten(), truth(p.camera_b, b).flatten()) {
-            (Some(x), Some(y)) => x == y,
-            _ => false,
-        }
-    };
+    let same = |a: usize, b: usize| -> bool { share_bird(&truth(p.camera_a, a), &truth(p.camera_b, b)) };
     for m in &p.matches {
         s.initial += 1;
         let ok = same(m.box_a, m.box_b);
@@ -119,6 +127,7 @@ pub fn pair_stats(p: &PairMatches, bird: &dyn Fn(usize, usize) -> Option<Option<
             MatchFate::RejectedLandmark => s.rejected_landmark += 1,
             MatchFate::RejectedEpipolar => s.rejected_epipolar += 1,
             MatchFate::RejectedBoth => s.rejected_both += 1,
+            MatchFate::RejectedCluster => s.rejected_cluster += 1,
         }
     }
     for c in &p.correspondences {
@@ -153,15 +162,16 @@ impl ObservationStats {
 
 pub fn observation_stats(
     obs: &[BirdObservation],
-    bird: &dyn Fn(usize, usize) -> Option<Option<u32>>,
+    bird: BoxTruth<'_>,
 ) -> ObservationStats {
     let mut s = ObservationStats::default();
     for o in obs {
         s.observations += 1;
         s.views += o.views.len();
         s.has_truth |= o.views.iter().any(|(c, b)| bird(*c, *b).is_some());
-        let ids: Vec<Option<u32>> = o.views.iter().map(|(c, b)| bird(*c, *b).flatten()).collect();
-        if ids[0].is_some() && ids.iter().all(|i| *i == ids[0]) {
+        // Correct when one bird is inside every view's box.
+        let ids: Vec<Vec<u32>> = o.views.iter().map(|(c, b)| bird(*c, *b).unwrap_or_default()).collect();
+        if ids[0].iter().any(|i| ids.iter().all(|v| v.contains(i))) {
             s.correct += 1;
         }
     }
@@ -177,7 +187,10 @@ pub struct RunMatchStats {
     /// Per pair "A,B".
     pub pairs: BTreeMap<String, PairReport>,
     pub all_pairs: PairReport,
+    /// Multi-view observations as associated.
     pub observations: ObservationStats,
+    /// The triangulated birds (views that disagreed dropped).
+    pub birds: ObservationStats,
     pub warnings: Vec<String>,
 }
 
@@ -189,6 +202,7 @@ pub struct PairReport {
     pub rejected_landmark_fraction: f64,
     pub rejected_epipolar_fraction: f64,
     pub rejected_both_fraction: f64,
+    pub rejected_cluster_fraction: f64,
     pub initial_precision: Option<f64>,
     pub precision: Option<f64>,
     pub recall: Option<f64>,
@@ -204,6 +218,7 @@ impl PairReport {
             rejected_landmark_fraction: f(c.rejected_landmark),
             rejected_epipolar_fraction: f(c.rejected_epipolar),
             rejected_both_fraction: f(c.rejected_both),
+            rejected_cluster_fraction: f(c.rejected_cluster),
             initial_precision: c.initial_precision(),
             precision: c.precision(),
             recall: c.recall(),

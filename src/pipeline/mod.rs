@@ -8,7 +8,7 @@ use crate::detect::{DetectionTable, DetectionTruth};
 use crate::features::{FeatureExtractor, FrameFeatures};
 use crate::geometry::{triangulate, Camera, ViewObservation};
 use crate::matching::stats::{observation_stats, pair_stats, MatchStats, ObservationStats};
-use crate::matching::{associate, BirdObservation, PairContext, PairMatches};
+use crate::matching::{associate_checked, BirdObservation, PairContext, PairMatches};
 use crate::project::{ImagePoints, Project};
 use crate::video::{open_camera, FrameSource};
 use crate::{Error, Result};
@@ -200,7 +200,27 @@ impl Pipeline {
                 .collect::<Result<_>>()?;
         }
         let counts: Vec<usize> = boxes.iter().map(|b| b.len()).collect();
-        let observations = associate(&pairs, &counts);
+        let max_res = self.config.matching.association_max_residual_px;
+        let tri_cfg = crate::config::TriangulationConfig { max_view_residual_px: f64::INFINITY, ..self.config.triangulation.clone() };
+        let cameras = &self.cameras;
+        let consistent = |views: &[(usize, usize)]| -> bool {
+            if max_res <= 0.0 {
+                return true;
+            }
+            let obs: Vec<ViewObservation<'_>> = views
+                .iter()
+                .filter_map(|&(c, b)| {
+                    let cam = cameras[c].as_ref()?;
+                    let p = boxes[c][b].centre_px();
+                    Some(ViewObservation { camera: cam, camera_index: c, pixel: Point2::new(p[0], p[1]) })
+                })
+                .collect();
+            if obs.len() < 2 {
+                return true;
+            }
+            triangulate(&obs, &tri_cfg).is_some_and(|t| t.residuals_px.iter().all(|r| *r <= max_res))
+        };
+        let observations = associate_checked(&pairs, &counts, &consistent);
         let mut birds = Vec::new();
         let mut used = vec![vec![false; 0]; n];
         for (c, b) in boxes.iter().enumerate() {
@@ -241,12 +261,12 @@ impl Pipeline {
         Ok(FrameResult { frame, keypoints, pairs, observations, birds, singles })
     }
 
-    /// The true bird of a box, when the project has truth for that camera: `Some(None)` is a
+    /// The true birds of a box, when the project has truth for that camera: `Some(empty)` is a
     /// known false positive, `None` means no truth.
-    pub fn truth_of(&self, frame: usize, camera: usize, index: usize) -> Option<Option<u32>> {
+    pub fn truth_of(&self, frame: usize, camera: usize, index: usize) -> Option<Vec<u32>> {
         let t = self.truth.get(camera)?.as_ref()?;
         let f = self.camera_frame(camera, frame)?;
-        Some(t.bird(f, index))
+        Some(t.birds(f, index).to_vec())
     }
 }
 
@@ -296,6 +316,7 @@ pub struct StatsAccumulator {
     pair_counts: BTreeMap<String, MatchStats>,
     all: MatchStats,
     observations: ObservationStats,
+    birds: ObservationStats,
 }
 
 impl StatsAccumulator {
@@ -313,6 +334,8 @@ impl StatsAccumulator {
             self.all.add(&s);
         }
         self.observations.add(&observation_stats(&result.observations, &bird));
+        let birds: Vec<BirdObservation> = result.birds.iter().map(|b| BirdObservation { views: b.views.clone() }).collect();
+        self.birds.add(&observation_stats(&birds, &bird));
     }
 
     pub fn finish(mut self, pipeline: &Pipeline) -> crate::matching::RunMatchStats {
@@ -320,6 +343,7 @@ impl StatsAccumulator {
         self.stats.pairs = self.pair_counts.into_iter().map(|(k, v)| (k, PairReport::from_counts(v))).collect();
         self.stats.all_pairs = PairReport::from_counts(self.all);
         self.stats.observations = self.observations;
+        self.stats.birds = self.birds;
         self.stats.warnings = pipeline.warnings.clone();
         self.stats
     }
