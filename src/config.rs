@@ -88,7 +88,8 @@ pub struct TrackingConfig {
     /// Pairing of predictions and observations each frame (`"hungarian"` or `"greedy"`).
     pub assignment: AssignmentMethod,
     /// Power spectral density of the white jerk driving the constant-acceleration model, m²/s⁵.
-    /// Default 400: lets a bird go from perched to 5 m/s within a few frames without losing it.
+    /// Default 2000 (σ ≈ 250 m/s³ of jerk per frame at 30 fps): a bird leaving a perch reaches
+    /// 20–30 m/s² within a few frames; 400 loses such take-offs, 8000 only adds noise.
     pub jerk_psd_m2_per_s5: f64,
     /// Standard deviation of a triangulated position, per axis, metres. Default 0.015 (1–2 cm
     /// with a 5-camera rig at 2–4 m).
@@ -108,10 +109,19 @@ pub struct TrackingConfig {
     /// Hard cap on the distance between a prediction and a 3D observation, metres, whatever the
     /// covariance says. Default 0.5.
     pub max_gate_distance_m: f64,
+    /// Hard cap on the distance between a prediction and a single-view observation's ray,
+    /// metres. A track seen by one camera is uncertain along that camera's ray, which another
+    /// camera sees as a long streak; without a cap any stray box on the streak could pull it.
+    /// Default 0.15.
+    pub max_single_view_ray_distance_m: f64,
     /// A tentative track is confirmed after this many updates. Default 3.
     pub confirm_hits: u32,
     /// A tentative track is dropped after this many consecutive misses. Default 1.
     pub tentative_max_misses: u32,
+    /// While a track coasts or is seen by single cameras only, its acceleration decays with this time constant, seconds (a bird's
+    /// manoeuvre rarely outlasts a few frames; extrapolating it over a long gap throws the
+    /// prediction metres away). Default 0.1.
+    pub coast_acceleration_decay_secs: f64,
     /// A confirmed track coasts (prediction only) through up to this many consecutive missed
     /// frames and ends after one more. Default 10 (⅓ s at 30 fps); gap closing links longer gaps.
     pub max_coast_frames: u32,
@@ -140,7 +150,7 @@ impl Default for TrackingConfig {
     fn default() -> Self {
         Self {
             assignment: AssignmentMethod::Hungarian,
-            jerk_psd_m2_per_s5: 400.0,
+            jerk_psd_m2_per_s5: 2000.0,
             position_std_m: 0.015,
             pixel_std_px: 4.0,
             initial_velocity_std_m_per_s: 3.0,
@@ -148,8 +158,10 @@ impl Default for TrackingConfig {
             gate_chi2_3d: 16.27,
             gate_chi2_2d: 13.82,
             max_gate_distance_m: 0.5,
+            max_single_view_ray_distance_m: 0.15,
             confirm_hits: 3,
             tentative_max_misses: 1,
+            coast_acceleration_decay_secs: 0.1,
             max_coast_frames: 10,
             birth_min_separation_m: 0.04,
             gap_close_max_secs: 2.0,

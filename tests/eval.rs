@@ -285,9 +285,13 @@ fn paper_table_counts_continuous_runs_switches_and_reprojection() {
     let p = &r.paper;
     assert_eq!(p.id_switches, 1);
     assert!((p.id_switches_per_minute - 1.0).abs() < 1e-12, "{}", p.id_switches_per_minute);
-    let runs: Vec<(u64, f64)> = p.birds.iter().map(|b| (b.bird_id, b.longest_run_secs)).collect();
-    assert_eq!(runs, vec![(1, 40.0), (2, 30.0)]);
-    assert_eq!((p.pct_tracked_over_10s, p.pct_tracked_over_30s, p.pct_tracked_over_60s), (100.0, 50.0, 0.0));
+    // Strictly, bird 2's run breaks at the missed frame; a one-frame gap (< 1 s) does not break
+    // its identity, so its run is the whole minute.
+    let runs: Vec<(u64, f64, f64)> =
+        p.birds.iter().map(|b| (b.bird_id, b.longest_strict_run_secs, b.longest_run_secs)).collect();
+    assert_eq!(runs, vec![(1, 40.0, 40.0), (2, 30.0, 60.0)]);
+    assert_eq!(p.birds[1].track_id, Some(9));
+    assert_eq!((p.pct_tracked_over_10s, p.pct_tracked_over_30s, p.pct_tracked_over_60s), (100.0, 100.0, 0.0));
     let s = p.reprojection.as_ref().unwrap();
     assert_eq!(s.count, 119);
     assert_eq!((s.min_px, s.max_px), (Some(10.0), Some(30.0)));

@@ -11,4 +11,5 @@ mod geometry;
 #[cfg(feature = "gui")]
 mod gui;
 mod project;
+mod track;
 mod video;

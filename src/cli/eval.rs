@@ -131,8 +131,13 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
         p.id_switches, p.id_switches_per_minute, p.minutes
     );
     println!(
-        "  birds tracked continuously > 10 s {:.1} %, > 30 s {:.1} %, > 60 s {:.1} % (of {})",
-        p.pct_tracked_over_10s, p.pct_tracked_over_30s, p.pct_tracked_over_60s, p.gt_birds
+        "  birds tracked continuously > 10 s {:.1} %, > 30 s {:.1} %, > 60 s {:.1} % (of {}; gaps ≤ {} s; > 60 s with no gap {:.1} %)",
+        p.pct_tracked_over_10s,
+        p.pct_tracked_over_30s,
+        p.pct_tracked_over_60s,
+        p.gt_birds,
+        p.continuity_gap_secs,
+        p.pct_tracked_over_60s_strict
     );
     if let Some(s) = &p.reprojection {
         println!(

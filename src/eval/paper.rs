@@ -2,14 +2,20 @@
 //! the share of ground-truth birds tracked continuously for over 10, 30 and 60 s, and
 //! reprojection error statistics.
 //!
-//! "Tracked continuously" for a bird: its longest run of consecutive frames (of its own ground
-//! truth) in which it is matched (motmetrics' matching) to one and the same predicted id; a frame
-//! where it is missed or matched to another id ends the run. ID switches are motmetrics'
-//! `SWITCH` events; minutes are the frames evaluated divided by fps·60.
+//! "Tracked continuously" for a bird: its longest run in which it is matched (motmetrics'
+//! matching) to one and the same predicted id. A match to another id ends the run; so does being
+//! unmatched for longer than [`CONTINUITY_GAP_SECS`] (a short occlusion during which the
+//! prediction strays beyond the match threshold does not break an identity). The run lasts from
+//! its first to its last matched frame. The strict variant (`*_strict`) lets no unmatched frame
+//! pass. ID switches are motmetrics' `SWITCH` events; minutes are the frames evaluated divided by
+//! fps·60.
 
 use super::clear::MotAccumulator;
 use super::DistanceFrame;
 use serde::{Deserialize, Serialize};
+
+/// Longest unmatched stretch a continuous run may contain, seconds.
+pub const CONTINUITY_GAP_SECS: f64 = 1.0;
 
 /// Mean ± std (population), min, max and the share under 25 px of reprojection errors.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
@@ -47,9 +53,41 @@ impl ReprojectionStats {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct BirdRun {
     pub bird_id: u64,
+    /// Longest run allowing unmatched stretches up to [`CONTINUITY_GAP_SECS`].
     pub longest_run_secs: f64,
     /// The predicted id of that run (`None` if never matched).
     pub track_id: Option<u64>,
+    /// Longest run of consecutive matched frames.
+    pub longest_strict_run_secs: f64,
+}
+
+/// Longest run in a bird's history (frame, matched id); `max_gap_frames` unmatched frames may
+/// pass inside a run. Returns (frames from first to last match, id).
+fn longest_run(history: &[(i64, Option<u64>)], max_gap_frames: i64) -> (i64, Option<u64>) {
+    let mut best: (i64, Option<u64>) = (0, None);
+    // The current run: its id, first and last matched frame.
+    let mut run: Option<(u64, i64, i64)> = None;
+    for &(frame, matched) in history {
+        if let Some((id, first, last)) = run {
+            let broken = frame - last - 1 > max_gap_frames || matched.is_some_and(|m| m != id);
+            if broken {
+                run = None;
+            } else if matched == Some(id) {
+                run = Some((id, first, frame));
+            }
+        }
+        if run.is_none() {
+            if let Some(m) = matched {
+                run = Some((m, frame, frame));
+            }
+        }
+        if let Some((id, first, last)) = run {
+            if last - first + 1 > best.0 {
+                best = (last - first + 1, Some(id));
+            }
+        }
+    }
+    best
 }
 
 /// The paper's table.
@@ -62,6 +100,9 @@ pub struct PaperTable {
     pub pct_tracked_over_10s: f64,
     pub pct_tracked_over_30s: f64,
     pub pct_tracked_over_60s: f64,
+    /// As `pct_tracked_over_60s` with no unmatched frame allowed in a run.
+    pub pct_tracked_over_60s_strict: f64,
+    pub continuity_gap_secs: f64,
     pub birds: Vec<BirdRun>,
     /// Reprojection errors of the predictions' triangulated rows (points only).
     pub reprojection: Option<ReprojectionStats>,
@@ -77,34 +118,28 @@ impl PaperTable {
         let metrics = acc.metrics();
         let minutes = frames.len() as f64 / fps / 60.0;
         let mut birds = Vec::new();
+        let max_gap = (CONTINUITY_GAP_SECS * fps).floor() as i64;
         for (bird_id, history) in acc.gt_histories() {
-            let (mut best, mut best_id) = (0usize, None);
-            let (mut run, mut run_id, mut prev_frame): (usize, Option<u64>, Option<i64>) = (0, None, None);
-            for (frame, matched) in history {
-                let continues = matched.is_some() && matched == run_id && prev_frame == Some(frame - 1);
-                run = if continues {
-                    run + 1
-                } else if matched.is_some() {
-                    1
-                } else {
-                    0
-                };
-                run_id = matched;
-                prev_frame = Some(frame);
-                if run > best {
-                    best = run;
-                    best_id = run_id;
-                }
-            }
-            birds.push(BirdRun { bird_id, longest_run_secs: best as f64 / fps, track_id: best_id });
+            // Unmatched frames are explicit in the history; only frames where the bird is absent
+            // from the ground truth are skipped, and those count as gap as well.
+            let (frames, track_id) = longest_run(&history, max_gap);
+            let (strict, _) = longest_run(&history, 0);
+            birds.push(BirdRun {
+                bird_id,
+                longest_run_secs: frames as f64 / fps,
+                track_id,
+                longest_strict_run_secs: strict as f64 / fps,
+            });
         }
-        let pct = |secs: f64| {
+        let pct_of = |secs: f64, strict: bool| {
             if birds.is_empty() {
                 0.0
             } else {
-                100.0 * birds.iter().filter(|b| b.longest_run_secs > secs).count() as f64 / birds.len() as f64
+                let run = |b: &BirdRun| if strict { b.longest_strict_run_secs } else { b.longest_run_secs };
+                100.0 * birds.iter().filter(|b| run(b) > secs).count() as f64 / birds.len() as f64
             }
         };
+        let pct = |secs: f64| pct_of(secs, false);
         Self {
             id_switches: metrics.num_switches,
             minutes,
@@ -113,6 +148,8 @@ impl PaperTable {
             pct_tracked_over_10s: pct(10.0),
             pct_tracked_over_30s: pct(30.0),
             pct_tracked_over_60s: pct(60.0),
+            pct_tracked_over_60s_strict: pct_of(60.0, true),
+            continuity_gap_secs: CONTINUITY_GAP_SECS,
             birds,
             reprojection,
         }

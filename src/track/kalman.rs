@@ -122,6 +122,20 @@ impl Kalman3d {
         }
     }
 
+    /// Scales the acceleration estimate (and its covariance rows and columns) by `factor` — used
+    /// while coasting, so an old manoeuvre is not extrapolated indefinitely.
+    pub fn damp_acceleration(&mut self, factor: f64) {
+        if !(factor.is_finite() && (0.0..=1.0).contains(&factor)) {
+            return;
+        }
+        let mut d = Covariance::identity();
+        for axis in 6..9 {
+            d[(axis, axis)] = factor;
+        }
+        self.state = d * self.state;
+        self.covariance = symmetrise(d * self.covariance * d);
+    }
+
     /// Gating quantities of a 3D observation; `None` for a non-finite input.
     pub fn innovation_3d(&self, observed: &Point3<f64>, std_m: f64) -> Option<Innovation> {
         if !observed.coords.iter().all(|v| v.is_finite()) {

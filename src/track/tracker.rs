@@ -26,6 +26,10 @@ struct LiveTrack {
     confirmed: bool,
     hits: u32,
     misses: u32,
+    /// Whether the last frame updated the track with a triangulated position.
+    last_update_3d: bool,
+    /// The last single-view ray that updated the track: (frame, origin, unit direction).
+    last_ray: Option<(i64, nalgebra::Point3<f64>, nalgebra::Vector3<f64>)>,
     points: Vec<TrackPoint>,
     /// The filter after the last update (gap closing extrapolates from it).
     last_update: Kalman3d,
@@ -63,6 +67,8 @@ pub struct TrackingCounts {
     pub used_single_view: u64,
     pub tentative_tracks_started: u64,
     pub tentative_tracks_dropped: u64,
+    /// Weakly observed tracks that took over a newly confirmed track of their bird.
+    pub hand_overs: u64,
     pub fragments: u64,
 }
 
@@ -124,6 +130,8 @@ fn check_config(c: &TrackingConfig, fps: f64) -> Result<()> {
         ("tracking.gate_chi2_3d", c.gate_chi2_3d),
         ("tracking.gate_chi2_2d", c.gate_chi2_2d),
         ("tracking.max_gate_distance_m", c.max_gate_distance_m),
+        ("tracking.max_single_view_ray_distance_m", c.max_single_view_ray_distance_m),
+        ("tracking.coast_acceleration_decay_secs", c.coast_acceleration_decay_secs),
         ("tracking.gap_close_max_speed_m_per_s", c.gap_close_max_speed_m_per_s),
         ("tracking.gap_close_gate_chi2", c.gap_close_gate_chi2),
         ("tracking.switch_close_distance_m", c.switch_close_distance_m),
@@ -203,14 +211,17 @@ impl Tracker {
             as u64;
 
         self.advance(obs.frame);
-        let cfg = &self.config;
+        let cfg = &self.config.clone();
         let n_tracks = self.live.len();
         let mut updated = vec![false; n_tracks];
 
         // Stage 1: triangulated birds.
         let costs = CostMatrix::from_fn(n_tracks, birds.len(), |t, b| {
             let inn = self.live[t].filter.innovation_3d(&birds[b].position_m, cfg.position_std_m)?;
-            if inn.mahalanobis_sq > cfg.gate_chi2_3d || inn.distance > cfg.max_gate_distance_m {
+            if inn.mahalanobis_sq > cfg.gate_chi2_3d {
+                return None;
+            }
+            if inn.distance > cfg.max_gate_distance_m {
                 return None;
             }
             Some(match cfg.assignment {
@@ -223,11 +234,13 @@ impl Tracker {
             AssignmentMethod::Greedy => greedy_assignment(&costs),
         };
         let mut bird_used = vec![false; birds.len()];
+        let mut updated_3d = vec![false; n_tracks];
         for p in pairs {
             let bird = birds[p.col];
             let track = &mut self.live[p.row];
             if track.filter.update_3d(&bird.position_m, cfg.position_std_m) {
                 updated[p.row] = true;
+                updated_3d[p.row] = true;
                 bird_used[p.col] = true;
                 self.counts.used_3d += 1;
                 track.points.push(TrackPoint {
@@ -253,10 +266,15 @@ impl Tracker {
             let costs = CostMatrix::from_fn(candidates.len(), in_cam.len(), |i, s| {
                 let inn =
                     self.live[candidates[i]].filter.innovation_pixel(camera, &in_cam[s].pixel, cfg.pixel_std_px)?;
-                (inn.mahalanobis_sq <= cfg.gate_chi2_2d).then_some(match cfg.assignment {
-                    AssignmentMethod::Hungarian => inn.cost(),
-                    AssignmentMethod::Greedy => inn.distance,
-                })
+                let ray = &in_cam[s];
+                let to_ray =
+                    (self.live[candidates[i]].filter.position() - ray.ray_origin_m).cross(&ray.ray_direction).norm();
+                (inn.mahalanobis_sq <= cfg.gate_chi2_2d && to_ray <= cfg.max_single_view_ray_distance_m).then_some(
+                    match cfg.assignment {
+                        AssignmentMethod::Hungarian => inn.cost(),
+                        AssignmentMethod::Greedy => inn.distance,
+                    },
+                )
             });
             let pairs = match cfg.assignment {
                 AssignmentMethod::Hungarian => min_cost_assignment(&costs),
@@ -269,6 +287,8 @@ impl Tracker {
                     track.filter.innovation_pixel(camera, &in_cam[p.col].pixel, cfg.pixel_std_px).map(|i| i.distance);
                 if let Some(residual) = residual {
                     if track.filter.update_pixel(camera, &in_cam[p.col].pixel, cfg.pixel_std_px) {
+                        let ray = in_cam[p.col];
+                        track.last_ray = Some((obs.frame, ray.ray_origin_m, ray.ray_direction));
                         single_residuals[t].push(residual);
                         self.counts.used_single_view += 1;
                     }
@@ -292,7 +312,9 @@ impl Tracker {
         }
 
         // Lifecycle of the tracks that were updated.
+        let mut just_confirmed = Vec::new();
         for (t, track) in self.live.iter_mut().enumerate() {
+            track.last_update_3d = updated_3d[t];
             if updated[t] {
                 track.hits += 1;
                 track.misses = 0;
@@ -300,7 +322,20 @@ impl Tracker {
                 if !track.confirmed && track.hits >= cfg.confirm_hits {
                     track.confirmed = true;
                     track.at_confirmation = Some((obs.frame, track.filter.clone()));
+                    just_confirmed.push(t);
                 }
+            }
+        }
+        let handed = self.hand_over(&just_confirmed, &updated_3d);
+        if !handed.is_empty() {
+            for &(_, w) in &handed {
+                updated[w] = true;
+            }
+            let mut merged: Vec<usize> = handed.iter().map(|h| h.0).collect();
+            merged.sort_unstable();
+            for &t in merged.iter().rev() {
+                self.live.remove(t);
+                updated.remove(t);
             }
         }
 
@@ -346,15 +381,59 @@ impl Tracker {
                 confirmed,
                 hits: 1,
                 misses: 0,
+                last_update_3d: true,
+                last_ray: None,
             });
             self.counts.used_3d += 1;
         }
         Ok(())
     }
 
-    /// Predicts every live track to `frame`.
+    /// Hand-over: a track followed only by single views (or coasting) is uncertain along a ray,
+    /// and when its bird is triangulated again the point may lie beyond the distance cap, so a new
+    /// tentative track starts there. Once that track is confirmed (so not a false positive) and
+    /// its position passes the older track's Mahalanobis gate, the older track takes it over:
+    /// the new track's filter and frames replace the older track's since the new one began.
+    /// Returns (absorbed track, the track that took it over) index pairs.
+    fn hand_over(&mut self, just_confirmed: &[usize], updated_3d: &[bool]) -> Vec<(usize, usize)> {
+        let cfg = &self.config;
+        let mut absorbed = Vec::new();
+        let mut taken = vec![false; self.live.len()];
+        for &n in just_confirmed {
+            let position = self.live[n].filter.position();
+            let first_frame = self.live[n].points[0].frame;
+            let best = (0..self.live.len())
+                .filter(|&w| w != n && !taken[w] && self.live[w].confirmed && !updated_3d[w])
+                .filter(|&w| self.live[w].points.first().is_some_and(|p| p.frame < first_frame))
+                .filter_map(|w| {
+                    let inn = self.live[w].filter.innovation_3d(&position, cfg.position_std_m)?;
+                    (inn.mahalanobis_sq <= cfg.gate_chi2_3d).then_some((w, inn.cost()))
+                })
+                .min_by(|a, b| a.1.total_cmp(&b.1));
+            let Some((w, _)) = best else { continue };
+            taken[w] = true;
+            let newer = self.live[n].clone();
+            let older = &mut self.live[w];
+            older.points.retain(|p| p.frame < first_frame);
+            older.points.extend(newer.points);
+            older.filter = newer.filter.clone();
+            older.last_update = newer.filter;
+            older.hits += newer.hits;
+            older.misses = 0;
+            older.last_update_3d = true;
+            absorbed.push((n, w));
+            self.counts.hand_overs += 1;
+        }
+        absorbed
+    }
+
+    /// Predicts every live track one frame on; a coasting track's acceleration decays first.
     fn advance(&mut self, _frame: i64) {
+        let decay = (-self.model.dt_secs / self.config.coast_acceleration_decay_secs).exp();
         for track in &mut self.live {
+            if !track.last_update_3d {
+                track.filter.damp_acceleration(decay);
+            }
             track.filter.predict(&self.model);
         }
     }
