@@ -11,6 +11,9 @@
 //!   consecutive rows. Score: 1 + speed / `max_plausible_speed_m_per_s`.
 //! - `gap_link`: gap closing joined two fragments here. Score: the link's Mahalanobis² divided by
 //!   its gate (0…1), + 0.5 per second of gap.
+//! - `track_start` / `track_end`: a track begins after the first frame of the run or ends before
+//!   its last — where one bird's identity may have passed to another track. Score 0.5, + 0.5 when
+//!   another track ends (for a start) or starts (for an end) within one second.
 
 use super::gap_closing::GapLink;
 use super::{PointSource, Trajectory};
@@ -26,6 +29,8 @@ pub enum SwitchKind {
     Crossing,
     SpeedJump,
     GapLink,
+    TrackStart,
+    TrackEnd,
 }
 
 /// One row of `id_switch_candidates.csv`.
@@ -145,6 +150,37 @@ pub fn find_candidates(
             kind: SwitchKind::GapLink,
             score: (l.mahalanobis_sq / cfg.gap_close_gate_chi2).clamp(0.0, 1.0) + 0.5 * l.gap_secs,
         });
+    }
+    let first = trajectories.iter().map(|t| t.first_frame()).min().unwrap_or(0);
+    let last = trajectories.iter().map(|t| t.last_frame()).max().unwrap_or(0);
+    let second = fps.round() as i64;
+    for t in trajectories {
+        if t.first_frame() > first {
+            let near = trajectories.iter().any(|o| {
+                o.track_id != t.track_id && (o.last_frame() - t.first_frame()).abs() <= second && o.last_frame() < last
+            });
+            out.push(IdSwitchCandidate {
+                frame: t.first_frame(),
+                track_a: t.track_id,
+                track_b: None,
+                kind: SwitchKind::TrackStart,
+                score: if near { 1.0 } else { 0.5 },
+            });
+        }
+        if t.last_frame() < last {
+            let near = trajectories.iter().any(|o| {
+                o.track_id != t.track_id
+                    && (o.first_frame() - t.last_frame()).abs() <= second
+                    && o.first_frame() > first
+            });
+            out.push(IdSwitchCandidate {
+                frame: t.last_frame(),
+                track_a: t.track_id,
+                track_b: None,
+                kind: SwitchKind::TrackEnd,
+                score: if near { 1.0 } else { 0.5 },
+            });
+        }
     }
     sort_worst_first(&mut out);
     out

@@ -215,24 +215,34 @@ impl Tracker {
         let n_tracks = self.live.len();
         let mut updated = vec![false; n_tracks];
 
-        // Stage 1: triangulated birds.
-        let costs = CostMatrix::from_fn(n_tracks, birds.len(), |t, b| {
-            let inn = self.live[t].filter.innovation_3d(&birds[b].position_m, cfg.position_std_m)?;
-            if inn.mahalanobis_sq > cfg.gate_chi2_3d {
-                return None;
+        // Stage 1: triangulated birds — confirmed tracks first, then tentative ones with what is
+        // left (a fresh, uncertain track never takes a point from an established one).
+        let mut pairs = Vec::new();
+        let mut taken = vec![false; birds.len()];
+        for confirmed in [true, false] {
+            let rows: Vec<usize> = (0..n_tracks).filter(|&t| self.live[t].confirmed == confirmed).collect();
+            let costs = CostMatrix::from_fn(rows.len(), birds.len(), |i, b| {
+                if taken[b] {
+                    return None;
+                }
+                let inn = self.live[rows[i]].filter.innovation_3d(&birds[b].position_m, cfg.position_std_m)?;
+                if inn.mahalanobis_sq > cfg.gate_chi2_3d || inn.distance > cfg.max_gate_distance_m {
+                    return None;
+                }
+                Some(match cfg.assignment {
+                    AssignmentMethod::Hungarian => inn.cost(),
+                    AssignmentMethod::Greedy => inn.distance,
+                })
+            });
+            let stage = match cfg.assignment {
+                AssignmentMethod::Hungarian => min_cost_assignment(&costs),
+                AssignmentMethod::Greedy => greedy_assignment(&costs),
+            };
+            for p in stage {
+                taken[p.col] = true;
+                pairs.push(crate::track::assignment::Pair { row: rows[p.row], ..p });
             }
-            if inn.distance > cfg.max_gate_distance_m {
-                return None;
-            }
-            Some(match cfg.assignment {
-                AssignmentMethod::Hungarian => inn.cost(),
-                AssignmentMethod::Greedy => inn.distance,
-            })
-        });
-        let pairs = match cfg.assignment {
-            AssignmentMethod::Hungarian => min_cost_assignment(&costs),
-            AssignmentMethod::Greedy => greedy_assignment(&costs),
-        };
+        }
         let mut bird_used = vec![false; birds.len()];
         let mut updated_3d = vec![false; n_tracks];
         for p in pairs {
