@@ -14,4 +14,5 @@ mod landmarks;
 mod matching;
 mod project;
 mod synth;
+mod track;
 mod video;
