@@ -63,11 +63,15 @@ pub struct TriangulationConfig {
     pub max_view_residual_px: f64,
     /// Points whose rays meet at less than this angle are ill-conditioned and rejected, degrees.
     pub min_ray_angle_deg: f64,
+    /// A triangulated bird must lie inside the box spanned by the project's known calibration
+    /// points (the enclosure frame) grown by this margin, metres; a point outside the aviary is
+    /// a wrong association. Negative turns the check off.
+    pub volume_margin_m: f64,
 }
 
 impl Default for TriangulationConfig {
     fn default() -> Self {
-        Self { refine: true, max_view_residual_px: 15.0, min_ray_angle_deg: 1.0 }
+        Self { refine: true, max_view_residual_px: 15.0, min_ray_angle_deg: 1.0, volume_margin_m: 0.2 }
     }
 }
 

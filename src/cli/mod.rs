@@ -5,6 +5,7 @@ mod calibrate;
 pub mod eval;
 mod match_cmd;
 mod project_cmd;
+pub mod run_cmd;
 mod synth;
 
 use clap::{Parser, Subcommand};
@@ -65,6 +66,19 @@ pub enum Command {
     /// Write the built-in synthetic aviary (videos, calibration, landmarks, ground truth,
     /// simulated detections) as a ready-to-open project.
     Synth(synth::SynthArgs),
+    /// Run the whole engine (matching, triangulation, tracking) and write a run folder.
+    Run {
+        project: PathBuf,
+        /// Frame range `a..b` (end exclusive); default all frames.
+        #[arg(long, value_name = "A..B")]
+        frames: Option<String>,
+        /// Output folder (default PROJECT/runs/run-YYYYMMDD-HHMMSS).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Associate box centres without SIFT (fast path for long runs; no video decoding).
+        #[arg(long)]
+        fast: bool,
+    },
     /// Camera calibration.
     Calibrate {
         #[command(subcommand)]
@@ -82,6 +96,13 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Some(Command::New { dir, name, cameras }) => project_cmd::new_project(&dir, name, &cameras),
         Some(Command::Check { project, count_frames, json }) => project_cmd::check(&project, count_frames, json),
         Some(Command::Calibrate { command }) => calibrate::run(command),
+        Some(Command::Run { project, frames, out, fast }) => {
+            if fast {
+                run_cmd::run_project_fast(&project, frames.as_deref(), out).map(|_| ())
+            } else {
+                run_cmd::run_project(&project, frames.as_deref(), out, false).map(|_| ())
+            }
+        }
         Some(Command::Match { project, frames, pair, fast, json }) => {
             match_cmd::run(&project, frames.as_deref(), pair.as_deref(), fast, json)
         }

@@ -7,6 +7,9 @@ use super::pair::PairMatches;
 use serde::Serialize;
 use std::collections::BTreeMap;
 
+/// Accepts or refuses a set of `(camera_index, box_index)` views as one bird.
+pub type ViewCheck<'a> = &'a dyn Fn(&[(usize, usize)]) -> bool;
+
 /// One bird as seen by several cameras: `(camera_index, box_index)` pairs, sorted by camera.
 #[derive(Debug, Clone, PartialEq, Eq, Serialize)]
 pub struct BirdObservation {
@@ -47,7 +50,7 @@ pub fn associate(pairs: &[PairMatches], boxes_per_camera: &[usize]) -> Vec<BirdO
 pub fn associate_checked(
     pairs: &[PairMatches],
     boxes_per_camera: &[usize],
-    consistent: &dyn Fn(&[(usize, usize)]) -> bool,
+    consistent: ViewCheck<'_>,
 ) -> Vec<BirdObservation> {
     let mut offsets = Vec::with_capacity(boxes_per_camera.len());
     let mut total = 0;

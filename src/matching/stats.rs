@@ -160,10 +160,7 @@ impl ObservationStats {
     }
 }
 
-pub fn observation_stats(
-    obs: &[BirdObservation],
-    bird: BoxTruth<'_>,
-) -> ObservationStats {
+pub fn observation_stats(obs: &[BirdObservation], bird: BoxTruth<'_>) -> ObservationStats {
     let mut s = ObservationStats::default();
     for o in obs {
         s.observations += 1;

@@ -64,6 +64,8 @@ pub struct Pipeline {
     extractors: Vec<FeatureExtractor>,
     /// Cameras that take part in at least one pair.
     pub involved: Vec<bool>,
+    /// Where birds can be: the calibration points' bounding box grown by the margin (min, max).
+    pub volume_m: Option<([f64; 3], [f64; 3])>,
     pub warnings: Vec<String>,
 }
 
@@ -135,6 +137,19 @@ impl Pipeline {
         }
         let extractors = (0..n).map(|_| FeatureExtractor::new(&config.features)).collect::<Result<Vec<_>>>()?;
         let involved = (0..n).map(|c| pairs.iter().any(|p| p.camera_a == c || p.camera_b == c)).collect();
+        let known = crate::project::load_world_points_for(project)?;
+        let margin = config.triangulation.volume_margin_m;
+        let volume_m = (known.len() >= 2 && margin >= 0.0).then(|| {
+            let mut lo = [f64::INFINITY; 3];
+            let mut hi = [f64::NEG_INFINITY; 3];
+            for p in &known {
+                for (k, v) in [p.x_m, p.y_m, p.z_m].into_iter().enumerate() {
+                    lo[k] = lo[k].min(v - margin);
+                    hi[k] = hi[k].max(v + margin);
+                }
+            }
+            (lo, hi)
+        });
         Ok(Self {
             config,
             camera_names: project.spec.cameras.iter().map(|c| c.name.clone()).collect(),
@@ -145,6 +160,7 @@ impl Pipeline {
             pairs,
             extractors,
             involved,
+            volume_m,
             warnings,
         })
     }
@@ -201,7 +217,10 @@ impl Pipeline {
         }
         let counts: Vec<usize> = boxes.iter().map(|b| b.len()).collect();
         let max_res = self.config.matching.association_max_residual_px;
-        let tri_cfg = crate::config::TriangulationConfig { max_view_residual_px: f64::INFINITY, ..self.config.triangulation.clone() };
+        let tri_cfg = crate::config::TriangulationConfig {
+            max_view_residual_px: f64::INFINITY,
+            ..self.config.triangulation.clone()
+        };
         let cameras = &self.cameras;
         let consistent = |views: &[(usize, usize)]| -> bool {
             if max_res <= 0.0 {
@@ -237,7 +256,9 @@ impl Pipeline {
                 })
                 .collect();
             let box_of = |c: usize| obs.views.iter().find(|v| v.0 == c).map(|v| v.1).unwrap_or(0);
-            if let Some(t) = triangulate(&views, &self.config.triangulation) {
+            let inside =
+                |p: &[f64; 3]| self.volume_m.is_none_or(|(lo, hi)| (0..3).all(|k| p[k] >= lo[k] && p[k] <= hi[k]));
+            if let Some(t) = triangulate(&views, &self.config.triangulation).filter(|t| inside(&t.point_in_world)) {
                 for &c in &t.used_views {
                     used[c][box_of(c)] = true;
                 }
@@ -334,7 +355,8 @@ impl StatsAccumulator {
             self.all.add(&s);
         }
         self.observations.add(&observation_stats(&result.observations, &bird));
-        let birds: Vec<BirdObservation> = result.birds.iter().map(|b| BirdObservation { views: b.views.clone() }).collect();
+        let birds: Vec<BirdObservation> =
+            result.birds.iter().map(|b| BirdObservation { views: b.views.clone() }).collect();
         self.birds.add(&observation_stats(&birds, &bird));
     }
 
