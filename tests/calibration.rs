@@ -231,3 +231,34 @@ fn bad_chessboard_pattern_is_a_usage_error() {
     assert!(Chessboard::parse("1x6", 0.025).is_err());
     assert!(Chessboard::parse("9x6", -1.0).is_err());
 }
+
+#[test]
+fn chessboard_intrinsics_from_frames_of_a_video() {
+    use opencv::prelude::*;
+    let dir = tempdir();
+    let path = dir.path().join("board.avi");
+    let fourcc = opencv::videoio::VideoWriter::fourcc('M', 'J', 'P', 'G').unwrap();
+    let mut writer =
+        opencv::videoio::VideoWriter::new(&path, fourcc, 5.0, opencv::core::Size::new(640, 480), true).unwrap();
+    assert!(writer.is_opened().unwrap(), "MJPG writer unavailable");
+    let mut files: Vec<_> = std::fs::read_dir(calib_ref().join("images"))
+        .unwrap()
+        .flatten()
+        .map(|e| e.path())
+        .filter(|p| p.extension().is_some_and(|e| e == "jpg"))
+        .collect();
+    files.sort();
+    for f in &files {
+        let img = opencv::imgcodecs::imread(f, opencv::imgcodecs::IMREAD_COLOR).unwrap();
+        writer.write(&img).unwrap();
+    }
+    writer.release().unwrap();
+    let cfg = CalibrationConfig::default();
+    let d = aviary::calib::intrinsics::corners_from_video(&path, None, &board(), &cfg, &|_, _| {}).unwrap();
+    assert!(d.views.len() >= 10, "board found in {} of {} frames", d.views.len(), files.len());
+    let result = calibrate(&d.views, d.image_size, d.missing).unwrap();
+    // JPEG compression of the frames moves corners by a fraction of a pixel.
+    assert!(result.rms_px < 0.6, "RMS {}", result.rms_px);
+    assert!((result.k[0][0] - 536.07).abs() < 5.0, "fx {}", result.k[0][0]);
+    assert!((result.k[0][2] - 342.37).abs() < 5.0, "cx {}", result.k[0][2]);
+}
