@@ -129,7 +129,13 @@ fn camera_rays_invert_the_calibrated_projection() {
 
 #[test]
 fn landmark_pixels_land_on_the_rendered_frame_bars() {
-    let synth = Synth::new(&small_config(3)).unwrap();
+    for seed in [3, 9, 21] {
+        landmarks_on_bars(seed);
+    }
+}
+
+fn landmarks_on_bars(seed: u64) {
+    let synth = Synth::new(&small_config(seed)).unwrap();
     let clicks = synth.image_points(&synth.scene.landmarks);
     let mut checked = 0;
     for (c, cam) in synth.scene.cameras.iter().enumerate() {
@@ -137,7 +143,14 @@ fn landmark_pixels_land_on_the_rendered_frame_bars() {
         for lm in &synth.scene.landmarks {
             let Some(ImagePoint::Placed { x_px, y_px }) = clicks.get(&cam.name, &lm.name) else { continue };
             let (x, y) = (x_px.round() as usize, y_px.round() as usize);
-            assert!(is_bar(&synth, &view, x, y), "{} {}: pixel ({x},{y}) is not a bar", cam.name, lm.name);
+            let what = view.primitive[y * view.width + x];
+            let what = synth.scene.primitives.get(what as usize).map(|p| format!("{:?}", p.material));
+            assert!(
+                is_bar(&synth, &view, x, y),
+                "seed {seed} {} {}: pixel ({x},{y}) from ({x_px:.2},{y_px:.2}) is {what:?}, not a bar",
+                cam.name,
+                lm.name
+            );
             // The renderer's own ray through the landmark pixel first meets a bar that holds the
             // joint, in front of the joint's centre.
             let ray = synth.rays[c].ray(x_px, y_px).unwrap();
@@ -294,4 +307,43 @@ fn sift_finds_structure_on_a_rendered_frame_like_on_the_real_footage() {
     eprintln!("SIFT keypoints at 640×360: synthetic {synthetic:?}, real {real:?}");
     assert!(synthetic.iter().all(|&n| n >= 200), "synthetic frames have too little texture: {synthetic:?}");
     assert!(s * 3 >= r && s <= r * 3, "synthetic {s} vs real {r} keypoints differ by more than 3×");
+}
+
+#[test]
+fn written_frames_are_the_rendered_frames() {
+    // Lossless PNG frames: bit-exact, read back through the project's own frame source.
+    let mut cfg =
+        SynthConfig { birds: 5, duration_secs: 0.2, cameras: 2, width_px: 320, height_px: 180, ..small_config(8) };
+    cfg.render.png_frames = true;
+    let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join(format!("synth-png-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    generate(&dir, &cfg, &|_| {}).unwrap();
+    let project = Project::open(&dir).unwrap();
+    let synth = Synth::new(&cfg).unwrap();
+    for (c, spec) in project.spec.cameras.iter().enumerate() {
+        assert!(spec.source.ends_with("%06d.png"), "{}", spec.source);
+        let mut source = aviary::video::open_camera(&project, spec).unwrap();
+        assert_eq!(source.info().frame_count, 6);
+        let view = synth.render_static(c, true);
+        for f in [0, 5] {
+            let mat = source.read(f).unwrap();
+            let expected = synth.render_frame(c, &view, f);
+            assert!(mat.data_bytes().unwrap() == expected.bgr.as_slice(), "{} frame {f}", spec.name);
+        }
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+
+    // The shared project's H.264 video decodes close to the render (same colour order and layout).
+    let dir = project_dir();
+    let project = Project::open(dir).unwrap();
+    let synth = Synth::new(&small_config(5)).unwrap();
+    let spec = &project.spec.cameras[1];
+    let mut video = aviary::video::open_camera(&project, spec).unwrap();
+    assert_eq!(video.info().frame_count, 15);
+    let decoded = video.read(4).unwrap();
+    let expected = synth.render_frame(1, &synth.render_static(1, true), 4);
+    let bytes = decoded.data_bytes().unwrap();
+    let mean_abs =
+        bytes.iter().zip(&expected.bgr).map(|(a, b)| (*a as f64 - *b as f64).abs()).sum::<f64>() / bytes.len() as f64;
+    assert!(mean_abs < 6.0, "decoded video differs from the render by {mean_abs:.2} levels on average");
 }

@@ -26,6 +26,9 @@ pub struct SynthArgs {
     /// Skip rendering: write calibration, ground truth and simulated detections only.
     #[arg(long)]
     pub no_video: bool,
+    /// Write lossless PNG frame folders instead of MP4 videos (exact pixels, much larger).
+    #[arg(long)]
+    pub png: bool,
     /// Image size WIDTHxHEIGHT (default 1920x1080; smaller sizes scale the lenses).
     #[arg(long, value_name = "WxH")]
     pub size: Option<String>,
@@ -43,6 +46,7 @@ pub fn run(args: SynthArgs) -> anyhow::Result<()> {
         ..Default::default()
     };
     config.render_video = !args.no_video;
+    config.render.png_frames = args.png;
     if let Some(size) = &args.size {
         let parsed =
             size.split_once(['x', 'X']).and_then(|(w, h)| Some((w.trim().parse().ok()?, h.trim().parse().ok()?)));
@@ -73,7 +77,7 @@ pub fn run(args: SynthArgs) -> anyhow::Result<()> {
     }
     let video = match &summary.video {
         VideoOutput::Mp4 { fourcc } => format!("MP4 ({fourcc})"),
-        VideoOutput::Frames => "PNG frame folders (no working video codec)".into(),
+        VideoOutput::Frames => "PNG frame folders".into(),
         VideoOutput::None => "none (--no-video)".into(),
     };
     println!(

@@ -141,11 +141,14 @@ pub struct RenderConfig {
     /// Without video, a bird's visibility is sampled on at most this many pixels per box side
     /// (every pixel when the box is smaller). Default 12.
     pub no_video_grid: u32,
+    /// Write lossless PNG frame folders (`frames/<cam>/%06d.png`) instead of MP4: exact pixels for
+    /// evaluation, about ten times the disk space. Default off.
+    pub png_frames: bool,
 }
 
 impl Default for RenderConfig {
     fn default() -> Self {
-        Self { static_samples: 4, bird_samples: 4, noise_std: 1.5, no_video_grid: 12 }
+        Self { static_samples: 4, bird_samples: 4, noise_std: 1.5, no_video_grid: 12, png_frames: false }
     }
 }
 

@@ -138,8 +138,9 @@ impl Synth {
         )
     }
 
-    /// The pixel of a named static point in a camera, when it is inside the image and the first
-    /// surface the camera's ray meets is a frame bar that contains the point.
+    /// The pixel of a named static point in a camera, when it is inside the image, the first
+    /// surface the camera's ray meets is a frame bar that contains the point, and the rays half a
+    /// pixel around it also meet a bar (a joint half hidden behind a twig is not clickable).
     pub fn visible_point(&self, cam: usize, point: &Point3<f64>) -> Option<nalgebra::Point2<f64>> {
         let camera = &self.scene.cameras[cam];
         let pixel = render::project_inside(camera, point)?;
@@ -148,7 +149,19 @@ impl Synth {
         let ray = Ray { origin, dir: offset.normalize() };
         let (i, _) = self.scene.intersect(&ray, offset.norm() + 0.1)?;
         let prim = &self.scene.primitives[i];
-        (prim.material == Material::Bar && prim.shape.contains(point, 1e-9)).then_some(pixel)
+        if !(prim.material == Material::Bar && prim.shape.contains(point, 1e-9)) {
+            return None;
+        }
+        for (dx, dy) in
+            [(-0.5, -0.5), (0.0, -0.5), (0.5, -0.5), (-0.5, 0.0), (0.5, 0.0), (-0.5, 0.5), (0.0, 0.5), (0.5, 0.5)]
+        {
+            let around = self.rays[cam].ray(pixel.x + dx, pixel.y + dy)?;
+            let (_, seen) = self.scene.depth(&around);
+            if !seen.is_some_and(|k| self.scene.primitives[k].material == Material::Bar) {
+                return None;
+            }
+        }
+        Some(pixel)
     }
 
     /// Named points as image points of every camera (`Skipped` where not visible).
@@ -180,7 +193,7 @@ pub struct Progress {
 pub enum VideoOutput {
     /// MP4 through OpenCV with this FourCC.
     Mp4 { fourcc: String },
-    /// PNG frame folders (no working codec).
+    /// PNG frame folders (asked for, or no working codec).
     Frames,
     /// `--no-video`.
     None,
@@ -270,7 +283,9 @@ pub fn generate(out_dir: &Path, config: &SynthConfig, progress: &(dyn Fn(&Progre
     let cameras: Vec<String> = synth.scene.cameras.iter().map(|c| c.name.clone()).collect();
     let scale = config.width_px as f64 / 1920.0;
 
-    let video = if config.render_video {
+    let video = if config.render_video && config.render.png_frames {
+        VideoOutput::Frames
+    } else if config.render_video {
         match probe_codec(out_dir, config)? {
             Some(fourcc) => VideoOutput::Mp4 { fourcc },
             None => VideoOutput::Frames,

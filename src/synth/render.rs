@@ -135,17 +135,24 @@ pub fn render_static(scene: &Scene, rays: &CameraRays, samples: u32, colour: boo
             let mut p_row = vec![u32::MAX; w];
             let mut c_row = if colour { vec![0u8; w * 3] } else { Vec::new() };
             for x in 0..w {
-                if let Some(ray) = rays.ray(x as f64, y as f64) {
-                    let (t, prim) = scene.depth(&ray);
-                    d_row[x] = t as f32;
-                    p_row[x] = prim.map(|i| i as u32).unwrap_or(u32::MAX);
-                }
-                if colour {
+                if !colour {
+                    if let Some(ray) = rays.ray(x as f64, y as f64) {
+                        let (t, prim) = scene.depth(&ray);
+                        d_row[x] = t as f32;
+                        p_row[x] = prim.map(|i| i as u32).unwrap_or(u32::MAX);
+                    }
+                } else {
                     let mut acc = Vector3::zeros();
                     let mut n = 0.0;
-                    for (dx, dy) in SUBSAMPLES.iter().take(n_sub) {
+                    for (k, (dx, dy)) in SUBSAMPLES.iter().take(n_sub).enumerate() {
                         if let Some(ray) = rays.ray(x as f64 + dx, y as f64 + dy) {
-                            acc += scene.shade(&ray, rays.pixel_angle);
+                            let seen = scene.shade_and_depth(&ray, rays.pixel_angle);
+                            if k == 0 {
+                                // The pixel-centre ray also gives the depth and id buffers.
+                                d_row[x] = seen.depth as f32;
+                                p_row[x] = seen.primitive.map(|i| i as u32).unwrap_or(u32::MAX);
+                            }
+                            acc += seen.colour;
                             n += 1.0;
                         }
                     }
@@ -292,46 +299,78 @@ pub fn render_frame(
     for (i, _, bx) in &order {
         let bird = &birds[*i];
         let (x0, y0, x1, y1) = pixel_range(bx, w, h);
+        let rw = (x1 - x0 + 1) as usize;
+        let rh = (y1 - y0 + 1) as usize;
+        // Pass 1: the pixel-centre rays decide the z-buffer, the id buffer and the silhouette.
+        let mut centre: Vec<Option<(f64, usize, Vector3<f64>, Ray)>> = vec![None; rw * rh];
+        let mut depth_before = vec![f64::INFINITY; rw * rh];
         for y in y0..=y1 {
             for x in x0..=x1 {
-                let inside = x >= 0 && y >= 0 && (x as usize) < w && (y as usize) < h;
                 let Some(ray) = rays.ray(x as f64, y as f64) else { continue };
-                let centre_hit = bird.intersect(&ray);
-                if centre_hit.is_some() {
-                    silhouette[*i] += 1;
-                }
-                if !inside {
-                    continue;
-                }
-                let idx = y as usize * w + x as usize;
-                let depth_before = depth[idx] as f64;
-                if let Some((t, _, _)) = centre_hit {
-                    if t < depth_before {
+                let Some((t, part, u)) = bird.intersect(&ray) else { continue };
+                silhouette[*i] += 1;
+                let r = (y - y0) as usize * rw + (x - x0) as usize;
+                centre[r] = Some((t, part, u, ray));
+                if x >= 0 && y >= 0 && (x as usize) < w && (y as usize) < h {
+                    let idx = y as usize * w + x as usize;
+                    depth_before[r] = depth[idx] as f64;
+                    if t < depth_before[r] {
                         depth[idx] = t as f32;
                         bird_id[idx] = (*i + 1) as u16;
                     }
                 }
-                // Colour: average of the sub-rays that hit the bird in front of the scene.
-                let mut acc = Vector3::zeros();
-                let mut hits = 0;
-                for (k, (dx, dy)) in SUBSAMPLES.iter().take(n_sub).enumerate() {
-                    let hit = if k == 0 {
-                        centre_hit.map(|hh| (hh, ray))
-                    } else {
-                        rays.ray(x as f64 + dx, y as f64 + dy).and_then(|r| bird.intersect(&r).map(|hh| (hh, r)))
-                    };
-                    if let Some(((t, part, u), r)) = hit {
-                        if t < depth_before {
-                            let p = &bird.parts[part];
-                            let n = p.shape.normal_at(&u);
-                            let n = if n.dot(&r.dir) > 0.0 { -n } else { n };
-                            acc += bird_colour(p.part, &u, bird.brightness) * light(&n);
+            }
+        }
+        // Pass 2: colour. Inside the silhouette one ray per pixel; on its edge (a pixel whose
+        // centre status differs from a neighbour's) the sub-pixel rays give antialiased coverage.
+        let shade = |hit: &(f64, usize, Vector3<f64>, Ray)| {
+            let (_, part, u, r) = hit;
+            let p = &bird.parts[*part];
+            let n = p.shape.normal_at(u);
+            let n = if n.dot(&r.dir) > 0.0 { -n } else { n };
+            bird_colour(p.part, u, bird.brightness) * light(&n)
+        };
+        for y in y0.max(0)..=y1.min(h as i64 - 1) {
+            for x in x0.max(0)..=x1.min(w as i64 - 1) {
+                let (rx, ry) = ((x - x0) as usize, (y - y0) as usize);
+                let r = ry * rw + rx;
+                let here = centre[r].is_some();
+                let neighbour = |dx: i64, dy: i64| {
+                    let (nx, ny) = (rx as i64 + dx, ry as i64 + dy);
+                    nx >= 0
+                        && ny >= 0
+                        && (nx as usize) < rw
+                        && (ny as usize) < rh
+                        && centre[ny as usize * rw + nx as usize].is_some()
+                };
+                let edge = [(-1, 0), (1, 0), (0, -1), (0, 1)].iter().any(|&(dx, dy)| neighbour(dx, dy) != here);
+                let idx = y as usize * w + x as usize;
+                // The depth behind this bird at this pixel (the z-buffer before pass 1 wrote it).
+                let behind = if here { depth_before[r] } else { depth[idx] as f64 };
+                let (acc, hits, n) = if edge && n_sub > 1 {
+                    let mut acc = Vector3::zeros();
+                    let mut hits = 0;
+                    for (k, (dx, dy)) in SUBSAMPLES.iter().take(n_sub).enumerate() {
+                        let hit = if k == 0 {
+                            centre[r]
+                        } else {
+                            rays.ray(x as f64 + dx, y as f64 + dy)
+                                .and_then(|ray| bird.intersect(&ray).map(|(t, part, u)| (t, part, u, ray)))
+                        };
+                        if let Some(hh) = hit.filter(|hh| hh.0 < behind) {
+                            acc += shade(&hh);
                             hits += 1;
                         }
                     }
-                }
+                    (acc, hits, n_sub)
+                } else {
+                    match centre[r].filter(|hh| hh.0 < behind) {
+                        Some(hh) => (shade(&hh), 1, 1),
+                        None => (Vector3::zeros(), 0, 1),
+                    }
+                };
                 if hits > 0 {
-                    let cover = hits as f64 / n_sub as f64;
+                    let cover = hits as f64 / n as f64;
                     let c = acc / hits as f64;
                     let px = &mut bgr[3 * idx..3 * idx + 3];
                     for (ch, value) in [c.z, c.y, c.x].into_iter().enumerate() {

@@ -78,6 +78,14 @@ pub struct Bowl {
     pub r: f64,
 }
 
+/// What a ray sees: colour, distance to the first opaque surface and that surface's primitive.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Shaded {
+    pub colour: Rgb,
+    pub depth: f64,
+    pub primitive: Option<usize>,
+}
+
 /// The static scene.
 #[derive(Debug, Clone)]
 pub struct Scene {
@@ -291,8 +299,18 @@ impl Scene {
             (-(w + NEIGHBOUR_GAP_M) + 0.5, l - 0.7, 0.45, 0.8),
         ];
         for (x, y, r, hz) in trees {
+            // A cut pine: a main body and a ring of smaller lobes, for a ragged outline.
             let e = Ellipsoid::new(Point3::new(x, y, hz), Matrix3::identity(), Vector3::new(r, r * 0.9, hz));
             prims.push(Primitive { shape: Shape::Ellipsoid(e), material: Material::Foliage });
+            for k in 0..7 {
+                let a = k as f64 / 7.0 * std::f64::consts::TAU + rng.range(-0.3, 0.3);
+                let z = hz * rng.range(0.5, 1.5);
+                let spread = r * (1.0 - ((z - hz) / hz).powi(2)).max(0.2).sqrt() * 0.85;
+                let c = Point3::new(x + spread * a.cos(), y + spread * a.sin(), z);
+                let lobe = r * rng.range(0.3, 0.45);
+                let e = Ellipsoid::new(c, Matrix3::identity(), Vector3::new(lobe, lobe, lobe * 1.3));
+                prims.push(Primitive { shape: Shape::Ellipsoid(e), material: Material::Foliage });
+            }
         }
 
         // Cameras, and their bodies (so each camera sees the others, as in the real footage).
@@ -342,17 +360,22 @@ impl Scene {
     /// The colour seen along a ray (opaque surface, then the mesh layers in front of it).
     /// `pixel_angle` is the angle one pixel subtends, radians (for texture band-limiting).
     pub fn shade(&self, ray: &Ray, pixel_angle: f64) -> Rgb {
+        self.shade_and_depth(ray, pixel_angle).colour
+    }
+
+    /// The colour seen along a ray together with [`Scene::depth`]'s answer for it.
+    pub fn shade_and_depth(&self, ray: &Ray, pixel_angle: f64) -> Shaded {
         let ground = ground_t(ray);
-        let (t_hit, colour) = match self.intersect(ray, ground) {
-            Some((i, hit)) => (hit.t, self.shade_primitive(ray, i, &hit, pixel_angle)),
+        let (t_hit, primitive, colour) = match self.intersect(ray, ground) {
+            Some((i, hit)) => (hit.t, Some(i), self.shade_primitive(ray, i, &hit, pixel_angle)),
             None if ground.is_finite() => {
                 let p = ray.origin + ray.dir * ground;
                 let foot = ground * pixel_angle / ray.dir.z.abs().max(0.15);
-                (ground, self.ground_colour(p.x, p.y, foot) * light(&Vector3::z()))
+                (ground, None, self.ground_colour(p.x, p.y, foot) * light(&Vector3::z()))
             }
-            None => (f64::INFINITY, self.environment(ray, pixel_angle)),
+            None => (f64::INFINITY, None, self.environment(ray, pixel_angle)),
         };
-        self.composite_mesh(ray, t_hit, colour, pixel_angle)
+        Shaded { colour: self.composite_mesh(ray, t_hit, colour, pixel_angle), depth: t_hit, primitive }
     }
 
     fn ground_colour(&self, x: f64, y: f64, foot: f64) -> Rgb {
@@ -366,7 +389,7 @@ impl Scene {
         } else if on_pad {
             // Older, dirtier concrete outside, with leaf litter.
             let c = texture::concrete(x + 50.0, y + 50.0, foot, seed ^ 0xABC) * 0.92;
-            let (cover, _) = texture::spots2(x, y, 0.12, 0.3, (0.01, 0.025), foot, seed ^ 0xDEF);
+            let (cover, _) = texture::spots2(x, y, 0.1, 0.12, (0.004, 0.012), foot, seed ^ 0xDEF);
             texture::mix(&c, &rgb(0.45, 0.36, 0.25), cover)
         } else {
             texture::grass(x, y, foot, seed)
@@ -434,8 +457,9 @@ impl Scene {
             let arc = angle * ENV_RADIUS_M;
             let seed = self.texture_seed;
             let tree_h = 3.0
-                + 7.0 * texture::value_noise2(arc / 9.0, 0.0, seed ^ 91)
-                + 2.5 * texture::value_noise2(arc / 1.7, 1.0, seed ^ 92);
+                + 6.0 * texture::value_noise2(arc / 9.0, 0.0, seed ^ 91)
+                + 2.5 * texture::value_noise2(arc / 1.7, 1.0, seed ^ 92)
+                + 1.2 * texture::value_noise2(arc / 0.35, 2.0, seed ^ 95);
             if p.z < tree_h {
                 let foot = t * pixel_angle;
                 let q = Point3::new(arc, p.z, 0.0);
@@ -504,8 +528,9 @@ fn linspace(a: f64, b: f64, step: f64) -> impl Iterator<Item = f64> {
 fn frame_bars(x0: f64, cfg: &SynthConfig, with_door: bool) -> Vec<Aabb> {
     let s = &cfg.scene;
     let (w, l, h, hb) = (s.width_m, s.length_m, s.height_m, s.bar_m / 2.0);
+    // Posts stand on the floor; the bottom rails rest on it (centre line at half a bar).
     let post = |x: f64, y: f64, z_top: f64| {
-        Aabb::new(Point3::new(x0 + x - hb, y - hb, -hb), Point3::new(x0 + x + hb, y + hb, z_top + hb))
+        Aabb::new(Point3::new(x0 + x - hb, y - hb, 0.0), Point3::new(x0 + x + hb, y + hb, z_top + hb))
     };
     let along_y = |x: f64, z: f64, ya: f64, yb: f64| {
         Aabb::new(Point3::new(x0 + x - hb, ya - hb, z - hb), Point3::new(x0 + x + hb, yb + hb, z + hb))
@@ -520,7 +545,7 @@ fn frame_bars(x0: f64, cfg: &SynthConfig, with_door: bool) -> Vec<Aabb> {
         bars.push(post(x, y, h));
     }
     bars.push(post(w / 2.0, l, h));
-    for z in [0.0, s.mid_rail_m, h] {
+    for z in [hb, s.mid_rail_m, h] {
         bars.push(along_y(0.0, z, 0.0, l));
         bars.push(along_y(w, z, 0.0, l));
         bars.push(along_x(0.0, z, 0.0, w));
@@ -542,11 +567,12 @@ fn frame_bars(x0: f64, cfg: &SynthConfig, with_door: bool) -> Vec<Aabb> {
 }
 
 /// The landmark names, in the paper's style, with their 3D positions (centres of the frame
-/// joints). Index 1 is the front (y = 0) end of a wall, or the left post of the door.
+/// joints; the bottom rails rest on the floor, so "bottom" joints are half a bar above it).
+/// Index 1 is the front (y = 0) end of a wall, or the door post nearer the left wall.
 pub fn landmarks(cfg: &SynthConfig) -> Vec<NamedPoint> {
     let s = &cfg.scene;
     let (w, l, h) = (s.width_m, s.length_m, s.height_m);
-    let heights = [("bottom", 0.0), ("middle", s.mid_rail_m), ("top", h)];
+    let heights = [("bottom", s.bar_m / 2.0), ("middle", s.mid_rail_m), ("top", h)];
     let mut out = Vec::new();
     for (side, x) in [("left", 0.0), ("right", w)] {
         for (level, z) in heights {
@@ -555,7 +581,7 @@ pub fn landmarks(cfg: &SynthConfig) -> Vec<NamedPoint> {
             }
         }
     }
-    for (level, z) in [("bottom", 0.0), ("middle", s.mid_rail_m), ("top", s.door_top_m)] {
+    for (level, z) in [("bottom", s.bar_m / 2.0), ("middle", s.mid_rail_m), ("top", s.door_top_m)] {
         for (i, x) in s.door_x_m.iter().enumerate() {
             out.push(NamedPoint { name: format!("door-{level}{}", i + 1), position: Point3::new(*x, 0.0, z) });
         }
