@@ -272,6 +272,9 @@ fn pixel_range(bx: &[f64; 4], w: usize, h: usize) -> (i64, i64, i64, i64) {
     )
 }
 
+/// A pixel-centre ray's hit on a bird: distance, part index, unit-sphere point, the ray.
+type CentreHit = (f64, usize, Vector3<f64>, Ray);
+
 /// Renders the birds over the static view: the frame, its bird-id buffer and each bird's view.
 pub fn render_frame(
     rays: &CameraRays,
@@ -302,7 +305,7 @@ pub fn render_frame(
         let rw = (x1 - x0 + 1) as usize;
         let rh = (y1 - y0 + 1) as usize;
         // Pass 1: the pixel-centre rays decide the z-buffer, the id buffer and the silhouette.
-        let mut centre: Vec<Option<(f64, usize, Vector3<f64>, Ray)>> = vec![None; rw * rh];
+        let mut centre: Vec<Option<CentreHit>> = vec![None; rw * rh];
         let mut depth_before = vec![f64::INFINITY; rw * rh];
         for y in y0..=y1 {
             for x in x0..=x1 {
@@ -323,7 +326,7 @@ pub fn render_frame(
         }
         // Pass 2: colour. Inside the silhouette one ray per pixel; on its edge (a pixel whose
         // centre status differs from a neighbour's) the sub-pixel rays give antialiased coverage.
-        let shade = |hit: &(f64, usize, Vector3<f64>, Ray)| {
+        let shade = |hit: &CentreHit| {
             let (_, part, u, r) = hit;
             let p = &bird.parts[*part];
             let n = p.shape.normal_at(u);
