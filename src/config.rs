@@ -238,6 +238,16 @@ pub struct TrackingConfig {
     pub confirm_hits: u32,
     /// A tentative track is dropped after this many consecutive misses. Default 1.
     pub tentative_max_misses: u32,
+    /// A tentative track is confirmed only once one of its updates was triangulated from at least
+    /// this many views. Default 2 (no extra condition). With 3, a wrong two-view association (a
+    /// ghost, consistent by construction, persisting for seconds) cannot start a track, since three
+    /// rays of different birds almost never meet: on 60 s box-centre scenes this lifts IDF1
+    /// and MOTA (see the tracker notes), but tracks of birds seen by two cameras only never start.
+    pub confirm_min_views: u32,
+    /// Assignment cost added to a triangulated observation with fewer than `confirm_min_views`
+    /// views (the negative-log-likelihood cost of the Mahalanobis gate), so that a track prefers a
+    /// well-seen point over a ghost near it. Default 6.
+    pub low_view_cost: f64,
     /// While a track coasts or is seen by single cameras only, its acceleration decays with this time constant, seconds (a bird's
     /// manoeuvre rarely outlasts a few frames; extrapolating it over a long gap throws the
     /// prediction metres away). Default 0.1.
@@ -281,6 +291,8 @@ impl Default for TrackingConfig {
             max_single_view_ray_distance_m: 0.15,
             confirm_hits: 3,
             tentative_max_misses: 1,
+            confirm_min_views: 2,
+            low_view_cost: 6.0,
             coast_acceleration_decay_secs: 0.1,
             max_coast_frames: 10,
             birth_min_separation_m: 0.04,

@@ -113,6 +113,35 @@ fn hermite(
     (Point3::from(p), v)
 }
 
+/// Offline smoothing of coasted frames: a coasted prediction drifts with a velocity estimated
+/// from noisy points, so a run of coasted frames between two updates is replaced by the cubic
+/// Hermite interpolation between the updates around it (source and `n_views` are kept; runs
+/// touching single-view updates are left as filtered, a ray pins them better). Frames after the
+/// last triangulated point are removed.
+pub fn interpolate_unobserved(trajectory: &mut Trajectory, fps: f64) {
+    let pts = &mut trajectory.points;
+    while pts.last().is_some_and(|p| p.source != PointSource::Triangulated) {
+        pts.pop();
+    }
+    let anchors: Vec<usize> =
+        pts.iter().enumerate().filter(|(_, p)| p.source != PointSource::Coasted).map(|(i, _)| i).collect();
+    for w in anchors.windows(2) {
+        let (a, b) = (w[0], w[1]);
+        if b <= a + 1 || pts[a + 1..b].iter().any(|p| p.source != PointSource::Coasted) {
+            continue;
+        }
+        let (p0, v0, f0) = (pts[a].position_m, pts[a].velocity_m_per_s, pts[a].frame);
+        let (p1, v1, f1) = (pts[b].position_m, pts[b].velocity_m_per_s, pts[b].frame);
+        let span = (f1 - f0) as f64 / fps;
+        for p in &mut pts[a + 1..b] {
+            let u = (p.frame - f0) as f64 / (f1 - f0) as f64;
+            let (pos, vel) = hermite(&p0, &v0, &p1, &v1, span, u);
+            p.position_m = pos;
+            p.velocity_m_per_s = vel;
+        }
+    }
+}
+
 /// Links fragments into trajectories (with `track_id` = index in the returned list) and returns
 /// the links made. With `gap_close_max_secs` = 0 every fragment is its own trajectory.
 pub fn close_gaps(mut fragments: Vec<Fragment>, cfg: &TrackingConfig, fps: f64) -> (Vec<Trajectory>, Vec<GapLink>) {

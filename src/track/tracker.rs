@@ -26,6 +26,8 @@ struct LiveTrack {
     confirmed: bool,
     hits: u32,
     misses: u32,
+    /// Whether an update had at least `confirm_min_views` views.
+    well_seen: bool,
     /// Whether the last frame updated the track with a triangulated position.
     last_update_3d: bool,
     /// The last single-view ray that updated the track: (frame, origin, unit direction).
@@ -145,6 +147,7 @@ fn check_config(c: &TrackingConfig, fps: f64) -> Result<()> {
     let non_negative = [
         ("tracking.birth_min_separation_m", c.birth_min_separation_m),
         ("tracking.gap_close_max_secs", c.gap_close_max_secs),
+        ("tracking.low_view_cost", c.low_view_cost),
     ];
     for (name, v) in non_negative {
         if !(v.is_finite() && v >= 0.0) {
@@ -229,8 +232,9 @@ impl Tracker {
                 if inn.mahalanobis_sq > cfg.gate_chi2_3d || inn.distance > cfg.max_gate_distance_m {
                     return None;
                 }
+                let penalty = if birds[b].n_views < cfg.confirm_min_views as usize { cfg.low_view_cost } else { 0.0 };
                 Some(match cfg.assignment {
-                    AssignmentMethod::Hungarian => inn.cost(),
+                    AssignmentMethod::Hungarian => inn.cost() + penalty,
                     AssignmentMethod::Greedy => inn.distance,
                 })
             });
@@ -252,6 +256,7 @@ impl Tracker {
                 updated[p.row] = true;
                 updated_3d[p.row] = true;
                 bird_used[p.col] = true;
+                track.well_seen |= bird.n_views >= cfg.confirm_min_views as usize;
                 self.counts.used_3d += 1;
                 track.points.push(TrackPoint {
                     frame: obs.frame,
@@ -329,7 +334,7 @@ impl Tracker {
                 track.hits += 1;
                 track.misses = 0;
                 track.last_update = track.filter.clone();
-                if !track.confirmed && track.hits >= cfg.confirm_hits {
+                if !track.confirmed && track.hits >= cfg.confirm_hits && track.well_seen {
                     track.confirmed = true;
                     track.at_confirmation = Some((obs.frame, track.filter.clone()));
                     just_confirmed.push(t);
@@ -374,7 +379,8 @@ impl Tracker {
             let id = self.next_fragment_id;
             self.next_fragment_id += 1;
             self.counts.tentative_tracks_started += 1;
-            let confirmed = self.config.confirm_hits <= 1;
+            let well_seen = bird.n_views >= self.config.confirm_min_views as usize;
+            let confirmed = self.config.confirm_hits <= 1 && well_seen;
             self.live.push(LiveTrack {
                 fragment_id: id,
                 points: vec![TrackPoint {
@@ -391,6 +397,7 @@ impl Tracker {
                 confirmed,
                 hits: 1,
                 misses: 0,
+                well_seen,
                 last_update_3d: true,
                 last_ray: None,
             });
@@ -493,6 +500,10 @@ impl Tracker {
         }
         let cfg = &self.config;
         let (mut trajectories, mut links) = close_gaps(std::mem::take(&mut self.finished), cfg, self.fps);
+        for t in &mut trajectories {
+            super::gap_closing::interpolate_unobserved(t, self.fps);
+        }
+        trajectories.retain(|t| !t.points.is_empty());
         let before = trajectories.len();
         trajectories.retain(|t| t.hits() >= cfg.min_track_hits as usize);
         let dropped = before - trajectories.len();
