@@ -67,11 +67,23 @@ pub struct TriangulationConfig {
     /// points (the enclosure frame) grown by this margin, metres; a point outside the aviary is
     /// a wrong association. Negative turns the check off.
     pub volume_margin_m: f64,
+    /// A bird triangulated from two views is dropped when more than this many other calibrated
+    /// cameras should see it (it projects well inside their image) but have no detection box
+    /// around that pixel: a ghost of a wrong association. Default 0: on the synthetic aviary
+    /// (5 % missed detections, occlusions) 0 gave MOTA 0.55 against 0.39 with 1 and 0.30 with
+    /// the check off; raise it where the detector misses many birds.
+    pub max_views_without_box: usize,
 }
 
 impl Default for TriangulationConfig {
     fn default() -> Self {
-        Self { refine: true, max_view_residual_px: 15.0, min_ray_angle_deg: 1.0, volume_margin_m: 0.2 }
+        Self {
+            refine: true,
+            max_view_residual_px: 15.0,
+            min_ray_angle_deg: 1.0,
+            volume_margin_m: 0.2,
+            max_views_without_box: 0,
+        }
     }
 }
 

@@ -13,6 +13,7 @@ mod gui;
 mod landmarks;
 mod matching;
 mod project;
+mod run;
 mod synth;
 mod track;
 mod video;

@@ -258,7 +258,31 @@ impl Pipeline {
             let box_of = |c: usize| obs.views.iter().find(|v| v.0 == c).map(|v| v.1).unwrap_or(0);
             let inside =
                 |p: &[f64; 3]| self.volume_m.is_none_or(|(lo, hi)| (0..3).all(|k| p[k] >= lo[k] && p[k] <= hi[k]));
-            if let Some(t) = triangulate(&views, &self.config.triangulation).filter(|t| inside(&t.point_in_world)) {
+            let supported = |t: &crate::geometry::Triangulated| -> bool {
+                if t.used_views.len() > 2 {
+                    return true;
+                }
+                let p = nalgebra::Point3::from(t.point_in_world);
+                let unseen = (0..n)
+                    .filter(|c| !t.used_views.contains(c))
+                    .filter_map(|c| self.cameras[c].as_ref().map(|cam| (c, cam)))
+                    .filter(|(c, cam)| {
+                        let Some(q) = cam.project(&p) else { return false };
+                        let (w, h) = (cam.width as f64, cam.height as f64);
+                        let well_inside = q.x > 0.05 * w && q.x < 0.95 * w && q.y > 0.05 * h && q.y < 0.95 * h;
+                        well_inside
+                            && !boxes[*c].iter().any(|d| {
+                                let (mx, my) = (0.25 * d.width_px() + 3.0, 0.25 * d.height_px() + 3.0);
+                                q.x >= d.xmin - mx && q.x <= d.xmax + mx && q.y >= d.ymin - my && q.y <= d.ymax + my
+                            })
+                    })
+                    .count();
+                unseen <= self.config.triangulation.max_views_without_box
+            };
+            if let Some(t) = triangulate(&views, &self.config.triangulation)
+                .filter(|t| inside(&t.point_in_world))
+                .filter(|t| supported(t))
+            {
                 for &c in &t.used_views {
                     used[c][box_of(c)] = true;
                 }

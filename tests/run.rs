@@ -1,0 +1,53 @@
+//! `aviary run` end to end on a synthetic aviary with ground truth, and its refusals.
+
+use crate::common::tempdir;
+use aviary::project::layout::RunLayout;
+
+#[test]
+fn a_run_writes_every_output_and_measures_itself_against_truth() {
+    let dir = tempdir();
+    let project = dir.path().join("scene");
+    let cfg = aviary::synth::SynthConfig {
+        seed: 5,
+        birds: 20,
+        duration_secs: 20.0,
+        render_video: false,
+        ..Default::default()
+    };
+    aviary::synth::generate(&project, &cfg, &|_| {}).unwrap();
+    let out = dir.path().join("run");
+    let run_dir = aviary::cli::run_cmd::run_project_fast(&project, None, Some(out.clone())).unwrap();
+    assert_eq!(run_dir, out);
+    let run = RunLayout::new(&out);
+    for f in [&run.run_config, &run.trajectories, &run.id_switch_candidates, &run.summary] {
+        assert!(f.exists(), "{} missing", f.display());
+    }
+    let rows = aviary::track::read_trajectories(&run.trajectories).unwrap();
+    assert!(rows.len() > 20 * 600 / 2, "{} trajectory rows", rows.len());
+    let tracks_2d = std::fs::read_to_string(run.tracks_2d("cam1")).unwrap();
+    assert!(tracks_2d.lines().count() > 1000);
+    let summary: serde_json::Value = serde_json::from_slice(&std::fs::read(&run.summary).unwrap()).unwrap();
+    let eval = &summary["evaluation"];
+    let rmse = eval["rmse_m"].as_f64().unwrap();
+    let mota = eval["motmetrics"]["mota"].as_f64().unwrap();
+    let idf1 = eval["identity"]["idf1"].as_f64().unwrap();
+    eprintln!("run vs truth: MOTA {mota:.3} IDF1 {idf1:.3} RMSE {rmse:.4} m");
+    // Box-centre triangulation is accurate to a few centimetres.
+    assert!(rmse < 0.04, "3D RMSE {rmse} m");
+    // Regression floor of the current engine on this scene (MOTA 0.55 measured on 60 s);
+    // the targets (IDF1 ≥ 0.95, HOTA ≥ 0.85) are not met yet.
+    assert!(mota > 0.3, "MOTA {mota}");
+    assert!(summary["matching"]["birds"]["observations"].as_u64().unwrap() > 1000);
+}
+
+#[test]
+fn a_run_without_calibration_names_the_cameras() {
+    let dir = tempdir();
+    let project = dir.path().join("scene");
+    let cfg =
+        aviary::synth::SynthConfig { seed: 2, birds: 3, duration_secs: 1.0, render_video: false, ..Default::default() };
+    aviary::synth::generate(&project, &cfg, &|_| {}).unwrap();
+    std::fs::remove_file(project.join("calibration.json")).unwrap();
+    let err = aviary::cli::run_cmd::run_project(&project, None, None, true).unwrap_err().to_string();
+    assert!(err.contains("cameras without calibration") && err.contains("cam1") && err.contains("cam5"), "{err}");
+}
