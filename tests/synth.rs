@@ -121,8 +121,12 @@ fn camera_rays_invert_the_calibrated_projection() {
         let rays = CameraRays::new(cam);
         for (u, v) in [(0.0, 0.0), (479.0, 269.0), (240.3, 135.7), (10.0, 260.0), (470.0, 5.0)] {
             let ray = rays.ray(u, v).unwrap();
-            let q = cam.project(&(ray.origin + ray.dir * 2.0)).unwrap();
+            let p = ray.origin + ray.dir * 2.0;
+            let q = cam.project(&p).unwrap();
             assert!((q.x - u).abs() < 1e-6 && (q.y - v).abs() < 1e-6, "{}: ({u},{v}) → {q}", cam.name);
+            // The renderer's cached projection is the calibrated camera's.
+            let fast = rays.project(&p).unwrap();
+            assert!((fast - q).norm() < 1e-9, "{}: {fast} vs {q}", cam.name);
         }
     }
 }
@@ -184,7 +188,7 @@ fn ground_truth_points_reproject_inside_the_rendered_silhouette_boxes() {
                 assert_eq!(v.box_px.is_some(), s.box_px.is_some(), "{} frame {frame} bird {}", cam.name, v.index);
                 let Some(b) = v.box_px else { continue };
                 let sb = s.box_px.unwrap();
-                let g = geometric_box(cam, &shapes[v.index]).unwrap();
+                let g = geometric_box(&synth.rays[c], &shapes[v.index]).unwrap();
                 let side = (g[2].ceil() - g[0].floor()).max(g[3].ceil() - g[1].floor()) + 1.0;
                 if side <= synth.config.render.no_video_grid as f64 {
                     assert_eq!(b, sb);
@@ -218,7 +222,7 @@ fn ground_truth_points_reproject_inside_the_rendered_silhouette_boxes() {
                         v.index
                     );
                     let core = BirdShape { parts: shapes[v.index].parts[..2].to_vec(), ..shapes[v.index].clone() };
-                    let gc = geometric_box(cam, &core).unwrap();
+                    let gc = geometric_box(&synth.rays[c], &core).unwrap();
                     assert!(
                         gc[0] >= b[0] - 1.0 && gc[1] >= b[1] - 1.0 && gc[2] <= b[2] + 1.0 && gc[3] <= b[3] + 1.0,
                         "{} bird {}: body outline {gc:?} outside silhouette {b:?}",

@@ -88,11 +88,12 @@ pub fn run(args: SynthArgs) -> anyhow::Result<()> {
         summary.birds
     );
     println!(
-        "  {} ground-truth boxes, {} simulated detections ({} false positives); static scene {:.2} s per camera, {:.1} ms per frame (one core), {:.1} s in all",
+        "  {} ground-truth boxes, {} simulated detections ({} false positives); static scene {:.2} s per camera ({:.1} s CPU), {:.1} ms CPU per frame, {:.1} s in all",
         summary.gt_boxes,
         summary.detections,
         summary.false_positives,
         summary.static_secs_per_camera,
+        summary.static_cpu_secs_per_camera,
         summary.frame_render_secs * 1000.0,
         summary.total_secs
     );

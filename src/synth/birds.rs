@@ -328,6 +328,7 @@ pub fn simulate(cfg: &SynthConfig, scene: &Scene) -> Vec<Bird> {
         cfg,
         scene,
         occupied: scene.perches.iter().map(|l| vec![None; l.points.len()]).collect(),
+        held: Vec::new(),
         floor: vec![None; n],
     };
     let mut places = Vec::new();
@@ -408,6 +409,8 @@ struct Sim<'a> {
     scene: &'a Scene,
     /// Which bird holds each perch slot.
     occupied: Vec<Vec<Option<usize>>>,
+    /// The held slots as (bird, line, index), so spacing checks cost O(birds), not O(slots).
+    held: Vec<(usize, usize, usize)>,
     /// Floor positions held by birds on (or flying to) the floor.
     floor: Vec<Option<Point3<f64>>>,
 }
@@ -418,6 +421,7 @@ impl Sim<'_> {
             Place::Slot { line, index } => {
                 if self.occupied[*line][*index] == Some(b) {
                     self.occupied[*line][*index] = None;
+                    self.held.retain(|h| *h != (b, *line, *index));
                 }
             }
             Place::Floor => self.floor[b] = None,
@@ -428,13 +432,8 @@ impl Sim<'_> {
         let p = self.scene.perches[line].points[index];
         let spacing = self.cfg.bird.perch_spacing_m;
         self.occupied[line][index].is_none_or(|o| o == b)
-            && self.occupied.iter().enumerate().all(|(li, slots)| {
-                slots.iter().enumerate().all(|(si, o)| match o {
-                    Some(o) if *o != b && (li, si) != (line, index) => {
-                        (self.scene.perches[li].points[si] - p).norm() >= spacing
-                    }
-                    _ => true,
-                })
+            && self.held.iter().all(|&(o, li, si)| {
+                o == b || (li, si) == (line, index) || (self.scene.perches[li].points[si] - p).norm() >= spacing
             })
             && self.floor.iter().enumerate().all(|(o, q)| o == b || q.is_none_or(|q| (q - p).norm() >= spacing))
     }
@@ -458,6 +457,7 @@ impl Sim<'_> {
         rng.shuffle(&mut candidates);
         let (li, si) = candidates.into_iter().find(|&(li, si)| self.slot_free(li, si, b))?;
         self.occupied[li][si] = Some(b);
+        self.held.push((b, li, si));
         Some((Place::Slot { line: li, index: si }, self.scene.perches[li].points[si]))
     }
 
@@ -519,6 +519,7 @@ impl Sim<'_> {
                 rng.shuffle(&mut options);
                 let si = options.into_iter().find(|&si| self.slot_free(*line, si, b))?;
                 self.occupied[*line][si] = Some(b);
+                self.held.push((b, *line, si));
                 Some((Place::Slot { line: *line, index: si }, self.scene.perches[*line].points[si]))
             }
             Place::Floor => {

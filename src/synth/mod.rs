@@ -209,8 +209,12 @@ pub struct SynthSummary {
     pub video: VideoOutput,
     /// Mean wall time of the static scene per camera, seconds (all cores).
     pub static_secs_per_camera: f64,
-    /// Mean time to render one frame of one camera over its static view, seconds (one core).
+    /// Mean CPU time to render one frame of one camera over its static view, seconds (the
+    /// rendering thread's own CPU time: what one core spends, whatever else runs).
     pub frame_render_secs: f64,
+    /// CPU time of the static scene per camera, seconds (all threads of the process; includes
+    /// any other work running meanwhile, which is none while it renders).
+    pub static_cpu_secs_per_camera: f64,
     pub detections: usize,
     pub false_positives: usize,
     pub gt_boxes: usize,
@@ -295,6 +299,7 @@ pub fn generate(out_dir: &Path, config: &SynthConfig, progress: &(dyn Fn(&Progre
     };
 
     let mut static_secs = 0.0;
+    let mut static_cpu = 0.0;
     let mut frame_secs_sum = 0.0;
     let mut frame_secs_n = 0usize;
     let mut sources = Vec::new();
@@ -303,8 +308,10 @@ pub fn generate(out_dir: &Path, config: &SynthConfig, progress: &(dyn Fn(&Progre
         let stage = format!("camera {name}");
         progress(&Progress { stage: stage.clone(), done: 0, total: n_frames });
         let t0 = Instant::now();
+        let cpu0 = process_cpu_secs();
         let static_view = synth.render_static(c, config.render_video);
         static_secs += t0.elapsed().as_secs_f64();
+        static_cpu += process_cpu_secs() - cpu0;
         let mut views = Vec::with_capacity(n_frames);
         if config.render_video {
             let mut sink = match &video {
@@ -317,9 +324,9 @@ pub fn generate(out_dir: &Path, config: &SynthConfig, progress: &(dyn Fn(&Progre
                 let rendered: Vec<(Frame, f64)> = (start..end)
                     .into_par_iter()
                     .map(|f| {
-                        let t = Instant::now();
+                        let t = thread_cpu_secs();
                         let frame = synth.render_frame(c, &static_view, f);
-                        (frame, t.elapsed().as_secs_f64())
+                        (frame, thread_cpu_secs() - t)
                     })
                     .collect();
                 for (i, (frame, secs)) in rendered.into_iter().enumerate() {
@@ -463,12 +470,33 @@ pub fn generate(out_dir: &Path, config: &SynthConfig, progress: &(dyn Fn(&Progre
         birds: synth.birds.len(),
         video,
         static_secs_per_camera: static_secs / synth.scene.cameras.len() as f64,
+        static_cpu_secs_per_camera: static_cpu / synth.scene.cameras.len() as f64,
         frame_render_secs: if frame_secs_n > 0 { frame_secs_sum / frame_secs_n as f64 } else { 0.0 },
         detections: n_det,
         false_positives: n_fp,
         gt_boxes: n_gt,
         total_secs: started.elapsed().as_secs_f64(),
     })
+}
+
+/// CPU time consumed by the calling thread, seconds.
+fn thread_cpu_secs() -> f64 {
+    cpu_clock(libc::CLOCK_THREAD_CPUTIME_ID)
+}
+
+/// CPU time consumed by the whole process, seconds.
+fn process_cpu_secs() -> f64 {
+    cpu_clock(libc::CLOCK_PROCESS_CPUTIME_ID)
+}
+
+fn cpu_clock(clock: libc::clockid_t) -> f64 {
+    let mut ts = libc::timespec { tv_sec: 0, tv_nsec: 0 };
+    // SAFETY: clock_gettime only writes the timespec we pass; both clocks exist on Linux.
+    let rc = unsafe { libc::clock_gettime(clock, &mut ts) };
+    if rc != 0 {
+        return 0.0;
+    }
+    ts.tv_sec as f64 + ts.tv_nsec as f64 * 1e-9
 }
 
 fn fourcc_of(code: &str) -> i32 {

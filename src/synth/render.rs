@@ -17,6 +17,8 @@ pub struct CameraRays {
     pub camera: Camera,
     centre: Point3<f64>,
     world_from_camera: Matrix3<f64>,
+    camera_from_world: Matrix3<f64>,
+    tvec: Vector3<f64>,
     fx: f64,
     fy: f64,
     cx: f64,
@@ -40,6 +42,8 @@ impl CameraRays {
             camera: camera.clone(),
             centre: camera.centre_in_world(),
             world_from_camera: camera.camera_from_world_rotation().transpose(),
+            camera_from_world: camera.camera_from_world_rotation(),
+            tvec: camera.tvec,
             fx: camera.k[(0, 0)],
             fy: camera.k[(1, 1)],
             cx: camera.k[(0, 2)],
@@ -82,6 +86,28 @@ impl CameraRays {
             Vector3::new(xd * s, yd * s, theta.cos())
         };
         Some(Ray { origin: self.centre, dir: (self.world_from_camera * dir_cam).normalize() })
+    }
+
+    /// Projects a world point to pixels with the cached rotation: the same arithmetic as
+    /// [`Camera::project`] for the fisheye model, without recomputing the rotation each call.
+    #[inline]
+    pub fn project(&self, point_in_world: &Point3<f64>) -> Option<Point2<f64>> {
+        let pc = self.camera_from_world * point_in_world.coords + self.tvec;
+        if pc.z <= 1e-9 {
+            return None;
+        }
+        let (x, y) = (pc.x / pc.z, pc.y / pc.z);
+        let r = (x * x + y * y).sqrt();
+        let (xd, yd) = if r < 1e-12 {
+            (x, y)
+        } else {
+            let k = &self.k;
+            let theta = r.atan();
+            let t2 = theta * theta;
+            let theta_d = theta * (1.0 + k[0] * t2 + k[1] * t2 * t2 + k[2] * t2.powi(3) + k[3] * t2.powi(4));
+            (x * theta_d / r, y * theta_d / r)
+        };
+        Some(Point2::new(self.fx * xd + self.skew * yd + self.cx, self.fy * yd + self.cy))
     }
 
     pub fn width(&self) -> usize {
@@ -205,9 +231,21 @@ impl BirdShape {
 /// The exact outline box of a bird in a camera (union of its ellipsoids' silhouettes, each
 /// traced along its contour generator), in pixels; `None` when any part is behind the camera
 /// or the camera is inside a part.
-pub fn geometric_box(camera: &Camera, bird: &BirdShape) -> Option<[f64; 4]> {
-    const N: usize = 24;
-    let centre = camera.centre_in_world();
+pub fn geometric_box(rays: &CameraRays, bird: &BirdShape) -> Option<[f64; 4]> {
+    let camera = &rays.camera;
+    let centre = rays.centre;
+    // Quick reject: a bird whose bounding sphere projects far outside the image.
+    let body = bird.parts[0].shape.centre;
+    let reach =
+        bird.parts.iter().map(|p| (p.shape.centre - body).norm() + p.shape.bounding_radius()).fold(0.0, f64::max);
+    if let Some(q) = rays.project(&body) {
+        let z = (rays.camera_from_world * body.coords + rays.tvec).z;
+        let r_px = 2.0 * camera.k[(0, 0)] * reach / (z - reach).max(1e-3) + 2.0;
+        let (w, h) = (camera.width as f64, camera.height as f64);
+        if z > 2.0 * reach && (q.x < -r_px || q.y < -r_px || q.x > w + r_px || q.y > h + r_px) {
+            return None;
+        }
+    }
     let mut bx = [f64::MAX, f64::MAX, f64::MIN, f64::MIN];
     for part in &bird.parts {
         let e = &part.shape;
@@ -224,16 +262,18 @@ pub fn geometric_box(camera: &Camera, bird: &BirdShape) -> Option<[f64; 4]> {
         let e2 = axis.cross(&e1);
         let world_from_unit = e.world_from_local * Matrix3::from_diagonal(&e.radii);
         let mut pb = [f64::MAX, f64::MAX, f64::MIN, f64::MIN];
-        for k in 0..N {
-            let a = std::f64::consts::TAU * k as f64 / N as f64;
+        // Small parts (beak, legs) span a few pixels: fewer contour points suffice.
+        let n = if e.radii.max() < 0.012 { 8 } else { 24 };
+        for k in 0..n {
+            let a = std::f64::consts::TAU * k as f64 / n as f64;
             let pu = q + (e1 * a.cos() + e2 * a.sin()) * rho;
             let pw = e.centre + world_from_unit * pu;
-            let px = camera.project(&pw)?;
+            let px = rays.project(&pw)?;
             pb = [pb[0].min(px.x), pb[1].min(px.y), pb[2].max(px.x), pb[3].max(px.y)];
         }
         // The polygon's chords lie inside the outline: widen by the largest sagitta.
         let r_px = 0.5 * (pb[2] - pb[0]).max(pb[3] - pb[1]);
-        let sag = r_px * (1.0 - (std::f64::consts::PI / N as f64).cos());
+        let sag = r_px * (1.0 - (std::f64::consts::PI / n as f64).cos());
         bx = [bx[0].min(pb[0] - sag), bx[1].min(pb[1] - sag), bx[2].max(pb[2] + sag), bx[3].max(pb[3] + sag)];
     }
     Some(bx)
@@ -291,9 +331,7 @@ pub fn render_frame(
     let mut order: Vec<(usize, f64, [f64; 4])> = birds
         .iter()
         .enumerate()
-        .filter_map(|(i, b)| {
-            geometric_box(&rays.camera, b).map(|bx| (i, (b.parts[0].shape.centre - centre).norm(), bx))
-        })
+        .filter_map(|(i, b)| geometric_box(rays, b).map(|bx| (i, (b.parts[0].shape.centre - centre).norm(), bx)))
         .collect();
     // Far to near, so antialiased edges blend over what is behind them.
     order.sort_by(|a, b| b.1.total_cmp(&a.1));
@@ -411,30 +449,36 @@ pub fn render_frame(
         })
         .collect();
     if let Some((std, seed)) = noise {
-        add_noise(&mut bgr, std, seed);
+        add_noise(&mut bgr, std, w, seed);
     }
     Frame { bgr, bird_id, depth, views }
 }
 
-/// Adds zero-mean sensor noise, approximately Gaussian: per channel the sum of three 7-bit
-/// uniforms, all nine drawn from one 64-bit hash of the pixel.
-fn add_noise(bgr: &mut [u8], std: f64, seed: u64) {
-    if std <= 0.0 {
+/// Standard-normal samples in units of 1/32, shared by every frame (built once, fixed seed).
+fn noise_table() -> &'static [i16] {
+    static TABLE: std::sync::OnceLock<Vec<i16>> = std::sync::OnceLock::new();
+    TABLE.get_or_init(|| {
+        let mut rng = super::rng::Rng::new(0x0015E_7AB1E);
+        (0..1usize << 21).map(|_| (rng.normal() * 32.0).round().clamp(-32767.0, 32767.0) as i16).collect()
+    })
+}
+
+/// Adds zero-mean Gaussian sensor noise of `std` levels: each row takes a run of the shared
+/// normal table from an offset hashed from (`seed`, row), so frames differ and rows do not repeat.
+fn add_noise(bgr: &mut [u8], std: f64, width: usize, seed: u64) {
+    if std <= 0.0 || width == 0 {
         return;
     }
-    // A uniform on {0..127}/127 − 0.5 has variance ≈ 1/12; three of them ≈ 1/4: scale by 2·std.
-    let scale = 2.0 * std / 127.0;
-    const CHUNK: usize = 4096;
-    bgr.par_chunks_mut(3 * CHUNK).enumerate().for_each(|(chunk, px)| {
-        for (j, pixel) in px.chunks_mut(3).enumerate() {
-            let mut state = seed ^ ((chunk * CHUNK + j) as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15);
-            let bits = super::rng::splitmix64(&mut state);
-            for (ch, v) in pixel.iter_mut().enumerate() {
-                let b = bits >> (21 * ch);
-                let sum = (b & 127) + ((b >> 7) & 127) + ((b >> 14) & 127);
-                let n = sum as f64 - 190.5;
-                *v = (*v as f64 + scale * n).round().clamp(0.0, 255.0) as u8;
-            }
+    let table = noise_table();
+    let scale = (std * 32.0).round() as i32;
+    let row_len = 3 * width;
+    bgr.par_chunks_mut(row_len).enumerate().for_each(|(y, row)| {
+        let mut state = seed ^ (y as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15);
+        let start = (super::rng::splitmix64(&mut state) % (table.len() - row_len) as u64) as usize;
+        for (v, n) in row.iter_mut().zip(&table[start..start + row_len]) {
+            // (v·1024 + n·scale) / 1024, rounded: n is in 1/32 units, scale is std in 1/32 units.
+            let value = ((*v as i32) << 10) + *n as i32 * scale + 512;
+            *v = (value >> 10).clamp(0, 255) as u8;
         }
     });
 }
@@ -449,7 +493,7 @@ pub fn views_without_render(
     grid: u32,
 ) -> Vec<BirdView> {
     let (w, h) = (static_view.width, static_view.height);
-    let boxes: Vec<Option<[f64; 4]>> = birds.iter().map(|b| geometric_box(&rays.camera, b)).collect();
+    let boxes: Vec<Option<[f64; 4]>> = birds.iter().map(|b| geometric_box(rays, b)).collect();
     birds
         .iter()
         .enumerate()
