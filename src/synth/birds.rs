@@ -303,7 +303,9 @@ pub fn bird_colour(part: Part, u: &Vector3<f64>, brightness: f64) -> Rgb {
             rgb(0.6, 0.45, 0.4)
         }
     };
-    c * brightness
+    // Real sparrows read as dull grey-brown on the footage: desaturate and darken a little.
+    let grey = (c.x + c.y + c.z) / 3.0;
+    (c * 0.75 + Vector3::repeat(grey) * 0.25) * (0.85 * brightness)
 }
 
 /// Simulates every bird over the configured duration.

@@ -215,7 +215,7 @@ pub fn plywood(along: f64, across: f64, footprint_m: f64, seed: u64) -> Rgb {
 pub fn grass(x: f64, y: f64, footprint_m: f64, seed: u64) -> Rgb {
     let n = fbm2(x, y, 3.0, 8, footprint_m, seed ^ 51);
     let dry = fbm2(x + 40.0, y, 6.0, 4, footprint_m, seed ^ 52);
-    let green = rgb(0.33, 0.46, 0.22) * (1.0 + 0.6 * n);
+    let green = rgb(0.38, 0.44, 0.30) * (1.0 + 0.6 * n);
     mix(&green, &rgb(0.55, 0.50, 0.35), ((dry + 0.05) * 4.0).clamp(0.0, 0.8))
 }
 
