@@ -74,8 +74,8 @@ pub struct SceneConfig {
     pub bar_m: f64,
     /// Height of the mid-wall horizontal rail, metres. Default 1.22 (half the height).
     pub mid_rail_m: f64,
-    /// Door in the front wall (y = 0): its two posts' x positions, metres. Default 0.87 and 1.57
-    /// (a 0.7 m door centred on the wall).
+    /// Door in the front wall (y = 0): its two posts' x positions, metres. Default 0.73 and 1.70
+    /// (as estimated on the encl4 footage: a 0.97 m door about centred on the wall).
     pub door_x_m: [f64; 2],
     /// Height of the door's header bar, metres. Default 2.0.
     pub door_top_m: f64,
@@ -95,7 +95,7 @@ impl Default for SceneConfig {
             height_m: 2.44,
             bar_m: 0.04,
             mid_rail_m: 1.22,
-            door_x_m: [0.87, 1.57],
+            door_x_m: [0.73, 1.70],
             door_top_m: 2.0,
             mesh_pitch_m: 0.0127,
             mesh_wire_m: 0.0012,

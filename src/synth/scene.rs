@@ -624,7 +624,7 @@ pub fn to_world_points(points: &[NamedPoint]) -> Vec<WorldPoint> {
 /// two in corners), then three more corners/walls.
 fn camera_layout(w: f64, l: f64, h: f64) -> Vec<(Point3<f64>, Point3<f64>)> {
     vec![
-        (Point3::new(w - 0.15, l / 2.0, h - 0.14), Point3::new(0.3 * w, l / 2.0, 0.0)),
+        (Point3::new(w - 0.15, l / 2.0, h - 0.14), Point3::new(0.5 * w, l / 2.0, 0.0)),
         (Point3::new(0.15, 0.15, h - 0.2), Point3::new(0.65 * w, 0.68 * l, 0.75)),
         (Point3::new(w / 2.0 + 0.2, l - 0.12, h - 0.12), Point3::new(w / 2.0, 0.3 * l, 0.0)),
         (Point3::new(w - 0.15, l - 0.15, h - 0.2), Point3::new(0.35 * w, 0.32 * l, 0.75)),

@@ -174,7 +174,7 @@ pub fn concrete(x: f64, y: f64, footprint_m: f64, seed: u64) -> Rgb {
 
 /// Painted square steel tube, brown-red with rust flecks.
 pub fn bar(p: &Point3<f64>, footprint_m: f64, seed: u64) -> Rgb {
-    let base = rgb(0.40, 0.19, 0.15);
+    let base = rgb(0.35, 0.19, 0.16);
     let n = fbm3(p, 0.3, 6, footprint_m, seed ^ 21);
     let fleck = fbm3(p, 0.02, 2, footprint_m, seed ^ 22);
     let mut c = base * (1.0 + 0.4 * n);
