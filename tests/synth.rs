@@ -183,15 +183,17 @@ fn ground_truth_points_reproject_inside_the_rendered_silhouette_boxes() {
             let poses = synth.poses(frame);
             let shapes = synth.bird_shapes(frame);
             for (v, s) in rendered.views.iter().zip(&sparse) {
-                // The sparse depth test agrees with the z-buffer: exactly for boxes it samples
-                // at every pixel, and always on whether the bird is seen.
-                assert_eq!(v.box_px.is_some(), s.box_px.is_some(), "{} frame {frame} bird {}", cam.name, v.index);
+                // The sparse depth test never sees a bird the z-buffer hides, sees every bird the
+                // z-buffer shows a quarter of (a thinner sliver can fall between its samples),
+                // and agrees exactly for boxes it samples at every pixel.
+                let what = format!("{} frame {frame} bird {}", cam.name, v.index);
+                assert!(s.box_px.is_none() || v.box_px.is_some(), "{what}: seen only by the sparse test");
+                assert!(v.visible_fraction < 0.25 || s.box_px.is_some(), "{what}: missed by the sparse test");
                 let Some(b) = v.box_px else { continue };
-                let sb = s.box_px.unwrap();
                 let g = geometric_box(&synth.rays[c], &shapes[v.index]).unwrap();
                 let side = (g[2].ceil() - g[0].floor()).max(g[3].ceil() - g[1].floor()) + 1.0;
                 if side <= synth.config.render.no_video_grid as f64 {
-                    assert_eq!(b, sb);
+                    assert_eq!(Some(b), s.box_px, "{what}");
                     assert!((v.visible_fraction - s.visible_fraction).abs() < 1e-12);
                     equal_small += 1;
                 }
