@@ -353,3 +353,34 @@ fn written_frames_are_the_rendered_frames() {
         bytes.iter().zip(&expected.bgr).map(|(a, b)| (*a as f64 - *b as f64).abs()).sum::<f64>() / bytes.len() as f64;
     assert!(mean_abs < 6.0, "decoded video differs from the render by {mean_abs:.2} levels on average");
 }
+
+#[test]
+fn the_engine_recovers_every_camera_pose_from_the_synthetic_calibration_clicks() {
+    // Copy the project without its videos, then solve each pose by PnP from the exact clicks
+    // (the command uses the intrinsics and ignores the stored pose).
+    let src = project_dir();
+    let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join(format!("synth-pnp-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    for f in ["project.toml", "calibration.json", "calibration_points.csv", "calibration_clicks.csv"] {
+        std::fs::copy(src.join(f), dir.join(f)).unwrap();
+    }
+    let truth = Synth::new(&small_config(5)).unwrap().scene.cameras;
+    for cam in &truth {
+        let out = Command::new(env!("CARGO_BIN_EXE_aviary"))
+            .args(["calibrate", "extrinsics"])
+            .arg(&dir)
+            .args(["--camera", &cam.name, "--json"])
+            .output()
+            .unwrap();
+        assert!(out.status.success(), "{}: {}", cam.name, String::from_utf8_lossy(&out.stderr));
+        let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+        for k in 0..3 {
+            let r = v["rvec"][k].as_f64().unwrap();
+            let t = v["tvec"][k].as_f64().unwrap();
+            assert!((r - cam.rvec[k]).abs() < 1e-6, "{} rvec[{k}] {r} vs {}", cam.name, cam.rvec[k]);
+            assert!((t - cam.tvec[k]).abs() < 1e-6, "{} tvec[{k}] {t} vs {}", cam.name, cam.tvec[k]);
+        }
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
