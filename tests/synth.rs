@@ -121,8 +121,12 @@ fn camera_rays_invert_the_calibrated_projection() {
         let rays = CameraRays::new(cam);
         for (u, v) in [(0.0, 0.0), (479.0, 269.0), (240.3, 135.7), (10.0, 260.0), (470.0, 5.0)] {
             let ray = rays.ray(u, v).unwrap();
-            let q = cam.project(&(ray.origin + ray.dir * 2.0)).unwrap();
+            let p = ray.origin + ray.dir * 2.0;
+            let q = cam.project(&p).unwrap();
             assert!((q.x - u).abs() < 1e-6 && (q.y - v).abs() < 1e-6, "{}: ({u},{v}) → {q}", cam.name);
+            // The renderer's cached projection is the calibrated camera's.
+            let fast = rays.project(&p).unwrap();
+            assert!((fast - q).norm() < 1e-9, "{}: {fast} vs {q}", cam.name);
         }
     }
 }
@@ -179,15 +183,17 @@ fn ground_truth_points_reproject_inside_the_rendered_silhouette_boxes() {
             let poses = synth.poses(frame);
             let shapes = synth.bird_shapes(frame);
             for (v, s) in rendered.views.iter().zip(&sparse) {
-                // The sparse depth test agrees with the z-buffer: exactly for boxes it samples
-                // at every pixel, and always on whether the bird is seen.
-                assert_eq!(v.box_px.is_some(), s.box_px.is_some(), "{} frame {frame} bird {}", cam.name, v.index);
+                // The sparse depth test never sees a bird the z-buffer hides, sees every bird the
+                // z-buffer shows a quarter of (a thinner sliver can fall between its samples),
+                // and agrees exactly for boxes it samples at every pixel.
+                let what = format!("{} frame {frame} bird {}", cam.name, v.index);
+                assert!(s.box_px.is_none() || v.box_px.is_some(), "{what}: seen only by the sparse test");
+                assert!(v.visible_fraction < 0.25 || s.box_px.is_some(), "{what}: missed by the sparse test");
                 let Some(b) = v.box_px else { continue };
-                let sb = s.box_px.unwrap();
-                let g = geometric_box(cam, &shapes[v.index]).unwrap();
+                let g = geometric_box(&synth.rays[c], &shapes[v.index]).unwrap();
                 let side = (g[2].ceil() - g[0].floor()).max(g[3].ceil() - g[1].floor()) + 1.0;
                 if side <= synth.config.render.no_video_grid as f64 {
-                    assert_eq!(b, sb);
+                    assert_eq!(Some(b), s.box_px, "{what}");
                     assert!((v.visible_fraction - s.visible_fraction).abs() < 1e-12);
                     equal_small += 1;
                 }
@@ -218,7 +224,7 @@ fn ground_truth_points_reproject_inside_the_rendered_silhouette_boxes() {
                         v.index
                     );
                     let core = BirdShape { parts: shapes[v.index].parts[..2].to_vec(), ..shapes[v.index].clone() };
-                    let gc = geometric_box(cam, &core).unwrap();
+                    let gc = geometric_box(&synth.rays[c], &core).unwrap();
                     assert!(
                         gc[0] >= b[0] - 1.0 && gc[1] >= b[1] - 1.0 && gc[2] <= b[2] + 1.0 && gc[3] <= b[3] + 1.0,
                         "{} bird {}: body outline {gc:?} outside silhouette {b:?}",
@@ -346,4 +352,35 @@ fn written_frames_are_the_rendered_frames() {
     let mean_abs =
         bytes.iter().zip(&expected.bgr).map(|(a, b)| (*a as f64 - *b as f64).abs()).sum::<f64>() / bytes.len() as f64;
     assert!(mean_abs < 6.0, "decoded video differs from the render by {mean_abs:.2} levels on average");
+}
+
+#[test]
+fn the_engine_recovers_every_camera_pose_from_the_synthetic_calibration_clicks() {
+    // Copy the project without its videos, then solve each pose by PnP from the exact clicks
+    // (the command uses the intrinsics and ignores the stored pose).
+    let src = project_dir();
+    let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join(format!("synth-pnp-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    for f in ["project.toml", "calibration.json", "calibration_points.csv", "calibration_clicks.csv"] {
+        std::fs::copy(src.join(f), dir.join(f)).unwrap();
+    }
+    let truth = Synth::new(&small_config(5)).unwrap().scene.cameras;
+    for cam in &truth {
+        let out = Command::new(env!("CARGO_BIN_EXE_aviary"))
+            .args(["calibrate", "extrinsics"])
+            .arg(&dir)
+            .args(["--camera", &cam.name, "--json"])
+            .output()
+            .unwrap();
+        assert!(out.status.success(), "{}: {}", cam.name, String::from_utf8_lossy(&out.stderr));
+        let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+        for k in 0..3 {
+            let r = v["rvec"][k].as_f64().unwrap();
+            let t = v["tvec"][k].as_f64().unwrap();
+            assert!((r - cam.rvec[k]).abs() < 1e-6, "{} rvec[{k}] {r} vs {}", cam.name, cam.rvec[k]);
+            assert!((t - cam.tvec[k]).abs() < 1e-6, "{} tvec[{k}] {t} vs {}", cam.name, cam.tvec[k]);
+        }
+    }
+    let _ = std::fs::remove_dir_all(&dir);
 }
