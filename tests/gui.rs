@@ -1,42 +1,908 @@
-//! The desktop app driven headless through egui_kittest (rendered with wgpu on lavapipe).
+//! The desktop app driven headless through egui_kittest (rendered with wgpu on lavapipe for the
+//! snapshots), its document/history model, the frame cache, and a smoke test of the real binary
+//! in a real window under Xvfb.
 
-use crate::common::repo;
+use crate::common::{enclosure_rig, repo, tempdir};
+use approx::assert_abs_diff_eq;
+use aviary::calib::CalibrationSet;
+use aviary::geometry::{Camera, LensModel};
+use aviary::gui::detections::Detections;
+use aviary::gui::document::{load_recovery, recovery_dir, Document, Edit, History, PointSet};
+use aviary::gui::frame_cache::{FrameCache, FrameKey};
+use aviary::gui::state::Mode;
 use aviary::gui::AviaryApp;
-use egui_kittest::kittest::Queryable;
+use aviary::project::points::{enclosure_corners, save_world_points, ENCLOSURE_DIMENSIONS_M};
+use aviary::project::{CameraSpec, ImagePoint, ImagePoints, Project, ProjectSpec, WorldPoint};
+use egui::{Modifiers, Pos2, Vec2};
+use egui_kittest::kittest::{NodeT, Queryable};
 use egui_kittest::Harness;
+use egui_kittest::Node;
+use nalgebra::{Point3, Vector3};
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
 
-fn open_encl4() -> Harness<'static, AviaryApp> {
-    let mut harness = Harness::builder()
-        .with_size([1200.0, 800.0])
-        .build_ui_state(|ui, app: &mut AviaryApp| app.show(ui), AviaryApp::new(egui::Context::default()));
-    harness.state_mut().open_project(repo().join("projects/encl4"));
-    harness
+type AppHarness = Harness<'static, AviaryApp>;
+
+fn harness(size: [f32; 2]) -> AppHarness {
+    Harness::builder()
+        .with_size(size)
+        .build_ui_state(|ui, app: &mut AviaryApp| app.show(ui), AviaryApp::new(egui::Context::default(), None))
 }
 
-fn wait_until(harness: &mut Harness<'static, AviaryApp>, what: &str, cond: impl Fn(&AviaryApp) -> bool) {
+fn open(path: &Path, size: [f32; 2]) -> AppHarness {
+    let mut h = harness(size);
+    h.state_mut().open_project(path.to_path_buf());
+    wait_until(&mut h, "the project and its sources", |a| {
+        a.session.as_ref().is_some_and(|s| s.cameras.iter().all(|c| c.source.is_some()))
+    });
+    h
+}
+
+fn wait_until(h: &mut AppHarness, what: &str, cond: impl Fn(&AviaryApp) -> bool) {
     let start = std::time::Instant::now();
-    while !cond(harness.state()) {
-        assert!(start.elapsed().as_secs() < 120, "timed out waiting for {what}");
-        std::thread::sleep(std::time::Duration::from_millis(20));
-        harness.step();
+    while !cond(h.state()) {
+        assert!(start.elapsed().as_secs() < 120, "timed out waiting for {what}; messages: {:?}", h.state().messages);
+        std::thread::sleep(std::time::Duration::from_millis(10));
+        h.step();
+    }
+}
+
+fn wait_idle(h: &mut AppHarness) {
+    wait_until(h, "background work", |a| !a.busy());
+    h.step();
+}
+
+/// A copy of `projects/encl4` in a temporary folder whose cameras read the repository's clips.
+fn encl4_copy() -> (tempfile::TempDir, PathBuf) {
+    let dir = tempdir();
+    let src = repo().join("projects/encl4");
+    let mut project = Project::open(&src).expect("encl4 opens");
+    for c in &mut project.spec.cameras {
+        c.source = src.join(&c.source).display().to_string();
+    }
+    project.root = dir.path().to_path_buf();
+    project.save().expect("save the copy");
+    let root = dir.path().to_path_buf();
+    (dir, root)
+}
+
+fn click_at(h: &mut AppHarness, pos: Pos2) {
+    h.hover_at(pos);
+    h.drag_at(pos);
+    h.drop_at(pos);
+    h.step();
+}
+
+fn drag(h: &mut AppHarness, from: Pos2, to: Pos2) {
+    h.hover_at(from);
+    h.drag_at(from);
+    h.hover_at(from + (to - from) * 0.5);
+    h.hover_at(to);
+    h.drop_at(to);
+    h.step();
+}
+
+fn text_input<'a>(h: &'a AppHarness, placeholder: &'a str) -> Node<'a> {
+    h.get_by(move |n| n.placeholder() == Some(placeholder))
+}
+
+/// The widget (not a plain label) with this text.
+fn widget<'a>(h: &'a AppHarness, label: &'a str) -> Node<'a> {
+    let mut found =
+        h.query_all_by(move |n| n.label().as_deref() == Some(label) && n.role() != egui::accesskit::Role::Label);
+    let node = found.next().unwrap_or_else(|| {
+        let all: Vec<String> = h
+            .query_all_by(|_| true)
+            .filter_map(|n| n.accesskit_node().label())
+            .filter(|l| l.contains(&label[..label.len().min(4)]))
+            .collect();
+        panic!("no widget labelled '{label}' among {}: {all:?}", h.query_all_by_label(label).count())
+    });
+    assert!(found.next().is_none(), "two widgets labelled '{label}'");
+    node
+}
+
+/// Clicks the widget with this label (or plain text) once the tree is fresh, and lets the
+/// app apply what the click did.
+fn press(h: &mut AppHarness, label: &str) {
+    h.step();
+    match h.query_all_by_label(label).count() {
+        1 => h.get_by_label(label).click(),
+        _ => widget(h, label).click(),
+    }
+    h.step();
+    h.step();
+}
+
+/// Focuses the text field with this placeholder and types into it.
+fn type_into(h: &mut AppHarness, placeholder: &str, text: &str) {
+    h.step();
+    text_input(h, placeholder).focus();
+    h.step();
+    text_input(h, placeholder).type_text(text);
+    h.step();
+}
+
+fn point(app: &AviaryApp, set: PointSet, camera: &str, name: &str) -> Option<ImagePoint> {
+    app.document().and_then(|d| d.points(set).get(camera, name))
+}
+
+fn placed(p: Option<ImagePoint>) -> (f64, f64) {
+    match p {
+        Some(ImagePoint::Placed { x_px, y_px }) => (x_px, y_px),
+        other => panic!("expected a placed point, found {other:?}"),
+    }
+}
+
+// ---------------------------------------------------------------------------------------------
+// Frames, views
+
+#[test]
+fn opens_the_real_project_and_steps_through_frames() {
+    let mut h = open(&repo().join("projects/encl4"), [1200.0, 800.0]);
+    assert_eq!(h.state().frame_count(), 100);
+    wait_until(&mut h, "first frames", |a| a.frames_ready());
+    assert!(h.state().messages.is_empty(), "{:?}", h.state().messages);
+    h.key_press(egui::Key::ArrowRight);
+    h.step();
+    assert_eq!(h.state().frame(), 1);
+    h.key_press(egui::Key::End);
+    h.step();
+    assert_eq!(h.state().frame(), 99);
+    wait_until(&mut h, "last frames", |a| a.frames_ready());
+    press(&mut h, "Prev");
+    assert_eq!(h.state().frame(), 98);
+    h.key_press(egui::Key::Home);
+    h.step();
+    assert_eq!(h.state().frame(), 0);
+    type_into(&mut h, "frame", "42");
+    press(&mut h, "Go to frame");
+    assert_eq!(h.state().frame(), 42);
+    wait_until(&mut h, "frame 42", |a| a.frames_ready());
+    // Play advances through frames as they become ready (read ahead), Pause stops.
+    press(&mut h, "Play");
+    wait_until(&mut h, "playback", |a| a.frame() >= 45);
+    press(&mut h, "Pause");
+    let stopped = h.state().frame();
+    for _ in 0..5 {
+        h.step();
+    }
+    assert_eq!(h.state().frame(), stopped);
+}
+
+#[test]
+fn wheel_zooms_at_the_cursor_drag_pans_and_fit_resets() {
+    let mut h = open(&repo().join("projects/encl4"), [1100.0, 700.0]);
+    h.state_mut().focus(Some(1));
+    h.step();
+    h.step();
+    let before = h.state().view_transform(1).expect("drawn");
+    assert_eq!(before.zoom, 1.0);
+    let cursor = h.state().ui_pos_of(1, 1400.0, 300.0).expect("drawn");
+    h.hover_at(cursor);
+    h.step();
+    h.event(egui::Event::MouseWheel {
+        unit: egui::MouseWheelUnit::Line,
+        delta: Vec2::new(0.0, 3.0),
+        phase: egui::TouchPhase::Move,
+        source: egui::MouseWheelSource::Wheel,
+        modifiers: Modifiers::NONE,
+    });
+    h.step();
+    h.step();
+    let zoomed = h.state().view_transform(1).expect("drawn");
+    assert!(zoomed.zoom > 1.5, "zoom {}", zoomed.zoom);
+    // The image point under the cursor stays under it.
+    let under = h.state().image_px_at(1, cursor).expect("drawn");
+    assert_abs_diff_eq!(under.x, 1400.0, epsilon = 0.05);
+    assert_abs_diff_eq!(under.y, 300.0, epsilon = 0.05);
+    // Dragging empty image (Project mode) pans: the grabbed image point follows the pointer.
+    let to = cursor + Vec2::new(-120.0, 60.0);
+    drag(&mut h, cursor, to);
+    let under = h.state().image_px_at(1, to).expect("drawn");
+    assert_abs_diff_eq!(under.x, 1400.0, epsilon = 0.5);
+    assert_abs_diff_eq!(under.y, 300.0, epsilon = 0.5);
+    press(&mut h, "Fit");
+    h.step();
+    assert_eq!(h.state().view_transform(1).expect("drawn"), before);
+    // Esc goes back to the grid.
+    h.key_press(egui::Key::Escape);
+    h.step();
+    assert_eq!(h.state().session.as_ref().and_then(|s| s.focused), None);
+}
+
+// ---------------------------------------------------------------------------------------------
+// Landmarks
+
+#[test]
+fn landmarks_place_drag_undo_redo_skip_delete_rename_and_save() {
+    let (_dir, root) = encl4_copy();
+    let mut h = open(&root, [1200.0, 800.0]);
+    wait_until(&mut h, "first frames", |a| a.frames_ready());
+    press(&mut h, "Landmarks");
+    assert_eq!(h.state().state.mode, Mode::Landmarks);
+    for name in ["left-bottom1", "center-back3"] {
+        type_into(&mut h, "new landmark name", name);
+        press(&mut h, "Add");
+    }
+    let names = &h.state().document().unwrap().project.spec.landmark_names;
+    assert_eq!(names, &["left-bottom1", "center-back3"]);
+    press(&mut h, "left-bottom1");
+
+    // Place in a focused view.
+    h.state_mut().focus(Some(0));
+    h.step();
+    h.step();
+    let target = h.state().ui_pos_of(0, 600.0, 400.0).unwrap();
+    click_at(&mut h, target);
+    let (x, y) = placed(point(h.state(), PointSet::Landmarks, "GoPro1", "left-bottom1"));
+    assert_abs_diff_eq!(x, 600.0, epsilon = 0.01);
+    assert_abs_diff_eq!(y, 400.0, epsilon = 0.01);
+    // The next name not yet handled in this view is selected.
+    assert_eq!(h.state().session.as_ref().unwrap().selected_landmark.as_deref(), Some("center-back3"));
+    assert!(h.state().is_dirty());
+    h.get_by_label("unsaved changes");
+
+    // Drag it: it follows the pointer (and becomes selected); one undo entry for the whole drag.
+    let scale = h.state().ui_pos_of(0, 601.0, 400.0).unwrap().x - target.x;
+    drag(&mut h, target, target + Vec2::new(40.0, 25.0));
+    let (x2, y2) = placed(point(h.state(), PointSet::Landmarks, "GoPro1", "left-bottom1"));
+    assert_abs_diff_eq!(x2, 600.0 + 40.0 / scale as f64, epsilon = 0.05);
+    assert_abs_diff_eq!(y2, 400.0 + 25.0 / scale as f64, epsilon = 0.05);
+    assert_eq!(h.state().session.as_ref().unwrap().selected_landmark.as_deref(), Some("left-bottom1"));
+
+    h.key_press_modifiers(Modifiers::COMMAND, egui::Key::Z);
+    h.step();
+    assert_eq!(placed(point(h.state(), PointSet::Landmarks, "GoPro1", "left-bottom1")), (x, y));
+    h.key_press_modifiers(Modifiers::COMMAND | Modifiers::SHIFT, egui::Key::Z);
+    h.step();
+    assert_eq!(placed(point(h.state(), PointSet::Landmarks, "GoPro1", "left-bottom1")), (x2, y2));
+    h.key_press_modifiers(Modifiers::COMMAND, egui::Key::Z);
+    h.step();
+    h.key_press_modifiers(Modifiers::COMMAND, egui::Key::Y);
+    h.step();
+    assert_eq!(placed(point(h.state(), PointSet::Landmarks, "GoPro1", "left-bottom1")), (x2, y2));
+
+    // Skip 'center-back3' in GoPro2 (the paper's 'x'), from the grid, pointing at that view.
+    h.key_press(egui::Key::Escape);
+    h.step();
+    press(&mut h, "center-back3");
+    let over_gopro2 = h.state().ui_pos_of(1, 960.0, 540.0).unwrap();
+    h.hover_at(over_gopro2);
+    h.step();
+    h.key_press(egui::Key::X);
+    h.step();
+    assert_eq!(point(h.state(), PointSet::Landmarks, "GoPro2", "center-back3"), Some(ImagePoint::Skipped));
+    // The list shows it per view.
+    assert_eq!(h.query_all_by_label("x").count(), 1, "one skipped cell in the list");
+
+    // Delete the placed one in GoPro1.
+    press(&mut h, "left-bottom1");
+    let over_gopro1 = h.state().ui_pos_of(0, 100.0, 100.0).unwrap();
+    h.hover_at(over_gopro1);
+    h.step();
+    h.key_press(egui::Key::Delete);
+    h.step();
+    assert_eq!(point(h.state(), PointSet::Landmarks, "GoPro1", "left-bottom1"), None);
+    h.key_press_modifiers(Modifiers::COMMAND, egui::Key::Z);
+    h.step();
+    assert_eq!(placed(point(h.state(), PointSet::Landmarks, "GoPro1", "left-bottom1")), (x2, y2));
+
+    // Rename everywhere.
+    press(&mut h, "Rename");
+    h.step();
+    let rename =
+        h.get_by(|n| n.value().as_deref() == Some("left-bottom1") && n.role() == egui::accesskit::Role::TextInput);
+    rename.focus();
+    h.step();
+    h.key_press_modifiers(Modifiers::COMMAND, egui::Key::A);
+    h.step();
+    h.get_by(|n| n.role() == egui::accesskit::Role::TextInput && n.is_focused()).type_text("left-bottom2");
+    h.step();
+    press(&mut h, "Apply");
+    let doc = h.state().document().unwrap();
+    assert_eq!(doc.project.spec.landmark_names, ["left-bottom2", "center-back3"]);
+    assert_eq!(placed(doc.landmarks.get("GoPro1", "left-bottom2")), (x2, y2));
+    assert_eq!(doc.landmarks.get("GoPro1", "left-bottom1"), None);
+
+    // Save: the files on disk hold what the app shows; the indicator clears.
+    h.key_press_modifiers(Modifiers::COMMAND, egui::Key::S);
+    h.step();
+    wait_idle(&mut h);
+    assert!(!h.state().is_dirty());
+    h.get_by_label("saved");
+    let on_disk = Document::load(&root).unwrap();
+    assert_eq!(&on_disk, h.state().document().unwrap());
+    assert!(!recovery_dir(&root).exists());
+}
+
+#[test]
+fn autosaved_changes_are_offered_after_a_crash() {
+    let (_dir, root) = encl4_copy();
+    {
+        let mut h = open(&root, [1000.0, 700.0]);
+        h.state_mut().state.autosave_secs = 0.0;
+        press(&mut h, "Landmarks");
+        type_into(&mut h, "new landmark name", "perch-top");
+        press(&mut h, "Add");
+        wait_until(&mut h, "the autosave", |_| root.join(".aviary-autosave/autosave.json").exists());
+        // Dropped without saving: a crash.
+    }
+    assert!(Project::open(&root).unwrap().spec.landmark_names.is_empty());
+    let recovered = load_recovery(&root).unwrap().expect("a recovery copy");
+    assert_eq!(recovered.doc.project.spec.landmark_names, ["perch-top"]);
+
+    let mut h = open(&root, [1000.0, 700.0]);
+    assert!(h.state().recovery.is_some());
+    h.step();
+    press(&mut h, "Restore");
+    assert_eq!(h.state().document().unwrap().project.spec.landmark_names, ["perch-top"]);
+    assert!(h.state().is_dirty(), "restored changes are not saved yet");
+    drop(h);
+
+    // Discarding removes the copy; the saved project stays as it was.
+    let mut h = open(&root, [1000.0, 700.0]);
+    h.step();
+    press(&mut h, "Discard");
+    assert!(h.state().document().unwrap().project.spec.landmark_names.is_empty());
+    wait_until(&mut h, "the discard", |_| !recovery_dir(&root).exists());
+    assert!(!h.state().is_dirty());
+}
+
+// ---------------------------------------------------------------------------------------------
+// Projects
+
+#[test]
+fn new_project_add_cameras_set_offsets_undo_and_save() {
+    let dir = tempdir();
+    let root = dir.path().join("study");
+    std::fs::create_dir_all(&root).unwrap();
+    let mut h = harness([1100.0, 700.0]);
+    h.state_mut().create_project(root.clone(), "study");
+    wait_until(&mut h, "the new project", |a| a.project().is_some());
+    let clips = repo().join("projects/encl4/video");
+    h.state_mut().add_camera_source(clips.join("GoPro1.mp4"));
+    wait_until(&mut h, "camera 1", |a| a.project().unwrap().spec.cameras.len() == 1);
+    h.state_mut().add_camera_source(clips.join("GoPro3.mp4"));
+    wait_until(&mut h, "camera 2", |a| a.project().unwrap().spec.cameras.len() == 2);
+    wait_until(&mut h, "frames", |a| a.frames_ready());
+    let cams = &h.state().project().unwrap().spec.cameras;
+    assert_eq!((cams[0].name.as_str(), cams[1].name.as_str()), ("GoPro1", "GoPro3"));
+    assert_eq!((cams[0].width, cams[0].height, cams[0].fps), (1920, 1080, 30.0));
+    assert_eq!(h.state().frame_count(), 100);
+
+    // The offset field of GoPro1: camera frame = project frame + 3, so 97 synchronized frames.
+    let offset = h.get_all_by_role(egui::accesskit::Role::SpinButton).next().expect("offset field");
+    offset.set_value_accesskit(3.0);
+    h.step();
+    h.step();
+    assert_eq!(h.state().project().unwrap().spec.cameras[0].frame_offset, 3);
+    wait_until(&mut h, "reopened sources", |a| a.frame_count() == 97);
+    h.key_press(egui::Key::End);
+    h.step();
+    assert_eq!(h.state().frame(), 96);
+    wait_until(&mut h, "the last frames", |a| a.frames_ready());
+    press(&mut h, "Undo");
+    assert_eq!(h.state().project().unwrap().spec.cameras[0].frame_offset, 0);
+    wait_until(&mut h, "100 frames again", |a| a.frame_count() == 100);
+    press(&mut h, "Redo");
+    h.state_mut().save();
+    wait_idle(&mut h);
+    let saved = Project::open(&root).unwrap();
+    assert_eq!(saved.spec.cameras.len(), 2);
+    assert_eq!(saved.spec.cameras[0].frame_offset, 3);
+    assert!(h.state().state.recent_projects.iter().any(|p| p.ends_with("study")));
+}
+
+// ---------------------------------------------------------------------------------------------
+// Calibration
+
+/// Whether a corner is safely inside a camera's view (in front, inside the image, and well
+/// within the radius where the lens model is monotonic).
+fn visible(cam: &Camera, p: &Point3<f64>) -> Option<[f64; 2]> {
+    let pc = cam.point_in_camera(p);
+    if pc.z < 0.2 || (pc.x / pc.z).hypot(pc.y / pc.z) > 1.3 {
+        return None;
+    }
+    let q = cam.project(p)?;
+    cam.contains(&q).then_some([q.x, q.y])
+}
+
+/// A two-camera project of the enclosure rig: frame folders showing the true wireframe, the
+/// true intrinsics with no pose, the enclosure corners and their exact projections as clicks.
+fn rig_project(root: &Path) -> Vec<Camera> {
+    use opencv::core::{Mat, Point, Scalar, CV_8UC3};
+    let rig: Vec<Camera> = enclosure_rig(LensModel::Standard).into_iter().take(2).collect();
+    let (w, l, hgt) = ENCLOSURE_DIMENSIONS_M;
+    // The corners and the middles of the 12 edges.
+    let mut corners = enclosure_corners(w, l, hgt);
+    let n = corners.len();
+    for a in 0..n {
+        for b in a + 1..n {
+            let (p, q) = (&corners[a], &corners[b]);
+            let differ = [p.x_m != q.x_m, p.y_m != q.y_m, p.z_m != q.z_m].iter().filter(|d| **d).count();
+            if differ == 1 {
+                corners.push(WorldPoint {
+                    name: format!("mid-{}-{}", p.name, q.name),
+                    x_m: (p.x_m + q.x_m) / 2.0,
+                    y_m: (p.y_m + q.y_m) / 2.0,
+                    z_m: (p.z_m + q.z_m) / 2.0,
+                });
+            }
+        }
+    }
+    let mut spec = ProjectSpec::new("rig");
+    let mut clicks = ImagePoints::default();
+    let mut calibration = CalibrationSet::default();
+    for cam in &rig {
+        let mut image =
+            Mat::new_rows_cols_with_default(1080, 1920, CV_8UC3, Scalar::new(60.0, 60.0, 60.0, 0.0)).unwrap();
+        for line in aviary::gui::views::calibration::wireframe_px(cam, &corners) {
+            for pair in line.windows(2) {
+                let a = Point::new(pair[0][0].round() as i32, pair[0][1].round() as i32);
+                let b = Point::new(pair[1][0].round() as i32, pair[1][1].round() as i32);
+                opencv::imgproc::line(
+                    &mut image,
+                    a,
+                    b,
+                    Scalar::new(40.0, 40.0, 200.0, 0.0),
+                    14,
+                    opencv::imgproc::LINE_8,
+                    0,
+                )
+                .unwrap();
+            }
+        }
+        let folder = root.join("frames").join(&cam.name);
+        std::fs::create_dir_all(&folder).unwrap();
+        for i in 0..2 {
+            let path = folder.join(format!("frame_{i:06}.png"));
+            opencv::imgcodecs::imwrite(path.to_str().unwrap(), &image, &opencv::core::Vector::new()).unwrap();
+        }
+        spec.cameras.push(CameraSpec {
+            name: cam.name.clone(),
+            source: format!("frames/{}", cam.name),
+            frame_offset: 0,
+            fps: 30.0,
+            width: 1920,
+            height: 1080,
+        });
+        for c in &corners {
+            if let Some([x_px, y_px]) = visible(cam, &c.position()) {
+                clicks.set(&cam.name, &c.name, ImagePoint::Placed { x_px, y_px });
+            }
+        }
+        assert!(clicks.placed(&cam.name).len() >= 8, "{} sees {:?}", cam.name, clicks.placed(&cam.name));
+        let mut intrinsics = cam.clone();
+        intrinsics.rvec = Vector3::zeros();
+        intrinsics.tvec = Vector3::zeros();
+        calibration.upsert(intrinsics);
+    }
+    let project = Project { root: root.to_path_buf(), spec };
+    project.save().unwrap();
+    let layout = project.layout();
+    clicks.save(&layout.calibration_clicks).unwrap();
+    save_world_points(&layout.calibration_points, &corners).unwrap();
+    calibration.save(&layout.calibration).unwrap();
+    rig
+}
+
+fn solution_rms(app: &AviaryApp, camera: &str) -> f64 {
+    let status = &app.session.as_ref().unwrap().solves[camera];
+    match status.result.as_ref().expect("solved") {
+        Ok(sol) => sol.rms_px,
+        Err(e) => panic!("solve of {camera} failed: {e}"),
+    }
+}
+
+fn assert_pose(app: &AviaryApp, truth: &Camera, tolerance: f64) {
+    let cam = app.document().unwrap().calibration.camera(&truth.name).unwrap();
+    for k in 0..3 {
+        assert_abs_diff_eq!(cam.rvec[k], truth.rvec[k], epsilon = tolerance);
+        assert_abs_diff_eq!(cam.tvec[k], truth.tvec[k], epsilon = tolerance);
     }
 }
 
 #[test]
-fn opens_the_real_project_and_steps_through_frames() {
-    let mut harness = open_encl4();
-    wait_until(&mut harness, "the project", |a| a.project().is_some());
-    assert_eq!(harness.state().frame_count(), 100);
-    wait_until(&mut harness, "first frames", |a| a.frames_ready());
-    assert!(harness.state().messages.is_empty(), "{:?}", harness.state().messages);
-    harness.key_press(egui::Key::ArrowRight);
-    harness.step();
-    assert_eq!(harness.state().frame, 1);
-    harness.key_press(egui::Key::End);
-    harness.step();
-    assert_eq!(harness.state().frame, 99);
-    wait_until(&mut harness, "last frames", |a| a.frames_ready());
-    harness.get_by_label("Prev").click();
-    harness.step();
-    assert_eq!(harness.state().frame, 98);
+fn calibration_solve_drag_live_update_undo_and_refine() {
+    let dir = tempdir();
+    let truth = rig_project(dir.path());
+    let mut h = open(dir.path(), [1200.0, 1000.0]);
+    wait_until(&mut h, "frames", |a| a.frames_ready());
+    press(&mut h, "Calibration");
+    press(&mut h, "Solve all");
+    wait_idle(&mut h);
+    for cam in &truth {
+        assert!(solution_rms(h.state(), &cam.name) < 1e-6, "{}", solution_rms(h.state(), &cam.name));
+        assert_pose(h.state(), cam, 1e-6);
+    }
+    assert!(h.state().is_dirty(), "a solved pose is an unsaved change");
+
+    // Drag one click of cam1 by 30 points: the pose is re-solved live and the residuals grow.
+    h.state_mut().focus(Some(0));
+    h.step();
+    h.step();
+    let (name, (x, y)) = {
+        let doc = h.state().document().unwrap();
+        let (n, x, y) = doc.calibration_clicks.placed("cam1").into_iter().next().unwrap();
+        (n, (x, y))
+    };
+    let from = h.state().ui_pos_of(0, x, y).unwrap();
+    let scale = (h.state().ui_pos_of(0, x + 1.0, y).unwrap().x - from.x) as f64;
+    drag(&mut h, from, from + Vec2::new(30.0, 0.0));
+    wait_idle(&mut h);
+    let (x2, y2) = placed(point(h.state(), PointSet::CalibrationClicks, "cam1", &name));
+    assert_abs_diff_eq!(x2, x + 30.0 / scale, epsilon = 0.05);
+    assert_abs_diff_eq!(y2, y, epsilon = 0.05);
+    let moved_rms = solution_rms(h.state(), "cam1");
+    assert!(moved_rms > 1.0, "RMS after moving a click by {:.1} px: {moved_rms}", 30.0 / scale);
+    let cam1 = h.state().document().unwrap().calibration.camera("cam1").unwrap().clone();
+    assert!((cam1.tvec - truth[0].tvec).norm() > 1e-4, "the pose followed the moved click");
+    // The other view is untouched.
+    assert!(solution_rms(h.state(), "cam2") < 1e-6);
+
+    // Undo restores the click; the live solve restores the pose.
+    h.key_press_modifiers(Modifiers::COMMAND, egui::Key::Z);
+    h.step();
+    wait_idle(&mut h);
+    assert_eq!(placed(point(h.state(), PointSet::CalibrationClicks, "cam1", &name)), (x, y));
+    assert!(solution_rms(h.state(), "cam1") < 1e-6);
+    assert_pose(h.state(), &truth[0], 1e-6);
+
+    // Multi-view refinement keeps the exact poses (their clicks are exact).
+    press(&mut h, "Refine all cameras");
+    h.run_steps(4);
+    press(&mut h, "Refine");
+    wait_idle(&mut h);
+    for cam in &truth {
+        assert_pose(h.state(), cam, 1e-5);
+    }
+    // Saving writes the solved calibration.
+    h.state_mut().save();
+    wait_idle(&mut h);
+    let saved = CalibrationSet::load(&dir.path().join("calibration.json")).unwrap();
+    for cam in &truth {
+        let c = saved.camera(&cam.name).unwrap();
+        assert!((c.tvec - cam.tvec).norm() < 1e-5 && (c.rvec - cam.rvec).norm() < 1e-5);
+    }
+}
+
+#[test]
+fn calibration_points_table_edits_rename_clicks_and_the_preset_restores() {
+    let dir = tempdir();
+    rig_project(dir.path());
+    let mut h = open(dir.path(), [1200.0, 800.0]);
+    press(&mut h, "Calibration");
+    let before = h.state().document().unwrap().clone();
+    let (first, _, _) = before.calibration_clicks.placed("cam1").into_iter().next().unwrap();
+    // Editing a coordinate, then renaming a point: its clicks follow the new name.
+    let mut points = before.world_points.clone();
+    points[0].z_m += 0.5;
+    let i = points.iter().position(|p| p.name == first).unwrap();
+    points[i].name = "renamed".into();
+    let edit = before.set_world_points(points.clone()).unwrap();
+    let mut doc = before.clone();
+    let mut history = History::new();
+    assert!(history.apply(&mut doc, edit));
+    assert_eq!(doc.world_points, points);
+    assert!(doc.calibration_clicks.get("cam1", "renamed").is_some());
+    assert!(doc.calibration_clicks.get("cam1", &first).is_none());
+    history.undo(&mut doc);
+    assert_eq!(doc, before);
+    // Through the panel: delete a row, then replace the table with the preset corners; undo
+    // restores the table and the clicks.
+    h.get_all_by_label("del").next().unwrap().click();
+    h.run_steps(2);
+    assert_eq!(h.state().document().unwrap().world_points.len(), before.world_points.len() - 1);
+    press(&mut h, "Use enclosure corners");
+    let (w, l, hgt) = ENCLOSURE_DIMENSIONS_M;
+    assert_eq!(h.state().document().unwrap().world_points, enclosure_corners(w, l, hgt));
+    // The clicks of the edge middles went with them.
+    assert!(h
+        .state()
+        .document()
+        .unwrap()
+        .calibration_clicks
+        .placed("cam1")
+        .iter()
+        .all(|(n, _, _)| !n.starts_with("mid-")));
+    press(&mut h, "Undo");
+    press(&mut h, "Undo");
+    assert_eq!(h.state().document().unwrap(), &before);
+}
+
+// ---------------------------------------------------------------------------------------------
+// Parameters and detections
+
+#[test]
+fn parameter_edits_are_undoable_and_saved() {
+    let (_dir, root) = encl4_copy();
+    let mut h = open(&root, [1200.0, 800.0]);
+    press(&mut h, "Parameters");
+    press(&mut h, "refine intrinsics");
+    assert!(h.state().document().unwrap().project.spec.params.calibration.refine_intrinsics);
+    h.key_press_modifiers(Modifiers::COMMAND, egui::Key::Z);
+    h.step();
+    assert!(!h.state().document().unwrap().project.spec.params.calibration.refine_intrinsics);
+    h.key_press_modifiers(Modifiers::COMMAND, egui::Key::Y);
+    h.step();
+    h.state_mut().save();
+    wait_idle(&mut h);
+    assert!(Project::open(&root).unwrap().spec.params.calibration.refine_intrinsics);
+}
+
+#[test]
+fn detections_load_per_camera_and_bad_rows_name_their_line() {
+    let (_dir, root) = encl4_copy();
+    let det_dir = root.join("detections");
+    std::fs::create_dir_all(&det_dir).unwrap();
+    std::fs::write(
+        det_dir.join("GoPro1.csv"),
+        "frame,xmin,ymin,xmax,ymax,confidence\n0,100,200,160,240,0.9\n0,500,500,520,530,0.1\n3,1,2,3,4,0.5\n",
+    )
+    .unwrap();
+    std::fs::write(det_dir.join("GoPro2.csv"), "frame,xmin,ymin,xmax,ymax,confidence\n0,100,200,90,240,0.9\n").unwrap();
+    let d = Detections::load(&det_dir.join("GoPro1.csv")).unwrap();
+    assert_eq!(d.count(), 3);
+    assert_eq!(d.at(0).len(), 2);
+    assert_eq!(d.at(0)[0].xmax_px, 160.0);
+    assert!(d.at(-1).is_empty());
+    let err = Detections::load(&det_dir.join("GoPro2.csv")).unwrap_err().to_string();
+    assert!(err.contains("line 2") && err.contains("GoPro2.csv"), "{err}");
+    // The app loads the good file and reports the bad one.
+    let h = open(&root, [1000.0, 700.0]);
+    let s = h.state().session.as_ref().unwrap();
+    assert_eq!(s.detections["GoPro1"].count(), 3);
+    assert!(!s.detections.contains_key("GoPro2"));
+    assert!(
+        h.state().messages.iter().any(|m| m.contains("GoPro2.csv") && m.contains("line 2")),
+        "{:?}",
+        h.state().messages
+    );
+}
+
+// ---------------------------------------------------------------------------------------------
+// Model: history, document files, frame cache
+
+fn empty_doc(root: &Path) -> Document {
+    Document {
+        project: Project { root: root.to_path_buf(), spec: ProjectSpec::new("t") },
+        landmarks: ImagePoints::default(),
+        calibration_clicks: ImagePoints::default(),
+        world_points: Vec::new(),
+        calibration: CalibrationSet::default(),
+    }
+}
+
+#[test]
+fn history_merges_a_drag_tracks_the_saved_state_and_renames_points() {
+    let dir = tempdir();
+    let mut doc = empty_doc(dir.path());
+    let mut h = History::new();
+    assert!(!h.is_dirty());
+    let at = |x| Some(ImagePoint::Placed { x_px: x, y_px: 1.0 });
+    let e = doc.set_point(PointSet::Landmarks, "c", "a", at(1.0));
+    h.apply(&mut doc, e);
+    h.seal();
+    // A drag: many moves, one entry.
+    for x in [2.0, 3.0, 4.0] {
+        let e = doc.set_point(PointSet::Landmarks, "c", "a", at(x));
+        h.apply(&mut doc, e);
+    }
+    h.seal();
+    assert_eq!(h.undo_len(), 2);
+    assert!(h.is_dirty());
+    h.mark_saved(h.current());
+    assert!(!h.is_dirty());
+    h.undo(&mut doc);
+    assert_eq!(doc.landmarks.get("c", "a"), at(1.0));
+    assert!(h.is_dirty());
+    h.redo(&mut doc);
+    assert!(!h.is_dirty(), "back at the saved state");
+    // A no-op is not recorded.
+    let e = doc.set_point(PointSet::Landmarks, "c", "a", at(4.0));
+    assert!(!h.apply(&mut doc, e));
+    // Names: add, rename (moves the points), delete (removes them); each undoes as one.
+    let e = doc.add_landmark_name("a").unwrap();
+    h.apply(&mut doc, e);
+    assert!(doc.add_landmark_name("a").is_err());
+    assert!(doc.add_landmark_name("  ").is_err());
+    let e = doc.rename_landmark("a", "b").unwrap();
+    h.apply(&mut doc, e);
+    assert_eq!(doc.landmarks.get("c", "b"), at(4.0));
+    assert_eq!(doc.landmarks.get("c", "a"), None);
+    let e = doc.delete_landmark("b");
+    h.apply(&mut doc, e);
+    assert!(doc.landmarks.by_camera.is_empty() && doc.project.spec.landmark_names.is_empty());
+    h.undo(&mut doc);
+    h.undo(&mut doc);
+    assert_eq!(doc.landmarks.get("c", "a"), at(4.0));
+    assert_eq!(doc.project.spec.landmark_names, ["a"]);
+    // Inverse of a batch undoes in reverse order.
+    let batch = Edit::Batch {
+        label: "two".into(),
+        edits: vec![
+            doc.set_point(PointSet::Landmarks, "c", "a", at(9.0)),
+            Edit::SetPoint {
+                set: PointSet::Landmarks,
+                camera: "c".into(),
+                name: "a".into(),
+                before: at(9.0),
+                after: None,
+            },
+        ],
+    };
+    let snapshot = doc.clone();
+    batch.apply(&mut doc);
+    assert_eq!(doc.landmarks.get("c", "a"), None);
+    batch.inverse().apply(&mut doc);
+    assert_eq!(doc, snapshot);
+}
+
+#[test]
+fn document_saves_atomically_and_its_recovery_round_trips() {
+    let dir = tempdir();
+    let mut doc = empty_doc(dir.path());
+    doc.project.save().unwrap();
+    // An untouched project gains no empty files.
+    doc.save().unwrap();
+    assert!(!dir.path().join("landmarks.csv").exists());
+    doc.landmarks.set("c", "a", ImagePoint::Placed { x_px: 3.5, y_px: 4.25 });
+    doc.landmarks.set("c", "b", ImagePoint::Skipped);
+    doc.world_points = enclosure_corners(1.0, 2.0, 3.0);
+    doc.save_recovery().unwrap();
+    let r = load_recovery(dir.path()).unwrap().expect("recovery");
+    assert_eq!(r.doc, doc);
+    assert!(Document::load(dir.path()).unwrap().landmarks.by_camera.is_empty(), "the project itself is untouched");
+    doc.save().unwrap();
+    assert_eq!(Document::load(dir.path()).unwrap(), doc);
+    aviary::gui::document::discard_recovery(dir.path()).unwrap();
+    assert!(load_recovery(dir.path()).unwrap().is_none());
+    // A half-written recovery (no metadata) is ignored.
+    doc.save_recovery().unwrap();
+    std::fs::remove_file(recovery_dir(dir.path()).join("autosave.json")).unwrap();
+    assert!(load_recovery(dir.path()).unwrap().is_none());
+    // A damaged landmarks file refuses the open, naming the file and line.
+    std::fs::write(dir.path().join("landmarks.csv"), "camera,name,x_px,y_px,state\nc,a,1,2,placed\nc,a,1,2,placed\n")
+        .unwrap();
+    let err = format!("{:#}", Document::load(dir.path()).unwrap_err());
+    assert!(err.contains("landmarks.csv") && err.contains("line 3"), "{err}");
+}
+
+#[test]
+fn frame_cache_evicts_least_recently_used_within_its_budget() {
+    let frame = |v: u8| Arc::new(egui::ColorImage::new([10, 10], vec![egui::Color32::from_gray(v); 100]));
+    let key = |i| FrameKey { source: "s".into(), index: i };
+    let mut cache = FrameCache::new(3 * 400);
+    for i in 0..3 {
+        cache.insert(key(i), frame(i as u8));
+    }
+    assert_eq!(cache.len(), 3);
+    assert!(cache.get(&key(0)).is_some()); // 0 is now the most recent
+    cache.insert(key(3), frame(3));
+    assert_eq!(cache.len(), 3);
+    assert!(!cache.contains(&key(1)), "the least recently used frame goes first");
+    assert!(cache.contains(&key(0)) && cache.contains(&key(2)) && cache.contains(&key(3)));
+    assert_eq!(cache.used_bytes(), 1200);
+    cache.remove_source("s");
+    assert!(cache.is_empty());
+    assert_eq!(cache.used_bytes(), 0);
+    cache.set_budget(100);
+    cache.insert(key(9), frame(9));
+    assert!(cache.is_empty(), "a frame larger than the budget is not kept");
+}
+
+// ---------------------------------------------------------------------------------------------
+// Snapshots (look at them: tests/snapshots/*.png)
+
+#[test]
+fn snapshot_welcome_screen() {
+    let mut h = harness([760.0, 460.0]);
+    h.state_mut().state.recent_projects = vec![PathBuf::from("/data/aviary/encl4"), PathBuf::from("/data/aviary/demo")];
+    h.run_steps(2);
+    h.snapshot("welcome");
+}
+
+#[test]
+fn snapshot_landmark_mode_with_loupe() {
+    let (_dir, root) = encl4_copy();
+    let det_dir = root.join("detections");
+    std::fs::create_dir_all(&det_dir).unwrap();
+    std::fs::write(det_dir.join("GoPro2.csv"), "frame,xmin,ymin,xmax,ymax,confidence\n0,1440,470,1530,560,0.87\n")
+        .unwrap();
+    let mut h = open(&root, [1000.0, 620.0]);
+    wait_until(&mut h, "frames", |a| a.frames_ready());
+    press(&mut h, "Landmarks");
+    let marks = [("left-bottom1", 282.0, 905.0), ("right-bottom1", 1653.0, 842.0), ("center-back3", 1015.0, 388.0)];
+    for (name, _, _) in marks {
+        type_into(&mut h, "new landmark name", name);
+        press(&mut h, "Add");
+    }
+    h.state_mut().focus(Some(1));
+    h.step();
+    h.step();
+    for (name, x, y) in marks {
+        press(&mut h, name);
+        let p = h.state().ui_pos_of(1, x, y).unwrap();
+        click_at(&mut h, p);
+    }
+    // The loupe next to a placed landmark shows its marker magnified.
+    let p = h.state().ui_pos_of(1, 300.0, 880.0).unwrap();
+    h.hover_at(p);
+    h.run_steps(2);
+    h.snapshot("landmarks_focused_loupe");
+}
+
+#[test]
+fn snapshot_calibration_residuals_and_wireframe() {
+    let dir = tempdir();
+    rig_project(dir.path());
+    let mut h = open(dir.path(), [1000.0, 620.0]);
+    wait_until(&mut h, "frames", |a| a.frames_ready());
+    press(&mut h, "Calibration");
+    h.state_mut().focus(Some(0));
+    h.step();
+    h.step();
+    // Move one click so residual vectors show, then solve.
+    let (_, x, y) = h.state().document().unwrap().calibration_clicks.placed("cam1")[0].clone();
+    let from = h.state().ui_pos_of(0, x, y).unwrap();
+    drag(&mut h, from, from + Vec2::new(12.0, -8.0));
+    press(&mut h, "Solve all");
+    wait_idle(&mut h);
+    h.remove_cursor();
+    h.run_steps(2);
+    h.snapshot("calibration_residuals");
+}
+
+// ---------------------------------------------------------------------------------------------
+// The real binary in a real window
+
+#[test]
+fn smoke_test_the_binary_in_a_real_window_under_xvfb() {
+    let has_xvfb = std::process::Command::new("sh")
+        .args(["-c", "command -v xvfb-run"])
+        .output()
+        .map(|o| o.status.success())
+        .unwrap_or(false);
+    if !has_xvfb {
+        eprintln!("SKIPPED smoke_test_the_binary_in_a_real_window_under_xvfb: xvfb-run is not installed (apt-get install xvfb xauth mesa-vulkan-drivers)");
+        return;
+    }
+    let dir = tempdir();
+    let shot = dir.path().join("shot.png");
+    let runtime = dir.path().join("xdg");
+    std::fs::create_dir_all(&runtime).unwrap();
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::PermissionsExt;
+        std::fs::set_permissions(&runtime, std::fs::Permissions::from_mode(0o700)).unwrap();
+    }
+    let output = std::process::Command::new("xvfb-run")
+        .args(["-a", "-s", "-screen 0 1600x1000x24"])
+        .arg(env!("CARGO_BIN_EXE_aviary"))
+        .arg("gui")
+        .arg(repo().join("projects/encl4"))
+        .arg("--screenshot")
+        .arg(&shot)
+        .args(["--exit-after-frames", "5"])
+        .env("XDG_RUNTIME_DIR", &runtime)
+        .env("AVIARY_CONFIG_DIR", dir.path().join("config"))
+        .output()
+        .expect("run xvfb-run");
+    let log = format!("{}\n{}", String::from_utf8_lossy(&output.stdout), String::from_utf8_lossy(&output.stderr));
+    assert!(output.status.success(), "the app did not exit cleanly:\n{log}");
+    let image = image::open(&shot).unwrap_or_else(|e| panic!("no screenshot ({e}):\n{log}")).to_rgba8();
+    let [w, h] = aviary::gui::WINDOW_SIZE;
+    assert_eq!((image.width(), image.height()), (w as u32, h as u32));
+    // Not blank: the video frames make it varied.
+    let lum: Vec<f64> =
+        image.pixels().map(|p| 0.299 * p[0] as f64 + 0.587 * p[1] as f64 + 0.114 * p[2] as f64).collect();
+    let mean = lum.iter().sum::<f64>() / lum.len() as f64;
+    let std = (lum.iter().map(|l| (l - mean).powi(2)).sum::<f64>() / lum.len() as f64).sqrt();
+    let distinct: std::collections::HashSet<[u8; 4]> = image.pixels().map(|p| p.0).collect();
+    assert!(
+        std > 20.0 && distinct.len() > 5000,
+        "the screenshot looks blank: std {std:.1}, {} colours",
+        distinct.len()
+    );
 }

@@ -21,6 +21,12 @@ pub enum Command {
     Gui {
         /// A project folder (or its project.toml) to open.
         project: Option<PathBuf>,
+        /// Smoke test: write a PNG screenshot of the window to PATH, then exit.
+        #[arg(long, value_name = "PATH")]
+        screenshot: Option<PathBuf>,
+        /// Smoke test: exit after drawing N frames once the project's frames are shown.
+        #[arg(long, value_name = "N")]
+        exit_after_frames: Option<u64>,
     },
     /// Create a new project folder, optionally with cameras.
     New {
@@ -53,8 +59,10 @@ pub enum Command {
 /// Runs a parsed command line.
 pub fn run(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
-        None => open_gui(None),
-        Some(Command::Gui { project }) => open_gui(project),
+        None => open_gui(None, None, None),
+        Some(Command::Gui { project, screenshot, exit_after_frames }) => {
+            open_gui(project, screenshot, exit_after_frames)
+        }
         Some(Command::New { dir, name, cameras }) => project_cmd::new_project(&dir, name, &cameras),
         Some(Command::Check { project, count_frames, json }) => project_cmd::check(&project, count_frames, json),
         Some(Command::Calibrate { command }) => calibrate::run(command),
@@ -62,12 +70,18 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
 }
 
 #[cfg(feature = "gui")]
-fn open_gui(project: Option<PathBuf>) -> anyhow::Result<()> {
-    crate::gui::run(project)
+fn open_gui(
+    project: Option<PathBuf>,
+    screenshot: Option<PathBuf>,
+    exit_after_frames: Option<u64>,
+) -> anyhow::Result<()> {
+    let smoke = (screenshot.is_some() || exit_after_frames.is_some())
+        .then(|| crate::gui::SmokeTest { screenshot, exit_after_frames: exit_after_frames.unwrap_or(10) });
+    crate::gui::run(crate::gui::GuiOptions { project, smoke })
 }
 
 #[cfg(not(feature = "gui"))]
-fn open_gui(_project: Option<PathBuf>) -> anyhow::Result<()> {
+fn open_gui(_project: Option<PathBuf>, _screenshot: Option<PathBuf>, _exit: Option<u64>) -> anyhow::Result<()> {
     Err(crate::Error::Usage(
         "this aviary was built without the desktop app (feature 'gui'); use its commands, see `aviary --help`".into(),
     )

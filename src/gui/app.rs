@@ -1,347 +1,1570 @@
-//! The application window: project bar, camera grid / focused view with landmark overlay, and a
-//! frame scrubber. Frames arrive from the worker; a camera keeps showing its previous frame while
-//! the next one decodes.
+//! The application: top bar (project menu, modes, undo/redo, overlays), side panel for the mode
+//! (project cameras, landmarks, calibration), parameter panel, camera grid or focused view, frame
+//! scrubber, and the dialogs (restore autosave, unsaved changes on close). It turns the views'
+//! actions into undoable edits and worker jobs, and drains the worker's events each frame.
 
-use super::worker::{self, Command, Event, WorkerHandle};
-use crate::project::{ImagePoint, ImagePoints, Project};
-use crate::video::SourceInfo;
-use egui::{Color32, Pos2, Rect, Sense, Stroke, Vec2};
-use std::path::PathBuf;
+use super::document::{discard_recovery, Document, Edit, History, PointSet, Recovery};
+use super::session::Session;
+use super::state::{default_config_dir, Mode, State};
+use super::views::calibration::{
+    calibration_panel_ui, is_posed, project_in_view, wireframe_px, CalibrationAction, CalibrationPanelInput,
+    CalibrationPanelState, IntrinsicsStatus, RefineStatus, ViewRow,
+};
+use super::views::camera::{
+    camera_view_ui, CameraViewAction, CameraViewInput, EditablePoints, Overlays, ViewTransform, VoronoiOverlay,
+};
+use super::views::landmarks::{landmarks_panel_ui, LandmarkAction, LandmarkList, LandmarkPanelState};
+use super::views::params::params_ui;
+use super::views::project::{project_panel_ui, welcome_ui, ProjectAction, ProjectPanelInput, WelcomeAction};
+use super::views::scrubber::{scrubber_ui, ScrubberAction, ScrubberInput, ScrubberState};
+use super::worker::{ChessboardSource, Event, FrameCommand, IntrinsicsRequest, Job, RefineRequest, Worker};
+use crate::calib::bundle::Observation;
+use crate::calib::intrinsics::Chessboard;
+use crate::geometry::Camera;
+use crate::project::points::enclosure_corners;
+use crate::project::{CameraSpec, ImagePoint};
+use egui::{Color32, Key, KeyboardShortcut, Modifiers, Pos2, Rect, RichText, Vec2};
+use nalgebra::{Matrix3, Point2};
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
 
-/// One camera's view state.
-struct CameraView {
-    name: String,
-    info: Option<SourceInfo>,
+/// Options of a smoke-test run: render, take a screenshot, exit.
+#[derive(Debug, Clone, Default)]
+pub struct SmokeTest {
+    pub screenshot: Option<PathBuf>,
+    /// Frames to draw once the project's first frames are shown (or at once without a project).
+    pub exit_after_frames: u64,
+}
+
+struct SmokeRun {
+    options: SmokeTest,
+    started: std::time::Instant,
+    frames_after_ready: u64,
+    shot: Option<crossbeam_channel::Receiver<Arc<egui::ColorImage>>>,
+}
+
+/// How long a smoke test waits for the project's frames before giving up on them.
+const SMOKE_READY_TIMEOUT_SECS: u64 = 120;
+
+/// A chessboard image shown with its detected corners.
+struct BoardPreview {
+    path: PathBuf,
     texture: Option<egui::TextureHandle>,
-    /// The project frame the texture shows.
-    shown_frame: Option<usize>,
+    corners: Vec<[f64; 2]>,
+    error: Option<String>,
 }
 
 /// The whole app.
 pub struct AviaryApp {
-    ctx: egui::Context,
-    worker: WorkerHandle,
-    project: Option<Project>,
-    landmarks: ImagePoints,
-    cameras: Vec<CameraView>,
-    /// Synchronized project frame index.
-    pub frame: usize,
-    /// The focused camera (single view), or the grid.
-    pub focused: Option<usize>,
-    pub playing: bool,
-    pub show_landmarks: bool,
-    requested_frame: Option<usize>,
-    /// Messages for the user (errors, problems found when opening).
+    /// Persisted interface preferences.
+    pub state: State,
+    config_dir: Option<PathBuf>,
+    saved_state: State,
+    last_state_save_secs: f64,
+    worker: Worker,
+    pub session: Option<Session>,
+    /// Errors and notices for the user, newest last.
     pub messages: Vec<String>,
     pub status: String,
+    /// An autosaved state found when opening; the user is asked whether to restore it.
+    pub recovery: Option<Box<Recovery>>,
+    close_dialog: bool,
+    close_after_save: bool,
+    allow_close: bool,
+    scrubber: ScrubberState,
+    landmark_panel: LandmarkPanelState,
+    calibration_panel: CalibrationPanelState,
+    preview: Option<BoardPreview>,
+    smoke: Option<SmokeRun>,
+    title: String,
+    now_secs: f64,
 }
 
+fn now_unix_secs() -> u64 {
+    std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map(|d| d.as_secs()).unwrap_or(0)
+}
+
+fn ago(unix_secs: u64) -> String {
+    let d = now_unix_secs().saturating_sub(unix_secs);
+    match d {
+        0..=59 => format!("{d} s ago"),
+        60..=3599 => format!("{} min ago", d / 60),
+        3600..=86399 => format!("{} h ago", d / 3600),
+        _ => format!("{} days ago", d / 86400),
+    }
+}
+
+const LANDMARK_COLOR: Color32 = Color32::from_rgb(255, 220, 40);
+const CLICK_COLOR: Color32 = Color32::from_rgb(60, 220, 255);
+
 impl AviaryApp {
-    pub fn new(ctx: egui::Context) -> Self {
-        let wake_ctx = ctx.clone();
-        let worker = worker::spawn(move || wake_ctx.request_repaint());
+    /// A new app; `config_dir` holds the persisted preferences (`None`: none are read or written).
+    pub fn new(ctx: egui::Context, config_dir: Option<PathBuf>) -> Self {
+        let mut messages = Vec::new();
+        let state = match config_dir.as_deref().map(State::load) {
+            Some(Ok(s)) => s,
+            Some(Err(e)) => {
+                messages.push(format!("interface settings were reset: {e:#}"));
+                State::default()
+            }
+            None => State::default(),
+        };
+        let wake = ctx.clone();
+        let worker = Worker::spawn(move || wake.request_repaint());
+        worker.frames(FrameCommand::Configure {
+            cache_bytes: state.frame_cache_mib << 20,
+            read_ahead: state.read_ahead_frames,
+        });
         Self {
-            ctx,
+            saved_state: state.clone(),
+            state,
+            config_dir,
+            last_state_save_secs: 0.0,
             worker,
-            project: None,
-            landmarks: ImagePoints::default(),
-            cameras: Vec::new(),
-            frame: 0,
-            focused: None,
-            playing: false,
-            show_landmarks: true,
-            requested_frame: None,
-            messages: Vec::new(),
-            status: "Open a project folder, or create one with `aviary new`.".into(),
+            session: None,
+            messages,
+            status: "Open or create a project.".into(),
+            recovery: None,
+            close_dialog: false,
+            close_after_save: false,
+            allow_close: false,
+            scrubber: ScrubberState::default(),
+            landmark_panel: LandmarkPanelState::default(),
+            calibration_panel: CalibrationPanelState::default(),
+            preview: None,
+            smoke: None,
+            title: String::new(),
+            now_secs: 0.0,
         }
     }
 
-    /// Asks the worker to open a project.
+    /// The app with the user's persisted preferences.
+    pub fn with_default_config(ctx: egui::Context) -> Self {
+        Self::new(ctx, default_config_dir())
+    }
+
+    /// Renders a few frames, optionally takes a screenshot, then closes the window.
+    pub fn set_smoke_test(&mut self, options: SmokeTest) {
+        self.allow_close = true;
+        self.smoke = Some(SmokeRun { options, started: std::time::Instant::now(), frames_after_ready: 0, shot: None });
+    }
+
+    // ---- Entry points (also used by tests) ----
+
+    /// Opens a project folder (on the worker); unsaved changes of the open project stay in its
+    /// autosave and are offered when it is opened again.
     pub fn open_project(&mut self, path: PathBuf) {
+        self.autosave_now();
         self.status = format!("opening {} ...", path.display());
-        let _ = self.worker.commands.send(Command::OpenProject(path));
+        self.worker.job(Job::Open(path));
     }
 
-    pub fn project(&self) -> Option<&Project> {
-        self.project.as_ref()
+    /// Creates a project in `dir` (which must not hold one yet) and opens it.
+    pub fn create_project(&mut self, dir: PathBuf, name: &str) {
+        self.autosave_now();
+        self.status = format!("creating {} ...", dir.display());
+        self.worker.job(Job::Create { dir, name: name.to_string() });
     }
 
-    /// Number of synchronized frames (the shortest camera after offsets).
+    /// Adds a camera from a video file or frame folder (probed on the worker first).
+    pub fn add_camera_source(&mut self, path: PathBuf) {
+        self.status = format!("opening {} ...", path.display());
+        self.worker.job(Job::Probe(path));
+    }
+
+    pub fn save(&mut self) {
+        if let Some(s) = &mut self.session {
+            s.save(&self.worker);
+            self.status = "saving ...".into();
+        }
+    }
+
+    /// Writes the recovery copy now if there are unsaved changes not yet autosaved.
+    pub fn autosave_now(&mut self) {
+        if let Some(s) = &mut self.session {
+            if s.is_dirty() && s.autosaved != s.change {
+                s.autosaved = s.change;
+                self.worker.job(Job::Autosave { doc: Box::new(s.doc.clone()), serial: s.history.current() });
+            }
+        }
+    }
+
+    pub fn undo(&mut self) {
+        let now = self.now_secs;
+        if let Some(s) = &mut self.session {
+            match s.undo(now) {
+                Some(e) => self.status = format!("undid: {}", e.label()),
+                None => self.status = "nothing to undo".into(),
+            }
+        }
+    }
+
+    pub fn redo(&mut self) {
+        let now = self.now_secs;
+        if let Some(s) = &mut self.session {
+            match s.redo(now) {
+                Some(e) => self.status = format!("redid: {}", e.label()),
+                None => self.status = "nothing to redo".into(),
+            }
+        }
+    }
+
+    /// Restores the autosaved state offered on opening.
+    pub fn restore_recovery(&mut self) {
+        if let (Some(r), Some(s)) = (self.recovery.take(), &mut self.session) {
+            let mut restored = Session::new(r.doc, History::unsaved());
+            restored.detections = std::mem::take(&mut s.detections);
+            // The restored state is what the recovery copy holds: no need to write it again.
+            restored.change = 1;
+            restored.autosaved = 1;
+            *s = restored;
+            self.status = "restored the autosaved changes (not saved yet)".into();
+        }
+    }
+
+    /// Discards the autosaved state offered on opening.
+    pub fn discard_recovery(&mut self) {
+        if let Some(r) = self.recovery.take() {
+            self.worker.job(Job::DiscardRecovery(r.doc.project.root.clone()));
+        }
+    }
+
+    pub fn document(&self) -> Option<&Document> {
+        self.session.as_ref().map(|s| &s.doc)
+    }
+
+    pub fn project(&self) -> Option<&crate::project::Project> {
+        self.document().map(|d| &d.project)
+    }
+
+    pub fn is_dirty(&self) -> bool {
+        self.session.as_ref().is_some_and(Session::is_dirty)
+    }
+
+    pub fn frame(&self) -> usize {
+        self.session.as_ref().map(|s| s.frame).unwrap_or(0)
+    }
+
     pub fn frame_count(&self) -> usize {
-        let Some(p) = &self.project else { return 0 };
-        self.cameras
-            .iter()
-            .zip(&p.spec.cameras)
-            .filter_map(|(v, c)| v.info.as_ref().map(|i| (i.frame_count as i64 - c.frame_offset).max(0) as usize))
-            .min()
-            .unwrap_or(0)
+        self.session.as_ref().map(Session::frame_count).unwrap_or(0)
     }
 
-    /// Whether every camera shows the current frame.
     pub fn frames_ready(&self) -> bool {
-        !self.cameras.is_empty() && self.cameras.iter().all(|c| c.info.is_none() || c.shown_frame == Some(self.frame))
+        self.session.as_ref().is_some_and(Session::frames_ready)
     }
 
-    fn drain_events(&mut self) {
+    /// Whether background answers (save, solves, jobs) are still awaited.
+    pub fn busy(&self) -> bool {
+        self.session.as_ref().is_some_and(Session::busy)
+    }
+
+    /// Where image pixel (x, y) of a camera was drawn in the last frame.
+    pub fn ui_pos_of(&self, camera: usize, x_px: f64, y_px: f64) -> Option<Pos2> {
+        let t = self.session.as_ref()?.cameras.get(camera)?.ui_from_image?;
+        Some(t.transform_pos(Pos2::new(x_px as f32, y_px as f32)))
+    }
+
+    /// The image pixel under a UI position in a camera's last drawn view.
+    pub fn image_px_at(&self, camera: usize, pos: Pos2) -> Option<Pos2> {
+        let t = self.session.as_ref()?.cameras.get(camera)?.ui_from_image?;
+        Some(t.inverse().transform_pos(pos))
+    }
+
+    pub fn view_transform(&self, camera: usize) -> Option<ViewTransform> {
+        self.session.as_ref()?.cameras.get(camera)?.transform
+    }
+
+    /// Shows one camera alone (`None`: the grid).
+    pub fn focus(&mut self, camera: Option<usize>) {
+        if let Some(s) = &mut self.session {
+            s.focused = camera.filter(|c| *c < s.cameras.len());
+        }
+    }
+
+    fn say(&mut self, message: String) {
+        self.status = message.clone();
+        self.messages.push(message);
+        if self.messages.len() > 50 {
+            self.messages.remove(0);
+        }
+    }
+
+    fn apply(&mut self, edit: Edit) {
+        let now = self.now_secs;
+        if let Some(s) = &mut self.session {
+            if s.apply(edit, now) {
+                self.status = s.history.undo_label().unwrap_or_default();
+            }
+        }
+    }
+
+    // ---- Events ----
+
+    fn drain_events(&mut self, ctx: &egui::Context) {
         while let Ok(event) = self.worker.events.try_recv() {
-            match event {
-                Event::ProjectOpened { project, sources, landmarks, problems } => {
-                    self.status = format!("project '{}' — {} cameras", project.spec.name, project.spec.cameras.len());
-                    self.cameras = project
-                        .spec
-                        .cameras
-                        .iter()
-                        .zip(sources)
-                        .map(|(c, info)| CameraView { name: c.name.clone(), info, texture: None, shown_frame: None })
-                        .collect();
-                    self.project = Some(*project);
-                    self.landmarks = landmarks;
-                    self.messages.extend(problems);
-                    self.frame = 0;
-                    self.requested_frame = None;
+            self.handle_event(ctx, event);
+        }
+    }
+
+    fn handle_event(&mut self, ctx: &egui::Context, event: Event) {
+        let now = self.now_secs;
+        match event {
+            Event::ProjectLoaded { doc, recovery, detections, problems } => {
+                self.status =
+                    format!("opened project '{}' ({} cameras)", doc.project.spec.name, doc.project.spec.cameras.len());
+                self.state.remember_project(&doc.project.root);
+                let mut session = Session::new(*doc, History::new());
+                session.detections = detections;
+                session.sync_sources(&self.worker);
+                self.session = Some(session);
+                self.recovery = recovery;
+                self.preview = None;
+                self.calibration_panel = CalibrationPanelState::default();
+                self.landmark_panel = LandmarkPanelState::default();
+                for p in problems {
+                    self.say(p);
                 }
-                Event::Frame(f) => {
-                    if let Some(view) = self.cameras.get_mut(f.camera) {
-                        let image =
-                            egui::ColorImage::from_rgba_unmultiplied([f.width as usize, f.height as usize], &f.rgba);
-                        match &mut view.texture {
-                            Some(t) => t.set(image, egui::TextureOptions::LINEAR),
-                            None => {
-                                view.texture = Some(self.ctx.load_texture(
-                                    format!("camera-{}", f.camera),
-                                    image,
-                                    egui::TextureOptions::LINEAR,
-                                ))
-                            }
+            }
+            Event::SourcesOpened { generation, infos } => {
+                if let Some(s) = &mut self.session {
+                    for (name, info) in s.camera_names().iter().zip(&infos) {
+                        if let Err(e) = info {
+                            self.messages.push(format!("camera {name}: {e}"));
                         }
-                        view.shown_frame = Some(f.frame);
+                    }
+                    s.sources_opened(generation, infos);
+                }
+            }
+            Event::Frame(f) => {
+                let Some(s) = &mut self.session else { return };
+                if f.generation != s.generation() {
+                    return;
+                }
+                if let Some(rt) = s.cameras.get_mut(f.camera) {
+                    let options = egui::TextureOptions {
+                        magnification: egui::TextureFilter::Nearest,
+                        ..egui::TextureOptions::LINEAR
+                    };
+                    match &mut rt.texture {
+                        Some(t) => t.set(f.image, options),
+                        None => rt.texture = Some(ctx.load_texture(format!("camera-{}", rt.name), f.image, options)),
+                    }
+                    rt.shown_frame = Some(f.frame);
+                    rt.frame_error = None;
+                }
+            }
+            Event::FrameError { generation, camera, frame, message } => {
+                let Some(s) = &mut self.session else { return };
+                if generation != s.generation() {
+                    return;
+                }
+                if let Some(rt) = s.cameras.get_mut(camera) {
+                    rt.frame_error = Some((frame, message));
+                }
+            }
+            Event::Saved { root, serial } => {
+                if let Some(s) = &mut self.session {
+                    if s.doc.project.root == root {
+                        s.saved(serial);
                     }
                 }
-                Event::Error(e) => {
-                    self.status = e.clone();
-                    self.messages.push(e);
+                self.status = format!("saved {}", root.display());
+                if self.close_after_save {
+                    self.allow_close = true;
+                    ctx.send_viewport_cmd(egui::ViewportCommand::Close);
+                }
+            }
+            Event::Autosaved { .. } => {}
+            Event::Probed { path, result } => match result {
+                Ok(info) => self.add_probed_camera(&path, &info),
+                Err(e) => self.say(format!("cannot add the camera: {e}")),
+            },
+            Event::PoseSolved { camera, key, result } => {
+                if let Some(s) = &mut self.session {
+                    s.pose_solved(&camera, key, result, now);
+                }
+            }
+            Event::IntrinsicsProgress { done, total } => {
+                if let Some(s) = &mut self.session {
+                    s.intrinsics = IntrinsicsStatus::Running { done, total };
+                }
+            }
+            Event::IntrinsicsDone(result) => {
+                if let Some(s) = &mut self.session {
+                    s.intrinsics = match result {
+                        Ok(o) => IntrinsicsStatus::Done(o),
+                        Err(e) => IntrinsicsStatus::Failed(e),
+                    };
+                }
+            }
+            Event::Refined(result) => self.refined(result),
+            Event::CalibrationImported { path, result } => match result {
+                Ok(set) => self.import_calibration(&path, set),
+                Err(e) => self.say(format!("import failed: {e}")),
+            },
+            Event::ImageLoaded { path, result } => {
+                if let Some(p) = &mut self.preview {
+                    if p.path == path {
+                        match result {
+                            Ok(image) => {
+                                p.texture = Some(ctx.load_texture("board-preview", image, egui::TextureOptions::LINEAR))
+                            }
+                            Err(e) => p.error = Some(e),
+                        }
+                    }
+                }
+            }
+            Event::Info(m) => self.status = m,
+            Event::Error(e) => self.say(e),
+        }
+    }
+
+    fn add_probed_camera(&mut self, path: &Path, info: &crate::video::SourceInfo) {
+        let Some(s) = &self.session else { return };
+        let root = &s.doc.project.root;
+        let source = path.strip_prefix(root).unwrap_or(path).to_string_lossy().to_string();
+        let stem = path.file_stem().map(|n| n.to_string_lossy().to_string()).unwrap_or_else(|| "camera".into());
+        let mut name = stem.clone();
+        let mut k = 2;
+        while s.doc.project.spec.cameras.iter().any(|c| c.name == name) {
+            name = format!("{stem}-{k}");
+            k += 1;
+        }
+        let spec = CameraSpec {
+            name: name.clone(),
+            source,
+            frame_offset: 0,
+            fps: if info.fps > 0.0 { info.fps } else { 30.0 },
+            width: info.width,
+            height: info.height,
+        };
+        let before = s.doc.project.spec.cameras.clone();
+        let mut after = before.clone();
+        after.push(spec);
+        self.apply(Edit::SetCameras { before, after });
+        if let Some(s) = &mut self.session {
+            s.history.seal();
+        }
+        self.status = format!("added camera {name} ({} frames)", info.frame_count);
+    }
+
+    fn import_calibration(&mut self, path: &Path, set: crate::calib::CalibrationSet) {
+        let Some(s) = &self.session else { return };
+        let names = s.camera_names();
+        let mut edits = Vec::new();
+        let mut unmatched = Vec::new();
+        for cam in set.cameras {
+            if names.contains(&cam.name) {
+                edits.push(s.doc.set_calibration(cam));
+            } else {
+                unmatched.push(cam.name);
+            }
+        }
+        let n = edits.len();
+        self.apply(Edit::Batch { label: format!("import calibration from {}", path.display()), edits });
+        let mut msg = format!("imported the calibration of {n} camera(s) from {}", path.display());
+        if !unmatched.is_empty() {
+            msg.push_str(&format!("; not in this project: {}", unmatched.join(", ")));
+        }
+        self.say(msg);
+    }
+
+    fn refined(&mut self, result: Result<Box<super::worker::RefineOutcome>, String>) {
+        let Some(s) = &mut self.session else { return };
+        match result {
+            Ok(o) => {
+                let edits = o.cameras.iter().map(|c| s.doc.set_calibration(c.clone())).collect();
+                for status in s.solves.values_mut() {
+                    status.live = false;
+                    status.result = None;
+                    status.pending = None;
+                }
+                s.refine = RefineStatus::Done(o);
+                self.apply(Edit::Batch { label: "refine calibration (bundle adjustment)".into(), edits });
+            }
+            Err(e) => s.refine = RefineStatus::Failed(e),
+        }
+    }
+
+    // ---- Per-frame bookkeeping ----
+
+    fn background(&mut self, ctx: &egui::Context) {
+        let now = self.now_secs;
+        if let Some(s) = &mut self.session {
+            s.sync_sources(&self.worker);
+            s.sync_solves(&self.worker);
+            if s.playing {
+                let fps = s.doc.project.spec.cameras.first().map(|c| c.fps).filter(|f| *f > 0.0).unwrap_or(30.0);
+                if s.frames_ready() && now - s.last_advance_secs >= 1.0 / fps {
+                    if s.frame + 1 < s.frame_count() {
+                        s.frame += 1;
+                        s.last_advance_secs = now;
+                    } else {
+                        s.playing = false;
+                    }
+                }
+                ctx.request_repaint();
+            }
+            s.request_frames(&self.worker);
+            let due = now - s.last_change_secs >= self.state.autosave_secs as f64;
+            if s.is_dirty() && s.autosaved != s.change {
+                if due {
+                    self.autosave_now();
+                } else {
+                    ctx.request_repaint_after(std::time::Duration::from_secs_f32(self.state.autosave_secs.max(0.1)));
                 }
             }
         }
-    }
-
-    fn request_frames(&mut self) {
-        if self.project.is_none() || self.requested_frame == Some(self.frame) {
-            return;
-        }
-        for (i, view) in self.cameras.iter().enumerate() {
-            if view.info.is_some() {
-                let _ = self.worker.commands.send(Command::LoadFrame { camera: i, frame: self.frame });
+        if let Some(dir) = &self.config_dir {
+            if self.state != self.saved_state && now - self.last_state_save_secs > 1.0 {
+                self.saved_state = self.state.clone();
+                self.last_state_save_secs = now;
+                self.worker.job(Job::SaveState { dir: dir.clone(), state: Box::new(self.state.clone()) });
+                self.worker.frames(FrameCommand::Configure {
+                    cache_bytes: self.state.frame_cache_mib << 20,
+                    read_ahead: self.state.read_ahead_frames,
+                });
             }
         }
-        self.requested_frame = Some(self.frame);
-    }
-
-    fn set_frame(&mut self, frame: i64) {
-        let n = self.frame_count();
-        if n == 0 {
-            return;
-        }
-        self.frame = frame.clamp(0, n as i64 - 1) as usize;
     }
 
     fn keyboard(&mut self, ui: &egui::Ui) {
         if ui.memory(|m| m.focused().is_some()) {
             return;
         }
-        let (left, right, home, end, space, esc) = ui.input(|i| {
-            (
-                i.key_pressed(egui::Key::ArrowLeft),
-                i.key_pressed(egui::Key::ArrowRight),
-                i.key_pressed(egui::Key::Home),
-                i.key_pressed(egui::Key::End),
-                i.key_pressed(egui::Key::Space),
-                i.key_pressed(egui::Key::Escape),
-            )
-        });
-        let f = self.frame as i64;
-        if left {
-            self.set_frame(f - 1);
+        let shortcut =
+            |ui: &egui::Ui, m: Modifiers, k: Key| ui.input_mut(|i| i.consume_shortcut(&KeyboardShortcut::new(m, k)));
+        if shortcut(ui, Modifiers::COMMAND | Modifiers::SHIFT, Key::Z) || shortcut(ui, Modifiers::COMMAND, Key::Y) {
+            self.redo();
         }
-        if right {
-            self.set_frame(f + 1);
+        if shortcut(ui, Modifiers::COMMAND, Key::Z) {
+            self.undo();
         }
-        if home {
-            self.set_frame(0);
+        if shortcut(ui, Modifiers::COMMAND, Key::S) {
+            self.save();
         }
-        if end {
-            self.set_frame(i64::MAX / 2);
+        let pressed = |k: Key| ui.input(|i| i.key_pressed(k) && i.modifiers.is_none());
+        let mode = self.state.mode;
+        let Some(s) = &mut self.session else { return };
+        let f = s.frame as i64;
+        if pressed(Key::ArrowLeft) {
+            s.set_frame(f - 1);
         }
-        if space {
-            self.playing = !self.playing;
+        if pressed(Key::ArrowRight) {
+            s.set_frame(f + 1);
         }
-        if esc {
-            self.focused = None;
+        if pressed(Key::Home) {
+            s.set_frame(0);
+        }
+        if pressed(Key::End) {
+            s.set_frame(i64::MAX / 2);
+        }
+        if pressed(Key::Space) {
+            s.playing = !s.playing;
+        }
+        if pressed(Key::Escape) {
+            s.focused = None;
+        }
+        if pressed(Key::F) {
+            s.focused = if s.focused.is_some() { None } else { s.active };
+        }
+        let Some(set) = point_set(mode) else { return };
+        if pressed(Key::ArrowDown) || pressed(Key::ArrowUp) {
+            let names = s.names(set);
+            if !names.is_empty() {
+                let current = s.selected(set).and_then(|n| names.iter().position(|m| m == n));
+                let next = match (current, pressed(Key::ArrowDown)) {
+                    (None, _) => 0,
+                    (Some(i), true) => (i + 1) % names.len(),
+                    (Some(i), false) => (i + names.len() - 1) % names.len(),
+                };
+                s.select(set, Some(names[next].clone()));
+            }
+        }
+        if pressed(Key::X) {
+            self.point_in_active(set, Some(ImagePoint::Skipped));
+        }
+        if pressed(Key::Delete) || pressed(Key::Backspace) {
+            self.point_in_active(set, None);
         }
     }
+
+    /// Skips (`Some(Skipped)`) or deletes (`None`) the selected point in the active view.
+    fn point_in_active(&mut self, set: PointSet, point: Option<ImagePoint>) {
+        let Some(s) = &self.session else { return };
+        let (Some(cam), Some(name)) = (s.active.or(s.focused), s.selected(set).cloned()) else {
+            self.status = "select a name and point at a view first".into();
+            return;
+        };
+        let camera = s.camera_names()[cam].clone();
+        let edit = s.doc.set_point(set, &camera, &name, point);
+        self.apply(edit);
+        if let Some(s) = &mut self.session {
+            s.history.seal();
+            if point.is_some() && self.state.advance_after_place {
+                let next = s.next_unhandled(set, &camera);
+                if next.is_some() {
+                    s.select(set, next);
+                }
+            }
+        }
+    }
+
+    // ---- Drawing ----
 
     /// Draws the whole UI into `ui` (called by `App::ui`, and directly by tests).
     pub fn show(&mut self, ui: &mut egui::Ui) {
-        self.drain_events();
+        let ctx = ui.ctx().clone();
+        self.now_secs = ui.input(|i| i.time);
+        self.drain_events(&ctx);
+        self.close_request(&ctx);
         self.keyboard(ui);
-        if self.playing && self.frames_ready() {
-            let n = self.frame_count();
-            if self.frame + 1 < n {
-                self.frame += 1;
-            } else {
-                self.playing = false;
-            }
-        }
-        self.request_frames();
+        self.background(&ctx);
 
-        egui::Panel::top("menu").show(ui, |ui| {
-            ui.horizontal(|ui| {
-                if ui.button("Open project…").clicked() {
-                    if let Some(dir) = rfd::FileDialog::new().set_title("Open an aviary project folder").pick_folder() {
-                        self.open_project(dir);
-                    } else {
-                        self.status = "no folder chosen (if no dialog appeared, install a desktop portal or zenity, or pass the project on the command line)".into();
-                    }
-                }
-                ui.separator();
-                ui.checkbox(&mut self.show_landmarks, "Landmarks");
-                if self.focused.is_some() && ui.button("Back to grid").clicked() {
-                    self.focused = None;
-                }
-                ui.separator();
-                ui.label(&self.status);
-            });
-        });
-        egui::Panel::bottom("scrubber").show(ui, |ui| self.scrubber_ui(ui));
+        egui::Panel::top("menu").show(ui, |ui| self.top_bar_ui(ui));
+        egui::Panel::bottom("scrubber").show(ui, |ui| self.scrubber_panel_ui(ui));
         if !self.messages.is_empty() {
-            egui::Panel::right("messages").show(ui, |ui| {
-                ui.heading("Messages");
-                if ui.button("Clear").clicked() {
-                    self.messages.clear();
-                }
-                egui::ScrollArea::vertical().show(ui, |ui| {
-                    for m in &self.messages {
-                        ui.label(egui::RichText::new(m).color(Color32::LIGHT_RED));
+            egui::Panel::bottom("messages").show(ui, |ui| self.messages_ui(ui));
+        }
+        if self.session.is_some() {
+            egui::Panel::left("side")
+                .default_size(400.0)
+                .size_range(280.0..=560.0)
+                .resizable(true)
+                .show(ui, |ui| self.side_panel_ui(ui));
+            if self.state.show_params {
+                egui::Panel::right("params").default_size(320.0).resizable(true).show(ui, |ui| {
+                    let now = self.now_secs;
+                    if let Some(s) = &mut self.session {
+                        let mut params = s.doc.project.spec.params.clone();
+                        if params_ui(ui, &mut params) {
+                            let before = Box::new(s.doc.project.spec.params.clone());
+                            s.apply(Edit::SetParams { before, after: Box::new(params) }, now);
+                        }
                     }
                 });
-            });
+            }
         }
-        egui::CentralPanel::default().show(ui, |ui| self.cameras_ui(ui));
-        if self.playing {
-            ui.ctx().request_repaint();
+        egui::CentralPanel::default().show(ui, |ui| {
+            if self.session.is_some() {
+                self.cameras_ui(ui);
+            } else if let Some(action) = welcome_ui(ui, &self.state.recent_projects) {
+                self.welcome_action(action);
+            }
+        });
+        self.dialogs_ui(&ctx);
+        if ui.input(|i| i.pointer.any_released()) {
+            if let Some(s) = &mut self.session {
+                s.history.seal();
+            }
+        }
+        self.update_title(&ctx);
+        self.smoke_step(&ctx);
+    }
+
+    fn update_title(&mut self, ctx: &egui::Context) {
+        let title = match &self.session {
+            Some(s) => format!("aviary - {}{}", s.doc.project.spec.name, if s.is_dirty() { " *" } else { "" }),
+            None => "aviary".into(),
+        };
+        if title != self.title {
+            ctx.send_viewport_cmd(egui::ViewportCommand::Title(title.clone()));
+            self.title = title;
         }
     }
 
-    fn scrubber_ui(&mut self, ui: &mut egui::Ui) {
-        let n = self.frame_count();
+    fn welcome_action(&mut self, action: WelcomeAction) {
+        match action {
+            WelcomeAction::New => self.new_project_dialog(),
+            WelcomeAction::Open => self.open_project_dialog(),
+            WelcomeAction::OpenRecent(p) => self.open_project(p),
+        }
+    }
+
+    fn no_dialog(&mut self) {
+        self.status = "no folder chosen (if no dialog appeared: install xdg-desktop-portal or zenity, or pass the project on the command line)".into();
+    }
+
+    fn new_project_dialog(&mut self) {
+        match rfd::FileDialog::new().set_title("Choose an empty folder for the new project").pick_folder() {
+            Some(dir) => {
+                let name = dir.file_name().map(|n| n.to_string_lossy().to_string()).unwrap_or_else(|| "project".into());
+                self.create_project(dir, &name);
+            }
+            None => self.no_dialog(),
+        }
+    }
+
+    fn open_project_dialog(&mut self) {
+        match rfd::FileDialog::new().set_title("Open an aviary project folder").pick_folder() {
+            Some(dir) => self.open_project(dir),
+            None => self.no_dialog(),
+        }
+    }
+
+    fn project_dir(&self) -> Option<PathBuf> {
+        self.project().map(|p| p.root.clone())
+    }
+
+    fn add_video_dialog(&mut self) {
+        let mut dialog = rfd::FileDialog::new()
+            .set_title("Add a camera from a video")
+            .add_filter("video", &["mp4", "MP4", "mov", "MOV", "avi", "mkv"]);
+        if let Some(dir) = self.project_dir() {
+            dialog = dialog.set_directory(dir);
+        }
+        match dialog.pick_file() {
+            Some(p) => self.add_camera_source(p),
+            None => self.no_dialog(),
+        }
+    }
+
+    fn add_folder_dialog(&mut self) {
+        let mut dialog = rfd::FileDialog::new().set_title("Add a camera from a folder of numbered frames");
+        if let Some(dir) = self.project_dir() {
+            dialog = dialog.set_directory(dir);
+        }
+        match dialog.pick_folder() {
+            Some(p) => self.add_camera_source(p),
+            None => self.no_dialog(),
+        }
+    }
+
+    fn import_dialog(&mut self) {
+        match rfd::FileDialog::new()
+            .set_title("Import a calibration")
+            .add_filter("calibration", &["json", "toml", "yml", "yaml", "xml"])
+            .pick_file()
+        {
+            Some(p) => self.worker.job(Job::ImportCalibration(p)),
+            None => self.no_dialog(),
+        }
+    }
+
+    fn export_dialog(&mut self) {
+        let Some(set) = self.document().map(|d| d.calibration.clone()) else { return };
+        match rfd::FileDialog::new()
+            .set_title("Export the calibration (.json, .toml Anipose, .yml OpenCV)")
+            .set_file_name("calibration.toml")
+            .save_file()
+        {
+            Some(path) => self.worker.job(Job::ExportCalibration { path, set }),
+            None => self.no_dialog(),
+        }
+    }
+
+    fn top_bar_ui(&mut self, ui: &mut egui::Ui) {
         ui.horizontal(|ui| {
-            let play = if self.playing { "Pause" } else { "Play" };
-            if ui.button(play).clicked() {
-                self.playing = !self.playing;
+            let has_project = self.session.is_some();
+            ui.menu_button("Project", |ui| {
+                if ui.button("New project...").clicked() {
+                    self.new_project_dialog();
+                }
+                if ui.button("Open project...").clicked() {
+                    self.open_project_dialog();
+                }
+                ui.menu_button("Open recent", |ui| {
+                    if self.state.recent_projects.is_empty() {
+                        ui.label("none yet");
+                    }
+                    for p in self.state.recent_projects.clone() {
+                        if ui.button(p.display().to_string()).clicked() {
+                            self.open_project(p);
+                        }
+                    }
+                });
+                if ui.add_enabled(has_project, egui::Button::new("Save").shortcut_text("Ctrl+S")).clicked() {
+                    self.save();
+                }
+                ui.separator();
+                if ui.add_enabled(has_project, egui::Button::new("Add camera from video...")).clicked() {
+                    self.add_video_dialog();
+                }
+                if ui.add_enabled(has_project, egui::Button::new("Add camera from frame folder...")).clicked() {
+                    self.add_folder_dialog();
+                }
+                ui.separator();
+                if ui.add_enabled(has_project, egui::Button::new("Import calibration...")).clicked() {
+                    self.import_dialog();
+                }
+                if ui.add_enabled(has_project, egui::Button::new("Export calibration...")).clicked() {
+                    self.export_dialog();
+                }
+            });
+            ui.menu_button("View", |ui| {
+                ui.checkbox(&mut self.state.show_landmarks, "Landmarks");
+                ui.checkbox(&mut self.state.show_detections, "Detections");
+                ui.add(egui::Slider::new(&mut self.state.min_detection_confidence, 0.0..=1.0).text("min confidence"));
+                ui.checkbox(&mut self.state.show_wireframe, "Enclosure wireframe (calibrated views)");
+                ui.checkbox(&mut self.state.show_residuals, "PnP residual vectors");
+                ui.add(egui::Slider::new(&mut self.state.residual_scale, 1.0..=50.0).text("residual scale"));
+                ui.checkbox(&mut self.state.loupe, "Loupe when placing points");
+                ui.add(egui::Slider::new(&mut self.state.loupe_points_per_px, 1.0..=16.0).text("loupe zoom"));
+                ui.checkbox(&mut self.state.advance_after_place, "Select the next name after placing");
+                ui.checkbox(&mut self.state.voronoi_fill, "Fill Voronoi cells");
+                ui.add(egui::Slider::new(&mut self.state.frame_cache_mib, 64..=8192).text("frame cache MiB"));
+                if ui.button("Fit all views").clicked() {
+                    if let Some(s) = &mut self.session {
+                        for c in &mut s.cameras {
+                            c.transform = None;
+                        }
+                    }
+                }
+            });
+            ui.separator();
+            ui.add_enabled_ui(has_project, |ui| {
+                ui.selectable_value(&mut self.state.mode, Mode::Project, "Project")
+                    .on_hover_text("cameras and offsets");
+                ui.selectable_value(&mut self.state.mode, Mode::Landmarks, "Landmarks")
+                    .on_hover_text("click landmarks");
+                ui.selectable_value(&mut self.state.mode, Mode::Calibration, "Calibration")
+                    .on_hover_text("solve the cameras' poses");
+                ui.toggle_value(&mut self.state.show_params, "Parameters");
+            });
+            ui.separator();
+            let (undo, redo) = match &self.session {
+                Some(s) => (s.history.undo_label(), s.history.redo_label()),
+                None => (None, None),
+            };
+            let undo_hover =
+                undo.as_ref().map(|l| format!("undo {l} (Ctrl+Z)")).unwrap_or_else(|| "nothing to undo".into());
+            if ui.add_enabled(undo.is_some(), egui::Button::new("Undo")).on_hover_text(undo_hover).clicked() {
+                self.undo();
             }
-            if ui.button("Prev").on_hover_text("previous frame (Left arrow)").clicked() {
-                self.set_frame(self.frame as i64 - 1);
+            let redo_hover = redo
+                .as_ref()
+                .map(|l| format!("redo {l} (Ctrl+Shift+Z or Ctrl+Y)"))
+                .unwrap_or_else(|| "nothing to redo".into());
+            if ui.add_enabled(redo.is_some(), egui::Button::new("Redo")).on_hover_text(redo_hover).clicked() {
+                self.redo();
             }
-            if ui.button("Next").on_hover_text("next frame (Right arrow)").clicked() {
-                self.set_frame(self.frame as i64 + 1);
+            ui.separator();
+            if let Some(s) = &self.session {
+                ui.label(RichText::new(&s.doc.project.spec.name).strong());
+                if s.is_dirty() {
+                    ui.label(RichText::new("unsaved changes").color(Color32::from_rgb(255, 170, 60)))
+                        .on_hover_text("Ctrl+S saves; changes are also autosaved for recovery");
+                } else {
+                    ui.label(RichText::new("saved").color(Color32::GRAY));
+                }
+                ui.separator();
             }
-            let mut f = self.frame;
-            let max = n.saturating_sub(1);
-            ui.add_enabled(n > 0, egui::Slider::new(&mut f, 0..=max).text("frame"));
-            if f != self.frame {
-                self.frame = f;
-            }
-            let fps = self.project.as_ref().and_then(|p| p.spec.cameras.first()).map(|c| c.fps).unwrap_or(30.0);
-            ui.label(format!("{} / {}   t = {:.2} s", self.frame, n, self.frame as f64 / fps));
+            ui.label(RichText::new(&self.status).weak());
         });
+    }
+
+    fn scrubber_panel_ui(&mut self, ui: &mut egui::Ui) {
+        let Some(s) = &mut self.session else {
+            ui.label("No project open.");
+            return;
+        };
+        let input = ScrubberInput {
+            frame: s.frame,
+            count: s.frame_count(),
+            fps: s.doc.project.spec.cameras.first().map(|c| c.fps).unwrap_or(30.0),
+            playing: s.playing,
+            ready: s.frames_ready(),
+        };
+        for action in scrubber_ui(ui, &input, &mut self.scrubber) {
+            match action {
+                ScrubberAction::TogglePlay => s.playing = !s.playing,
+                ScrubberAction::Step(d) => s.set_frame(s.frame as i64 + d),
+                ScrubberAction::First => s.set_frame(0),
+                ScrubberAction::Last => s.set_frame(i64::MAX / 2),
+                ScrubberAction::Goto(f) => s.set_frame(f as i64),
+            }
+        }
+    }
+
+    fn messages_ui(&mut self, ui: &mut egui::Ui) {
+        ui.horizontal(|ui| {
+            if ui.button("Dismiss").on_hover_text("clear these messages").clicked() {
+                self.messages.clear();
+            }
+            ui.vertical(|ui| {
+                for m in self.messages.iter().rev().take(3) {
+                    ui.label(RichText::new(m).color(Color32::LIGHT_RED));
+                }
+                if self.messages.len() > 3 {
+                    ui.label(RichText::new(format!("and {} earlier", self.messages.len() - 3)).weak());
+                }
+            });
+        });
+    }
+
+    fn side_panel_ui(&mut self, ui: &mut egui::Ui) {
+        match self.state.mode {
+            Mode::Project => self.project_panel(ui),
+            Mode::Landmarks => self.landmark_panel(ui),
+            Mode::Calibration => self.calibration_panel(ui),
+        }
+    }
+
+    fn project_panel(&mut self, ui: &mut egui::Ui) {
+        let Some(s) = &self.session else { return };
+        let names = s.camera_names();
+        let input = ProjectPanelInput {
+            name: &s.doc.project.spec.name,
+            root: &s.doc.project.root,
+            cameras: &s.doc.project.spec.cameras,
+            sources: s.cameras.iter().map(|c| c.source.as_ref().map(|r| r.as_ref().map_err(String::as_str))).collect(),
+            detections: names.iter().map(|n| s.detections.get(n).map(|d| d.count()).unwrap_or(0)).collect(),
+        };
+        let actions = project_panel_ui(ui, &input);
+        for action in actions {
+            match action {
+                ProjectAction::AddVideo => self.add_video_dialog(),
+                ProjectAction::AddFrameFolder => self.add_folder_dialog(),
+                ProjectAction::SetCameras(after) => {
+                    let Some(s) = &self.session else { return };
+                    let before = s.doc.project.spec.cameras.clone();
+                    self.apply(Edit::SetCameras { before, after });
+                }
+            }
+        }
+    }
+
+    fn active_camera_name(&self) -> Option<String> {
+        let s = self.session.as_ref()?;
+        s.active.or(s.focused).and_then(|i| s.camera_names().get(i).cloned())
+    }
+
+    fn landmark_panel(&mut self, ui: &mut egui::Ui) {
+        let active = self.active_camera_name();
+        let Some(s) = &self.session else { return };
+        let cameras = s.camera_names();
+        let list = LandmarkList {
+            names: &s.doc.project.spec.landmark_names,
+            points: &s.doc.landmarks,
+            cameras: &cameras,
+            selected: s.selected_landmark.as_deref(),
+            active_camera: active.as_deref(),
+        };
+        let actions = landmarks_panel_ui(ui, &list, &mut self.landmark_panel);
+        for action in actions {
+            self.landmark_action(action);
+        }
+    }
+
+    fn landmark_action(&mut self, action: LandmarkAction) {
+        let Some(s) = &mut self.session else { return };
+        self.landmark_panel.error = None;
+        match action {
+            LandmarkAction::Select(name) => s.selected_landmark = Some(name),
+            LandmarkAction::Add(name) => match s.doc.add_landmark_name(&name) {
+                Ok(edit) => {
+                    self.apply(edit);
+                    if let Some(s) = &mut self.session {
+                        s.history.seal();
+                        s.selected_landmark = Some(name.trim().to_string());
+                    }
+                    self.landmark_panel.new_name.clear();
+                }
+                Err(e) => self.landmark_panel.error = Some(e),
+            },
+            LandmarkAction::Rename { old, new } => match s.doc.rename_landmark(&old, &new) {
+                Ok(edit) => {
+                    if s.selected_landmark.as_deref() == Some(&old) {
+                        s.selected_landmark = Some(new.clone());
+                    }
+                    self.apply(edit);
+                }
+                Err(e) => self.landmark_panel.error = Some(e),
+            },
+            LandmarkAction::Delete(name) => {
+                let edit = s.doc.delete_landmark(&name);
+                s.selected_landmark = None;
+                self.apply(edit);
+            }
+            LandmarkAction::SkipActive => self.point_in_active(PointSet::Landmarks, Some(ImagePoint::Skipped)),
+            LandmarkAction::DeleteActive => self.point_in_active(PointSet::Landmarks, None),
+        }
+    }
+
+    fn calibration_panel(&mut self, ui: &mut egui::Ui) {
+        let active = self.active_camera_name();
+        let Some(s) = &self.session else { return };
+        let cameras = s.camera_names();
+        let views = cameras
+            .iter()
+            .map(|c| ViewRow {
+                camera: c,
+                has_intrinsics: s.doc.calibration.camera(c).is_some(),
+                clicks: s.correspondences(c).len(),
+                status: s.solves.get(c),
+            })
+            .collect();
+        let input = CalibrationPanelInput {
+            world_points: &s.doc.world_points,
+            clicks: &s.doc.calibration_clicks,
+            cameras: &cameras,
+            selected: s.selected_point.as_deref(),
+            active_camera: active.as_deref(),
+            views,
+            flag_residual_px: s.doc.project.spec.params.calibration.pnp_flag_residual_px,
+            intrinsics: &s.intrinsics,
+            refine: &s.refine,
+            current_frame: s.frame,
+        };
+        let actions = calibration_panel_ui(ui, &input, &mut self.calibration_panel);
+        for action in actions {
+            self.calibration_action(action);
+        }
+    }
+
+    /// Solves one view (or all with enough clicks and intrinsics); they then follow their clicks.
+    pub fn solve(&mut self, camera: Option<&str>) {
+        let Some(s) = &mut self.session else { return };
+        let cameras: Vec<String> = match camera {
+            Some(c) => vec![c.to_string()],
+            None => s
+                .camera_names()
+                .into_iter()
+                .filter(|c| s.correspondences(c).len() >= 4 && s.doc.calibration.camera(c).is_some())
+                .collect(),
+        };
+        if cameras.is_empty() {
+            self.status = "no view has 4 clicked points and intrinsics yet".into();
+        }
+        for c in cameras {
+            s.start_live_solve(&c);
+        }
+        s.sync_solves(&self.worker);
+    }
+
+    fn calibration_action(&mut self, action: CalibrationAction) {
+        self.calibration_panel.error = None;
+        let Some(s) = &mut self.session else { return };
+        match action {
+            CalibrationAction::Select(name) => s.selected_point = Some(name),
+            CalibrationAction::SetWorldPoints(after) => match s.doc.set_world_points(after) {
+                Ok(edit) => self.apply(edit),
+                Err(e) => self.calibration_panel.error = Some(e),
+            },
+            CalibrationAction::Preset([w, l, h]) => match s.doc.set_world_points(enclosure_corners(w, l, h)) {
+                Ok(edit) => {
+                    self.apply(edit);
+                    if let Some(s) = &mut self.session {
+                        s.history.seal();
+                    }
+                }
+                Err(e) => self.calibration_panel.error = Some(e),
+            },
+            CalibrationAction::Solve(camera) => self.solve(camera.as_deref()),
+            CalibrationAction::GuessIntrinsics { camera, hfov_deg } => {
+                let Some(i) = s.camera_names().iter().position(|c| *c == camera) else { return };
+                let size = s.image_size(i);
+                let (w, h) = (size.x as f64, size.y as f64);
+                let f = (w / 2.0) / (hfov_deg.to_radians() / 2.0).tan();
+                let k = Matrix3::new(f, 0.0, (w - 1.0) / 2.0, 0.0, f, (h - 1.0) / 2.0, 0.0, 0.0, 1.0);
+                let cam = Camera::new(&camera, w as u32, h as u32, k);
+                let edit = s.doc.set_calibration(cam);
+                self.apply(edit);
+            }
+            CalibrationAction::ChooseChessboardFolder => {
+                match rfd::FileDialog::new().set_title("Folder of chessboard images").pick_folder() {
+                    Some(dir) => self.calibration_panel.board.folder = Some(dir),
+                    None => self.no_dialog(),
+                }
+            }
+            CalibrationAction::DetectChessboard => self.detect_chessboard(),
+            CalibrationAction::UseIntrinsics => {
+                let IntrinsicsStatus::Done(o) = &s.intrinsics else { return };
+                let mut cam = o.result.camera(&o.camera);
+                if let Some(old) = s.doc.calibration.camera(&o.camera) {
+                    cam.rvec = old.rvec;
+                    cam.tvec = old.tvec;
+                }
+                let spec_size = s.camera_names().iter().position(|c| *c == o.camera).map(|i| s.image_size(i));
+                if let Some(size) = spec_size {
+                    if size.x as u32 != cam.width || size.y as u32 != cam.height {
+                        let msg = format!(
+                            "the chessboard images are {}x{} but camera {} records {}x{}; intrinsics not used",
+                            cam.width, cam.height, o.camera, size.x, size.y
+                        );
+                        self.say(msg);
+                        return;
+                    }
+                }
+                let edit = s.doc.set_calibration(cam);
+                self.apply(edit);
+            }
+            CalibrationAction::ShowCornerView(i) => self.show_corner_view(i),
+            CalibrationAction::Refine => self.refine(),
+            CalibrationAction::Import => self.import_dialog(),
+            CalibrationAction::Export => self.export_dialog(),
+            CalibrationAction::SkipActive => {
+                self.point_in_active(PointSet::CalibrationClicks, Some(ImagePoint::Skipped))
+            }
+            CalibrationAction::DeleteActive => self.point_in_active(PointSet::CalibrationClicks, None),
+        }
+    }
+
+    /// Starts chessboard detection and calibrateCamera on the worker, as the form says.
+    pub fn detect_chessboard(&mut self) {
+        let Some(s) = &mut self.session else { return };
+        let form = self.calibration_panel.board.clone();
+        let source = if form.use_video {
+            let Some(i) = s.camera_names().iter().position(|c| *c == form.camera) else { return };
+            let spec = &s.doc.project.spec.cameras[i];
+            let offset = spec.frame_offset;
+            let to_source = |f: usize| (f as i64 + offset).max(0) as usize;
+            ChessboardSource::Video {
+                path: s.doc.project.resolve(&spec.source),
+                frames: to_source(form.first_frame)..to_source(form.last_frame.max(form.first_frame + 1)),
+            }
+        } else {
+            let Some(dir) = form.folder.clone() else { return };
+            ChessboardSource::ImageFolder(dir)
+        };
+        let board = Chessboard { cols: form.cols, rows: form.rows, square_m: form.square_mm / 1000.0 };
+        s.intrinsics = IntrinsicsStatus::Running { done: 0, total: 0 };
+        self.calibration_panel.corner_view = None;
+        self.worker.job(Job::Intrinsics(Box::new(IntrinsicsRequest {
+            camera: form.camera,
+            source,
+            board,
+            config: s.doc.project.spec.params.calibration.clone(),
+        })));
+    }
+
+    fn show_corner_view(&mut self, i: usize) {
+        let Some(s) = &mut self.session else { return };
+        let IntrinsicsStatus::Done(o) = &s.intrinsics else { return };
+        let Some(label) = o.result.views_used.get(i) else { return };
+        let corners = o.detected.views.iter().find(|v| &v.label == label).map(|v| v.image_points.clone());
+        match &o.source {
+            ChessboardSource::ImageFolder(dir) => {
+                let path = dir.join(label);
+                self.preview = Some(BoardPreview {
+                    path: path.clone(),
+                    texture: None,
+                    corners: corners.unwrap_or_default(),
+                    error: None,
+                });
+                self.worker.job(Job::LoadImage(path));
+            }
+            ChessboardSource::Video { .. } => {
+                let frame: Option<i64> = label.strip_prefix("frame ").and_then(|n| n.parse().ok());
+                let camera = s.camera_names().iter().position(|c| *c == o.camera);
+                if let (Some(frame), Some(camera)) = (frame, camera) {
+                    let offset = s.doc.project.spec.cameras[camera].frame_offset;
+                    s.set_frame(frame - offset);
+                    s.focused = Some(camera);
+                }
+            }
+        }
+    }
+
+    /// Starts bundle adjustment of every camera on the worker.
+    pub fn refine(&mut self) {
+        let Some(s) = &mut self.session else { return };
+        let mut cameras = Vec::new();
+        for name in s.camera_names() {
+            match s.doc.calibration.camera(&name) {
+                Some(c) => cameras.push(c.clone()),
+                None => {
+                    s.refine =
+                        RefineStatus::Failed(format!("camera {name} is not calibrated yet: solve its pose first"));
+                    return;
+                }
+            }
+        }
+        let known = s.doc.world_points.iter().map(|p| (p.name.clone(), p.position())).collect();
+        let mut observations = Vec::new();
+        for (i, cam) in cameras.iter().enumerate() {
+            for source in [&s.doc.calibration_clicks, &s.doc.landmarks] {
+                for (name, x, y) in source.placed(&cam.name) {
+                    observations.push(Observation { camera_index: i, name, pixel: Point2::new(x, y) });
+                }
+            }
+        }
+        s.refine = RefineStatus::Running;
+        self.worker.job(Job::Refine(Box::new(RefineRequest {
+            cameras,
+            known,
+            observations,
+            config: s.doc.project.spec.params.calibration.clone(),
+        })));
     }
 
     fn cameras_ui(&mut self, ui: &mut egui::Ui) {
-        if self.cameras.is_empty() {
-            ui.centered_and_justified(|ui| ui.label("No project open."));
+        let mode = self.state.mode;
+        let Some(s) = &mut self.session else { return };
+        if s.cameras.is_empty() {
+            ui.centered_and_justified(|ui| {
+                ui.label("This project has no cameras yet: add a video or a frame folder (Project menu or the panel on the left).")
+            });
             return;
         }
-        let avail = ui.available_size();
-        let indices: Vec<usize> = match self.focused {
+        let area = ui.available_rect_before_wrap();
+        let indices: Vec<usize> = match s.focused {
             Some(i) => vec![i],
-            None => (0..self.cameras.len()).collect(),
+            None => (0..s.cameras.len()).collect(),
         };
         let n = indices.len();
         let cols = (n as f64).sqrt().ceil() as usize;
         let rows = n.div_ceil(cols);
-        let cell = Vec2::new(avail.x / cols as f32, avail.y / rows as f32);
-        let origin = ui.min_rect().min;
+        let cell = Vec2::new(area.width() / cols as f32, area.height() / rows as f32);
+        let set = point_set(mode);
+        let mut actions: Vec<(usize, CameraViewAction)> = Vec::new();
+        let mut hovered = None;
+        let mut view_buttons: Vec<(usize, bool, bool)> = Vec::new();
+        let names = s.camera_names();
         for (k, &i) in indices.iter().enumerate() {
-            let r = k / cols;
-            let c = k % cols;
-            let rect = Rect::from_min_size(origin + Vec2::new(c as f32 * cell.x, r as f32 * cell.y), cell).shrink(2.0);
-            let response = ui.allocate_rect(rect, Sense::click());
-            if response.double_clicked() {
-                self.focused = if self.focused.is_some() { None } else { Some(i) };
+            let rect =
+                Rect::from_min_size(area.min + Vec2::new((k % cols) as f32 * cell.x, (k / cols) as f32 * cell.y), cell)
+                    .shrink(2.0);
+            let size = s.image_size(i);
+            let name = names[i].clone();
+            let mut transform = s.cameras[i].transform.unwrap_or_else(|| ViewTransform::fit(size));
+            let mut drag = s.cameras[i].drag.take();
+            let voronoi = self
+                .state
+                .voronoi
+                .get(&name)
+                .copied()
+                .unwrap_or(false)
+                .then(|| voronoi_overlay(&s.doc.landmarks, &name, size, self.state.voronoi_fill))
+                .flatten();
+            let calibration = s.doc.calibration.camera(&name).filter(|c| is_posed(c));
+            let wireframe = match calibration {
+                Some(c) if self.state.show_wireframe => wireframe_px(c, &s.doc.world_points),
+                _ => Vec::new(),
+            };
+            let projected = match (calibration, mode) {
+                (Some(c), Mode::Calibration) => s
+                    .doc
+                    .world_points
+                    .iter()
+                    .filter_map(|p| project_in_view(c, &p.position(), 0.0).map(|q| (p.name.clone(), q)))
+                    .collect(),
+                _ => Vec::new(),
+            };
+            let solve = s.solves.get(&name).and_then(|st| st.result.as_ref());
+            let residuals = match solve {
+                Some(Ok(sol)) if mode == Mode::Calibration && self.state.show_residuals => {
+                    Some((sol.residuals.as_slice(), self.state.residual_scale))
+                }
+                _ => None,
+            };
+            let camera_frame = s.camera_frame(i);
+            let detections = if self.state.show_detections {
+                s.detections
+                    .get(&name)
+                    .map(|d| {
+                        d.at(camera_frame)
+                            .iter()
+                            .filter(|b| b.confidence >= self.state.min_detection_confidence as f64)
+                            .copied()
+                            .collect()
+                    })
+                    .unwrap_or_default()
+            } else {
+                Vec::new()
+            };
+            let corners = match &s.intrinsics {
+                IntrinsicsStatus::Done(o) if o.camera == name && matches!(o.source, ChessboardSource::Video { .. }) => {
+                    let label = format!("frame {camera_frame}");
+                    o.detected.views.iter().find(|v| v.label == label).map(|v| v.image_points.as_slice())
+                }
+                _ => None,
+            };
+            let landmarks_readonly = (set != Some(PointSet::Landmarks) && self.state.show_landmarks)
+                .then(|| s.doc.landmarks.by_camera.get(&name))
+                .flatten();
+            let editing = set.map(|set| EditablePoints {
+                points: s.doc.points(set).by_camera.get(&name),
+                selected: s.selected(set).map(String::as_str),
+                color: if set == PointSet::Landmarks { LANDMARK_COLOR } else { CLICK_COLOR },
+            });
+            let rt = &s.cameras[i];
+            let status = match (&rt.source, &rt.texture, &rt.frame_error) {
+                (None, _, _) => Some("opening the source...".to_string()),
+                (Some(Err(e)), _, _) => Some(format!("source unavailable: {e}")),
+                (_, _, Some((f, e))) if *f == s.frame => Some(e.clone()),
+                (_, None, _) => Some("decoding...".to_string()),
+                _ => None,
+            };
+            let mut caption = String::new();
+            if rt.shown_frame.is_some_and(|f| f != s.frame) {
+                caption.push_str(&format!("(frame {} shown, decoding) ", rt.shown_frame.unwrap_or(0)));
             }
-            self.camera_ui(ui, i, rect);
+            if let (Mode::Calibration, Some(Ok(sol))) = (mode, solve) {
+                caption.push_str(&format!("RMS {:.2} px", sol.rms_px));
+            }
+            let input = CameraViewInput {
+                name: &name,
+                size_px: size,
+                texture: rt.texture.as_ref(),
+                status,
+                caption,
+                editing,
+                overlays: Overlays {
+                    landmarks: landmarks_readonly,
+                    detections,
+                    residuals,
+                    projected,
+                    wireframe,
+                    corners,
+                    voronoi: voronoi.as_ref(),
+                },
+                loupe: (self.state.loupe && set.is_some()).then_some(self.state.loupe_points_per_px),
+                labels: s.focused.is_some(),
+            };
+            let out =
+                camera_view_ui(ui, rect, ui.scope_id().with(("camera-view", i)), &mut transform, &mut drag, &input);
+            let rt = &mut s.cameras[i];
+            rt.transform = Some(transform);
+            rt.drag = drag;
+            rt.ui_from_image = Some(out.ui_from_image);
+            if out.hovered {
+                hovered = Some(i);
+            }
+            actions.extend(out.actions.into_iter().map(|a| (i, a)));
+            // Per-view buttons, top right.
+            let button_rect = Rect::from_min_size(rect.right_top() + Vec2::new(-196.0, 2.0), Vec2::new(194.0, 20.0));
+            let mut fit = false;
+            let mut focus = false;
+            let mut voronoi_on = self.state.voronoi.get(&name).copied().unwrap_or(false);
+            ui.scope_builder(
+                egui::UiBuilder::new().max_rect(button_rect).layout(egui::Layout::right_to_left(egui::Align::Center)),
+                |ui| {
+                    let focus_text = if s.focused.is_some() { "Grid" } else { "Focus" };
+                    focus = ui
+                        .small_button(focus_text)
+                        .on_hover_text(format!("show {name} alone / all views (F, Esc)"))
+                        .clicked();
+                    fit = ui.small_button("Fit").on_hover_text("fit the image to the view").clicked();
+                    if ui
+                        .toggle_value(&mut voronoi_on, RichText::new("Voronoi").small())
+                        .on_hover_text("landmark Voronoi cells in this view")
+                        .changed()
+                    {
+                        self.state.voronoi.insert(name.clone(), voronoi_on);
+                    }
+                },
+            );
+            view_buttons.push((i, fit, focus));
+        }
+        s.active = hovered.or(s.focused).or(s.active.filter(|a| *a < s.cameras.len()));
+        for (i, fit, focus) in view_buttons {
+            if fit {
+                s.cameras[i].transform = None;
+            }
+            if focus {
+                s.focused = if s.focused.is_some() { None } else { Some(i) };
+            }
+        }
+        for (i, action) in actions {
+            self.view_action(i, action);
         }
     }
 
-    fn camera_ui(&self, ui: &egui::Ui, index: usize, rect: Rect) {
-        let view = &self.cameras[index];
-        let painter = ui.painter_at(rect);
-        painter.rect_filled(rect, 0.0, Color32::from_gray(20));
-        let Some(info) = &view.info else {
-            painter.text(
-                rect.center(),
-                egui::Align2::CENTER_CENTER,
-                format!("{}: source unavailable", view.name),
-                egui::FontId::proportional(14.0),
-                Color32::LIGHT_RED,
-            );
-            return;
-        };
-        let image_size = Vec2::new(info.width as f32, info.height as f32);
-        let scale = (rect.width() / image_size.x).min(rect.height() / image_size.y);
-        let shown = Rect::from_center_size(rect.center(), image_size * scale);
-        // ui ← image transform.
-        let ui_from_image =
-            |x: f64, y: f64| Pos2::new(shown.min.x + (x as f32 + 0.5) * scale, shown.min.y + (y as f32 + 0.5) * scale);
-        if let Some(t) = &view.texture {
-            painter.image(t.id(), shown, Rect::from_min_max(Pos2::ZERO, Pos2::new(1.0, 1.0)), Color32::WHITE);
-        }
-        if self.show_landmarks {
-            if let Some(points) = self.landmarks.by_camera.get(&view.name) {
-                for (name, p) in points {
-                    if let ImagePoint::Placed { x_px, y_px } = p {
-                        let pos = ui_from_image(*x_px, *y_px);
-                        painter.circle_stroke(pos, 4.0, Stroke::new(1.5, Color32::YELLOW));
-                        if self.focused.is_some() {
-                            painter.text(
-                                pos + Vec2::new(6.0, -6.0),
-                                egui::Align2::LEFT_BOTTOM,
-                                name,
-                                egui::FontId::proportional(12.0),
-                                Color32::YELLOW,
-                            );
+    fn view_action(&mut self, camera: usize, action: CameraViewAction) {
+        let mode = self.state.mode;
+        let advance = self.state.advance_after_place;
+        let Some(s) = &mut self.session else { return };
+        let name_of_camera = s.camera_names()[camera].clone();
+        match action {
+            CameraViewAction::ToggleFocus => s.focused = if s.focused.is_some() { None } else { Some(camera) },
+            CameraViewAction::Select(name) => {
+                if let Some(set) = point_set(mode) {
+                    s.select(set, Some(name));
+                }
+            }
+            CameraViewAction::Place { name, x_px, y_px } | CameraViewAction::Move { name, x_px, y_px } => {
+                let Some(set) = point_set(mode) else { return };
+                let placing = matches!(s.doc.points(set).get(&name_of_camera, &name), None | Some(ImagePoint::Skipped));
+                let edit = s.doc.set_point(set, &name_of_camera, &name, Some(ImagePoint::Placed { x_px, y_px }));
+                self.apply(edit);
+                if let Some(s) = &mut self.session {
+                    if placing && advance {
+                        if let Some(next) = s.next_unhandled(set, &name_of_camera) {
+                            s.select(set, Some(next));
                         }
                     }
                 }
             }
         }
-        let label = match view.shown_frame {
-            Some(f) if f == self.frame => view.name.clone(),
-            Some(f) => format!("{} (showing {f}, decoding...)", view.name),
-            None => format!("{} (decoding...)", view.name),
-        };
-        painter.text(
-            rect.left_top() + Vec2::new(6.0, 4.0),
-            egui::Align2::LEFT_TOP,
-            label,
-            egui::FontId::proportional(14.0),
-            Color32::WHITE,
-        );
     }
+
+    fn dialogs_ui(&mut self, ctx: &egui::Context) {
+        if let Some(r) = &self.recovery {
+            let when = ago(r.info.saved_at_unix_secs);
+            let mut choice = None;
+            egui::Modal::new(egui::Id::unique("aviary-recovery")).show(ctx, |ui| {
+                ui.heading("Restore unsaved changes?");
+                ui.label(format!(
+                    "This project has changes from a session that did not save them (autosaved {when}). Restore them, or discard them and keep the saved project?"
+                ));
+                ui.horizontal(|ui| {
+                    if ui.button("Restore").clicked() {
+                        choice = Some(true);
+                    }
+                    if ui.button("Discard").clicked() {
+                        choice = Some(false);
+                    }
+                });
+            });
+            match choice {
+                Some(true) => self.restore_recovery(),
+                Some(false) => self.discard_recovery(),
+                None => {}
+            }
+        }
+        if self.close_dialog {
+            let mut choice = None;
+            egui::Modal::new(egui::Id::unique("aviary-close")).show(ctx, |ui| {
+                ui.heading("Save changes before closing?");
+                ui.horizontal(|ui| {
+                    if ui.button("Save and close").clicked() {
+                        choice = Some(0);
+                    }
+                    if ui.button("Close without saving").clicked() {
+                        choice = Some(1);
+                    }
+                    if ui.button("Cancel").clicked() {
+                        choice = Some(2);
+                    }
+                });
+            });
+            match choice {
+                Some(0) => {
+                    self.close_dialog = false;
+                    self.close_after_save = true;
+                    self.save();
+                }
+                Some(1) => {
+                    self.close_dialog = false;
+                    if let Some(root) = self.project_dir() {
+                        if let Err(e) = discard_recovery(&root) {
+                            self.say(format!("{e:#}"));
+                        }
+                    }
+                    self.allow_close = true;
+                    ctx.send_viewport_cmd(egui::ViewportCommand::Close);
+                }
+                Some(_) => self.close_dialog = false,
+                None => {}
+            }
+        }
+        if let Some(p) = &mut self.preview {
+            let mut open = true;
+            egui::Window::new("Chessboard corners").open(&mut open).default_size([520.0, 360.0]).show(ctx, |ui| {
+                ui.label(p.path.display().to_string());
+                if let Some(e) = &p.error {
+                    ui.colored_label(Color32::LIGHT_RED, e);
+                }
+                if let Some(tex) = &p.texture {
+                    let size = tex.size_vec2();
+                    let avail = ui.available_size().max(Vec2::splat(100.0));
+                    let scale = (avail.x / size.x).min(avail.y / size.y);
+                    let (rect, _) = ui.allocate_exact_size(size * scale, egui::Sense::hover());
+                    let painter = ui.painter_at(rect);
+                    painter.image(tex.id(), rect, Rect::from_min_max(Pos2::ZERO, Pos2::new(1.0, 1.0)), Color32::WHITE);
+                    let t = egui::emath::RectTransform::from_to(super::views::camera::image_rect_px(size), rect);
+                    let pts: Vec<Pos2> =
+                        p.corners.iter().map(|c| t.transform_pos(Pos2::new(c[0] as f32, c[1] as f32))).collect();
+                    painter
+                        .add(egui::Shape::line(pts.clone(), egui::Stroke::new(1.0, Color32::from_rgb(90, 160, 255))));
+                    for q in pts {
+                        painter.circle_stroke(q, 3.0, egui::Stroke::new(1.5, Color32::YELLOW));
+                    }
+                }
+            });
+            if !open {
+                self.preview = None;
+            }
+        }
+    }
+
+    fn close_request(&mut self, ctx: &egui::Context) {
+        if !ctx.input(|i| i.viewport().close_requested()) || self.allow_close {
+            return;
+        }
+        if self.is_dirty() {
+            ctx.send_viewport_cmd(egui::ViewportCommand::CancelClose);
+            self.close_dialog = true;
+        }
+    }
+
+    fn smoke_step(&mut self, ctx: &egui::Context) {
+        let ready = self.session.as_ref().map(|s| s.frames_ready() && !s.cameras.is_empty());
+        let Some(run) = &mut self.smoke else { return };
+        ctx.request_repaint();
+        let waited = run.started.elapsed().as_secs();
+        let ready = match ready {
+            Some(r) => r || waited > SMOKE_READY_TIMEOUT_SECS,
+            // No project: ready at once (unless one is being opened).
+            None => !self.status.starts_with("opening") || waited > SMOKE_READY_TIMEOUT_SECS,
+        };
+        if !ready {
+            return;
+        }
+        run.frames_after_ready += 1;
+        if let Some(rx) = &run.shot {
+            if let Ok(image) = rx.try_recv() {
+                if let Some(path) = &run.options.screenshot {
+                    match super::worker::write_png(path, &image) {
+                        Ok(()) => eprintln!("screenshot written to {}", path.display()),
+                        Err(e) => eprintln!("error: {e:#}"),
+                    }
+                }
+                ctx.send_viewport_cmd(egui::ViewportCommand::Close);
+            }
+            return;
+        }
+        if run.frames_after_ready >= run.options.exit_after_frames.max(1) {
+            if run.options.screenshot.is_some() {
+                let (tx, rx) = crossbeam_channel::bounded(1);
+                let wake = ctx.clone();
+                ctx.request_screenshot(move |image| {
+                    let _ = tx.send(image);
+                    wake.request_repaint();
+                });
+                run.shot = Some(rx);
+            } else {
+                ctx.send_viewport_cmd(egui::ViewportCommand::Close);
+            }
+        }
+    }
+
+    /// Saves the preferences now (at exit).
+    pub fn save_state_now(&mut self) {
+        if let Some(dir) = &self.config_dir {
+            if let Err(e) = self.state.save(dir) {
+                eprintln!("error: cannot remember the interface settings: {e:#}");
+            }
+        }
+    }
+}
+
+/// The point set a mode edits.
+fn point_set(mode: Mode) -> Option<PointSet> {
+    match mode {
+        Mode::Project => None,
+        Mode::Landmarks => Some(PointSet::Landmarks),
+        Mode::Calibration => Some(PointSet::CalibrationClicks),
+    }
+}
+
+/// The Voronoi overlay of a view's placed landmarks.
+fn voronoi_overlay(
+    _landmarks: &crate::project::ImagePoints,
+    _camera: &str,
+    _size: Vec2,
+    _fill: bool,
+) -> Option<VoronoiOverlay> {
+    None
 }
 
 impl eframe::App for AviaryApp {
     fn ui(&mut self, ui: &mut egui::Ui, _frame: &mut eframe::Frame) {
         self.show(ui);
+    }
+
+    fn on_exit(&mut self) {
+        self.save_state_now();
     }
 }

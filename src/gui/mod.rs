@@ -1,25 +1,58 @@
-//! The desktop app (eframe/egui on wgpu). The UI thread only draws and handles input; opening
-//! projects and decoding frames run on a worker thread that owns the frame sources
-//! (`worker.rs`), reached through command and event channels.
+//! The desktop app (eframe/egui on wgpu). The UI thread only draws and handles input; opening and
+//! saving projects, decoding frames and solving run on worker threads (`worker.rs`) reached
+//! through command and event channels.
+//!
+//! - `app.rs`: the window's panels, turning the views' actions into edits and jobs.
+//! - `session.rs`: an open project's runtime state (cameras, frame, selections, solves).
+//! - `document.rs`: the edited project files, undoable edits and history, save and autosave.
+//! - `state.rs`: persisted interface preferences.
+//! - `worker.rs`, `frame_cache.rs`: background threads, decoded-frame cache and read-ahead.
+//! - `views/`: camera view, landmark list, calibration, parameters, project, scrubber.
 
 pub mod app;
+pub mod detections;
+pub mod document;
+pub mod frame_cache;
+pub mod session;
+pub mod state;
+pub mod views;
 pub mod worker;
 
-pub use app::AviaryApp;
+pub use app::{AviaryApp, SmokeTest};
 use std::path::PathBuf;
 
-/// Opens the app window, optionally on a project.
-pub fn run(project: Option<PathBuf>) -> anyhow::Result<()> {
-    let options = eframe::NativeOptions {
-        viewport: egui::ViewportBuilder::default().with_inner_size([1400.0, 900.0]).with_title("aviary"),
+/// How to start the app.
+#[derive(Debug, Clone, Default)]
+pub struct GuiOptions {
+    /// A project folder (or its project.toml) to open.
+    pub project: Option<PathBuf>,
+    /// Render, write a screenshot and exit (a smoke test of the real window).
+    pub smoke: Option<SmokeTest>,
+}
+
+/// Initial window size, points.
+pub const WINDOW_SIZE: [f32; 2] = [1400.0, 900.0];
+
+/// Opens the app window.
+pub fn run(options: GuiOptions) -> anyhow::Result<()> {
+    let native = eframe::NativeOptions {
+        viewport: egui::ViewportBuilder::default().with_inner_size(WINDOW_SIZE).with_title("aviary"),
         ..Default::default()
     };
+    let smoke = options.smoke.clone();
     eframe::run_native(
         "aviary",
-        options,
+        native,
         Box::new(move |cc| {
-            let mut app = AviaryApp::new(cc.egui_ctx.clone());
-            if let Some(p) = project {
+            // A smoke test leaves the user's preferences alone.
+            let mut app = match &smoke {
+                Some(_) => AviaryApp::new(cc.egui_ctx.clone(), None),
+                None => AviaryApp::with_default_config(cc.egui_ctx.clone()),
+            };
+            if let Some(s) = smoke {
+                app.set_smoke_test(s);
+            }
+            if let Some(p) = options.project {
                 app.open_project(p);
             }
             Ok(Box::new(app))

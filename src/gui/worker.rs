@@ -1,151 +1,602 @@
-//! The worker thread: owns the project's frame sources and decodes frames on request. The UI sends
-//! [`Command`]s and drains [`Event`]s each frame; the worker wakes the UI with `request_repaint`.
+//! Background threads: the UI thread only draws and handles input. It sends commands and drains
+//! [`Event`]s each frame; every event wakes it with `request_repaint`.
+//!
+//! - The frame thread owns the frame sources, a decoded-frame cache ([`FrameCache`]) and reads
+//!   ahead (and a little behind) of the frames asked for while it has nothing else to do.
+//! - The job thread opens and saves projects, probes sources, solves poses (PnP, coalesced per
+//!   camera so a drag only solves the newest clicks) and runs imports/exports; long jobs
+//!   (chessboard intrinsics, bundle adjustment) get a thread of their own.
 
-use crate::project::{ImagePoints, Project};
-use crate::video::{open_camera, to_rgba, FrameSource, SourceInfo};
-use crossbeam_channel::{Receiver, Sender};
-use std::path::PathBuf;
+use super::detections::Detections;
+use super::document::{discard_recovery, load_recovery, Document, Recovery};
+use super::frame_cache::{FrameCache, FrameKey};
+use super::state::State;
+use crate::calib::bundle::{adjust, BundleReport, Observation};
+use crate::calib::extrinsics::{solve_pose, PointCorrespondence, PoseSolution};
+use crate::calib::intrinsics::IntrinsicsResult;
+use crate::calib::intrinsics::{calibrate, corners_from_images, corners_from_video, Chessboard, DetectedCorners};
+use crate::calib::CalibrationSet;
+use crate::config::CalibrationConfig;
+use crate::geometry::Camera;
+use crate::project::{CameraSpec, Project};
+use crate::video::{open_source, to_rgba, FrameSource, SourceInfo};
+use crossbeam_channel::{Receiver, Sender, TryRecvError};
+use egui::ColorImage;
+use nalgebra::Point3;
+use std::collections::{BTreeMap, VecDeque};
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
 
-/// What the UI asks of the worker.
+/// Commands for the frame thread.
 #[derive(Debug)]
-pub enum Command {
-    OpenProject(PathBuf),
-    /// Decode `camera`'s frame for project frame `frame` (offset applied by the worker).
-    LoadFrame {
+pub enum FrameCommand {
+    /// The project's cameras changed (opened, added, offsets): reopen what changed.
+    SetSources {
+        generation: u64,
+        root: PathBuf,
+        cameras: Vec<CameraSpec>,
+    },
+    /// Decode `camera`'s frame for project frame `frame` (the camera's offset is applied here).
+    Load {
+        generation: u64,
         camera: usize,
         frame: usize,
     },
+    Configure {
+        cache_bytes: usize,
+        read_ahead: usize,
+    },
 }
 
-/// A decoded frame ready for a texture.
+/// Where a chessboard is looked for.
+#[derive(Debug, Clone, PartialEq)]
+pub enum ChessboardSource {
+    ImageFolder(PathBuf),
+    /// A segment of a video (or frame folder), in the source's own frame indices.
+    Video {
+        path: PathBuf,
+        frames: std::ops::Range<usize>,
+    },
+}
+
+#[derive(Debug, Clone)]
+pub struct SolveRequest {
+    pub camera: String,
+    /// Intrinsics and distortion to solve with (its pose is ignored).
+    pub intrinsics: Camera,
+    pub points: Vec<PointCorrespondence>,
+    /// Echoed back, so the app can drop stale answers.
+    pub key: u64,
+}
+
+#[derive(Debug, Clone)]
+pub struct IntrinsicsRequest {
+    pub camera: String,
+    pub source: ChessboardSource,
+    pub board: Chessboard,
+    pub config: CalibrationConfig,
+}
+
+#[derive(Debug, Clone)]
+pub struct IntrinsicsOutcome {
+    pub camera: String,
+    pub source: ChessboardSource,
+    pub detected: DetectedCorners,
+    pub result: IntrinsicsResult,
+}
+
+#[derive(Debug, Clone)]
+pub struct RefineRequest {
+    pub cameras: Vec<Camera>,
+    pub known: BTreeMap<String, Point3<f64>>,
+    pub observations: Vec<Observation>,
+    pub config: CalibrationConfig,
+}
+
+#[derive(Debug, Clone)]
+pub struct RefineOutcome {
+    pub cameras: Vec<Camera>,
+    pub report: BundleReport,
+}
+
+/// Jobs for the job thread.
 #[derive(Debug)]
-pub struct DecodedFrame {
-    pub camera: usize,
-    pub frame: usize,
-    pub width: u32,
-    pub height: u32,
-    pub rgba: Vec<u8>,
+pub enum Job {
+    Open(PathBuf),
+    Create {
+        dir: PathBuf,
+        name: String,
+    },
+    Save {
+        doc: Box<Document>,
+        serial: Option<u64>,
+    },
+    Autosave {
+        doc: Box<Document>,
+        serial: Option<u64>,
+    },
+    DiscardRecovery(PathBuf),
+    /// Opens a source to learn its size, frame rate and length (for adding a camera).
+    Probe(PathBuf),
+    Solve(Box<SolveRequest>),
+    Intrinsics(Box<IntrinsicsRequest>),
+    Refine(Box<RefineRequest>),
+    ImportCalibration(PathBuf),
+    ExportCalibration {
+        path: PathBuf,
+        set: CalibrationSet,
+    },
+    /// Decodes an image file for a preview.
+    LoadImage(PathBuf),
+    SaveState {
+        dir: PathBuf,
+        state: Box<State>,
+    },
+    WriteScreenshot {
+        path: PathBuf,
+        image: Arc<ColorImage>,
+    },
 }
 
-/// What the worker reports.
+/// A decoded frame for a camera view.
+#[derive(Debug, Clone)]
+pub struct FrameImage {
+    pub generation: u64,
+    pub camera: usize,
+    /// The project frame it shows.
+    pub frame: usize,
+    pub image: Arc<ColorImage>,
+}
+
+/// What the threads report.
 #[derive(Debug)]
 pub enum Event {
-    ProjectOpened {
-        project: Box<Project>,
-        sources: Vec<Option<SourceInfo>>,
-        landmarks: ImagePoints,
+    ProjectLoaded {
+        doc: Box<Document>,
+        recovery: Option<Box<Recovery>>,
+        detections: BTreeMap<String, Detections>,
         problems: Vec<String>,
     },
-    Frame(DecodedFrame),
+    SourcesOpened {
+        generation: u64,
+        infos: Vec<Result<SourceInfo, String>>,
+    },
+    Frame(FrameImage),
+    FrameError {
+        generation: u64,
+        camera: usize,
+        frame: usize,
+        message: String,
+    },
+    Saved {
+        root: PathBuf,
+        serial: Option<u64>,
+    },
+    Autosaved {
+        serial: Option<u64>,
+    },
+    Probed {
+        path: PathBuf,
+        result: Result<SourceInfo, String>,
+    },
+    PoseSolved {
+        camera: String,
+        key: u64,
+        result: Result<PoseSolution, String>,
+    },
+    IntrinsicsProgress {
+        done: usize,
+        total: usize,
+    },
+    IntrinsicsDone(Result<Box<IntrinsicsOutcome>, String>),
+    Refined(Result<Box<RefineOutcome>, String>),
+    CalibrationImported {
+        path: PathBuf,
+        result: Result<CalibrationSet, String>,
+    },
+    ImageLoaded {
+        path: PathBuf,
+        result: Result<Arc<ColorImage>, String>,
+    },
+    /// Something finished that the user should hear about.
+    Info(String),
     Error(String),
 }
 
-/// The UI's end of the worker.
-pub struct WorkerHandle {
-    pub commands: Sender<Command>,
+/// The UI's end of the background threads.
+pub struct Worker {
+    frames: Sender<FrameCommand>,
+    jobs: Sender<Job>,
     pub events: Receiver<Event>,
 }
 
-/// Starts the worker thread; `wake` is called after each event (the UI's repaint request).
-pub fn spawn(wake: impl Fn() + Send + 'static) -> WorkerHandle {
-    let (cmd_tx, cmd_rx) = crossbeam_channel::unbounded::<Command>();
-    let (evt_tx, evt_rx) = crossbeam_channel::unbounded::<Event>();
-    std::thread::Builder::new()
-        .name("aviary-worker".into())
-        .spawn(move || worker_loop(cmd_rx, evt_tx, wake))
-        .expect("spawn worker thread");
-    WorkerHandle { commands: cmd_tx, events: evt_rx }
+impl Worker {
+    /// Starts the threads; `wake` is called after each event (the UI's repaint request).
+    pub fn spawn(wake: impl Fn() + Send + Sync + 'static) -> Self {
+        let wake: Arc<dyn Fn() + Send + Sync> = Arc::new(wake);
+        let (frame_tx, frame_rx) = crossbeam_channel::unbounded();
+        let (job_tx, job_rx) = crossbeam_channel::unbounded();
+        let (event_tx, event_rx) = crossbeam_channel::unbounded();
+        let sink = EventSink { events: event_tx, wake };
+        let frame_sink = sink.clone();
+        std::thread::Builder::new()
+            .name("aviary-frames".into())
+            .spawn(move || FrameWorker::new(frame_sink).run(frame_rx))
+            .expect("spawn the frame thread");
+        std::thread::Builder::new()
+            .name("aviary-jobs".into())
+            .spawn(move || job_loop(job_rx, sink))
+            .expect("spawn the job thread");
+        Self { frames: frame_tx, jobs: job_tx, events: event_rx }
+    }
+
+    pub fn frames(&self, command: FrameCommand) {
+        let _ = self.frames.send(command);
+    }
+
+    pub fn job(&self, job: Job) {
+        let _ = self.jobs.send(job);
+    }
 }
 
-struct State {
-    project: Option<Project>,
-    sources: Vec<Option<Box<dyn FrameSource>>>,
+#[derive(Clone)]
+struct EventSink {
+    events: Sender<Event>,
+    wake: Arc<dyn Fn() + Send + Sync>,
 }
 
-fn worker_loop(commands: Receiver<Command>, events: Sender<Event>, wake: impl Fn()) {
-    let mut state = State { project: None, sources: Vec::new() };
-    while let Ok(first) = commands.recv() {
-        // Coalesce: of several frame requests for one camera, only the newest matters.
-        let mut batch = vec![first];
-        batch.extend(commands.try_iter());
-        let mut latest: Vec<Option<usize>> = Vec::new();
-        for cmd in batch {
-            match cmd {
-                Command::OpenProject(path) => {
-                    latest.clear();
-                    let event = open(&mut state, &path);
-                    let _ = events.send(event);
-                    wake();
+impl EventSink {
+    fn send(&self, event: Event) {
+        let _ = self.events.send(event);
+        (self.wake)();
+    }
+}
+
+struct OpenSource {
+    key: String,
+    source: Box<dyn FrameSource>,
+}
+
+struct FrameWorker {
+    sink: EventSink,
+    generation: u64,
+    cameras: Vec<CameraSpec>,
+    sources: Vec<Option<OpenSource>>,
+    cache: FrameCache,
+    read_ahead: usize,
+    /// Per camera, the source frames still to decode ahead (and behind) of the last request.
+    ahead: Vec<VecDeque<usize>>,
+    next_camera: usize,
+}
+
+/// Frames decoded behind the requested one (stepping back would otherwise seek every time).
+const READ_BEHIND_FRAMES: usize = 2;
+
+impl FrameWorker {
+    fn new(sink: EventSink) -> Self {
+        Self {
+            sink,
+            generation: 0,
+            cameras: Vec::new(),
+            sources: Vec::new(),
+            cache: FrameCache::new(State::default().frame_cache_mib << 20),
+            read_ahead: State::default().read_ahead_frames,
+            ahead: Vec::new(),
+            next_camera: 0,
+        }
+    }
+
+    fn run(mut self, commands: Receiver<FrameCommand>) {
+        loop {
+            let idle = self.ahead.iter().all(VecDeque::is_empty);
+            let first = if idle {
+                match commands.recv() {
+                    Ok(c) => Some(c),
+                    Err(_) => return,
                 }
-                Command::LoadFrame { camera, frame } => {
-                    if latest.len() <= camera {
-                        latest.resize(camera + 1, None);
+            } else {
+                match commands.try_recv() {
+                    Ok(c) => Some(c),
+                    Err(TryRecvError::Empty) => None,
+                    Err(TryRecvError::Disconnected) => return,
+                }
+            };
+            match first {
+                Some(first) => {
+                    let mut batch = vec![first];
+                    batch.extend(commands.try_iter());
+                    self.handle(batch);
+                }
+                None => self.read_ahead_step(),
+            }
+        }
+    }
+
+    fn handle(&mut self, batch: Vec<FrameCommand>) {
+        // Of several requests for one camera only the newest matters.
+        let mut wanted: BTreeMap<usize, usize> = BTreeMap::new();
+        for command in batch {
+            match command {
+                FrameCommand::SetSources { generation, root, cameras } => {
+                    wanted.clear();
+                    self.set_sources(generation, &root, cameras);
+                }
+                FrameCommand::Load { generation, camera, frame } => {
+                    if generation == self.generation {
+                        wanted.insert(camera, frame);
                     }
-                    latest[camera] = Some(frame);
+                }
+                FrameCommand::Configure { cache_bytes, read_ahead } => {
+                    self.cache.set_budget(cache_bytes);
+                    self.read_ahead = read_ahead;
                 }
             }
         }
-        for (camera, frame) in latest.iter().enumerate() {
-            if let Some(frame) = frame {
-                let event = load(&mut state, camera, *frame);
-                let _ = events.send(event);
-                wake();
+        for (camera, frame) in wanted {
+            self.serve(camera, frame);
+        }
+    }
+
+    fn set_sources(&mut self, generation: u64, root: &Path, cameras: Vec<CameraSpec>) {
+        let project_root = Project { root: root.to_path_buf(), spec: crate::project::ProjectSpec::new("") };
+        let mut old: Vec<OpenSource> = self.sources.drain(..).flatten().collect();
+        let mut infos = Vec::new();
+        for cam in &cameras {
+            let path = project_root.resolve(&cam.source);
+            let key = path.to_string_lossy().to_string();
+            let reused = old.iter().position(|s| s.key == key).map(|i| old.swap_remove(i));
+            let opened = match reused {
+                Some(s) => Ok(s),
+                None => open_source(&path).map(|source| OpenSource { key, source }).map_err(|e| format!("{e:#}")),
+            };
+            match opened {
+                Ok(s) => {
+                    infos.push(Ok(s.source.info().clone()));
+                    self.sources.push(Some(s));
+                }
+                Err(e) => {
+                    infos.push(Err(e));
+                    self.sources.push(None);
+                }
+            }
+        }
+        for gone in old {
+            self.cache.remove_source(&gone.key);
+        }
+        self.generation = generation;
+        self.ahead = vec![VecDeque::new(); cameras.len()];
+        self.cameras = cameras;
+        self.sink.send(Event::SourcesOpened { generation, infos });
+    }
+
+    /// The source index of a project frame, or why there is none.
+    fn source_index(&self, camera: usize, frame: usize) -> Result<usize, String> {
+        let spec = &self.cameras[camera];
+        let source = self.sources[camera].as_ref().ok_or_else(|| format!("camera {}: no usable source", spec.name))?;
+        let index = frame as i64 + spec.frame_offset;
+        let count = source.source.info().frame_count as i64;
+        if index < 0 || index >= count {
+            return Err(format!(
+                "camera {} has no frame for project frame {frame} (its frame {index}; it has {count} frames, offset {})",
+                spec.name, spec.frame_offset
+            ));
+        }
+        Ok(index as usize)
+    }
+
+    fn decode(&mut self, camera: usize, index: usize) -> Result<Arc<ColorImage>, String> {
+        let Some(open) = self.sources[camera].as_mut() else {
+            return Err("no usable source".into());
+        };
+        let key = FrameKey { source: open.key.clone(), index };
+        if let Some(image) = self.cache.get(&key) {
+            return Ok(image);
+        }
+        let (width, height, rgba) =
+            open.source.read(index).and_then(|m| to_rgba(&m)).map_err(|e| format!("camera {}: {e:#}", camera + 1))?;
+        let image = Arc::new(ColorImage::from_rgba_unmultiplied([width as usize, height as usize], &rgba));
+        self.cache.insert(key, image.clone());
+        Ok(image)
+    }
+
+    fn serve(&mut self, camera: usize, frame: usize) {
+        if camera >= self.cameras.len() {
+            return;
+        }
+        let generation = self.generation;
+        let result = self.source_index(camera, frame).and_then(|index| self.decode(camera, index).map(|i| (index, i)));
+        match result {
+            Ok((index, image)) => {
+                self.sink.send(Event::Frame(FrameImage { generation, camera, frame, image }));
+                let count = self.sources[camera].as_ref().map(|s| s.source.info().frame_count).unwrap_or(0);
+                let forward = (index + 1..count).take(self.read_ahead);
+                let behind = (index.saturating_sub(READ_BEHIND_FRAMES)..index).rev();
+                self.ahead[camera] = forward.chain(behind).collect();
+            }
+            Err(message) => {
+                self.ahead[camera].clear();
+                self.sink.send(Event::FrameError { generation, camera, frame, message });
+            }
+        }
+    }
+
+    /// Decodes one frame ahead, taking cameras in turn.
+    fn read_ahead_step(&mut self) {
+        let n = self.ahead.len();
+        for k in 0..n {
+            let camera = (self.next_camera + k) % n;
+            while let Some(index) = self.ahead[camera].pop_front() {
+                let Some(open) = self.sources[camera].as_ref() else { break };
+                if self.cache.contains(&FrameKey { source: open.key.clone(), index }) {
+                    continue;
+                }
+                if self.decode(camera, index).is_err() {
+                    self.ahead[camera].clear();
+                }
+                self.next_camera = camera + 1;
+                return;
             }
         }
     }
 }
 
-fn open(state: &mut State, path: &std::path::Path) -> Event {
-    let project = match Project::open(path) {
-        Ok(p) => p,
-        Err(e) => return Event::Error(format!("{e:#}")),
+fn job_loop(jobs: Receiver<Job>, sink: EventSink) {
+    while let Ok(first) = jobs.recv() {
+        let mut batch = vec![first];
+        batch.extend(jobs.try_iter());
+        // A drag sends a solve per frame: keep only the newest per camera.
+        let mut newest_solve: BTreeMap<String, usize> = BTreeMap::new();
+        for (i, job) in batch.iter().enumerate() {
+            if let Job::Solve(r) = job {
+                newest_solve.insert(r.camera.clone(), i);
+            }
+        }
+        for (i, job) in batch.into_iter().enumerate() {
+            if let Job::Solve(r) = &job {
+                if newest_solve.get(&r.camera) != Some(&i) {
+                    continue;
+                }
+            }
+            run_job(job, &sink);
+        }
+    }
+}
+
+fn text<T>(r: crate::Result<T>) -> Result<T, String> {
+    r.map_err(|e| format!("{e:#}"))
+}
+
+fn open_project(path: &Path, sink: &EventSink) {
+    let doc = match Document::load(path) {
+        Ok(d) => d,
+        Err(e) => return sink.send(Event::Error(format!("cannot open the project: {e:#}"))),
     };
     let mut problems = Vec::new();
-    let mut infos = Vec::new();
-    state.sources = project
-        .spec
-        .cameras
-        .iter()
-        .map(|c| match open_camera(&project, c) {
-            Ok(s) => {
-                infos.push(Some(s.info().clone()));
-                Some(s)
-            }
-            Err(e) => {
-                problems.push(format!("camera {}: {e:#}", c.name));
-                infos.push(None);
-                None
-            }
-        })
-        .collect();
-    let landmarks = match ImagePoints::load(&project.layout().landmarks) {
-        Ok(l) => l,
+    let recovery = match load_recovery(&doc.project.root) {
+        Ok(Some(r)) if r.doc != doc => Some(Box::new(r)),
+        Ok(_) => None,
         Err(e) => {
-            problems.push(format!("{e:#}"));
-            ImagePoints::default()
+            problems.push(format!("the autosaved copy could not be read and is ignored: {e:#}"));
+            None
         }
     };
-    state.project = Some(project.clone());
-    Event::ProjectOpened { project: Box::new(project), sources: infos, landmarks, problems }
+    let layout = doc.project.layout();
+    let mut detections = BTreeMap::new();
+    for cam in &doc.project.spec.cameras {
+        let path = layout.detections(&cam.name);
+        if path.exists() {
+            match Detections::load(&path) {
+                Ok(d) => {
+                    detections.insert(cam.name.clone(), d);
+                }
+                Err(e) => problems.push(format!("detections of {}: {e:#}", cam.name)),
+            }
+        }
+    }
+    sink.send(Event::ProjectLoaded { doc: Box::new(doc), recovery, detections, problems });
 }
 
-fn load(state: &mut State, camera: usize, frame: usize) -> Event {
-    let Some(project) = &state.project else {
-        return Event::Error("no project is open".into());
-    };
-    let Some(Some(source)) = state.sources.get_mut(camera) else {
-        return Event::Error(format!("camera {camera} has no usable source"));
-    };
-    let offset = project.spec.cameras[camera].frame_offset;
-    let index = frame as i64 + offset;
-    if index < 0 {
-        return Event::Error(format!(
-            "camera {}: frame {frame} is before its first frame (offset {offset})",
-            project.spec.cameras[camera].name
-        ));
+fn run_job(job: Job, sink: &EventSink) {
+    match job {
+        Job::Open(path) => open_project(&path, sink),
+        Job::Create { dir, name } => match Project::create(&dir, &name) {
+            Ok(p) => open_project(&p.root, sink),
+            Err(e) => sink.send(Event::Error(format!("cannot create the project: {e:#}"))),
+        },
+        Job::Save { doc, serial } => {
+            let root = doc.project.root.clone();
+            match doc.save().and_then(|_| discard_recovery(&root)) {
+                Ok(()) => sink.send(Event::Saved { root, serial }),
+                Err(e) => sink.send(Event::Error(format!("the project was not saved: {e:#}"))),
+            }
+        }
+        Job::Autosave { doc, serial } => match doc.save_recovery() {
+            Ok(()) => sink.send(Event::Autosaved { serial }),
+            Err(e) => sink.send(Event::Error(format!("autosave failed: {e:#}"))),
+        },
+        Job::DiscardRecovery(root) => {
+            if let Err(e) = discard_recovery(&root) {
+                sink.send(Event::Error(format!("{e:#}")));
+            }
+        }
+        Job::Probe(path) => {
+            let result = text(open_source(&path).map(|s| s.info().clone()));
+            sink.send(Event::Probed { path, result });
+        }
+        Job::Solve(r) => {
+            let result = text(solve_pose(&r.intrinsics, &r.points));
+            sink.send(Event::PoseSolved { camera: r.camera, key: r.key, result });
+        }
+        Job::Intrinsics(r) => {
+            let sink = sink.clone();
+            std::thread::spawn(move || {
+                let result = run_intrinsics(&r, &sink).map(Box::new);
+                sink.send(Event::IntrinsicsDone(result));
+            });
+        }
+        Job::Refine(r) => {
+            let sink = sink.clone();
+            std::thread::spawn(move || {
+                let mut cameras = r.cameras.clone();
+                let result = text(adjust(&mut cameras, &r.known, &r.observations, &r.config))
+                    .map(|report| Box::new(RefineOutcome { cameras, report }));
+                sink.send(Event::Refined(result));
+            });
+        }
+        Job::ImportCalibration(path) => {
+            let result = text(CalibrationSet::load(&path));
+            sink.send(Event::CalibrationImported { path, result });
+        }
+        Job::ExportCalibration { path, set } => match set.save(&path) {
+            Ok(()) => sink.send(Event::Info(format!("wrote {} camera(s) to {}", set.cameras.len(), path.display()))),
+            Err(e) => sink.send(Event::Error(format!("export failed: {e:#}"))),
+        },
+        Job::LoadImage(path) => {
+            let result = text(
+                open_source(&path).and_then(|mut s| s.read(0)).and_then(|m| to_rgba(&m)).or_else(|_| load_image(&path)),
+            )
+            .map(|(w, h, rgba)| Arc::new(ColorImage::from_rgba_unmultiplied([w as usize, h as usize], &rgba)));
+            sink.send(Event::ImageLoaded { path, result });
+        }
+        Job::SaveState { dir, state } => {
+            if let Err(e) = state.save(&dir) {
+                sink.send(Event::Error(format!("cannot remember the interface settings: {e:#}")));
+            }
+        }
+        Job::WriteScreenshot { path, image } => match write_png(&path, &image) {
+            Ok(()) => sink.send(Event::Info(format!("screenshot written to {}", path.display()))),
+            Err(e) => sink.send(Event::Error(format!("{e:#}"))),
+        },
     }
-    match source.read(index as usize).and_then(|m| to_rgba(&m)) {
-        Ok((width, height, rgba)) => Event::Frame(DecodedFrame { camera, frame, width, height, rgba }),
-        Err(e) => Event::Error(format!("camera {}: {e:#}", project.spec.cameras[camera].name)),
-    }
+}
+
+fn load_image(path: &Path) -> crate::Result<(u32, u32, Vec<u8>)> {
+    let m = opencv::imgcodecs::imread(path, opencv::imgcodecs::IMREAD_COLOR)?;
+    to_rgba(&m)
+}
+
+fn run_intrinsics(r: &IntrinsicsRequest, sink: &EventSink) -> Result<IntrinsicsOutcome, String> {
+    let detected = match &r.source {
+        ChessboardSource::ImageFolder(dir) => text(corners_from_images(dir, &r.board, &r.config))?,
+        ChessboardSource::Video { path, frames } => {
+            text(corners_from_video(path, Some(frames.clone()), &r.board, &r.config, &|done, total| {
+                sink.send(Event::IntrinsicsProgress { done, total })
+            }))?
+        }
+    };
+    let result = text(calibrate(&detected.views, detected.image_size, detected.missing.clone()))?;
+    Ok(IntrinsicsOutcome { camera: r.camera.clone(), source: r.source.clone(), detected, result })
+}
+
+/// Encodes an RGBA image as PNG and writes it atomically.
+pub fn write_png(path: &Path, image: &ColorImage) -> crate::Result<()> {
+    let [w, h] = image.size;
+    let bytes: Vec<u8> = image.pixels.iter().flat_map(|c| c.to_srgba_unmultiplied()).collect();
+    let buffer = image::RgbaImage::from_raw(w as u32, h as u32, bytes)
+        .ok_or_else(|| crate::Error::Usage("screenshot buffer has the wrong size".into()))?;
+    let mut png = Vec::new();
+    buffer
+        .write_to(&mut std::io::Cursor::new(&mut png), image::ImageFormat::Png)
+        .map_err(|e| crate::Error::Write { path: path.to_path_buf(), source: std::io::Error::other(e.to_string()) })?;
+    crate::io::write_atomic(path, &png)
 }

@@ -1,0 +1,428 @@
+//! An open project in the app: the [`Document`] and its [`History`], the cameras' runtime state
+//! (sources, textures, zoom/pan), the synchronized frame, selections, and the state derived from
+//! the document in the background (PnP solutions, chessboard and refinement jobs). It keeps the
+//! worker in step with the document (sources, live solves, autosave).
+
+use super::detections::Detections;
+use super::document::{Document, Edit, History, PointSet};
+use super::views::calibration::{IntrinsicsStatus, RefineStatus, SolveStatus};
+use super::views::camera::{DragState, ViewTransform};
+use super::worker::{FrameCommand, Job, SolveRequest, Worker};
+use crate::calib::extrinsics::PointCorrespondence;
+use crate::geometry::Camera;
+use crate::project::{CameraSpec, ImagePoint};
+use crate::video::SourceInfo;
+use egui::emath::RectTransform;
+use egui::Vec2;
+use nalgebra::Point2;
+use std::collections::BTreeMap;
+
+/// One camera's runtime state.
+pub struct CameraRuntime {
+    pub name: String,
+    /// The opened source or why it failed; `None` while opening.
+    pub source: Option<Result<SourceInfo, String>>,
+    pub texture: Option<egui::TextureHandle>,
+    /// The project frame the texture shows.
+    pub shown_frame: Option<usize>,
+    /// A frame that could not be decoded, and why.
+    pub frame_error: Option<(usize, String)>,
+    pub transform: Option<ViewTransform>,
+    pub drag: Option<DragState>,
+    /// The last drawn view's mapping (for tests and key handling).
+    pub ui_from_image: Option<RectTransform>,
+    requested: Option<usize>,
+}
+
+impl CameraRuntime {
+    fn new(name: &str) -> Self {
+        Self {
+            name: name.to_string(),
+            source: None,
+            texture: None,
+            shown_frame: None,
+            frame_error: None,
+            transform: None,
+            drag: None,
+            ui_from_image: None,
+            requested: None,
+        }
+    }
+
+    pub fn info(&self) -> Option<&SourceInfo> {
+        self.source.as_ref().and_then(|s| s.as_ref().ok())
+    }
+}
+
+/// What a live PnP solve was last asked with.
+#[derive(Debug, Clone, PartialEq)]
+struct SolveInputs {
+    intrinsics: Camera,
+    points: Vec<(String, [f64; 3], [f64; 2])>,
+}
+
+pub struct Session {
+    pub doc: Document,
+    pub history: History,
+    pub cameras: Vec<CameraRuntime>,
+    /// Synchronized project frame.
+    pub frame: usize,
+    pub playing: bool,
+    pub last_advance_secs: f64,
+    pub focused: Option<usize>,
+    /// The view keys act on: the hovered view, else the focused one.
+    pub active: Option<usize>,
+    pub selected_landmark: Option<String>,
+    pub selected_point: Option<String>,
+    pub solves: BTreeMap<String, SolveStatus>,
+    solve_inputs: BTreeMap<String, SolveInputs>,
+    next_key: u64,
+    pub detections: BTreeMap<String, Detections>,
+    generation: u64,
+    sent_cameras: Option<Vec<CameraSpec>>,
+    /// The calibration changed through a live solve (not an edit) since the last save.
+    pub derived_dirty: bool,
+    derived_version: u64,
+    /// Bumped by every change; autosave writes when it differs from `autosaved`.
+    pub change: u64,
+    pub autosaved: u64,
+    pub last_change_secs: f64,
+    /// A save in flight: (history state, derived version) it writes.
+    pub saving: Option<(Option<u64>, u64)>,
+    pub intrinsics: IntrinsicsStatus,
+    pub refine: RefineStatus,
+}
+
+impl Session {
+    pub fn new(doc: Document, history: History) -> Self {
+        let cameras = doc.project.spec.cameras.iter().map(|c| CameraRuntime::new(&c.name)).collect();
+        Self {
+            doc,
+            history,
+            cameras,
+            frame: 0,
+            playing: false,
+            last_advance_secs: 0.0,
+            focused: None,
+            active: None,
+            selected_landmark: None,
+            selected_point: None,
+            solves: BTreeMap::new(),
+            solve_inputs: BTreeMap::new(),
+            next_key: 0,
+            detections: BTreeMap::new(),
+            generation: 0,
+            sent_cameras: None,
+            derived_dirty: false,
+            derived_version: 0,
+            change: 0,
+            autosaved: 0,
+            last_change_secs: 0.0,
+            saving: None,
+            intrinsics: IntrinsicsStatus::Idle,
+            refine: RefineStatus::Idle,
+        }
+    }
+
+    pub fn is_dirty(&self) -> bool {
+        self.history.is_dirty() || self.derived_dirty
+    }
+
+    fn changed(&mut self, now_secs: f64) {
+        self.change += 1;
+        self.last_change_secs = now_secs;
+    }
+
+    /// Applies an edit through the history; returns whether it changed anything.
+    pub fn apply(&mut self, edit: Edit, now_secs: f64) -> bool {
+        let applied = self.history.apply(&mut self.doc, edit);
+        if applied {
+            self.changed(now_secs);
+        }
+        applied
+    }
+
+    pub fn undo(&mut self, now_secs: f64) -> Option<Edit> {
+        let e = self.history.undo(&mut self.doc);
+        if e.is_some() {
+            self.changed(now_secs);
+        }
+        e
+    }
+
+    pub fn redo(&mut self, now_secs: f64) -> Option<Edit> {
+        let e = self.history.redo(&mut self.doc);
+        if e.is_some() {
+            self.changed(now_secs);
+        }
+        e
+    }
+
+    /// Sends a save of the current state.
+    pub fn save(&mut self, worker: &Worker) {
+        self.history.seal();
+        self.saving = Some((self.history.current(), self.derived_version));
+        worker.job(Job::Save { doc: Box::new(self.doc.clone()), serial: self.history.current() });
+    }
+
+    /// The save sent with `serial` finished.
+    pub fn saved(&mut self, serial: Option<u64>) {
+        self.history.mark_saved(serial);
+        if let Some((_, derived)) = self.saving.take() {
+            if derived == self.derived_version {
+                self.derived_dirty = false;
+            }
+        }
+        self.autosaved = self.change;
+    }
+
+    pub fn camera_names(&self) -> Vec<String> {
+        self.doc.project.spec.cameras.iter().map(|c| c.name.clone()).collect()
+    }
+
+    pub fn spec(&self, camera: usize) -> Option<&CameraSpec> {
+        self.doc.project.spec.cameras.get(camera)
+    }
+
+    /// The image size of a camera: its source's, else what project.toml says.
+    pub fn image_size(&self, camera: usize) -> Vec2 {
+        match (self.cameras.get(camera).and_then(CameraRuntime::info), self.spec(camera)) {
+            (Some(i), _) => Vec2::new(i.width as f32, i.height as f32),
+            (None, Some(s)) => Vec2::new(s.width as f32, s.height as f32),
+            (None, None) => Vec2::new(1.0, 1.0),
+        }
+    }
+
+    /// Number of synchronized frames: the shortest camera after offsets.
+    pub fn frame_count(&self) -> usize {
+        self.cameras
+            .iter()
+            .zip(&self.doc.project.spec.cameras)
+            .filter_map(|(rt, spec)| rt.info().map(|i| (i.frame_count as i64 - spec.frame_offset).max(0) as usize))
+            .min()
+            .unwrap_or(0)
+    }
+
+    /// Whether every usable view shows the current frame (or knows it cannot).
+    pub fn frames_ready(&self) -> bool {
+        self.cameras.iter().all(|c| match &c.source {
+            None => false,
+            Some(Err(_)) => true,
+            Some(Ok(_)) => {
+                c.shown_frame == Some(self.frame) || c.frame_error.as_ref().is_some_and(|(f, _)| *f == self.frame)
+            }
+        })
+    }
+
+    pub fn set_frame(&mut self, frame: i64) {
+        let n = self.frame_count();
+        if n == 0 {
+            return;
+        }
+        self.frame = frame.clamp(0, n as i64 - 1) as usize;
+    }
+
+    /// The camera's own frame index for the current project frame.
+    pub fn camera_frame(&self, camera: usize) -> i64 {
+        self.frame as i64 + self.spec(camera).map(|c| c.frame_offset).unwrap_or(0)
+    }
+
+    /// Keeps the frame thread's sources in step with the document's cameras.
+    pub fn sync_sources(&mut self, worker: &Worker) {
+        let cameras = &self.doc.project.spec.cameras;
+        if self.sent_cameras.as_ref() == Some(cameras) {
+            return;
+        }
+        // Keep the runtime state of cameras that are still there (by name).
+        let mut old: Vec<CameraRuntime> = std::mem::take(&mut self.cameras);
+        self.cameras = cameras
+            .iter()
+            .map(|c| match old.iter().position(|r| r.name == c.name) {
+                Some(i) => {
+                    let mut r = old.swap_remove(i);
+                    r.requested = None;
+                    r
+                }
+                None => CameraRuntime::new(&c.name),
+            })
+            .collect();
+        let source_changed = |c: &CameraSpec| {
+            self.sent_cameras.as_ref().and_then(|s| s.iter().find(|o| o.name == c.name)).map(|o| &o.source)
+                != Some(&c.source)
+        };
+        for (rt, c) in self.cameras.iter_mut().zip(cameras) {
+            if source_changed(c) {
+                rt.source = None;
+            }
+        }
+        self.generation += 1;
+        self.sent_cameras = Some(cameras.clone());
+        worker.frames(FrameCommand::SetSources {
+            generation: self.generation,
+            root: self.doc.project.root.clone(),
+            cameras: cameras.clone(),
+        });
+        if self.focused.is_some_and(|f| f >= self.cameras.len()) {
+            self.focused = None;
+        }
+        self.active = None;
+    }
+
+    pub fn generation(&self) -> u64 {
+        self.generation
+    }
+
+    /// The frame thread reported the sources it opened.
+    pub fn sources_opened(&mut self, generation: u64, infos: Vec<Result<SourceInfo, String>>) {
+        if generation != self.generation {
+            return;
+        }
+        for (rt, info) in self.cameras.iter_mut().zip(infos) {
+            rt.source = Some(info);
+            rt.requested = None;
+        }
+        let n = self.frame_count();
+        if n > 0 && self.frame >= n {
+            self.frame = n - 1;
+        }
+    }
+
+    /// Asks for the current frame of every camera that does not have it yet.
+    pub fn request_frames(&mut self, worker: &Worker) {
+        let (generation, frame) = (self.generation, self.frame);
+        for (i, rt) in self.cameras.iter_mut().enumerate() {
+            if rt.info().is_some() && rt.requested != Some(frame) {
+                worker.frames(FrameCommand::Load { generation, camera: i, frame });
+                rt.requested = Some(frame);
+            }
+        }
+    }
+
+    /// The known points clicked in a camera, as PnP input.
+    pub fn correspondences(&self, camera: &str) -> Vec<PointCorrespondence> {
+        self.doc
+            .world_points
+            .iter()
+            .filter_map(|wp| match self.doc.calibration_clicks.get(camera, &wp.name) {
+                Some(ImagePoint::Placed { x_px, y_px }) => Some(PointCorrespondence {
+                    name: wp.name.clone(),
+                    point_in_world: wp.position(),
+                    pixel: Point2::new(x_px, y_px),
+                }),
+                _ => None,
+            })
+            .collect()
+    }
+
+    /// Makes a view's pose follow its clicks (and solves it now).
+    pub fn start_live_solve(&mut self, camera: &str) {
+        self.solves.entry(camera.to_string()).or_default().live = true;
+        self.solve_inputs.remove(camera);
+    }
+
+    /// Sends a PnP solve for every live view whose inputs changed.
+    pub fn sync_solves(&mut self, worker: &Worker) {
+        let live: Vec<String> = self.solves.iter().filter(|(_, s)| s.live).map(|(c, _)| c.clone()).collect();
+        for camera in live {
+            let Some(intrinsics) = self.doc.calibration.camera(&camera).cloned() else {
+                let status = self.solves.get_mut(&camera).expect("listed above");
+                status.pending = None;
+                status.result = Some(Err(format!(
+                    "{camera} has no intrinsics yet: calibrate with a chessboard, import a calibration, or guess"
+                )));
+                self.solve_inputs.remove(&camera);
+                continue;
+            };
+            let points = self.correspondences(&camera);
+            let mut pose_free = intrinsics.clone();
+            pose_free.rvec = nalgebra::Vector3::zeros();
+            pose_free.tvec = nalgebra::Vector3::zeros();
+            let inputs = SolveInputs {
+                intrinsics: pose_free,
+                points: points
+                    .iter()
+                    .map(|p| (p.name.clone(), p.point_in_world.coords.into(), [p.pixel.x, p.pixel.y]))
+                    .collect(),
+            };
+            if self.solve_inputs.get(&camera) == Some(&inputs) {
+                continue;
+            }
+            self.next_key += 1;
+            let key = self.next_key;
+            self.solves.get_mut(&camera).expect("listed above").pending = Some(key);
+            self.solve_inputs.insert(camera.clone(), inputs);
+            worker.job(Job::Solve(Box::new(SolveRequest { camera, intrinsics, points, key })));
+        }
+    }
+
+    /// A PnP answer arrived; a successful one moves the camera's pose (derived state, not an edit:
+    /// undoing the clicks re-solves).
+    pub fn pose_solved(
+        &mut self,
+        camera: &str,
+        key: u64,
+        result: Result<crate::calib::extrinsics::PoseSolution, String>,
+        now_secs: f64,
+    ) {
+        let Some(status) = self.solves.get_mut(camera) else { return };
+        if status.pending != Some(key) {
+            return;
+        }
+        status.pending = None;
+        let moved_pose = result.as_ref().ok().map(|sol| (sol.rvec, sol.tvec));
+        status.result = Some(result);
+        if let Some((rvec, tvec)) = moved_pose {
+            if let Some(cam) = self.doc.calibration.cameras.iter_mut().find(|c| c.name == camera) {
+                let rvec = nalgebra::Vector3::from(rvec);
+                let tvec = nalgebra::Vector3::from(tvec);
+                if cam.rvec != rvec || cam.tvec != tvec {
+                    cam.rvec = rvec;
+                    cam.tvec = tvec;
+                    self.derived_dirty = true;
+                    self.derived_version += 1;
+                    self.changed(now_secs);
+                }
+            }
+        }
+    }
+
+    /// Whether any background answer is still awaited.
+    pub fn busy(&self) -> bool {
+        self.saving.is_some()
+            || self.solves.values().any(|s| s.pending.is_some())
+            || matches!(self.intrinsics, IntrinsicsStatus::Running { .. })
+            || matches!(self.refine, RefineStatus::Running)
+    }
+
+    /// The point set edited in a mode.
+    pub fn selected(&self, set: PointSet) -> Option<&String> {
+        match set {
+            PointSet::Landmarks => self.selected_landmark.as_ref(),
+            PointSet::CalibrationClicks => self.selected_point.as_ref(),
+        }
+    }
+
+    pub fn select(&mut self, set: PointSet, name: Option<String>) {
+        match set {
+            PointSet::Landmarks => self.selected_landmark = name,
+            PointSet::CalibrationClicks => self.selected_point = name,
+        }
+    }
+
+    /// The names of a point set, in list order.
+    pub fn names(&self, set: PointSet) -> Vec<String> {
+        match set {
+            PointSet::Landmarks => self.doc.project.spec.landmark_names.clone(),
+            PointSet::CalibrationClicks => self.doc.world_points.iter().map(|p| p.name.clone()).collect(),
+        }
+    }
+
+    /// After the selected name was handled in `camera`, the next name (in list order, wrapping)
+    /// that `camera` has neither placed nor skipped.
+    pub fn next_unhandled(&self, set: PointSet, camera: &str) -> Option<String> {
+        let names = self.names(set);
+        let start = self.selected(set).and_then(|s| names.iter().position(|n| n == s)).map(|i| i + 1).unwrap_or(0);
+        let points = self.doc.points(set);
+        (0..names.len()).map(|k| &names[(start + k) % names.len()]).find(|n| points.get(camera, n).is_none()).cloned()
+    }
+}

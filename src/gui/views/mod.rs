@@ -1,0 +1,10 @@
+//! The app's views. Each receives the narrowest context it needs (borrowed slices of the
+//! document, its own widget state) and returns the actions the user took; the app turns actions
+//! into undoable edits or worker jobs.
+
+pub mod calibration;
+pub mod camera;
+pub mod landmarks;
+pub mod params;
+pub mod project;
+pub mod scrubber;

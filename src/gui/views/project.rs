@@ -1,0 +1,148 @@
+//! Project mode's panel (cameras: sources, frame offsets for sync, adding and removing) and the
+//! welcome screen shown when no project is open (new, open, recent projects).
+
+use crate::project::CameraSpec;
+use crate::video::SourceInfo;
+use egui::{Color32, RichText, Ui};
+use std::path::{Path, PathBuf};
+
+pub struct ProjectPanelInput<'a> {
+    pub name: &'a str,
+    pub root: &'a Path,
+    pub cameras: &'a [CameraSpec],
+    /// Per camera: the opened source, its error, or `None` while opening.
+    pub sources: Vec<Option<Result<&'a SourceInfo, &'a str>>>,
+    /// Per camera: number of detection boxes loaded.
+    pub detections: Vec<usize>,
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub enum ProjectAction {
+    AddVideo,
+    AddFrameFolder,
+    SetCameras(Vec<CameraSpec>),
+}
+
+pub fn project_panel_ui(ui: &mut Ui, input: &ProjectPanelInput<'_>) -> Vec<ProjectAction> {
+    let mut actions = Vec::new();
+    ui.heading(format!("Project {}", input.name));
+    ui.label(RichText::new(input.root.display().to_string()).small().weak());
+    ui.separator();
+    ui.label(RichText::new("Cameras").strong());
+    ui.label("Offset: this camera's frame = project frame + offset (to synchronise the videos).");
+    let mut cameras = input.cameras.to_vec();
+    let mut changed = false;
+    let mut remove = None;
+    egui::Grid::new("cameras").striped(true).show(ui, |ui| {
+        ui.label("name");
+        ui.label("offset");
+        ui.label("frames");
+        ui.label("boxes");
+        ui.label("");
+        ui.end_row();
+        for (i, cam) in cameras.iter_mut().enumerate() {
+            ui.label(&cam.name).on_hover_text(&cam.source);
+            changed |= ui
+                .add(egui::DragValue::new(&mut cam.frame_offset).speed(0.2))
+                .on_hover_text(format!("frame offset of {}", cam.name))
+                .changed();
+            match input.sources.get(i).copied().flatten() {
+                Some(Ok(info)) => {
+                    let text = format!("{}", info.frame_count);
+                    let hover =
+                        format!("{}x{} px, {:.2} fps, {}", info.width, info.height, info.fps, info.path.display());
+                    if info.width != cam.width || info.height != cam.height {
+                        ui.colored_label(Color32::LIGHT_RED, text)
+                            .on_hover_text(format!("{hover}; project.toml says {}x{}", cam.width, cam.height));
+                    } else {
+                        ui.label(text).on_hover_text(hover);
+                    }
+                }
+                Some(Err(e)) => {
+                    ui.colored_label(Color32::LIGHT_RED, "unavailable").on_hover_text(e);
+                }
+                None => {
+                    ui.label("...");
+                }
+            }
+            ui.label(input.detections.get(i).copied().unwrap_or(0).to_string());
+            if ui.small_button("remove").on_hover_text(format!("remove camera {} from the project", cam.name)).clicked()
+            {
+                remove = Some(i);
+            }
+            ui.end_row();
+        }
+    });
+    if let Some(i) = remove {
+        cameras.remove(i);
+        changed = true;
+    }
+    if changed {
+        actions.push(ProjectAction::SetCameras(cameras));
+    }
+    ui.horizontal(|ui| {
+        if ui.button("Add video...").on_hover_text("add a camera from a video file (MP4, MOV...)").clicked() {
+            actions.push(ProjectAction::AddVideo);
+        }
+        if ui
+            .button("Add frame folder...")
+            .on_hover_text("add a camera from a folder of numbered JPG/PNG frames")
+            .clicked()
+        {
+            actions.push(ProjectAction::AddFrameFolder);
+        }
+    });
+    ui.separator();
+    ui.label(
+        RichText::new(
+            "Views: wheel zoom at the cursor, drag to pan, double-click (or F) to focus one view, Esc back to the grid. \
+             Modes at the top: Landmarks to click landmarks, Calibration to solve the cameras.",
+        )
+        .small()
+        .weak(),
+    );
+    actions
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub enum WelcomeAction {
+    New,
+    Open,
+    OpenRecent(PathBuf),
+}
+
+pub fn welcome_ui(ui: &mut Ui, recent: &[PathBuf]) -> Option<WelcomeAction> {
+    let mut action = None;
+    ui.vertical_centered(|ui| {
+        ui.add_space(ui.available_height() * 0.15);
+        ui.heading(RichText::new("aviary").size(32.0));
+        ui.label("3D trajectories of small birds from synchronized aviary videos");
+        ui.add_space(20.0);
+        if ui
+            .add_sized([240.0, 32.0], egui::Button::new("New project..."))
+            .on_hover_text("choose an empty folder")
+            .clicked()
+        {
+            action = Some(WelcomeAction::New);
+        }
+        if ui
+            .add_sized([240.0, 32.0], egui::Button::new("Open project..."))
+            .on_hover_text("choose a folder with a project.toml")
+            .clicked()
+        {
+            action = Some(WelcomeAction::Open);
+        }
+        ui.add_space(20.0);
+        if !recent.is_empty() {
+            ui.label(RichText::new("Recent projects").strong());
+            for p in recent {
+                if ui.link(p.display().to_string()).clicked() {
+                    action = Some(WelcomeAction::OpenRecent(p.clone()));
+                }
+            }
+        }
+        ui.add_space(20.0);
+        ui.label(RichText::new("or from a terminal: aviary gui PROJECT_FOLDER").small().weak());
+    });
+    action
+}
