@@ -10,6 +10,9 @@ use serde::{Deserialize, Serialize};
 pub struct EngineConfig {
     pub calibration: CalibrationConfig,
     pub triangulation: TriangulationConfig,
+    pub features: FeatureConfig,
+    pub matching: MatchingConfig,
+    pub tracking: TrackingConfig,
 }
 
 /// Chessboard intrinsics, PnP extrinsics and bundle adjustment.
@@ -65,5 +68,206 @@ pub struct TriangulationConfig {
 impl Default for TriangulationConfig {
     fn default() -> Self {
         Self { refine: true, max_view_residual_px: 15.0, min_ray_angle_deg: 1.0 }
+    }
+}
+
+/// What SIFT describes inside each detection's mask.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum SiftInput {
+    /// The grey image under the mask (default: descriptors see the bird's texture).
+    #[default]
+    GreyUnderMask,
+    /// The paper's code: SIFT runs on the binary mask image itself (silhouette shape only).
+    MaskImage,
+}
+
+/// Masking (Canny + lateral fill inside each box) and SIFT keypoints.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct FeatureConfig {
+    /// Canny lower hysteresis threshold (the paper's code: 100).
+    pub canny_low: f64,
+    /// Canny upper hysteresis threshold (the paper's code: 200).
+    pub canny_high: f64,
+    pub sift_input: SiftInput,
+    /// SIFT runs on a crop around each box padded by this many pixels (context for the
+    /// descriptor; keypoints must still lie in the mask). 16 px covers SIFT's smallest octaves.
+    pub crop_padding_px: i32,
+    /// Keep at most this many keypoints per box, strongest first (0 = no limit).
+    pub max_keypoints_per_box: usize,
+    /// SIFT contrast threshold (OpenCV default 0.04); lower finds more keypoints on small birds.
+    pub sift_contrast_threshold: f64,
+    /// SIFT edge threshold (OpenCV default 10).
+    pub sift_edge_threshold: f64,
+    /// SIFT octave layers (OpenCV default 3).
+    pub sift_octave_layers: i32,
+    /// SIFT Gaussian sigma of octave 0 (OpenCV default 1.6).
+    pub sift_sigma: f64,
+}
+
+impl Default for FeatureConfig {
+    fn default() -> Self {
+        Self {
+            canny_low: 100.0,
+            canny_high: 200.0,
+            sift_input: SiftInput::GreyUnderMask,
+            crop_padding_px: 16,
+            max_keypoints_per_box: 0,
+            sift_contrast_threshold: 0.04,
+            sift_edge_threshold: 10.0,
+            sift_octave_layers: 3,
+            sift_sigma: 1.6,
+        }
+    }
+}
+
+/// Which point of a match the landmark rule measures from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum LandmarkReference {
+    /// The keypoint's own position (the paper's code).
+    #[default]
+    Keypoint,
+    /// The centre of the keypoint's detection box (the paper's overview).
+    BoxCentre,
+}
+
+/// Cross-view matching, outlier rejection and clustering.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct MatchingConfig {
+    /// Lowe's ratio test: keep a match when best / second-best distance < this (Lowe: 0.8).
+    pub ratio: f64,
+    /// Keep only mutual best matches (the paper's code used crossCheck=True).
+    pub cross_check: bool,
+    /// The paper's rule: the nearest landmark must agree in both views.
+    pub landmark_rule: bool,
+    pub landmark_reference: LandmarkReference,
+    /// A camera pair needs at least this many landmarks placed in both views for the landmark
+    /// rule; with fewer the rule is skipped for the pair and the run reports it.
+    pub min_common_landmarks: usize,
+    /// Beyond the paper: reject matches whose Sampson distance to the epipolar geometry exceeds
+    /// `max_sampson_px` (needs calibrated cameras).
+    pub epipolar_rule: bool,
+    /// Sampson distance threshold, pixels (first-order distance to the epipolar line pair).
+    pub max_sampson_px: f64,
+    /// A box pair needs at least this many surviving matches to be a correspondence.
+    pub min_votes: usize,
+    /// Fast path (no SIFT): box centres are associated across views by landmark cell, epipolar
+    /// distance and triangulation consistency.
+    pub box_centre_association: bool,
+    /// Fast path: largest Sampson distance of two box centres to pair them, pixels (box centres
+    /// of one bird differ by part of a body length between views).
+    pub centre_max_sampson_px: f64,
+}
+
+impl Default for MatchingConfig {
+    fn default() -> Self {
+        Self {
+            ratio: 0.8,
+            cross_check: false,
+            landmark_rule: true,
+            landmark_reference: LandmarkReference::Keypoint,
+            min_common_landmarks: 3,
+            epipolar_rule: true,
+            max_sampson_px: 4.0,
+            min_votes: 1,
+            box_centre_association: false,
+            centre_max_sampson_px: 12.0,
+        }
+    }
+}
+
+/// How tracks and observations are paired each frame.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum AssignmentMethod {
+    /// Global minimum-cost assignment (Kuhn–Munkres) on Mahalanobis costs — the default.
+    #[default]
+    Hungarian,
+    /// The paper's baseline: each prediction takes its nearest observation (Euclidean), nearest
+    /// pairs first, inside the same gate. Kept to show what the global assignment improves.
+    Greedy,
+}
+
+/// 3D multi-bird tracking: Kalman filter, gating, lifecycle, gap closing and ID-switch candidates.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct TrackingConfig {
+    /// Pairing of predictions and observations each frame (`"hungarian"` or `"greedy"`).
+    pub assignment: AssignmentMethod,
+    /// Power spectral density of the white jerk driving the constant-acceleration model, m²/s⁵.
+    /// Default 400: lets a bird go from perched to 5 m/s within a few frames without losing it.
+    pub jerk_psd_m2_per_s5: f64,
+    /// Standard deviation of a triangulated position, per axis, metres. Default 0.015 (1–2 cm
+    /// with a 5-camera rig at 2–4 m).
+    pub position_std_m: f64,
+    /// Standard deviation of a single-view observation's pixel, per axis, pixels. Default 4.
+    pub pixel_std_px: f64,
+    /// Initial velocity uncertainty of a new track, per axis, m/s. Default 3 (birds fly 2–6 m/s).
+    pub initial_velocity_std_m_per_s: f64,
+    /// Initial acceleration uncertainty of a new track, per axis, m/s². Default 10.
+    pub initial_acceleration_std_m_per_s2: f64,
+    /// Mahalanobis gate for 3D observations (χ² with 3 degrees of freedom). Default 16.27, the
+    /// 99.9 % quantile.
+    pub gate_chi2_3d: f64,
+    /// Mahalanobis gate for single-view observations (χ² with 2 degrees of freedom). Default
+    /// 13.82, the 99.9 % quantile.
+    pub gate_chi2_2d: f64,
+    /// Hard cap on the distance between a prediction and a 3D observation, metres, whatever the
+    /// covariance says. Default 0.5.
+    pub max_gate_distance_m: f64,
+    /// A tentative track is confirmed after this many updates. Default 3.
+    pub confirm_hits: u32,
+    /// A tentative track is dropped after this many consecutive misses. Default 1.
+    pub tentative_max_misses: u32,
+    /// A confirmed track coasts (prediction only) through up to this many consecutive missed
+    /// frames and ends after one more. Default 10 (⅓ s at 30 fps); gap closing links longer gaps.
+    pub max_coast_frames: u32,
+    /// No new track starts within this distance of a track updated this frame, metres (a second
+    /// 3D point of the same bird). Default 0.04: two birds' centres are rarely closer.
+    pub birth_min_separation_m: f64,
+    /// Offline gap closing links a track end to a later track start at most this long after,
+    /// seconds; 0 disables it. Default 2.
+    pub gap_close_max_secs: f64,
+    /// Gap closing: the straight-line speed needed to bridge a gap may not exceed this, m/s.
+    /// Default 8 (above the 2–6 m/s flight speeds of small aviary birds).
+    pub gap_close_max_speed_m_per_s: f64,
+    /// Gap closing: Mahalanobis gate between the predicted and the observed start (χ², 3 dof).
+    /// Default 16.27.
+    pub gap_close_gate_chi2: f64,
+    /// Tracks (after gap closing) with fewer updates than this are dropped as clutter. Default 5.
+    pub min_track_hits: u32,
+    /// ID-switch candidates: two tracks closer than this form an encounter, metres. Default 0.12.
+    pub switch_close_distance_m: f64,
+    /// ID-switch candidates: a track moving faster than this between two rows jumped, m/s.
+    /// Default 12 (well above a small bird's flight speed).
+    pub max_plausible_speed_m_per_s: f64,
+}
+
+impl Default for TrackingConfig {
+    fn default() -> Self {
+        Self {
+            assignment: AssignmentMethod::Hungarian,
+            jerk_psd_m2_per_s5: 400.0,
+            position_std_m: 0.015,
+            pixel_std_px: 4.0,
+            initial_velocity_std_m_per_s: 3.0,
+            initial_acceleration_std_m_per_s2: 10.0,
+            gate_chi2_3d: 16.27,
+            gate_chi2_2d: 13.82,
+            max_gate_distance_m: 0.5,
+            confirm_hits: 3,
+            tentative_max_misses: 1,
+            max_coast_frames: 10,
+            birth_min_separation_m: 0.04,
+            gap_close_max_secs: 2.0,
+            gap_close_max_speed_m_per_s: 8.0,
+            gap_close_gate_chi2: 16.27,
+            min_track_hits: 5,
+            switch_close_distance_m: 0.12,
+            max_plausible_speed_m_per_s: 12.0,
+        }
     }
 }

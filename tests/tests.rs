@@ -5,9 +5,13 @@ mod common;
 
 mod calibration;
 mod cli;
+mod eval;
 mod formats;
 mod geometry;
 #[cfg(feature = "gui")]
 mod gui;
+mod landmarks;
+mod matching;
 mod project;
+mod synth;
 mod video;

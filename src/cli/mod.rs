@@ -2,7 +2,10 @@
 //! codes (1: bad data or a failed step, 2: bad usage).
 
 mod calibrate;
+pub mod eval;
+mod match_cmd;
 mod project_cmd;
+mod synth;
 
 use clap::{Parser, Subcommand};
 use std::path::PathBuf;
@@ -49,11 +52,32 @@ pub enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// Cross-view matching statistics: keypoints, matches, rejection by each rule, and precision /
+    /// recall against ground truth when the project has it.
+    Match {
+        project: PathBuf,
+        /// Frame range `a..b` (end exclusive).
+        #[arg(long, value_name = "A..B")]
+        frames: Option<String>,
+        /// Only this camera pair, `A,B`.
+        #[arg(long, value_name = "A,B")]
+        pair: Option<String>,
+        /// Associate box centres without SIFT (the fast path).
+        #[arg(long)]
+        fast: bool,
+        #[arg(long)]
+        json: bool,
+    },
+    /// Write the built-in synthetic aviary (videos, calibration, landmarks, ground truth,
+    /// simulated detections) as a ready-to-open project.
+    Synth(synth::SynthArgs),
     /// Camera calibration.
     Calibrate {
         #[command(subcommand)]
         command: calibrate::CalibrateCommand,
     },
+    /// Tracking metrics (CLEAR-MOT, IDF1, HOTA, the paper's table) against ground truth.
+    Eval(eval::EvalArgs),
 }
 
 /// Runs a parsed command line.
@@ -66,6 +90,11 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Some(Command::New { dir, name, cameras }) => project_cmd::new_project(&dir, name, &cameras),
         Some(Command::Check { project, count_frames, json }) => project_cmd::check(&project, count_frames, json),
         Some(Command::Calibrate { command }) => calibrate::run(command),
+        Some(Command::Match { project, frames, pair, fast, json }) => {
+            match_cmd::run(&project, frames.as_deref(), pair.as_deref(), fast, json)
+        }
+        Some(Command::Eval(args)) => eval::run(args),
+        Some(Command::Synth(args)) => synth::run(args),
     }
 }
 
