@@ -5,12 +5,13 @@
 use crate::common::{enclosure_rig, repo, tempdir};
 use approx::assert_abs_diff_eq;
 use aviary::calib::CalibrationSet;
+use aviary::detect::DetectionTable;
 use aviary::geometry::{Camera, LensModel};
-use aviary::gui::detections::Detections;
 use aviary::gui::document::{load_recovery, recovery_dir, Document, Edit, History, PointSet};
 use aviary::gui::frame_cache::{FrameCache, FrameKey};
 use aviary::gui::state::Mode;
 use aviary::gui::AviaryApp;
+use aviary::landmarks::voronoi::convex_contains;
 use aviary::project::points::{enclosure_corners, save_world_points, ENCLOSURE_DIMENSIONS_M};
 use aviary::project::{CameraSpec, ImagePoint, ImagePoints, Project, ProjectSpec, WorldPoint};
 use egui::{Modifiers, Pos2, Vec2};
@@ -52,7 +53,8 @@ fn wait_idle(h: &mut AppHarness) {
     h.step();
 }
 
-/// A copy of `projects/encl4` in a temporary folder whose cameras read the repository's clips.
+/// A copy of `projects/encl4` (its landmarks, calibration points and clicks, detections) in a
+/// temporary folder whose cameras read the repository's clips.
 fn encl4_copy() -> (tempfile::TempDir, PathBuf) {
     let dir = tempdir();
     let src = repo().join("projects/encl4");
@@ -62,6 +64,17 @@ fn encl4_copy() -> (tempfile::TempDir, PathBuf) {
     }
     project.root = dir.path().to_path_buf();
     project.save().expect("save the copy");
+    for entry in std::fs::read_dir(&src).unwrap().flatten() {
+        let path = entry.path();
+        if path.extension().is_some_and(|e| e == "csv" || e == "json") {
+            std::fs::copy(&path, dir.path().join(entry.file_name())).unwrap();
+        }
+    }
+    let detections = dir.path().join("detections");
+    std::fs::create_dir_all(&detections).unwrap();
+    for entry in std::fs::read_dir(src.join("detections")).unwrap().flatten() {
+        std::fs::copy(entry.path(), detections.join(entry.file_name())).unwrap();
+    }
     let root = dir.path().to_path_buf();
     (dir, root)
 }
@@ -105,7 +118,27 @@ fn widget<'a>(h: &'a AppHarness, label: &'a str) -> Node<'a> {
 /// Clicks the widget with this label (or plain text) once the tree is fresh, and lets the
 /// app apply what the click did.
 fn press(h: &mut AppHarness, label: &str) {
+    let rect = |h: &AppHarness| match h.query_all_by_label(label).count() {
+        1 => h.get_by_label(label).rect(),
+        _ => widget(h, label).rect(),
+    };
+    // Bring it into view (a list may have scrolled to its selection) and let the layout settle.
     h.step();
+    match h.query_all_by_label(label).count() {
+        1 => h.get_by_label(label).scroll_to_me(),
+        _ => widget(h, label).scroll_to_me(),
+    }
+    let mut last = rect(h);
+    let mut stable = 0;
+    for _ in 0..40 {
+        h.step();
+        let now = rect(h);
+        stable = if now == last { stable + 1 } else { 0 };
+        last = now;
+        if stable >= 3 {
+            break;
+        }
+    }
     match h.query_all_by_label(label).count() {
         1 => h.get_by_label(label).click(),
         _ => widget(h, label).click(),
@@ -221,13 +254,14 @@ fn landmarks_place_drag_undo_redo_skip_delete_rename_and_save() {
     wait_until(&mut h, "first frames", |a| a.frames_ready());
     press(&mut h, "Landmarks");
     assert_eq!(h.state().state.mode, Mode::Landmarks);
-    for name in ["left-bottom1", "center-back3"] {
+    for name in ["perch-a", "perch-b"] {
         type_into(&mut h, "new landmark name", name);
         press(&mut h, "Add");
     }
     let names = &h.state().document().unwrap().project.spec.landmark_names;
-    assert_eq!(names, &["left-bottom1", "center-back3"]);
-    press(&mut h, "left-bottom1");
+    assert_eq!(names.len(), 35, "the project's 33 names and the two new ones");
+    assert_eq!(&names[33..], &["perch-a", "perch-b"]);
+    press(&mut h, "perch-a");
 
     // Place in a focused view.
     h.state_mut().focus(Some(0));
@@ -235,75 +269,74 @@ fn landmarks_place_drag_undo_redo_skip_delete_rename_and_save() {
     h.step();
     let target = h.state().ui_pos_of(0, 600.0, 400.0).unwrap();
     click_at(&mut h, target);
-    let (x, y) = placed(point(h.state(), PointSet::Landmarks, "GoPro1", "left-bottom1"));
+    let (x, y) = placed(point(h.state(), PointSet::Landmarks, "GoPro1", "perch-a"));
     assert_abs_diff_eq!(x, 600.0, epsilon = 0.01);
     assert_abs_diff_eq!(y, 400.0, epsilon = 0.01);
     // The next name not yet handled in this view is selected.
-    assert_eq!(h.state().session.as_ref().unwrap().selected_landmark.as_deref(), Some("center-back3"));
+    assert_eq!(h.state().session.as_ref().unwrap().selected_landmark.as_deref(), Some("perch-b"));
     assert!(h.state().is_dirty());
     h.get_by_label("unsaved changes");
 
     // Drag it: it follows the pointer (and becomes selected); one undo entry for the whole drag.
     let scale = h.state().ui_pos_of(0, 601.0, 400.0).unwrap().x - target.x;
     drag(&mut h, target, target + Vec2::new(40.0, 25.0));
-    let (x2, y2) = placed(point(h.state(), PointSet::Landmarks, "GoPro1", "left-bottom1"));
+    let (x2, y2) = placed(point(h.state(), PointSet::Landmarks, "GoPro1", "perch-a"));
     assert_abs_diff_eq!(x2, 600.0 + 40.0 / scale as f64, epsilon = 0.05);
     assert_abs_diff_eq!(y2, 400.0 + 25.0 / scale as f64, epsilon = 0.05);
-    assert_eq!(h.state().session.as_ref().unwrap().selected_landmark.as_deref(), Some("left-bottom1"));
+    assert_eq!(h.state().session.as_ref().unwrap().selected_landmark.as_deref(), Some("perch-a"));
 
     h.key_press_modifiers(Modifiers::COMMAND, egui::Key::Z);
     h.step();
-    assert_eq!(placed(point(h.state(), PointSet::Landmarks, "GoPro1", "left-bottom1")), (x, y));
+    assert_eq!(placed(point(h.state(), PointSet::Landmarks, "GoPro1", "perch-a")), (x, y));
     h.key_press_modifiers(Modifiers::COMMAND | Modifiers::SHIFT, egui::Key::Z);
     h.step();
-    assert_eq!(placed(point(h.state(), PointSet::Landmarks, "GoPro1", "left-bottom1")), (x2, y2));
+    assert_eq!(placed(point(h.state(), PointSet::Landmarks, "GoPro1", "perch-a")), (x2, y2));
     h.key_press_modifiers(Modifiers::COMMAND, egui::Key::Z);
     h.step();
     h.key_press_modifiers(Modifiers::COMMAND, egui::Key::Y);
     h.step();
-    assert_eq!(placed(point(h.state(), PointSet::Landmarks, "GoPro1", "left-bottom1")), (x2, y2));
+    assert_eq!(placed(point(h.state(), PointSet::Landmarks, "GoPro1", "perch-a")), (x2, y2));
 
     // Skip 'center-back3' in GoPro2 (the paper's 'x'), from the grid, pointing at that view.
     h.key_press(egui::Key::Escape);
     h.step();
-    press(&mut h, "center-back3");
+    press(&mut h, "perch-b");
     let over_gopro2 = h.state().ui_pos_of(1, 960.0, 540.0).unwrap();
     h.hover_at(over_gopro2);
     h.step();
     h.key_press(egui::Key::X);
     h.step();
-    assert_eq!(point(h.state(), PointSet::Landmarks, "GoPro2", "center-back3"), Some(ImagePoint::Skipped));
+    assert_eq!(point(h.state(), PointSet::Landmarks, "GoPro2", "perch-b"), Some(ImagePoint::Skipped));
     // The list shows it per view.
     assert_eq!(h.query_all_by_label("x").count(), 1, "one skipped cell in the list");
 
     // Delete the placed one in GoPro1.
-    press(&mut h, "left-bottom1");
+    press(&mut h, "perch-a");
     let over_gopro1 = h.state().ui_pos_of(0, 100.0, 100.0).unwrap();
     h.hover_at(over_gopro1);
     h.step();
     h.key_press(egui::Key::Delete);
     h.step();
-    assert_eq!(point(h.state(), PointSet::Landmarks, "GoPro1", "left-bottom1"), None);
+    assert_eq!(point(h.state(), PointSet::Landmarks, "GoPro1", "perch-a"), None);
     h.key_press_modifiers(Modifiers::COMMAND, egui::Key::Z);
     h.step();
-    assert_eq!(placed(point(h.state(), PointSet::Landmarks, "GoPro1", "left-bottom1")), (x2, y2));
+    assert_eq!(placed(point(h.state(), PointSet::Landmarks, "GoPro1", "perch-a")), (x2, y2));
 
     // Rename everywhere.
     press(&mut h, "Rename");
     h.step();
-    let rename =
-        h.get_by(|n| n.value().as_deref() == Some("left-bottom1") && n.role() == egui::accesskit::Role::TextInput);
+    let rename = h.get_by(|n| n.value().as_deref() == Some("perch-a") && n.role() == egui::accesskit::Role::TextInput);
     rename.focus();
     h.step();
     h.key_press_modifiers(Modifiers::COMMAND, egui::Key::A);
     h.step();
-    h.get_by(|n| n.role() == egui::accesskit::Role::TextInput && n.is_focused()).type_text("left-bottom2");
+    h.get_by(|n| n.role() == egui::accesskit::Role::TextInput && n.is_focused()).type_text("perch-c");
     h.step();
     press(&mut h, "Apply");
     let doc = h.state().document().unwrap();
-    assert_eq!(doc.project.spec.landmark_names, ["left-bottom2", "center-back3"]);
-    assert_eq!(placed(doc.landmarks.get("GoPro1", "left-bottom2")), (x2, y2));
-    assert_eq!(doc.landmarks.get("GoPro1", "left-bottom1"), None);
+    assert_eq!(&doc.project.spec.landmark_names[33..], ["perch-c", "perch-b"]);
+    assert_eq!(placed(doc.landmarks.get("GoPro1", "perch-c")), (x2, y2));
+    assert_eq!(doc.landmarks.get("GoPro1", "perch-a"), None);
 
     // Save: the files on disk hold what the app shows; the indicator clears.
     h.key_press_modifiers(Modifiers::COMMAND, egui::Key::S);
@@ -328,15 +361,16 @@ fn autosaved_changes_are_offered_after_a_crash() {
         wait_until(&mut h, "the autosave", |_| root.join(".aviary-autosave/autosave.json").exists());
         // Dropped without saving: a crash.
     }
-    assert!(Project::open(&root).unwrap().spec.landmark_names.is_empty());
+    let has_perch = |names: &[String]| names.iter().any(|n| n == "perch-top");
+    assert!(!has_perch(&Project::open(&root).unwrap().spec.landmark_names));
     let recovered = load_recovery(&root).unwrap().expect("a recovery copy");
-    assert_eq!(recovered.doc.project.spec.landmark_names, ["perch-top"]);
+    assert!(has_perch(&recovered.doc.project.spec.landmark_names));
 
     let mut h = open(&root, [1000.0, 700.0]);
     assert!(h.state().recovery.is_some());
     h.step();
     press(&mut h, "Restore");
-    assert_eq!(h.state().document().unwrap().project.spec.landmark_names, ["perch-top"]);
+    assert!(has_perch(&h.state().document().unwrap().project.spec.landmark_names));
     assert!(h.state().is_dirty(), "restored changes are not saved yet");
     drop(h);
 
@@ -344,7 +378,7 @@ fn autosaved_changes_are_offered_after_a_crash() {
     let mut h = open(&root, [1000.0, 700.0]);
     h.step();
     press(&mut h, "Discard");
-    assert!(h.state().document().unwrap().project.spec.landmark_names.is_empty());
+    assert!(!has_perch(&h.state().document().unwrap().project.spec.landmark_names));
     wait_until(&mut h, "the discard", |_| !recovery_dir(&root).exists());
     assert!(!h.state().is_dirty());
 }
@@ -632,27 +666,15 @@ fn parameter_edits_are_undoable_and_saved() {
 }
 
 #[test]
-fn detections_load_per_camera_and_bad_rows_name_their_line() {
+fn detections_load_per_camera_and_a_bad_file_is_reported_with_its_line() {
     let (_dir, root) = encl4_copy();
     let det_dir = root.join("detections");
-    std::fs::create_dir_all(&det_dir).unwrap();
-    std::fs::write(
-        det_dir.join("GoPro1.csv"),
-        "frame,xmin,ymin,xmax,ymax,confidence\n0,100,200,160,240,0.9\n0,500,500,520,530,0.1\n3,1,2,3,4,0.5\n",
-    )
-    .unwrap();
     std::fs::write(det_dir.join("GoPro2.csv"), "frame,xmin,ymin,xmax,ymax,confidence\n0,100,200,90,240,0.9\n").unwrap();
-    let d = Detections::load(&det_dir.join("GoPro1.csv")).unwrap();
-    assert_eq!(d.count(), 3);
-    assert_eq!(d.at(0).len(), 2);
-    assert_eq!(d.at(0)[0].xmax_px, 160.0);
-    assert!(d.at(-1).is_empty());
-    let err = Detections::load(&det_dir.join("GoPro2.csv")).unwrap_err().to_string();
-    assert!(err.contains("line 2") && err.contains("GoPro2.csv"), "{err}");
-    // The app loads the good file and reports the bad one.
+    let expected = DetectionTable::load(&det_dir.join("GoPro3.csv")).unwrap();
     let h = open(&root, [1000.0, 700.0]);
     let s = h.state().session.as_ref().unwrap();
-    assert_eq!(s.detections["GoPro1"].count(), 3);
+    assert_eq!(s.detections["GoPro3"], expected);
+    assert!(s.detections.contains_key("GoPro4"));
     assert!(!s.detections.contains_key("GoPro2"));
     assert!(
         h.state().messages.iter().any(|m| m.contains("GoPro2.csv") && m.contains("line 2")),
@@ -804,33 +826,53 @@ fn snapshot_welcome_screen() {
 }
 
 #[test]
-fn snapshot_landmark_mode_with_loupe() {
+fn voronoi_overlay_toggles_per_view_and_follows_a_dragged_landmark() {
     let (_dir, root) = encl4_copy();
-    let det_dir = root.join("detections");
-    std::fs::create_dir_all(&det_dir).unwrap();
-    std::fs::write(det_dir.join("GoPro2.csv"), "frame,xmin,ymin,xmax,ymax,confidence\n0,1440,470,1530,560,0.87\n")
-        .unwrap();
+    let mut h = open(&root, [1100.0, 700.0]);
+    press(&mut h, "Landmarks");
+    h.state_mut().focus(Some(2));
+    h.run_steps(2);
+    press(&mut h, "Voronoi");
+    assert_eq!(h.state().state.voronoi.get("GoPro3"), Some(&true));
+    assert!(h.state().state.voronoi.iter().filter(|(_, on)| **on).count() == 1, "only this view");
+    let cell_of = |app: &mut AviaryApp, name: &str| -> Vec<[f64; 2]> {
+        let overlay = app.session.as_mut().unwrap().voronoi(2).expect("a diagram");
+        assert_eq!(overlay.cells.len(), 8, "one cell per placed landmark of GoPro3");
+        overlay.cells.iter().find(|(n, _)| n == name).map(|(_, p)| p.clone()).expect("its cell")
+    };
+    let before = cell_of(h.state_mut(), "left-bottom2");
+    assert!(convex_contains(&before, [1343.0, 453.0]));
+    // Drag the landmark 100 px to the right: its cell follows within the same frame.
+    let from = h.state().ui_pos_of(2, 1343.0, 453.0).unwrap();
+    let scale = h.state().ui_pos_of(2, 1344.0, 453.0).unwrap().x - from.x;
+    drag(&mut h, from, from + Vec2::new(100.0 * scale, 0.0));
+    let (x, y) = placed(point(h.state(), PointSet::Landmarks, "GoPro3", "left-bottom2"));
+    assert_abs_diff_eq!(x, 1443.0, epsilon = 0.05);
+    assert_abs_diff_eq!(y, 453.0, epsilon = 0.05);
+    let after = cell_of(h.state_mut(), "left-bottom2");
+    assert_ne!(after, before);
+    assert!(convex_contains(&after, [1443.0, 453.0]));
+    // Turning it off hides it in that view.
+    press(&mut h, "Voronoi");
+    assert_eq!(h.state().state.voronoi.get("GoPro3"), Some(&false));
+}
+
+#[test]
+fn snapshot_landmarks_voronoi_detections_and_loupe() {
+    let (_dir, root) = encl4_copy();
     let mut h = open(&root, [1000.0, 620.0]);
     wait_until(&mut h, "frames", |a| a.frames_ready());
     press(&mut h, "Landmarks");
-    let marks = [("left-bottom1", 282.0, 905.0), ("right-bottom1", 1653.0, 842.0), ("center-back3", 1015.0, 388.0)];
-    for (name, _, _) in marks {
-        type_into(&mut h, "new landmark name", name);
-        press(&mut h, "Add");
-    }
-    h.state_mut().focus(Some(1));
-    h.step();
-    h.step();
-    for (name, x, y) in marks {
-        press(&mut h, name);
-        let p = h.state().ui_pos_of(1, x, y).unwrap();
-        click_at(&mut h, p);
-    }
-    // The loupe next to a placed landmark shows its marker magnified.
-    let p = h.state().ui_pos_of(1, 300.0, 880.0).unwrap();
+    h.state_mut().state.voronoi_fill = true;
+    h.state_mut().focus(Some(2));
+    h.run_steps(2);
+    press(&mut h, "Voronoi");
+    press(&mut h, "right-bottom2");
+    // The loupe beside the cursor, next to the selected landmark.
+    let p = h.state().ui_pos_of(2, 660.0, 480.0).unwrap();
     h.hover_at(p);
     h.run_steps(2);
-    h.snapshot("landmarks_focused_loupe");
+    h.snapshot("landmarks_voronoi_loupe");
 }
 
 #[test]

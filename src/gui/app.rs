@@ -908,7 +908,10 @@ impl AviaryApp {
             root: &s.doc.project.root,
             cameras: &s.doc.project.spec.cameras,
             sources: s.cameras.iter().map(|c| c.source.as_ref().map(|r| r.as_ref().map_err(String::as_str))).collect(),
-            detections: names.iter().map(|n| s.detections.get(n).map(|d| d.count()).unwrap_or(0)).collect(),
+            detections: names
+                .iter()
+                .map(|n| s.detections.get(n).map(|d| d.frames.values().map(Vec::len).sum()).unwrap_or(0))
+                .collect(),
         };
         let actions = project_panel_ui(ui, &input);
         for action in actions {
@@ -1219,14 +1222,16 @@ impl AviaryApp {
             let name = names[i].clone();
             let mut transform = s.cameras[i].transform.unwrap_or_else(|| ViewTransform::fit(size));
             let mut drag = s.cameras[i].drag.take();
-            let voronoi = self
-                .state
-                .voronoi
-                .get(&name)
-                .copied()
-                .unwrap_or(false)
-                .then(|| voronoi_overlay(&s.doc.landmarks, &name, size, self.state.voronoi_fill))
-                .flatten();
+            let voronoi_on = self.state.voronoi.get(&name).copied().unwrap_or(false);
+            let voronoi = match voronoi_on.then(|| s.voronoi(i)) {
+                Some(Ok(v)) => Ok(Some(VoronoiOverlay { fill: self.state.voronoi_fill, ..v.clone() })),
+                Some(Err(e)) => Err(e),
+                None => Ok(None),
+            };
+            let (voronoi, voronoi_problem) = match voronoi {
+                Ok(v) => (v, None),
+                Err(e) => (None, Some(e)),
+            };
             let calibration = s.doc.calibration.camera(&name).filter(|c| is_posed(c));
             let wireframe = match calibration {
                 Some(c) if self.state.show_wireframe => wireframe_px(c, &s.doc.world_points),
@@ -1253,7 +1258,9 @@ impl AviaryApp {
                 s.detections
                     .get(&name)
                     .map(|d| {
-                        d.at(camera_frame)
+                        usize::try_from(camera_frame)
+                            .map(|f| d.frame(f))
+                            .unwrap_or(&[])
                             .iter()
                             .filter(|b| b.confidence >= self.state.min_detection_confidence as f64)
                             .copied()
@@ -1292,6 +1299,9 @@ impl AviaryApp {
             }
             if let (Mode::Calibration, Some(Ok(sol))) = (mode, solve) {
                 caption.push_str(&format!("RMS {:.2} px", sol.rms_px));
+            }
+            if let Some(e) = &voronoi_problem {
+                caption.push_str(&format!("Voronoi: {e}"));
             }
             let input = CameraViewInput {
                 name: &name,
@@ -1547,16 +1557,6 @@ fn point_set(mode: Mode) -> Option<PointSet> {
         Mode::Landmarks => Some(PointSet::Landmarks),
         Mode::Calibration => Some(PointSet::CalibrationClicks),
     }
-}
-
-/// The Voronoi overlay of a view's placed landmarks.
-fn voronoi_overlay(
-    _landmarks: &crate::project::ImagePoints,
-    _camera: &str,
-    _size: Vec2,
-    _fill: bool,
-) -> Option<VoronoiOverlay> {
-    None
 }
 
 impl eframe::App for AviaryApp {

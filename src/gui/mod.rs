@@ -10,7 +10,6 @@
 //! - `views/`: camera view, landmark list, calibration, parameters, project, scrubber.
 
 pub mod app;
-pub mod detections;
 pub mod document;
 pub mod frame_cache;
 pub mod session;

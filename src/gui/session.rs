@@ -3,13 +3,14 @@
 //! the document in the background (PnP solutions, chessboard and refinement jobs). It keeps the
 //! worker in step with the document (sources, live solves, autosave).
 
-use super::detections::Detections;
 use super::document::{Document, Edit, History, PointSet};
 use super::views::calibration::{IntrinsicsStatus, RefineStatus, SolveStatus};
-use super::views::camera::{DragState, ViewTransform};
+use super::views::camera::{DragState, ViewTransform, VoronoiOverlay};
 use super::worker::{FrameCommand, Job, SolveRequest, Worker};
 use crate::calib::extrinsics::PointCorrespondence;
+use crate::detect::DetectionTable;
 use crate::geometry::Camera;
+use crate::landmarks::{BoundedVoronoi, Landmark2d};
 use crate::project::{CameraSpec, ImagePoint};
 use crate::video::SourceInfo;
 use egui::emath::RectTransform;
@@ -54,6 +55,12 @@ impl CameraRuntime {
     }
 }
 
+/// A view's Voronoi overlay and the landmarks it was built from (or why it could not be).
+struct VoronoiCache {
+    sites: Vec<(String, f64, f64)>,
+    overlay: Result<VoronoiOverlay, String>,
+}
+
 /// What a live PnP solve was last asked with.
 #[derive(Debug, Clone, PartialEq)]
 struct SolveInputs {
@@ -77,7 +84,7 @@ pub struct Session {
     pub solves: BTreeMap<String, SolveStatus>,
     solve_inputs: BTreeMap<String, SolveInputs>,
     next_key: u64,
-    pub detections: BTreeMap<String, Detections>,
+    pub detections: BTreeMap<String, DetectionTable>,
     generation: u64,
     sent_cameras: Option<Vec<CameraSpec>>,
     /// The calibration changed through a live solve (not an edit) since the last save.
@@ -91,6 +98,8 @@ pub struct Session {
     pub saving: Option<(Option<u64>, u64)>,
     pub intrinsics: IntrinsicsStatus,
     pub refine: RefineStatus,
+    /// Per camera: the last Voronoi overlay built.
+    voronoi: BTreeMap<String, VoronoiCache>,
 }
 
 impl Session {
@@ -121,6 +130,7 @@ impl Session {
             saving: None,
             intrinsics: IntrinsicsStatus::Idle,
             refine: RefineStatus::Idle,
+            voronoi: BTreeMap::new(),
         }
     }
 
@@ -383,6 +393,31 @@ impl Session {
                     self.changed(now_secs);
                 }
             }
+        }
+    }
+
+    /// The bounded Voronoi diagram of a view's placed landmarks, rebuilt when they change (so it
+    /// follows a dragged landmark every frame).
+    pub fn voronoi(&mut self, camera: usize) -> Result<&VoronoiOverlay, String> {
+        let name = self.camera_names().get(camera).cloned().ok_or("no such camera")?;
+        let size = self.image_size(camera);
+        let placed = self.doc.landmarks.placed(&name);
+        let fresh = self.voronoi.get(&name).is_some_and(|c| c.sites == placed);
+        if !fresh {
+            let sites: Vec<Landmark2d> =
+                placed.iter().map(|(n, x, y)| Landmark2d { name: n.clone(), x_px: *x, y_px: *y }).collect();
+            let overlay = BoundedVoronoi::new(&sites, size.x as u32, size.y as u32)
+                .map(|v| VoronoiOverlay {
+                    cells: v.cells().iter().map(|c| (c.name.clone(), c.polygon_px.clone())).collect(),
+                    vertices_px: v.vertices_px(),
+                    fill: false,
+                })
+                .map_err(|e| format!("{e:#}"));
+            self.voronoi.insert(name.clone(), VoronoiCache { sites: placed, overlay });
+        }
+        match &self.voronoi[&name].overlay {
+            Ok(v) => Ok(v),
+            Err(e) => Err(e.clone()),
         }
     }
 

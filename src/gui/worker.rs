@@ -7,7 +7,6 @@
 //!   camera so a drag only solves the newest clicks) and runs imports/exports; long jobs
 //!   (chessboard intrinsics, bundle adjustment) get a thread of their own.
 
-use super::detections::Detections;
 use super::document::{discard_recovery, load_recovery, Document, Recovery};
 use super::frame_cache::{FrameCache, FrameKey};
 use super::state::State;
@@ -17,6 +16,7 @@ use crate::calib::intrinsics::IntrinsicsResult;
 use crate::calib::intrinsics::{calibrate, corners_from_images, corners_from_video, Chessboard, DetectedCorners};
 use crate::calib::CalibrationSet;
 use crate::config::CalibrationConfig;
+use crate::detect::DetectionTable;
 use crate::geometry::Camera;
 use crate::project::{CameraSpec, Project};
 use crate::video::{open_source, to_rgba, FrameSource, SourceInfo};
@@ -154,7 +154,7 @@ pub enum Event {
     ProjectLoaded {
         doc: Box<Document>,
         recovery: Option<Box<Recovery>>,
-        detections: BTreeMap<String, Detections>,
+        detections: BTreeMap<String, DetectionTable>,
         problems: Vec<String>,
     },
     SourcesOpened {
@@ -485,7 +485,7 @@ fn open_project(path: &Path, sink: &EventSink) {
     for cam in &doc.project.spec.cameras {
         let path = layout.detections(&cam.name);
         if path.exists() {
-            match Detections::load(&path) {
+            match DetectionTable::load(&path) {
                 Ok(d) => {
                     detections.insert(cam.name.clone(), d);
                 }

@@ -6,7 +6,7 @@
 //! −0.5 … w−0.5), `ui` is egui points. `ui_from_image` is an `emath::RectTransform`.
 
 use crate::calib::extrinsics::PointResidual;
-use crate::gui::detections::Detection;
+use crate::detect::Detection;
 use crate::project::ImagePoint;
 use egui::emath::RectTransform;
 use egui::{Align2, Color32, FontId, Id, Pos2, Rect, Sense, Shape, Stroke, Ui, Vec2};
@@ -29,6 +29,11 @@ pub const LABEL_MIN_SCALE: f32 = 0.3;
 
 /// A pointer within this many points of a marker grabs it.
 pub const GRAB_RADIUS: f32 = 10.0;
+
+/// The nearest position on the image's pixel grid (0 … w−1, 0 … h−1): points are placed on pixels.
+pub fn clamp_to_pixels(p: Pos2, size_px: Vec2) -> Pos2 {
+    p.clamp(Pos2::ZERO, Pos2::new(size_px.x - 1.0, size_px.y - 1.0))
+}
 
 /// The image's extent in image coordinates.
 pub fn image_rect_px(size_px: Vec2) -> Rect {
@@ -240,8 +245,7 @@ pub fn camera_view_ui(
             Some(DragState::Point { name, grab_offset_px }) => {
                 if let Some(pos) = response.interact_pointer_pos() {
                     let p = image_from_ui.transform_pos(pos) + grab_offset_px;
-                    let bounds = image_rect_px(size);
-                    let p = p.clamp(bounds.min, bounds.max);
+                    let p = clamp_to_pixels(p, size);
                     actions.push(CameraViewAction::Move { name, x_px: p.x as f64, y_px: p.y as f64 });
                 }
             }
@@ -259,6 +263,7 @@ pub fn camera_view_ui(
         if let (Some(editing), Some(pos)) = (&input.editing, response.interact_pointer_pos()) {
             let p = image_from_ui.transform_pos(pos);
             let inside = image_rect_px(size).contains(p);
+            let p = clamp_to_pixels(p, size);
             match (editing.selected, editing.points.and_then(|pts| hit_point(pts, &t, pos))) {
                 (Some(name), _) if inside => {
                     actions.push(CameraViewAction::Place { name: name.to_string(), x_px: p.x as f64, y_px: p.y as f64 })
@@ -309,7 +314,7 @@ fn paint(ui: &Ui, rect: Rect, t: &RectTransform, input: &CameraViewInput<'_>) {
         painter.add(Shape::line(points, Stroke::new(1.5, WIREFRAME)));
     }
     for d in &o.detections {
-        let r = Rect::from_min_max(tp([d.xmin_px, d.ymin_px]), tp([d.xmax_px, d.ymax_px]));
+        let r = Rect::from_min_max(tp([d.xmin, d.ymin]), tp([d.xmax, d.ymax]));
         painter.rect_stroke(r, 0.0, Stroke::new(1.5, DETECTION), egui::StrokeKind::Outside);
         painter.text(
             r.left_top(),

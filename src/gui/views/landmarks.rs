@@ -22,6 +22,8 @@ pub struct LandmarkPanelState {
     /// (old name, name being typed)
     pub rename: Option<(String, String)>,
     pub error: Option<String>,
+    /// The selection the list last scrolled to (a new selection is scrolled into view).
+    pub scrolled_to: Option<String>,
 }
 
 #[derive(Debug, Clone, PartialEq)]
@@ -101,7 +103,12 @@ pub fn landmarks_panel_ui(ui: &mut Ui, list: &LandmarkList<'_>, panel: &mut Land
             ui.end_row();
             for name in list.names {
                 let selected = list.selected == Some(name.as_str());
-                if name_cell(ui, selected, name).clicked() {
+                let cell = name_cell(ui, selected, name);
+                if selected && panel.scrolled_to.as_deref() != Some(name.as_str()) {
+                    cell.scroll_to_me(None);
+                    panel.scrolled_to = Some(name.clone());
+                }
+                if cell.clicked() {
                     actions.push(LandmarkAction::Select(name.clone()));
                 }
                 for cam in list.cameras {

@@ -2,7 +2,10 @@
 //! one small function listed in [`SECTIONS`]; adding a section means writing its function and
 //! adding one line there. Every field shows its unit and, on hover, what it does.
 
-use crate::config::{CalibrationConfig, EngineConfig, TriangulationConfig};
+use crate::config::{
+    AssignmentMethod, CalibrationConfig, EngineConfig, FeatureConfig, LandmarkReference, MatchingConfig, SiftInput,
+    TrackingConfig, TriangulationConfig,
+};
 use egui::emath::Numeric;
 use egui::Ui;
 use std::ops::RangeInclusive;
@@ -24,6 +27,9 @@ pub const SECTIONS: &[Section] = &[
         fields: triangulation_ui,
         reset: |c| c.triangulation = TriangulationConfig::default(),
     },
+    Section { title: "Masks and SIFT", fields: features_ui, reset: |c| c.features = FeatureConfig::default() },
+    Section { title: "Matching and rejection", fields: matching_ui, reset: |c| c.matching = MatchingConfig::default() },
+    Section { title: "Tracking", fields: tracking_ui, reset: |c| c.tracking = TrackingConfig::default() },
 ];
 
 /// A numeric field: label (help on hover), value with unit.
@@ -48,6 +54,20 @@ pub fn flag(ui: &mut Ui, label: &str, value: &mut bool, help: &str) -> bool {
     ui.label("");
     ui.end_row();
     changed
+}
+
+/// One of a few values.
+pub fn choice<T: PartialEq + Copy>(ui: &mut Ui, label: &str, value: &mut T, options: &[(T, &str)], help: &str) -> bool {
+    ui.label(label).on_hover_text(help);
+    let before = *value;
+    let current = options.iter().find(|(v, _)| v == value).map(|(_, n)| *n).unwrap_or("?");
+    egui::ComboBox::from_id_salt(label).selected_text(current).show_ui(ui, |ui| {
+        for (v, name) in options {
+            ui.selectable_value(value, *v, *name);
+        }
+    });
+    ui.end_row();
+    *value != before
 }
 
 fn calibration_ui(ui: &mut Ui, config: &mut EngineConfig) -> bool {
@@ -124,6 +144,282 @@ fn triangulation_ui(ui: &mut Ui, config: &mut EngineConfig) -> bool {
         0.0..=90.0,
         "deg",
         "points whose rays meet at a smaller angle are rejected as ill-conditioned",
+    );
+    changed
+}
+
+fn features_ui(ui: &mut Ui, config: &mut EngineConfig) -> bool {
+    let f = &mut config.features;
+    let mut changed = false;
+    changed |= number(
+        ui,
+        "Canny low threshold",
+        &mut f.canny_low,
+        0.0..=1000.0,
+        "",
+        "Canny's lower hysteresis threshold (the paper's code: 100)",
+    );
+    changed |= number(
+        ui,
+        "Canny high threshold",
+        &mut f.canny_high,
+        0.0..=1000.0,
+        "",
+        "Canny's upper hysteresis threshold (the paper's code: 200)",
+    );
+    changed |= choice(
+        ui,
+        "SIFT input",
+        &mut f.sift_input,
+        &[(SiftInput::GreyUnderMask, "grey image under the mask"), (SiftInput::MaskImage, "mask image (paper's code)")],
+        "what SIFT describes inside each detection's mask",
+    );
+    changed |= number(
+        ui,
+        "crop padding",
+        &mut f.crop_padding_px,
+        0..=256,
+        "px",
+        "SIFT runs on a crop around each box padded by this much",
+    );
+    changed |= number(
+        ui,
+        "keypoints per box at most",
+        &mut f.max_keypoints_per_box,
+        0..=10000,
+        "",
+        "strongest first; 0 = no limit",
+    );
+    changed |= number(
+        ui,
+        "SIFT contrast threshold",
+        &mut f.sift_contrast_threshold,
+        0.0..=1.0,
+        "",
+        "OpenCV default 0.04; lower finds more keypoints on small birds",
+    );
+    changed |= number(ui, "SIFT edge threshold", &mut f.sift_edge_threshold, 0.0..=100.0, "", "OpenCV default 10");
+    changed |= number(ui, "SIFT octave layers", &mut f.sift_octave_layers, 1..=10, "", "OpenCV default 3");
+    changed |=
+        number(ui, "SIFT sigma", &mut f.sift_sigma, 0.1..=10.0, "", "Gaussian sigma of octave 0 (OpenCV default 1.6)");
+    changed
+}
+
+fn matching_ui(ui: &mut Ui, config: &mut EngineConfig) -> bool {
+    let m = &mut config.matching;
+    let mut changed = false;
+    changed |= number(
+        ui,
+        "ratio test",
+        &mut m.ratio,
+        0.0..=1.0,
+        "",
+        "keep a match when best / second-best distance is below this (Lowe: 0.8)",
+    );
+    changed |= flag(ui, "cross-check", &mut m.cross_check, "keep only mutual best matches (the paper's code)");
+    changed |= flag(
+        ui,
+        "landmark rule",
+        &mut m.landmark_rule,
+        "the paper's rule: the nearest landmark must agree in both views",
+    );
+    changed |= choice(
+        ui,
+        "landmark rule measures from",
+        &mut m.landmark_reference,
+        &[
+            (LandmarkReference::Keypoint, "the keypoint (paper's code)"),
+            (LandmarkReference::BoxCentre, "the box centre"),
+        ],
+        "which point of a match the landmark rule looks up",
+    );
+    changed |= number(
+        ui,
+        "common landmarks at least",
+        &mut m.min_common_landmarks,
+        0..=100,
+        "",
+        "a camera pair needs this many landmarks placed in both views for the landmark rule",
+    );
+    changed |= flag(
+        ui,
+        "epipolar rule",
+        &mut m.epipolar_rule,
+        "reject matches far from the epipolar geometry (needs calibrated cameras)",
+    );
+    changed |= number(ui, "max Sampson distance", &mut m.max_sampson_px, 0.0..=1000.0, "px", "epipolar rule threshold");
+    changed |= number(
+        ui,
+        "votes at least",
+        &mut m.min_votes,
+        1..=1000,
+        "",
+        "a box pair needs this many surviving matches to be a correspondence",
+    );
+    changed |= flag(
+        ui,
+        "box-centre association",
+        &mut m.box_centre_association,
+        "fast path without SIFT: associate box centres by landmark cell and epipolar distance",
+    );
+    changed |= number(
+        ui,
+        "box-centre max Sampson",
+        &mut m.centre_max_sampson_px,
+        0.0..=1000.0,
+        "px",
+        "fast path: largest Sampson distance of two box centres to pair them",
+    );
+    changed
+}
+
+fn tracking_ui(ui: &mut Ui, config: &mut EngineConfig) -> bool {
+    let t = &mut config.tracking;
+    let mut changed = false;
+    changed |= choice(
+        ui,
+        "assignment",
+        &mut t.assignment,
+        &[(AssignmentMethod::Hungarian, "Hungarian (global)"), (AssignmentMethod::Greedy, "greedy nearest (paper)")],
+        "how predictions and observations are paired each frame",
+    );
+    changed |= number(
+        ui,
+        "jerk noise PSD",
+        &mut t.jerk_psd_m2_per_s5,
+        0.0..=1e6,
+        "m2/s5",
+        "white jerk driving the constant-acceleration Kalman model",
+    );
+    changed |= number(
+        ui,
+        "3D position std",
+        &mut t.position_std_m,
+        0.0..=10.0,
+        "m",
+        "standard deviation of a triangulated position, per axis",
+    );
+    changed |= number(
+        ui,
+        "pixel std",
+        &mut t.pixel_std_px,
+        0.0..=100.0,
+        "px",
+        "standard deviation of a single-view observation",
+    );
+    changed |= number(
+        ui,
+        "initial velocity std",
+        &mut t.initial_velocity_std_m_per_s,
+        0.0..=100.0,
+        "m/s",
+        "velocity uncertainty of a new track",
+    );
+    changed |= number(
+        ui,
+        "initial acceleration std",
+        &mut t.initial_acceleration_std_m_per_s2,
+        0.0..=1000.0,
+        "m/s2",
+        "acceleration uncertainty of a new track",
+    );
+    changed |= number(
+        ui,
+        "3D gate (chi2, 3 dof)",
+        &mut t.gate_chi2_3d,
+        0.0..=1000.0,
+        "",
+        "Mahalanobis gate for 3D observations (16.27: 99.9 %)",
+    );
+    changed |= number(
+        ui,
+        "2D gate (chi2, 2 dof)",
+        &mut t.gate_chi2_2d,
+        0.0..=1000.0,
+        "",
+        "Mahalanobis gate for single-view observations (13.82: 99.9 %)",
+    );
+    changed |= number(
+        ui,
+        "max gate distance",
+        &mut t.max_gate_distance_m,
+        0.0..=100.0,
+        "m",
+        "hard cap between a prediction and a 3D observation",
+    );
+    changed |= number(
+        ui,
+        "confirm after hits",
+        &mut t.confirm_hits,
+        1..=100,
+        "",
+        "a tentative track is confirmed after this many updates",
+    );
+    changed |= number(
+        ui,
+        "tentative misses",
+        &mut t.tentative_max_misses,
+        0..=100,
+        "",
+        "a tentative track is dropped after this many consecutive misses",
+    );
+    changed |= number(
+        ui,
+        "coast frames",
+        &mut t.max_coast_frames,
+        0..=1000,
+        "frames",
+        "a confirmed track coasts through this many missed frames",
+    );
+    changed |= number(
+        ui,
+        "birth separation",
+        &mut t.birth_min_separation_m,
+        0.0..=10.0,
+        "m",
+        "no new track starts this close to a track updated this frame",
+    );
+    changed |= number(
+        ui,
+        "gap closing up to",
+        &mut t.gap_close_max_secs,
+        0.0..=600.0,
+        "s",
+        "link a track end to a later start at most this long after; 0 disables",
+    );
+    changed |= number(
+        ui,
+        "gap closing max speed",
+        &mut t.gap_close_max_speed_m_per_s,
+        0.0..=100.0,
+        "m/s",
+        "straight-line speed needed to bridge a gap may not exceed this",
+    );
+    changed |= number(
+        ui,
+        "gap closing gate (chi2)",
+        &mut t.gap_close_gate_chi2,
+        0.0..=1000.0,
+        "",
+        "Mahalanobis gate between predicted and observed start",
+    );
+    changed |=
+        number(ui, "min track hits", &mut t.min_track_hits, 0..=1000, "", "shorter tracks are dropped as clutter");
+    changed |= number(
+        ui,
+        "ID-switch encounter distance",
+        &mut t.switch_close_distance_m,
+        0.0..=10.0,
+        "m",
+        "two tracks closer than this form an encounter",
+    );
+    changed |= number(
+        ui,
+        "implausible speed",
+        &mut t.max_plausible_speed_m_per_s,
+        0.0..=1000.0,
+        "m/s",
+        "a track moving faster than this between two rows jumped",
     );
     changed
 }
