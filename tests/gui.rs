@@ -2,14 +2,16 @@
 //! snapshots), its document/history model, the frame cache, and a smoke test of the real binary
 //! in a real window under Xvfb.
 
-use crate::common::{enclosure_rig, repo, tempdir};
+use crate::common::{calib_ref, enclosure_rig, repo, tempdir};
 use approx::assert_abs_diff_eq;
 use aviary::calib::CalibrationSet;
 use aviary::detect::DetectionTable;
 use aviary::geometry::{Camera, LensModel};
 use aviary::gui::document::{load_recovery, recovery_dir, Document, Edit, History, PointSet};
 use aviary::gui::frame_cache::{FrameCache, FrameKey};
-use aviary::gui::state::Mode;
+use aviary::gui::state::{Mode, State};
+use aviary::gui::views::calibration::IntrinsicsStatus;
+use aviary::gui::worker::ChessboardSource;
 use aviary::gui::AviaryApp;
 use aviary::landmarks::voronoi::convex_contains;
 use aviary::project::points::{enclosure_corners, save_world_points, ENCLOSURE_DIMENSIONS_M};
@@ -383,6 +385,31 @@ fn autosaved_changes_are_offered_after_a_crash() {
     assert!(!h.state().is_dirty());
 }
 
+#[test]
+fn closing_with_unsaved_changes_asks_and_saves() {
+    let (_dir, root) = encl4_copy();
+    let mut h = open(&root, [1000.0, 700.0]);
+    press(&mut h, "Landmarks");
+    type_into(&mut h, "new landmark name", "perch-close");
+    press(&mut h, "Add");
+    assert!(h.state().is_dirty());
+    // The window's close button.
+    let close = |h: &mut AppHarness| {
+        h.input_mut().viewports.entry(egui::ViewportId::ROOT).or_default().events.push(egui::ViewportEvent::Close);
+        h.step();
+        h.step();
+    };
+    close(&mut h);
+    h.get_by_label("Save changes before closing?");
+    press(&mut h, "Cancel");
+    assert!(h.query_by_label("Save changes before closing?").is_none());
+    close(&mut h);
+    press(&mut h, "Save and close");
+    wait_idle(&mut h);
+    assert!(!h.state().is_dirty());
+    assert!(Project::open(&root).unwrap().spec.landmark_names.iter().any(|n| n == "perch-close"));
+}
+
 // ---------------------------------------------------------------------------------------------
 // Projects
 
@@ -645,6 +672,164 @@ fn calibration_points_table_edits_rename_clicks_and_the_preset_restores() {
     assert_eq!(h.state().document().unwrap(), &before);
 }
 
+/// A project with one 640×480 camera whose frames are OpenCV's 13 chessboard samples.
+fn chessboard_project(root: &Path) -> PathBuf {
+    let images = calib_ref().join("images");
+    let frames = root.join("frames");
+    std::fs::create_dir_all(&frames).unwrap();
+    let mut files: Vec<PathBuf> = std::fs::read_dir(&images)
+        .unwrap()
+        .flatten()
+        .map(|e| e.path())
+        .filter(|p| p.extension().is_some_and(|e| e == "jpg"))
+        .collect();
+    files.sort();
+    for (i, f) in files.iter().enumerate() {
+        std::fs::copy(f, frames.join(format!("frame_{i:06}.jpg"))).unwrap();
+    }
+    let mut spec = ProjectSpec::new("board");
+    spec.cameras.push(CameraSpec {
+        name: "left".into(),
+        source: "frames".into(),
+        frame_offset: 0,
+        fps: 30.0,
+        width: 640,
+        height: 480,
+    });
+    Project { root: root.to_path_buf(), spec }.save().unwrap();
+    images
+}
+
+fn intrinsics_done(app: &AviaryApp) -> Option<&aviary::gui::worker::IntrinsicsOutcome> {
+    match &app.session.as_ref()?.intrinsics {
+        IntrinsicsStatus::Done(o) => Some(o),
+        IntrinsicsStatus::Failed(e) => panic!("chessboard calibration failed: {e}"),
+        _ => None,
+    }
+}
+
+#[test]
+fn chessboard_intrinsics_from_an_image_folder_and_a_video_segment_match_opencv() {
+    let dir = tempdir();
+    let images = chessboard_project(dir.path());
+    let expected: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(calib_ref().join("expected/opencv_left_calibration.json")).unwrap(),
+    )
+    .unwrap();
+    let k_ref = &expected["left_calibrateCamera_flags0"]["K"];
+    let mut h = open(dir.path(), [1200.0, 900.0]);
+    press(&mut h, "Calibration");
+    press(&mut h, "Chessboard intrinsics");
+    h.state_mut().set_chessboard_folder(images.clone());
+    press(&mut h, "Detect board and calibrate");
+    wait_until(&mut h, "the chessboard calibration", |a| intrinsics_done(a).is_some());
+    let folder = intrinsics_done(h.state()).unwrap().result.clone();
+    assert_eq!(folder.views_used.len(), 13);
+    assert!((folder.rms_px - 0.4087).abs() < 0.01, "RMS {}", folder.rms_px);
+    for (r, c) in [(0, 0), (1, 1), (0, 2), (1, 2)] {
+        let want = k_ref[r][c].as_f64().unwrap();
+        assert!((folder.k[r][c] - want).abs() < 0.5, "K[{r}][{c}] = {} vs {want}", folder.k[r][c]);
+    }
+    // A view of the list shows that image with its 54 detected corners.
+    h.step();
+    h.get_by_label_contains("left01.jpg").click();
+    wait_until(&mut h, "the preview", |a| a.board_preview().is_some_and(|(_, _, size)| size.is_some()));
+    let (path, corners, size) = h.state().board_preview().unwrap();
+    assert_eq!((path, corners, size), (images.join("left01.jpg"), 54, Some([640, 480])));
+    press(&mut h, "Use for left");
+    let cam = h.state().document().unwrap().calibration.camera("left").unwrap().clone();
+    assert_eq!(cam.k[(0, 0)], folder.k[0][0]);
+    assert_eq!(cam.dist, folder.dist);
+
+    // The same images as a video segment of the camera: the same calibration, and the corners
+    // of the frame shown are drawn on the view.
+    press(&mut h, "Video segment");
+    press(&mut h, "Detect board and calibrate");
+    wait_until(&mut h, "the video calibration", |a| {
+        intrinsics_done(a).is_some_and(|o| matches!(o.source, ChessboardSource::Video { .. }))
+    });
+    let video = intrinsics_done(h.state()).unwrap().result.clone();
+    assert_eq!(video.views_used.len(), 13);
+    assert_abs_diff_eq!(video.rms_px, folder.rms_px, epsilon = 1e-9);
+    h.step();
+    h.get_by_label_contains("frame 4 ").click();
+    h.run_steps(2);
+    assert_eq!(h.state().frame(), 4);
+    let s = h.state().session.as_ref().unwrap();
+    assert_eq!(s.focused, Some(0));
+    assert_eq!(s.board_corners(0).map(|c| c.len()), Some(54));
+}
+
+#[test]
+fn calibration_export_and_import_by_extension_are_undoable() {
+    let dir = tempdir();
+    let truth = rig_project(dir.path());
+    let mut h = open(dir.path(), [1100.0, 700.0]);
+    let before = h.state().document().unwrap().calibration.clone();
+    // Export as Anipose TOML, then import a file with the true poses and an unknown camera.
+    let exported = dir.path().join("out.toml");
+    h.state_mut().export_calibration_file(exported.clone(), before.clone());
+    wait_until(&mut h, "the export", |_| exported.exists());
+    assert_eq!(CalibrationSet::load(&exported).unwrap().cameras.len(), 2);
+    let mut incoming = CalibrationSet { cameras: truth.clone() };
+    let mut stranger = truth[0].clone();
+    stranger.name = "cam9".into();
+    incoming.cameras.push(stranger);
+    let file = dir.path().join("truth.json");
+    incoming.save(&file).unwrap();
+    h.state_mut().import_calibration_file(file);
+    wait_until(&mut h, "the import", |a| a.document().unwrap().calibration != before);
+    for cam in &truth {
+        assert_eq!(h.state().document().unwrap().calibration.camera(&cam.name), Some(cam));
+    }
+    assert!(h.state().messages.iter().any(|m| m.contains("not in this project: cam9")), "{:?}", h.state().messages);
+    h.state_mut().undo();
+    assert_eq!(h.state().document().unwrap().calibration, before);
+}
+
+#[test]
+fn a_synthetic_aviary_opens_and_its_exact_clicks_solve_every_camera() {
+    let dir = tempdir();
+    let config = aviary::synth::SynthConfig {
+        seed: 3,
+        birds: 4,
+        duration_secs: 0.2,
+        cameras: 3,
+        width_px: 480,
+        height_px: 270,
+        ..aviary::synth::SynthConfig::default()
+    };
+    aviary::synth::generate(dir.path(), &config, &|_| {}).expect("generate");
+    let truth = CalibrationSet::load(&dir.path().join("calibration.json")).unwrap();
+    let mut h = open(dir.path(), [1200.0, 900.0]);
+    wait_until(&mut h, "frames", |a| a.frames_ready());
+    assert!(h.state().messages.is_empty(), "{:?}", h.state().messages);
+    assert_eq!(h.state().frame_count(), 6);
+    // Forget the poses, keep the intrinsics: the clicks must bring them back.
+    let before = h.state().document().unwrap().clone();
+    let mut edits = Vec::new();
+    for cam in &truth.cameras {
+        let mut c = cam.clone();
+        c.rvec = Vector3::zeros();
+        c.tvec = Vector3::zeros();
+        edits.push(before.set_calibration(c));
+    }
+    h.state_mut().session.as_mut().unwrap().apply(Edit::Batch { label: "forget poses".into(), edits }, 0.0);
+    press(&mut h, "Calibration");
+    press(&mut h, "Solve all");
+    wait_idle(&mut h);
+    for cam in &truth.cameras {
+        let rms = solution_rms(h.state(), &cam.name);
+        assert!(rms < 1e-3, "{}: RMS {rms}", cam.name);
+        assert_pose(h.state(), cam, 1e-4);
+    }
+    // Every view's landmarks give a Voronoi diagram.
+    let s = h.state_mut().session.as_mut().unwrap();
+    for i in 0..3 {
+        assert!(s.voronoi(i).is_ok_and(|v| v.cells.len() >= 3), "camera {i}");
+    }
+}
+
 // ---------------------------------------------------------------------------------------------
 // Parameters and detections
 
@@ -812,6 +997,37 @@ fn frame_cache_evicts_least_recently_used_within_its_budget() {
     cache.set_budget(100);
     cache.insert(key(9), frame(9));
     assert!(cache.is_empty(), "a frame larger than the budget is not kept");
+}
+
+#[test]
+fn interface_preferences_and_recent_projects_persist() {
+    let config = tempdir();
+    let mut state = State::default();
+    for p in ["/a", "/b", "/a"] {
+        state.remember_project(Path::new(p));
+    }
+    assert_eq!(state.recent_projects, [PathBuf::from("/a"), PathBuf::from("/b")], "most recent first, no duplicates");
+    {
+        let mut h = Harness::builder().with_size([600.0, 400.0]).build_ui_state(
+            |ui, app: &mut AviaryApp| app.show(ui),
+            AviaryApp::new(egui::Context::default(), Some(config.path().to_path_buf())),
+        );
+        h.state_mut().state = state.clone();
+        h.state_mut().state.loupe_points_per_px = 7.0;
+        h.state_mut().save_state_now();
+    }
+    let app = AviaryApp::new(egui::Context::default(), Some(config.path().to_path_buf()));
+    assert_eq!(app.state.recent_projects, state.recent_projects);
+    assert_eq!(app.state.loupe_points_per_px, 7.0);
+    // Fields missing from an older file take their defaults; a broken file resets with a message.
+    std::fs::write(config.path().join("state.json"), r#"{"loupe": false}"#).unwrap();
+    let app = AviaryApp::new(egui::Context::default(), Some(config.path().to_path_buf()));
+    assert!(!app.state.loupe);
+    assert_eq!(app.state.residual_scale, State::default().residual_scale);
+    std::fs::write(config.path().join("state.json"), "{ not json").unwrap();
+    let app = AviaryApp::new(egui::Context::default(), Some(config.path().to_path_buf()));
+    assert_eq!(app.state, State::default());
+    assert!(app.messages.iter().any(|m| m.contains("state.json") && m.contains("line 1")), "{:?}", app.messages);
 }
 
 // ---------------------------------------------------------------------------------------------

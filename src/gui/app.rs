@@ -441,6 +441,9 @@ impl AviaryApp {
         let before = s.doc.project.spec.cameras.clone();
         let mut after = before.clone();
         after.push(spec);
+        if let Some(s) = &mut self.session {
+            s.history.seal();
+        }
         self.apply(Edit::SetCameras { before, after });
         if let Some(s) = &mut self.session {
             s.history.seal();
@@ -736,7 +739,7 @@ impl AviaryApp {
             .add_filter("calibration", &["json", "toml", "yml", "yaml", "xml"])
             .pick_file()
         {
-            Some(p) => self.worker.job(Job::ImportCalibration(p)),
+            Some(p) => self.import_calibration_file(p),
             None => self.no_dialog(),
         }
     }
@@ -748,7 +751,7 @@ impl AviaryApp {
             .set_file_name("calibration.toml")
             .save_file()
         {
-            Some(path) => self.worker.job(Job::ExportCalibration { path, set }),
+            Some(path) => self.export_calibration_file(path, set),
             None => self.no_dialog(),
         }
     }
@@ -1103,6 +1106,29 @@ impl AviaryApp {
         }
     }
 
+    /// Reads a calibration file (format by extension) on the worker; its cameras that are in the
+    /// project replace theirs, as one undoable edit.
+    pub fn import_calibration_file(&mut self, path: PathBuf) {
+        self.worker.job(Job::ImportCalibration(path));
+    }
+
+    /// Writes the project's calibration to a file (format by extension) on the worker.
+    pub fn export_calibration_file(&mut self, path: PathBuf, set: crate::calib::CalibrationSet) {
+        self.worker.job(Job::ExportCalibration { path, set });
+    }
+
+    /// The chessboard form looks in this folder of images (what "Choose folder..." sets).
+    pub fn set_chessboard_folder(&mut self, dir: PathBuf) {
+        self.calibration_panel.board.folder = Some(dir);
+        self.calibration_panel.board.use_video = false;
+    }
+
+    /// The chessboard image shown in the preview window: its path, how many corners are drawn,
+    /// and its size once decoded.
+    pub fn board_preview(&self) -> Option<(PathBuf, usize, Option<[usize; 2]>)> {
+        self.preview.as_ref().map(|p| (p.path.clone(), p.corners.len(), p.texture.as_ref().map(|t| t.size())))
+    }
+
     /// Starts chessboard detection and calibrateCamera on the worker, as the form says.
     pub fn detect_chessboard(&mut self) {
         let Some(s) = &mut self.session else { return };
@@ -1270,13 +1296,7 @@ impl AviaryApp {
             } else {
                 Vec::new()
             };
-            let corners = match &s.intrinsics {
-                IntrinsicsStatus::Done(o) if o.camera == name && matches!(o.source, ChessboardSource::Video { .. }) => {
-                    let label = format!("frame {camera_frame}");
-                    o.detected.views.iter().find(|v| v.label == label).map(|v| v.image_points.as_slice())
-                }
-                _ => None,
-            };
+            let corners = s.board_corners(i);
             let landmarks_readonly = (set != Some(PointSet::Landmarks) && self.state.show_landmarks)
                 .then(|| s.doc.landmarks.by_camera.get(&name))
                 .flatten();
@@ -1461,28 +1481,41 @@ impl AviaryApp {
         }
         if let Some(p) = &mut self.preview {
             let mut open = true;
-            egui::Window::new("Chessboard corners").open(&mut open).default_size([520.0, 360.0]).show(ctx, |ui| {
-                ui.label(p.path.display().to_string());
-                if let Some(e) = &p.error {
-                    ui.colored_label(Color32::LIGHT_RED, e);
-                }
-                if let Some(tex) = &p.texture {
-                    let size = tex.size_vec2();
-                    let avail = ui.available_size().max(Vec2::splat(100.0));
-                    let scale = (avail.x / size.x).min(avail.y / size.y);
-                    let (rect, _) = ui.allocate_exact_size(size * scale, egui::Sense::hover());
-                    let painter = ui.painter_at(rect);
-                    painter.image(tex.id(), rect, Rect::from_min_max(Pos2::ZERO, Pos2::new(1.0, 1.0)), Color32::WHITE);
-                    let t = egui::emath::RectTransform::from_to(super::views::camera::image_rect_px(size), rect);
-                    let pts: Vec<Pos2> =
-                        p.corners.iter().map(|c| t.transform_pos(Pos2::new(c[0] as f32, c[1] as f32))).collect();
-                    painter
-                        .add(egui::Shape::line(pts.clone(), egui::Stroke::new(1.0, Color32::from_rgb(90, 160, 255))));
-                    for q in pts {
-                        painter.circle_stroke(q, 3.0, egui::Stroke::new(1.5, Color32::YELLOW));
+            // Over the camera views, clear of the side panel's controls.
+            let corner = ctx.content_rect().right_top() + Vec2::new(-540.0, 60.0);
+            egui::Window::new("Chessboard corners")
+                .open(&mut open)
+                .default_pos(corner)
+                .default_size([520.0, 360.0])
+                .show(ctx, |ui| {
+                    ui.label(p.path.display().to_string());
+                    if let Some(e) = &p.error {
+                        ui.colored_label(Color32::LIGHT_RED, e);
                     }
-                }
-            });
+                    if let Some(tex) = &p.texture {
+                        let size = tex.size_vec2();
+                        let avail = ui.available_size().max(Vec2::splat(100.0));
+                        let scale = (avail.x / size.x).min(avail.y / size.y);
+                        let (rect, _) = ui.allocate_exact_size(size * scale, egui::Sense::hover());
+                        let painter = ui.painter_at(rect);
+                        painter.image(
+                            tex.id(),
+                            rect,
+                            Rect::from_min_max(Pos2::ZERO, Pos2::new(1.0, 1.0)),
+                            Color32::WHITE,
+                        );
+                        let t = egui::emath::RectTransform::from_to(super::views::camera::image_rect_px(size), rect);
+                        let pts: Vec<Pos2> =
+                            p.corners.iter().map(|c| t.transform_pos(Pos2::new(c[0] as f32, c[1] as f32))).collect();
+                        painter.add(egui::Shape::line(
+                            pts.clone(),
+                            egui::Stroke::new(1.0, Color32::from_rgb(90, 160, 255)),
+                        ));
+                        for q in pts {
+                            painter.circle_stroke(q, 3.0, egui::Stroke::new(1.5, Color32::YELLOW));
+                        }
+                    }
+                });
             if !open {
                 self.preview = None;
             }

@@ -421,6 +421,18 @@ impl Session {
         }
     }
 
+    /// The chessboard corners found in a camera's current frame by the last video-segment
+    /// intrinsics run (they are drawn over the view).
+    pub fn board_corners(&self, camera: usize) -> Option<&[[f64; 2]]> {
+        let IntrinsicsStatus::Done(o) = &self.intrinsics else { return None };
+        let is_video = matches!(o.source, super::worker::ChessboardSource::Video { .. });
+        if !is_video || self.camera_names().get(camera) != Some(&o.camera) {
+            return None;
+        }
+        let label = format!("frame {}", self.camera_frame(camera));
+        o.detected.views.iter().find(|v| v.label == label).map(|v| v.image_points.as_slice())
+    }
+
     /// Whether any background answer is still awaited.
     pub fn busy(&self) -> bool {
         self.saving.is_some()
