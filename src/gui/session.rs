@@ -172,6 +172,8 @@ impl Session {
     pub fn save(&mut self, worker: &Worker) {
         self.history.seal();
         self.saving = Some((self.history.current(), self.derived_version));
+        // The state being saved needs no recovery copy (the save removes the old one).
+        self.autosaved = self.change;
         worker.job(Job::Save { doc: Box::new(self.doc.clone()), serial: self.history.current() });
     }
 
