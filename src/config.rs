@@ -63,11 +63,27 @@ pub struct TriangulationConfig {
     pub max_view_residual_px: f64,
     /// Points whose rays meet at less than this angle are ill-conditioned and rejected, degrees.
     pub min_ray_angle_deg: f64,
+    /// A triangulated bird must lie inside the box spanned by the project's known calibration
+    /// points (the enclosure frame) grown by this margin, metres; a point outside the aviary is
+    /// a wrong association. Negative turns the check off.
+    pub volume_margin_m: f64,
+    /// A bird triangulated from two views is dropped when more than this many other calibrated
+    /// cameras should see it (it projects well inside their image) but have no detection box
+    /// around that pixel: a ghost of a wrong association. Default 0: on the synthetic aviary
+    /// (5 % missed detections, occlusions) 0 gave MOTA 0.55 against 0.39 with 1 and 0.30 with
+    /// the check off; raise it where the detector misses many birds.
+    pub max_views_without_box: usize,
 }
 
 impl Default for TriangulationConfig {
     fn default() -> Self {
-        Self { refine: true, max_view_residual_px: 15.0, min_ray_angle_deg: 1.0 }
+        Self {
+            refine: true,
+            max_view_residual_px: 15.0,
+            min_ray_angle_deg: 1.0,
+            volume_margin_m: 0.2,
+            max_views_without_box: 0,
+        }
     }
 }
 
@@ -137,7 +153,8 @@ pub enum LandmarkReference {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct MatchingConfig {
-    /// Lowe's ratio test: keep a match when best / second-best distance < this (Lowe: 0.8).
+    /// Lowe's ratio test: keep a match when best / second-best distance < this (Lowe suggests
+    /// 0.8; 0.7 measured better on the synthetic aviary's look-alike birds).
     pub ratio: f64,
     /// Keep only mutual best matches (the paper's code used crossCheck=True).
     pub cross_check: bool,
@@ -160,21 +177,26 @@ pub struct MatchingConfig {
     /// Fast path: largest Sampson distance of two box centres to pair them, pixels (box centres
     /// of one bird differ by part of a body length between views).
     pub centre_max_sampson_px: f64,
+    /// Joining views into one bird: the box centres of all its views must triangulate with every
+    /// view's residual under this, pixels (box centres of one bird agree to a few pixels; a wrong
+    /// pairing is off by a bird's distance). Needs calibration; 0 turns the check off.
+    pub association_max_residual_px: f64,
 }
 
 impl Default for MatchingConfig {
     fn default() -> Self {
         Self {
-            ratio: 0.8,
+            ratio: 0.7,
             cross_check: false,
             landmark_rule: true,
             landmark_reference: LandmarkReference::Keypoint,
             min_common_landmarks: 3,
             epipolar_rule: true,
-            max_sampson_px: 4.0,
+            max_sampson_px: 3.0,
             min_votes: 1,
             box_centre_association: false,
-            centre_max_sampson_px: 12.0,
+            centre_max_sampson_px: 8.0,
+            association_max_residual_px: 8.0,
         }
     }
 }
@@ -198,7 +220,8 @@ pub struct TrackingConfig {
     /// Pairing of predictions and observations each frame (`"hungarian"` or `"greedy"`).
     pub assignment: AssignmentMethod,
     /// Power spectral density of the white jerk driving the constant-acceleration model, m²/s⁵.
-    /// Default 400: lets a bird go from perched to 5 m/s within a few frames without losing it.
+    /// Default 2000 (σ ≈ 250 m/s³ of jerk per frame at 30 fps): a bird leaving a perch reaches
+    /// 20–30 m/s² within a few frames; 400 loses such take-offs, 8000 only adds noise.
     pub jerk_psd_m2_per_s5: f64,
     /// Standard deviation of a triangulated position, per axis, metres. Default 0.015 (1–2 cm
     /// with a 5-camera rig at 2–4 m).
@@ -218,10 +241,29 @@ pub struct TrackingConfig {
     /// Hard cap on the distance between a prediction and a 3D observation, metres, whatever the
     /// covariance says. Default 0.5.
     pub max_gate_distance_m: f64,
+    /// Hard cap on the distance between a prediction and a single-view observation's ray,
+    /// metres. A track seen by one camera is uncertain along that camera's ray, which another
+    /// camera sees as a long streak; without a cap any stray box on the streak could pull it.
+    /// Default 0.15.
+    pub max_single_view_ray_distance_m: f64,
     /// A tentative track is confirmed after this many updates. Default 3.
     pub confirm_hits: u32,
     /// A tentative track is dropped after this many consecutive misses. Default 1.
     pub tentative_max_misses: u32,
+    /// A tentative track is confirmed only once one of its updates was triangulated from at least
+    /// this many views. Default 2 (no extra condition). With 3, a wrong two-view association (a
+    /// ghost, consistent by construction, persisting for seconds) cannot start a track, since three
+    /// rays of different birds almost never meet: on 60 s box-centre scenes this lifts IDF1
+    /// and MOTA (see the tracker notes), but tracks of birds seen by two cameras only never start.
+    pub confirm_min_views: u32,
+    /// Assignment cost added to a triangulated observation with fewer than `confirm_min_views`
+    /// views (the negative-log-likelihood cost of the Mahalanobis gate), so that a track prefers a
+    /// well-seen point over a ghost near it. Default 6.
+    pub low_view_cost: f64,
+    /// While a track coasts or is seen by single cameras only, its acceleration decays with this time constant, seconds (a bird's
+    /// manoeuvre rarely outlasts a few frames; extrapolating it over a long gap throws the
+    /// prediction metres away). Default 0.1.
+    pub coast_acceleration_decay_secs: f64,
     /// A confirmed track coasts (prediction only) through up to this many consecutive missed
     /// frames and ends after one more. Default 10 (⅓ s at 30 fps); gap closing links longer gaps.
     pub max_coast_frames: u32,
@@ -250,7 +292,7 @@ impl Default for TrackingConfig {
     fn default() -> Self {
         Self {
             assignment: AssignmentMethod::Hungarian,
-            jerk_psd_m2_per_s5: 400.0,
+            jerk_psd_m2_per_s5: 2000.0,
             position_std_m: 0.015,
             pixel_std_px: 4.0,
             initial_velocity_std_m_per_s: 3.0,
@@ -258,8 +300,12 @@ impl Default for TrackingConfig {
             gate_chi2_3d: 16.27,
             gate_chi2_2d: 13.82,
             max_gate_distance_m: 0.5,
+            max_single_view_ray_distance_m: 0.15,
             confirm_hits: 3,
             tentative_max_misses: 1,
+            confirm_min_views: 2,
+            low_view_cost: 6.0,
+            coast_acceleration_decay_secs: 0.1,
             max_coast_frames: 10,
             birth_min_separation_m: 0.04,
             gap_close_max_secs: 2.0,

@@ -8,7 +8,7 @@ use crate::detect::{DetectionTable, DetectionTruth};
 use crate::features::{FeatureExtractor, FrameFeatures};
 use crate::geometry::{triangulate, Camera, ViewObservation};
 use crate::matching::stats::{observation_stats, pair_stats, MatchStats, ObservationStats};
-use crate::matching::{associate, BirdObservation, PairContext, PairMatches};
+use crate::matching::{associate_checked, BirdObservation, PairContext, PairMatches};
 use crate::project::{ImagePoints, Project};
 use crate::video::{open_camera, FrameSource};
 use crate::{Error, Result};
@@ -64,6 +64,8 @@ pub struct Pipeline {
     extractors: Vec<FeatureExtractor>,
     /// Cameras that take part in at least one pair.
     pub involved: Vec<bool>,
+    /// Where birds can be: the calibration points' bounding box grown by the margin (min, max).
+    pub volume_m: Option<([f64; 3], [f64; 3])>,
     pub warnings: Vec<String>,
 }
 
@@ -135,6 +137,19 @@ impl Pipeline {
         }
         let extractors = (0..n).map(|_| FeatureExtractor::new(&config.features)).collect::<Result<Vec<_>>>()?;
         let involved = (0..n).map(|c| pairs.iter().any(|p| p.camera_a == c || p.camera_b == c)).collect();
+        let known = crate::project::load_world_points_for(project)?;
+        let margin = config.triangulation.volume_margin_m;
+        let volume_m = (known.len() >= 2 && margin >= 0.0).then(|| {
+            let mut lo = [f64::INFINITY; 3];
+            let mut hi = [f64::NEG_INFINITY; 3];
+            for p in &known {
+                for (k, v) in [p.x_m, p.y_m, p.z_m].into_iter().enumerate() {
+                    lo[k] = lo[k].min(v - margin);
+                    hi[k] = hi[k].max(v + margin);
+                }
+            }
+            (lo, hi)
+        });
         Ok(Self {
             config,
             camera_names: project.spec.cameras.iter().map(|c| c.name.clone()).collect(),
@@ -145,6 +160,7 @@ impl Pipeline {
             pairs,
             extractors,
             involved,
+            volume_m,
             warnings,
         })
     }
@@ -200,7 +216,30 @@ impl Pipeline {
                 .collect::<Result<_>>()?;
         }
         let counts: Vec<usize> = boxes.iter().map(|b| b.len()).collect();
-        let observations = associate(&pairs, &counts);
+        let max_res = self.config.matching.association_max_residual_px;
+        let tri_cfg = crate::config::TriangulationConfig {
+            max_view_residual_px: f64::INFINITY,
+            ..self.config.triangulation.clone()
+        };
+        let cameras = &self.cameras;
+        let consistent = |views: &[(usize, usize)]| -> bool {
+            if max_res <= 0.0 {
+                return true;
+            }
+            let obs: Vec<ViewObservation<'_>> = views
+                .iter()
+                .filter_map(|&(c, b)| {
+                    let cam = cameras[c].as_ref()?;
+                    let p = boxes[c][b].centre_px();
+                    Some(ViewObservation { camera: cam, camera_index: c, pixel: Point2::new(p[0], p[1]) })
+                })
+                .collect();
+            if obs.len() < 2 {
+                return true;
+            }
+            triangulate(&obs, &tri_cfg).is_some_and(|t| t.residuals_px.iter().all(|r| *r <= max_res))
+        };
+        let observations = associate_checked(&pairs, &counts, &consistent);
         let mut birds = Vec::new();
         let mut used = vec![vec![false; 0]; n];
         for (c, b) in boxes.iter().enumerate() {
@@ -217,7 +256,33 @@ impl Pipeline {
                 })
                 .collect();
             let box_of = |c: usize| obs.views.iter().find(|v| v.0 == c).map(|v| v.1).unwrap_or(0);
-            if let Some(t) = triangulate(&views, &self.config.triangulation) {
+            let inside =
+                |p: &[f64; 3]| self.volume_m.is_none_or(|(lo, hi)| (0..3).all(|k| p[k] >= lo[k] && p[k] <= hi[k]));
+            let supported = |t: &crate::geometry::Triangulated| -> bool {
+                if t.used_views.len() > 2 {
+                    return true;
+                }
+                let p = nalgebra::Point3::from(t.point_in_world);
+                let unseen = (0..n)
+                    .filter(|c| !t.used_views.contains(c))
+                    .filter_map(|c| self.cameras[c].as_ref().map(|cam| (c, cam)))
+                    .filter(|(c, cam)| {
+                        let Some(q) = cam.project(&p) else { return false };
+                        let (w, h) = (cam.width as f64, cam.height as f64);
+                        let well_inside = q.x > 0.05 * w && q.x < 0.95 * w && q.y > 0.05 * h && q.y < 0.95 * h;
+                        well_inside
+                            && !boxes[*c].iter().any(|d| {
+                                let (mx, my) = (0.25 * d.width_px() + 3.0, 0.25 * d.height_px() + 3.0);
+                                q.x >= d.xmin - mx && q.x <= d.xmax + mx && q.y >= d.ymin - my && q.y <= d.ymax + my
+                            })
+                    })
+                    .count();
+                unseen <= self.config.triangulation.max_views_without_box
+            };
+            if let Some(t) = triangulate(&views, &self.config.triangulation)
+                .filter(|t| inside(&t.point_in_world))
+                .filter(|t| supported(t))
+            {
                 for &c in &t.used_views {
                     used[c][box_of(c)] = true;
                 }
@@ -241,12 +306,12 @@ impl Pipeline {
         Ok(FrameResult { frame, keypoints, pairs, observations, birds, singles })
     }
 
-    /// The true bird of a box, when the project has truth for that camera: `Some(None)` is a
+    /// The true birds of a box, when the project has truth for that camera: `Some(empty)` is a
     /// known false positive, `None` means no truth.
-    pub fn truth_of(&self, frame: usize, camera: usize, index: usize) -> Option<Option<u32>> {
+    pub fn truth_of(&self, frame: usize, camera: usize, index: usize) -> Option<Vec<u32>> {
         let t = self.truth.get(camera)?.as_ref()?;
         let f = self.camera_frame(camera, frame)?;
-        Some(t.bird(f, index))
+        Some(t.birds(f, index).to_vec())
     }
 }
 
@@ -296,6 +361,7 @@ pub struct StatsAccumulator {
     pair_counts: BTreeMap<String, MatchStats>,
     all: MatchStats,
     observations: ObservationStats,
+    birds: ObservationStats,
 }
 
 impl StatsAccumulator {
@@ -313,6 +379,9 @@ impl StatsAccumulator {
             self.all.add(&s);
         }
         self.observations.add(&observation_stats(&result.observations, &bird));
+        let birds: Vec<BirdObservation> =
+            result.birds.iter().map(|b| BirdObservation { views: b.views.clone() }).collect();
+        self.birds.add(&observation_stats(&birds, &bird));
     }
 
     pub fn finish(mut self, pipeline: &Pipeline) -> crate::matching::RunMatchStats {
@@ -320,6 +389,7 @@ impl StatsAccumulator {
         self.stats.pairs = self.pair_counts.into_iter().map(|(k, v)| (k, PairReport::from_counts(v))).collect();
         self.stats.all_pairs = PairReport::from_counts(self.all);
         self.stats.observations = self.observations;
+        self.stats.birds = self.birds;
         self.stats.warnings = pipeline.warnings.clone();
         self.stats
     }
