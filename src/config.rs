@@ -168,6 +168,9 @@ pub struct MatchingConfig {
     /// `max_sampson_px` (needs calibrated cameras).
     pub epipolar_rule: bool,
     /// Sampson distance threshold, pixels (first-order distance to the epipolar line pair).
+    /// The epipolar thresholds here suit an accurate calibration (the synthetic aviary's is
+    /// exact; 1.5 px kept precision 1.0 at recall 0.73 there): set them to about twice your
+    /// calibration's reprojection RMS, or the rule rejects true matches.
     pub max_sampson_px: f64,
     /// A box pair needs at least this many surviving matches to be a correspondence.
     pub min_votes: usize,
@@ -192,11 +195,11 @@ impl Default for MatchingConfig {
             landmark_reference: LandmarkReference::Keypoint,
             min_common_landmarks: 3,
             epipolar_rule: true,
-            max_sampson_px: 3.0,
+            max_sampson_px: 1.5,
             min_votes: 1,
             box_centre_association: false,
-            centre_max_sampson_px: 8.0,
-            association_max_residual_px: 8.0,
+            centre_max_sampson_px: 4.0,
+            association_max_residual_px: 4.0,
         }
     }
 }
