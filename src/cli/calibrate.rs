@@ -72,6 +72,27 @@ pub fn parse_range(text: &str) -> crate::Result<std::ops::Range<usize>> {
     Ok(a..b)
 }
 
+/// The frame reader a run needs (none on the SIFT-free path), the requested frame range clipped to
+/// the frames every camera has, and that number of frames.
+pub fn open_frames(
+    project: &Project,
+    pipeline: &crate::pipeline::Pipeline,
+    frames: Option<&str>,
+) -> crate::Result<(Option<crate::pipeline::FrameReader>, std::ops::Range<usize>, usize)> {
+    let reader = if pipeline.needs_images() { Some(crate::pipeline::FrameReader::open(project)?) } else { None };
+    let available = match &reader {
+        Some(r) => r.frame_count(),
+        None => {
+            pipeline.detections.iter().filter_map(|d| d.frames.keys().next_back().map(|f| f + 1)).max().unwrap_or(0)
+        }
+    };
+    let range = match frames {
+        Some(t) => parse_range(t)?,
+        None => 0..available,
+    };
+    Ok((reader, range.start.min(available)..range.end.min(available), available))
+}
+
 pub fn run(command: CalibrateCommand) -> anyhow::Result<()> {
     match command {
         CalibrateCommand::Intrinsics { images, video, frames, pattern, square, out, camera, project, json } => {

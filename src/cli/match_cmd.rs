@@ -1,7 +1,7 @@
 //! `aviary match`: cross-view matching statistics over a frame range (the paper's Tables 2–3).
 
-use super::calibrate::parse_range;
-use crate::pipeline::{FrameReader, Pipeline, StatsAccumulator};
+use super::calibrate::open_frames;
+use crate::pipeline::{Pipeline, StatsAccumulator};
 use crate::project::Project;
 use crate::Error;
 use std::path::Path;
@@ -26,18 +26,7 @@ pub fn run(path: &Path, frames: Option<&str>, pair: Option<&str>, fast: bool, js
         None => None,
     };
     let mut pipeline = Pipeline::new(&project, only_pair)?;
-    let mut reader = if pipeline.needs_images() { Some(FrameReader::open(&project)?) } else { None };
-    let available = match &reader {
-        Some(r) => r.frame_count(),
-        None => {
-            pipeline.detections.iter().filter_map(|d| d.frames.keys().next_back().map(|f| f + 1)).max().unwrap_or(0)
-        }
-    };
-    let range = match frames {
-        Some(t) => parse_range(t)?,
-        None => 0..available,
-    };
-    let range = range.start.min(available)..range.end.min(available);
+    let (mut reader, range, _) = open_frames(&project, &pipeline, frames)?;
     let bar = indicatif::ProgressBar::new(range.len() as u64);
     bar.set_style(
         indicatif::ProgressStyle::with_template("matching {bar:40} {pos}/{len} frames, eta {eta}").expect("template"),

@@ -3,9 +3,9 @@
 //! run folder (see `project::layout`). With ground truth in the project (`gt_3d.csv`, as
 //! `aviary synth` writes) the summary also holds the tracking metrics.
 
-use super::calibrate::parse_range;
+use super::calibrate::open_frames;
 use crate::calib::CalibrationSet;
-use crate::pipeline::{FrameReader, FrameResult, Pipeline, StatsAccumulator};
+use crate::pipeline::{FrameResult, Pipeline, StatsAccumulator};
 use crate::project::layout::RunLayout;
 use crate::project::Project;
 use crate::track::{BirdObservation3d, BoxRef, FrameObservations, SingleViewObservation, Tracker};
@@ -103,18 +103,7 @@ pub fn run_opened(
     let cameras: Vec<_> =
         project.spec.cameras.iter().map(|c| calibration.camera(&c.name).cloned().expect("checked")).collect();
     let mut pipeline = Pipeline::new(&project, None)?;
-    let mut reader = if pipeline.needs_images() { Some(FrameReader::open(&project)?) } else { None };
-    let available = match &reader {
-        Some(r) => r.frame_count(),
-        None => {
-            pipeline.detections.iter().filter_map(|d| d.frames.keys().next_back().map(|f| f + 1)).max().unwrap_or(0)
-        }
-    };
-    let range = match frames {
-        Some(t) => parse_range(t)?,
-        None => 0..available,
-    };
-    let range = range.start.min(available)..range.end.min(available);
+    let (mut reader, range, available) = open_frames(&project, &pipeline, frames)?;
     if range.is_empty() {
         return Err(Error::Usage(format!("no frames to run: the project has {available} synchronized frames")).into());
     }
