@@ -243,16 +243,6 @@ struct Gt2dRow {
 }
 
 #[derive(Serialize)]
-struct DetectionRow {
-    frame: usize,
-    xmin: f64,
-    ymin: f64,
-    xmax: f64,
-    ymax: f64,
-    confidence: f64,
-}
-
-#[derive(Serialize)]
 struct DetectionTruthRow {
     frame: usize,
     det_index: usize,
@@ -373,7 +363,7 @@ pub fn generate(out_dir: &Path, config: &SynthConfig, progress: &(dyn Fn(&Progre
     let (mut n_det, mut n_fp, mut n_gt) = (0, 0, 0);
     for (c, name) in cameras.iter().enumerate() {
         let mut gt2d = Vec::new();
-        let mut dets = Vec::new();
+        let mut dets = crate::detect::DetectionTable::default();
         let mut truth = Vec::new();
         for (f, views) in all_views[c].iter().enumerate() {
             let boxes: Vec<TruthBox> = views
@@ -401,8 +391,7 @@ pub fn generate(out_dir: &Path, config: &SynthConfig, progress: &(dyn Fn(&Progre
             let detections =
                 detector::detect(&boxes, &config.detector, (config.width_px, config.height_px), scale, &mut rng);
             for (k, d) in detections.iter().enumerate() {
-                dets.push(DetectionRow {
-                    frame: f,
+                dets.frames.entry(f).or_default().push(crate::detect::Detection {
                     xmin: round(d.box_px[0], 2),
                     ymin: round(d.box_px[1], 2),
                     xmax: round(d.box_px[2], 2),
@@ -418,10 +407,10 @@ pub fn generate(out_dir: &Path, config: &SynthConfig, progress: &(dyn Fn(&Progre
                 }
             }
         }
-        n_det += dets.len();
+        n_det += dets.frames.values().map(|v| v.len()).sum::<usize>();
         n_gt += gt2d.len();
         write_csv(&out_dir.join(format!("gt_2d_{name}.csv")), &gt2d)?;
-        write_csv(&project_layout.detections(name), &dets)?;
+        dets.save(&project_layout.detections(name))?;
         write_csv(&project_layout.detections_dir.join(format!("{name}_truth.csv")), &truth)?;
     }
 
