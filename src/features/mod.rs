@@ -99,13 +99,14 @@ impl FeatureExtractor {
             if kps.is_empty() {
                 continue;
             }
+            let kps: Vec<KeyPoint> = kps.to_vec();
             let mut order: Vec<usize> = (0..kps.len()).collect();
             if self.config.max_keypoints_per_box > 0 && order.len() > self.config.max_keypoints_per_box {
-                order.sort_by(|a, b| kps.get(*b).unwrap().response().total_cmp(&kps.get(*a).unwrap().response()));
+                order.sort_by(|a, b| kps[*b].response().total_cmp(&kps[*a].response()));
                 order.truncate(self.config.max_keypoints_per_box);
             }
             for i in order {
-                let kp = kps.get(i)?;
+                let kp = &kps[i];
                 keypoints.push(Keypoint {
                     x_px: kp.pt().x as f64 + crop_rect.x as f64,
                     y_px: kp.pt().y as f64 + crop_rect.y as f64,
