@@ -850,6 +850,31 @@ fn parameter_edits_are_undoable_and_saved() {
     assert!(Project::open(&root).unwrap().spec.params.calibration.refine_intrinsics);
 }
 
+/// Leaf values of a TOML table.
+fn toml_leaves(v: &toml::Value) -> usize {
+    match v {
+        toml::Value::Table(t) => t.values().map(toml_leaves).sum(),
+        _ => 1,
+    }
+}
+
+#[test]
+fn the_parameter_panel_edits_every_engine_parameter() {
+    let mut config = aviary::config::EngineConfig::default();
+    let mut h = Harness::builder().with_size([500.0, 4000.0]).build_ui(|ui| {
+        aviary::gui::views::params::params_ui(ui, &mut config);
+    });
+    h.run_steps(3);
+    use egui::accesskit::Role;
+    let fields = h.query_all_by(|n| matches!(n.role(), Role::SpinButton | Role::CheckBox | Role::ComboBox)).count();
+    drop(h);
+    let leaves = toml_leaves(&toml::Value::try_from(aviary::config::EngineConfig::default()).unwrap());
+    assert_eq!(
+        fields, leaves,
+        "one widget per field of EngineConfig (add a new field to its section in views/params.rs)"
+    );
+}
+
 #[test]
 fn detections_load_per_camera_and_a_bad_file_is_reported_with_its_line() {
     let (_dir, root) = encl4_copy();

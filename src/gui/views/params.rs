@@ -41,9 +41,13 @@ pub fn number<T: Numeric>(
     unit: &str,
     help: &str,
 ) -> bool {
-    ui.label(label).on_hover_text(help);
+    let name = ui.label(label).on_hover_text(help);
     let suffix = if unit.is_empty() { String::new() } else { format!(" {unit}") };
-    let changed = ui.add(egui::DragValue::new(value).range(range).suffix(suffix)).on_hover_text(help).changed();
+    let changed = ui
+        .add(egui::DragValue::new(value).range(range).suffix(suffix))
+        .labelled_by(name.id)
+        .on_hover_text(help)
+        .changed();
     ui.end_row();
     changed
 }
@@ -58,14 +62,15 @@ pub fn flag(ui: &mut Ui, label: &str, value: &mut bool, help: &str) -> bool {
 
 /// One of a few values.
 pub fn choice<T: PartialEq + Copy>(ui: &mut Ui, label: &str, value: &mut T, options: &[(T, &str)], help: &str) -> bool {
-    ui.label(label).on_hover_text(help);
+    let name = ui.label(label).on_hover_text(help);
     let before = *value;
     let current = options.iter().find(|(v, _)| v == value).map(|(_, n)| *n).unwrap_or("?");
-    egui::ComboBox::from_id_salt(label).selected_text(current).show_ui(ui, |ui| {
+    let combo = egui::ComboBox::from_id_salt(label).selected_text(current).show_ui(ui, |ui| {
         for (v, name) in options {
             ui.selectable_value(value, *v, *name);
         }
     });
+    combo.response.labelled_by(name.id).on_hover_text(help);
     ui.end_row();
     *value != before
 }
@@ -144,6 +149,22 @@ fn triangulation_ui(ui: &mut Ui, config: &mut EngineConfig) -> bool {
         0.0..=90.0,
         "deg",
         "points whose rays meet at a smaller angle are rejected as ill-conditioned",
+    );
+    changed |= number(
+        ui,
+        "volume margin",
+        &mut t.volume_margin_m,
+        -1.0..=10.0,
+        "m",
+        "a bird must lie inside the box of the known calibration points grown by this; negative turns the check off",
+    );
+    changed |= number(
+        ui,
+        "views without a box at most",
+        &mut t.max_views_without_box,
+        0..=20,
+        "",
+        "a two-view bird is dropped when more calibrated cameras than this should see it but have no box there",
     );
     changed
 }
@@ -270,6 +291,14 @@ fn matching_ui(ui: &mut Ui, config: &mut EngineConfig) -> bool {
         "px",
         "fast path: largest Sampson distance of two box centres to pair them",
     );
+    changed |= number(
+        ui,
+        "association max residual",
+        &mut m.association_max_residual_px,
+        0.0..=1000.0,
+        "px",
+        "joining views into one bird: every view's triangulation residual must stay under this; 0 turns it off",
+    );
     changed
 }
 
@@ -362,6 +391,38 @@ fn tracking_ui(ui: &mut Ui, config: &mut EngineConfig) -> bool {
         0..=100,
         "",
         "a tentative track is dropped after this many consecutive misses",
+    );
+    changed |= number(
+        ui,
+        "single-view ray distance",
+        &mut t.max_single_view_ray_distance_m,
+        0.0..=10.0,
+        "m",
+        "hard cap between a prediction and a single-view observation's ray",
+    );
+    changed |= number(
+        ui,
+        "confirm with views at least",
+        &mut t.confirm_min_views,
+        2..=20,
+        "",
+        "a tentative track is confirmed only once an update was triangulated from this many views",
+    );
+    changed |= number(
+        ui,
+        "low-view cost",
+        &mut t.low_view_cost,
+        0.0..=1000.0,
+        "",
+        "assignment cost added to a point seen by fewer views than 'confirm with views', so tracks prefer well-seen points",
+    );
+    changed |= number(
+        ui,
+        "coast acceleration decay",
+        &mut t.coast_acceleration_decay_secs,
+        0.0..=100.0,
+        "s",
+        "while coasting or seen by single cameras, a track's acceleration decays with this time constant",
     );
     changed |= number(
         ui,
