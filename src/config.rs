@@ -222,6 +222,17 @@ pub enum AssignmentMethod {
 pub struct TrackingConfig {
     /// Pairing of predictions and observations each frame (`"hungarian"` or `"greedy"`).
     pub assignment: AssignmentMethod,
+    /// Track-driven association: each frame, live tracks (confirmed first) claim the detection
+    /// boxes their predictions project onto, by a global assignment per camera gated like a
+    /// single-view pixel, and are triangulated from the boxes they claimed; only the boxes no
+    /// track explains are associated across views (the per-frame matching) to start new tracks.
+    /// Off: tracks take the per-frame triangulated birds, as the paper does. Default on (a
+    /// wrong cross-view association of one frame can no longer pull a track onto a ghost).
+    pub claim_boxes: bool,
+    /// With `claim_boxes`: a box that contains the projected predictions of this many confirmed
+    /// tracks or more is taken for a merged box of birds close together (its centre lies between
+    /// them) and updates none of them; 0 turns the check off. Default 2.
+    pub shared_box_tracks: u32,
     /// Power spectral density of the white jerk driving the constant-acceleration model, m²/s⁵.
     /// Default 2000 (σ ≈ 250 m/s³ of jerk per frame at 30 fps): a bird leaving a perch reaches
     /// 20–30 m/s² within a few frames; 400 loses such take-offs, 8000 only adds noise.
@@ -295,6 +306,8 @@ impl Default for TrackingConfig {
     fn default() -> Self {
         Self {
             assignment: AssignmentMethod::Hungarian,
+            claim_boxes: true,
+            shared_box_tracks: 2,
             jerk_psd_m2_per_s5: 2000.0,
             position_std_m: 0.015,
             pixel_std_px: 4.0,

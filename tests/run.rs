@@ -34,9 +34,10 @@ fn a_run_writes_every_output_and_measures_itself_against_truth() {
     eprintln!("run vs truth: MOTA {mota:.3} IDF1 {idf1:.3} RMSE {rmse:.4} m");
     // Box-centre triangulation is accurate to a few centimetres.
     assert!(rmse < 0.04, "3D RMSE {rmse} m");
-    // Regression floor of the current engine on this scene (MOTA 0.55 measured on 60 s);
+    // Regression floor of the current engine on this scene (MOTA 0.91, IDF1 0.78 measured);
     // the targets (IDF1 ≥ 0.95, HOTA ≥ 0.85) are not met yet.
-    assert!(mota > 0.3, "MOTA {mota}");
+    assert!(mota > 0.85, "MOTA {mota}");
+    assert!(idf1 > 0.7, "IDF1 {idf1}");
     assert!(summary["matching"]["birds"]["observations"].as_u64().unwrap() > 1000);
 }
 
@@ -50,4 +51,40 @@ fn a_run_without_calibration_names_the_cameras() {
     std::fs::remove_file(project.join("calibration.json")).unwrap();
     let err = aviary::cli::run_cmd::run_project(&project, None, None, true).unwrap_err().to_string();
     assert!(err.contains("cameras without calibration") && err.contains("cam1") && err.contains("cam5"), "{err}");
+}
+
+/// Track-driven association (tracks claim the boxes their predictions project onto, and only
+/// unexplained boxes start tracks) against the paper's order (tracks take the per-frame
+/// triangulated birds): on the same 20 s scene it must keep identities far better.
+#[test]
+fn tracks_claiming_their_boxes_keep_identities_better_than_per_frame_association() {
+    let dir = tempdir();
+    let project = dir.path().join("scene");
+    let cfg = aviary::synth::SynthConfig {
+        seed: 5,
+        birds: 20,
+        duration_secs: 20.0,
+        render_video: false,
+        ..Default::default()
+    };
+    aviary::synth::generate(&project, &cfg, &|_| {}).unwrap();
+    let metrics = |claim: bool| {
+        let mut p = aviary::project::Project::open(&project).unwrap();
+        p.spec.params.matching.box_centre_association = true;
+        p.spec.params.tracking.claim_boxes = claim;
+        let out = dir.path().join(format!("run-{claim}"));
+        aviary::cli::run_cmd::run_opened(p, None, Some(out.clone()), true).unwrap();
+        let summary: serde_json::Value =
+            serde_json::from_slice(&std::fs::read(RunLayout::new(&out).summary).unwrap()).unwrap();
+        let e = &summary["evaluation"];
+        (e["identity"]["idf1"].as_f64().unwrap(), e["motmetrics"]["num_switches"].as_f64().unwrap())
+    };
+    let (idf1_on, switches_on) = metrics(true);
+    let (idf1_off, switches_off) = metrics(false);
+    eprintln!(
+        "claiming boxes: IDF1 {idf1_on:.3}, {switches_on} switches; per-frame: IDF1 {idf1_off:.3}, {switches_off}"
+    );
+    // Measured: 0.78 / 29 against 0.41 / 166.
+    assert!(idf1_on > idf1_off + 0.25, "IDF1 {idf1_on} vs {idf1_off}");
+    assert!(switches_on * 3.0 < switches_off, "switches {switches_on} vs {switches_off}");
 }

@@ -609,3 +609,73 @@ fn id_switch_candidates_are_written_worst_first_and_cover_real_switches() {
         assert!(c.iter().any(|k| (k.frame - s).abs() <= FPS as i64), "switch at frame {s} has no candidate");
     }
 }
+
+/// Track-driven association on the tracker alone: 20 birds, 60 s, every bird projected into every
+/// camera that sees it as a box (1.5 px centre noise, 5 % of views missed), a few false boxes per
+/// frame; triangulated birds are given only in the first 10 frames (to start the tracks). From then
+/// on the tracks live on the boxes they claim — they must keep their birds.
+#[test]
+fn tracks_follow_their_birds_from_the_boxes_they_claim() {
+    use aviary::track::BoxObservation;
+    let mut rng = Rng::new(21);
+    let cameras = enclosure_rig(LensModel::Standard);
+    let n = (60.0 * FPS) as usize;
+    let positions = bird_paths(&mut rng, 20, n);
+    let mut frames = Vec::with_capacity(n);
+    for f in 0..n {
+        let mut obs = FrameObservations { frame: f as i64, ..Default::default() };
+        let mut count = vec![0usize; cameras.len()];
+        let mut push_box = |obs: &mut FrameObservations, cam: usize, q: Point2<f64>| {
+            let source = BoxRef { camera_index: cam, box_index: count[cam] };
+            count[cam] += 1;
+            let half = 10.0;
+            obs.boxes.push(BoxObservation {
+                source,
+                pixel: q,
+                min_side_px: 2.0 * half,
+                min_px: Point2::new(q.x - half, q.y - half),
+                max_px: Point2::new(q.x + half, q.y + half),
+            });
+            source
+        };
+        for path in &positions {
+            let p = path[f];
+            let mut sources = Vec::new();
+            for (c, cam) in cameras.iter().enumerate() {
+                let Some(q) = cam.project(&p).filter(|q| cam.contains(q)) else { continue };
+                if rng.uniform() < 0.05 {
+                    continue;
+                }
+                let q = Point2::new(q.x + 1.5 * rng.normal(), q.y + 1.5 * rng.normal());
+                sources.push(push_box(&mut obs, c, q));
+            }
+            if f < 10 && sources.len() >= 2 {
+                obs.birds.push(BirdObservation3d {
+                    position_m: p,
+                    reprojection_px: vec![1.0; sources.len()],
+                    n_views: sources.len(),
+                    sources,
+                });
+            }
+        }
+        for _ in 0..2 {
+            let cam = (rng.next_u64() % cameras.len() as u64) as usize;
+            push_box(&mut obs, cam, Point2::new(rng.range(0.0, 1919.0), rng.range(0.0, 1079.0)));
+        }
+        frames.push(obs);
+    }
+    let scene = Scene { cameras, positions, frames, closest_pair_m: 0.0, close_pair_frames: 0, max_speed_m_per_s: 0.0 };
+    let (result, r) = track_and_evaluate(&scene, &TrackingConfig::default());
+    let text = describe("boxes only", &scene, &r, &result);
+    println!("{text}");
+    // Nearly every bird-frame is triangulated from claimed boxes, and no false box starts a track.
+    assert!(result.summary.counts.used_3d > 20 * (n as u64) * 9 / 10, "{text}");
+    assert_eq!(result.trajectories.len(), 20, "{text}");
+    // Regression floor of what the tracker achieves now (measured IDF1 0.914, HOTA 0.923,
+    // 3 switches in the minute, RMSE 6.5 mm); swaps come from close passes where one camera
+    // cannot tell the two birds apart. The targets are IDF1 ≥ 0.95, ≤ 0.5 per minute.
+    assert!(r.identity.idf1 >= 0.9, "{text}");
+    assert!(r.hota.HOTA >= 0.9, "{text}");
+    assert!(r.paper.id_switches_per_minute <= 4.0, "{text}");
+    assert!(r.rmse_m.unwrap() <= 0.01, "{text}");
+}

@@ -8,7 +8,7 @@ use crate::calib::CalibrationSet;
 use crate::pipeline::{FrameResult, Pipeline, StatsAccumulator};
 use crate::project::layout::RunLayout;
 use crate::project::Project;
-use crate::track::{BirdObservation3d, BoxRef, FrameObservations, SingleViewObservation, Tracker};
+use crate::track::{BirdObservation3d, BoxObservation, BoxRef, FrameObservations, SingleViewObservation, Tracker};
 use crate::{Error, Result};
 use nalgebra::{Point2, Point3};
 use serde::Serialize;
@@ -37,6 +37,23 @@ pub fn observations(result: &FrameResult, cameras: &[crate::geometry::Camera]) -
                     BoxRef { camera_index: s.camera_index, box_index: s.box_index },
                     Point2::new(s.pixel[0], s.pixel[1]),
                 )
+            })
+            .collect(),
+        boxes: result
+            .boxes
+            .iter()
+            .enumerate()
+            .flat_map(|(c, boxes)| {
+                boxes.iter().enumerate().map(move |(i, d)| {
+                    let centre = d.centre_px();
+                    BoxObservation {
+                        source: BoxRef { camera_index: c, box_index: i },
+                        pixel: Point2::new(centre[0], centre[1]),
+                        min_side_px: d.width_px().min(d.height_px()),
+                        min_px: Point2::new(d.xmin, d.ymin),
+                        max_px: Point2::new(d.xmax, d.ymax),
+                    }
+                })
             })
             .collect(),
     }
@@ -108,7 +125,8 @@ pub fn run_opened(
         return Err(Error::Usage(format!("no frames to run: the project has {available} synchronized frames")).into());
     }
     let fps = project.spec.cameras.first().map(|c| c.fps).unwrap_or(30.0);
-    let mut tracker = Tracker::new(&project.spec.params.tracking, fps, cameras.clone())?;
+    let mut tracker = Tracker::new(&project.spec.params.tracking, fps, cameras.clone())?
+        .with_triangulation(&project.spec.params.triangulation);
     let run_dir = out.unwrap_or_else(|| layout.runs_dir.join(run_id()));
     let run = RunLayout::new(&run_dir);
     let bar = indicatif::ProgressBar::new(range.len() as u64);

@@ -49,6 +49,8 @@ pub struct FrameResult {
     pub observations: Vec<BirdObservation>,
     pub birds: Vec<ReconstructedBird>,
     pub singles: Vec<SingleView>,
+    /// Every camera's detection boxes of this frame (index = box index), pixels.
+    pub boxes: Vec<Vec<crate::detect::Detection>>,
 }
 
 /// Static state of a run: cameras, detections, landmark/epipolar context of each pair.
@@ -303,7 +305,7 @@ impl Pipeline {
                 }
             }
         }
-        Ok(FrameResult { frame, keypoints, pairs, observations, birds, singles })
+        Ok(FrameResult { frame, keypoints, pairs, observations, birds, singles, boxes })
     }
 
     /// The true birds of a box, when the project has truth for that camera: `Some(empty)` is a

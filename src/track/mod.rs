@@ -1,7 +1,12 @@
 //! 3D multi-bird tracking: reconstruction-then-tracking, as in the paper's step 8, made robust.
 //!
-//! Per frame the tracker receives the triangulated birds ([`BirdObservation3d`]) and the boxes
-//! that could be seen in one camera only ([`SingleViewObservation`], kept as 2D evidence). Each
+//! Per frame the tracker receives every detection box ([`BoxObservation`]), the triangulated birds
+//! of the per-frame cross-view association ([`BirdObservation3d`]) and the boxes that could be
+//! seen in one camera only ([`SingleViewObservation`], kept as 2D evidence). With
+//! `tracking.claim_boxes` (the default) live tracks first claim, camera by camera, the boxes
+//! their predictions project onto (a global assignment on the reprojection distance) and are
+//! triangulated from what they claimed; boxes around several tracks' predictions (merged boxes)
+//! update none; only birds made of unclaimed boxes go on to the steps below. Each
 //! bird has a constant-acceleration Kalman filter ([`kalman`]); predictions and observations are
 //! gated by Mahalanobis distance and paired by a global minimum-cost assignment ([`assignment`]),
 //! 3D points first, then each camera's single-view pixels for the tracks still unmatched, scored
@@ -29,7 +34,7 @@ use nalgebra::{Point2, Point3, Vector3};
 use serde::{Deserialize, Serialize};
 
 /// Which detection box an observation came from.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
 pub struct BoxRef {
     /// Index of the camera in the project's camera list.
     pub camera_index: usize,
@@ -89,12 +94,44 @@ impl SingleViewObservation {
     }
 }
 
+/// One detection box of a frame as the tracker sees it: its centre and size in one camera.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct BoxObservation {
+    pub source: BoxRef,
+    /// The box centre (distorted image), pixels.
+    pub pixel: Point2<f64>,
+    /// The box's shorter side, pixels.
+    pub min_side_px: f64,
+    /// The box's corners (xmin, ymin) and (xmax, ymax), pixels.
+    pub min_px: Point2<f64>,
+    pub max_px: Point2<f64>,
+}
+
+impl BoxObservation {
+    /// Whether `pixel` lies inside the box.
+    pub fn contains(&self, pixel: &Point2<f64>) -> bool {
+        pixel.x >= self.min_px.x && pixel.x <= self.max_px.x && pixel.y >= self.min_px.y && pixel.y <= self.max_px.y
+    }
+}
+
+impl BoxObservation {
+    pub fn is_finite(&self) -> bool {
+        self.pixel.coords.iter().all(|v| v.is_finite()) && self.min_side_px.is_finite()
+    }
+}
+
 /// Everything observed in one (synchronized) frame.
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 pub struct FrameObservations {
     pub frame: i64,
     pub birds: Vec<BirdObservation3d>,
     pub single_view: Vec<SingleViewObservation>,
+    /// Every detection box of the frame, in every camera. When present (and
+    /// `tracking.claim_boxes` is on), live tracks first claim the boxes their predictions
+    /// project onto, camera by camera, and are triangulated from them; only the boxes no track
+    /// explains go on to `birds` (their per-frame association) to start new tracks.
+    #[serde(default)]
+    pub boxes: Vec<BoxObservation>,
 }
 
 /// How a trajectory point was obtained.

@@ -11,12 +11,16 @@ use super::assignment::{greedy_assignment, min_cost_assignment, CostMatrix};
 use super::gap_closing::{close_gaps, Fragment, GapLink};
 use super::kalman::{Kalman3d, MotionModel};
 use super::switches::{find_candidates, IdSwitchCandidate};
-use super::{FrameObservations, PointSource, TrackPoint, Trajectory};
+use super::{BoxObservation, BoxRef, FrameObservations, PointSource, TrackPoint, Trajectory};
+use crate::config::TriangulationConfig;
 use crate::config::{AssignmentMethod, TrackingConfig};
 use crate::eval::paper::ReprojectionStats;
+use crate::geometry::triangulation::{triangulate, ViewObservation};
 use crate::geometry::Camera;
 use crate::{Error, Result};
+use nalgebra::Point3;
 use serde::{Deserialize, Serialize};
+use std::collections::HashSet;
 
 /// A track being followed.
 #[derive(Debug, Clone)]
@@ -72,6 +76,8 @@ pub struct TrackingCounts {
     /// Weakly observed tracks that took over a newly confirmed track of their bird.
     pub hand_overs: u64,
     pub fragments: u64,
+    /// Boxes around the predictions of several tracks (merged boxes), used by none.
+    pub shared_boxes: u64,
 }
 
 /// Statistics of a finished run (`summary.json`).
@@ -113,6 +119,8 @@ pub struct Tracker {
     fps: f64,
     model: MotionModel,
     cameras: Vec<Camera>,
+    /// How tracks are triangulated from the boxes they claim.
+    triangulation: TriangulationConfig,
     live: Vec<LiveTrack>,
     finished: Vec<Fragment>,
     next_fragment_id: u64,
@@ -170,6 +178,7 @@ impl Tracker {
             fps,
             model: MotionModel::new(1.0 / fps, config.jerk_psd_m2_per_s5),
             cameras,
+            triangulation: TriangulationConfig::default(),
             live: Vec::new(),
             finished: Vec::new(),
             next_fragment_id: 0,
@@ -177,6 +186,133 @@ impl Tracker {
             last_frame: None,
             counts: TrackingCounts::default(),
         })
+    }
+
+    /// Uses the project's triangulation settings for the boxes tracks claim (the defaults
+    /// otherwise).
+    pub fn with_triangulation(mut self, config: &TriangulationConfig) -> Self {
+        self.triangulation = config.clone();
+        self
+    }
+
+    /// Stage 0 of a frame: the tracks `rows` claim boxes not yet claimed, camera by camera, by a
+    /// global assignment on the reprojection distance of their predictions (gated as single-view
+    /// pixels); a track with two or more claims is triangulated from them (views that disagree
+    /// are released) and updated in 3D when the point passes its 3D gate, otherwise it is
+    /// updated with its best pixel. Returns (track, updated in 3D) for the tracks updated.
+    fn claim_boxes(
+        &mut self,
+        frame: i64,
+        rows: &[usize],
+        boxes: &[&BoxObservation],
+        claimed: &mut HashSet<BoxRef>,
+    ) -> Vec<(usize, bool)> {
+        let cfg = &self.config;
+        // Per track: (box, cost) claimed in each camera.
+        let mut claims: Vec<Vec<(usize, f64)>> = vec![Vec::new(); rows.len()];
+        for (cam_index, camera) in self.cameras.iter().enumerate() {
+            let in_cam: Vec<usize> = (0..boxes.len())
+                .filter(|&b| boxes[b].source.camera_index == cam_index && !claimed.contains(&boxes[b].source))
+                .collect();
+            if in_cam.is_empty() || rows.is_empty() {
+                continue;
+            }
+            let (origin, _) = camera.ray_in_world(&boxes[in_cam[0]].pixel);
+            let costs = CostMatrix::from_fn(rows.len(), in_cam.len(), |i, k| {
+                let track = &self.live[rows[i]];
+                let b = boxes[in_cam[k]];
+                let inn = track.filter.innovation_pixel(camera, &b.pixel, cfg.pixel_std_px)?;
+                if inn.mahalanobis_sq > cfg.gate_chi2_2d {
+                    return None;
+                }
+                let (_, direction) = camera.ray_in_world(&b.pixel);
+                let to_ray = (track.filter.position() - origin).cross(&direction).norm();
+                (to_ray <= cfg.max_single_view_ray_distance_m).then_some(match cfg.assignment {
+                    AssignmentMethod::Hungarian => inn.cost(),
+                    AssignmentMethod::Greedy => inn.distance,
+                })
+            });
+            let pairs = match cfg.assignment {
+                AssignmentMethod::Hungarian => min_cost_assignment(&costs),
+                AssignmentMethod::Greedy => greedy_assignment(&costs),
+            };
+            for p in pairs {
+                claims[p.row].push((in_cam[p.col], p.cost));
+            }
+        }
+        let mut outcome = Vec::new();
+        for (i, track_claims) in claims.into_iter().enumerate() {
+            if track_claims.is_empty() {
+                continue;
+            }
+            let t = rows[i];
+            let views: Vec<ViewObservation<'_>> = track_claims
+                .iter()
+                .map(|&(b, _)| {
+                    let b = boxes[b];
+                    ViewObservation {
+                        camera: &self.cameras[b.source.camera_index],
+                        camera_index: b.source.camera_index,
+                        pixel: b.pixel,
+                    }
+                })
+                .collect();
+            let box_in =
+                |cam: usize| track_claims.iter().map(|&(b, _)| b).find(|&b| boxes[b].source.camera_index == cam);
+            let track = &mut self.live[t];
+            let point = (views.len() >= 2).then(|| triangulate(&views, &self.triangulation)).flatten().filter(|tri| {
+                let p = Point3::from(tri.point_in_world);
+                track.filter.innovation_3d(&p, cfg.position_std_m).is_some_and(|inn| {
+                    inn.mahalanobis_sq <= cfg.gate_chi2_3d && inn.distance <= cfg.max_gate_distance_m
+                })
+            });
+            if let Some(tri) = point {
+                if !track.filter.update_3d(&Point3::from(tri.point_in_world), cfg.position_std_m) {
+                    continue;
+                }
+                for &cam in &tri.used_views {
+                    if let Some(b) = box_in(cam) {
+                        claimed.insert(boxes[b].source);
+                    }
+                }
+                let n_views = tri.used_views.len();
+                track.well_seen |= n_views >= cfg.confirm_min_views as usize;
+                self.counts.used_3d += 1;
+                track.points.push(TrackPoint {
+                    frame,
+                    position_m: track.filter.position(),
+                    velocity_m_per_s: track.filter.velocity(),
+                    n_views: n_views as u32,
+                    reproj_px: Some(tri.mean_residual_px),
+                    source: PointSource::Triangulated,
+                });
+                outcome.push((t, true));
+            } else {
+                let Some(&(b, _)) = track_claims.iter().min_by(|x, y| x.1.total_cmp(&y.1)) else { continue };
+                let b = boxes[b];
+                let camera = &self.cameras[b.source.camera_index];
+                let Some(residual) = track.filter.innovation_pixel(camera, &b.pixel, cfg.pixel_std_px) else {
+                    continue;
+                };
+                if !track.filter.update_pixel(camera, &b.pixel, cfg.pixel_std_px) {
+                    continue;
+                }
+                claimed.insert(b.source);
+                let (origin, direction) = camera.ray_in_world(&b.pixel);
+                track.last_ray = Some((frame, origin, direction));
+                self.counts.used_single_view += 1;
+                track.points.push(TrackPoint {
+                    frame,
+                    position_m: track.filter.position(),
+                    velocity_m_per_s: track.filter.velocity(),
+                    n_views: 1,
+                    reproj_px: Some(residual.distance),
+                    source: PointSource::SingleView,
+                });
+                outcome.push((t, false));
+            }
+        }
+        outcome
     }
 
     /// Tracks alive now (tentative and confirmed).
@@ -217,13 +353,56 @@ impl Tracker {
         let cfg = &self.config.clone();
         let n_tracks = self.live.len();
         let mut updated = vec![false; n_tracks];
+        let mut updated_3d = vec![false; n_tracks];
+
+        // Stage 0: live tracks claim the boxes their predictions project onto.
+        let boxes: Vec<&BoxObservation> = if cfg.claim_boxes {
+            obs.boxes.iter().filter(|b| b.is_finite() && b.source.camera_index < self.cameras.len()).collect()
+        } else {
+            Vec::new()
+        };
+        let mut claimed: HashSet<BoxRef> = HashSet::new();
+        if !boxes.is_empty() && cfg.shared_box_tracks >= 2 {
+            // A box around the predictions of several tracks is (most likely) a merged box of
+            // birds close together: its centre lies between them and would pull each track
+            // towards the others, so it updates no track (and starts none).
+            for b in &boxes {
+                let camera = &self.cameras[b.source.camera_index];
+                let inside = self
+                    .live
+                    .iter()
+                    .filter(|t| t.confirmed)
+                    .filter_map(|t| camera.project(&t.filter.position()))
+                    .filter(|q| b.contains(q))
+                    .count();
+                if inside >= cfg.shared_box_tracks as usize {
+                    claimed.insert(b.source);
+                    self.counts.shared_boxes += 1;
+                }
+            }
+        }
+        if !boxes.is_empty() {
+            for confirmed in [true, false] {
+                let rows: Vec<usize> =
+                    (0..n_tracks).filter(|&t| !updated[t] && self.live[t].confirmed == confirmed).collect();
+                let outcome = self.claim_boxes(obs.frame, &rows, &boxes, &mut claimed);
+                for (t, three_d) in outcome {
+                    updated[t] = true;
+                    updated_3d[t] = three_d;
+                }
+            }
+        }
+        let unclaimed = |sources: &[BoxRef]| sources.iter().all(|s| !claimed.contains(s));
+        let birds: Vec<_> = birds.into_iter().filter(|b| unclaimed(&b.sources)).collect();
+        let singles: Vec<_> = singles.into_iter().filter(|s| unclaimed(&[s.source])).collect();
 
         // Stage 1: triangulated birds — confirmed tracks first, then tentative ones with what is
         // left (a fresh, uncertain track never takes a point from an established one).
         let mut pairs = Vec::new();
         let mut taken = vec![false; birds.len()];
         for confirmed in [true, false] {
-            let rows: Vec<usize> = (0..n_tracks).filter(|&t| self.live[t].confirmed == confirmed).collect();
+            let rows: Vec<usize> =
+                (0..n_tracks).filter(|&t| !updated[t] && self.live[t].confirmed == confirmed).collect();
             let costs = CostMatrix::from_fn(rows.len(), birds.len(), |i, b| {
                 if taken[b] {
                     return None;
@@ -248,7 +427,6 @@ impl Tracker {
             }
         }
         let mut bird_used = vec![false; birds.len()];
-        let mut updated_3d = vec![false; n_tracks];
         for p in pairs {
             let bird = birds[p.col];
             let track = &mut self.live[p.row];

@@ -312,6 +312,20 @@ fn tracking_ui(ui: &mut Ui, config: &mut EngineConfig) -> bool {
         &[(AssignmentMethod::Hungarian, "Hungarian (global)"), (AssignmentMethod::Greedy, "greedy nearest (paper)")],
         "how predictions and observations are paired each frame",
     );
+    changed |= flag(
+        ui,
+        "tracks claim their boxes",
+        &mut t.claim_boxes,
+        "tracks take the boxes their predictions project onto in each camera and are triangulated from them; only unexplained boxes start tracks",
+    );
+    changed |= number(
+        ui,
+        "merged box: tracks inside",
+        &mut t.shared_box_tracks,
+        0..=20,
+        "",
+        "a box around this many confirmed tracks' predictions is taken for a merged box and updates none of them; 0 = off",
+    );
     changed |= number(
         ui,
         "jerk noise PSD",
