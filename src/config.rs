@@ -15,6 +15,40 @@ pub struct EngineConfig {
     pub tracking: TrackingConfig,
 }
 
+impl EngineConfig {
+    /// Checks the values that must lie in a range; returns the first offending field
+    /// (`section.name`) and what is wrong. (Tracking's own values are checked by the tracker.)
+    pub fn check(&self) -> std::result::Result<(), (String, String)> {
+        let f = &self.features;
+        let m = &self.matching;
+        let t = &self.triangulation;
+        let c = &self.calibration;
+        let ranges: [(&str, f64, f64, f64); 14] = [
+            ("features.canny_low", f.canny_low, 0.0, f64::MAX),
+            ("features.canny_high", f.canny_high, 0.0, f64::MAX),
+            ("features.crop_padding_px", f.crop_padding_px as f64, 0.0, 10_000.0),
+            ("features.sift_contrast_threshold", f.sift_contrast_threshold, 0.0, f64::MAX),
+            ("features.sift_edge_threshold", f.sift_edge_threshold, 0.0, f64::MAX),
+            ("features.sift_octave_layers", f.sift_octave_layers as f64, 1.0, 100.0),
+            ("features.sift_sigma", f.sift_sigma, 1e-6, f64::MAX),
+            ("matching.ratio", m.ratio, 1e-9, 1.0),
+            ("matching.max_sampson_px", m.max_sampson_px, 1e-9, f64::MAX),
+            ("matching.centre_max_sampson_px", m.centre_max_sampson_px, 1e-9, f64::MAX),
+            ("matching.association_max_residual_px", m.association_max_residual_px, 0.0, f64::MAX),
+            ("triangulation.max_view_residual_px", t.max_view_residual_px, 1e-9, f64::MAX),
+            ("triangulation.min_ray_angle_deg", t.min_ray_angle_deg, 0.0, 90.0),
+            ("calibration.pnp_flag_residual_px", c.pnp_flag_residual_px, 0.0, f64::MAX),
+        ];
+        for (name, v, lo, hi) in ranges {
+            if !(v.is_finite() && v >= lo && v <= hi) {
+                let range = if hi == f64::MAX { format!("≥ {lo}") } else { format!("between {lo} and {hi}") };
+                return Err((name.to_string(), format!("must be {range}, found {v}")));
+            }
+        }
+        Ok(())
+    }
+}
+
 /// Chessboard intrinsics, PnP extrinsics and bundle adjustment.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]

@@ -3,6 +3,7 @@
 
 mod common;
 
+mod bad_inputs;
 mod calibration;
 mod cli;
 mod eval;

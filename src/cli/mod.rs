@@ -138,6 +138,20 @@ fn open_gui(_project: Option<PathBuf>, _screenshot: Option<PathBuf>, _exit: Opti
     .into())
 }
 
+/// The message of an error with its causes, each cause once (a cause already quoted in the
+/// message above it is not repeated).
+pub fn error_text(err: &anyhow::Error) -> String {
+    let mut text = err.to_string();
+    for cause in err.chain().skip(1) {
+        let c = cause.to_string();
+        if !text.contains(&c) {
+            text.push_str(": ");
+            text.push_str(&c);
+        }
+    }
+    text
+}
+
 /// Whether an error is the user's usage mistake (exit code 2) rather than bad data (1).
 pub fn exit_code(err: &anyhow::Error) -> i32 {
     match err.downcast_ref::<crate::Error>() {

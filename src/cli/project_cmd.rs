@@ -65,8 +65,12 @@ pub fn check(path: &Path, count_frames: bool, json: bool) -> anyhow::Result<()> 
         Ok(()) => files.push(format!("{what}: ok")),
         Err(e) => file_problems.push(format!("{e:#}")),
     };
-    note("landmarks", ImagePoints::load(&layout.landmarks).map(|_| ()));
-    note("calibration clicks", ImagePoints::load(&layout.calibration_clicks).map(|_| ()));
+    let camera_names: Vec<String> = project.spec.cameras.iter().map(|c| c.name.clone()).collect();
+    note(
+        "landmarks",
+        ImagePoints::load_for(&layout.landmarks, &camera_names, &project.spec.landmark_names).map(|_| ()),
+    );
+    note("calibration clicks", ImagePoints::load_for(&layout.calibration_clicks, &camera_names, &[]).map(|_| ()));
     note("calibration points", load_world_points_for(&project).map(|_| ()));
     if layout.calibration.exists() {
         note("calibration", CalibrationSet::load(&layout.calibration).map(|_| ()));

@@ -73,6 +73,13 @@ pub fn parse_mot_boxes(path: &Path, text: &str, ground_truth: bool) -> Result<Ve
             bbox: [num(2, "bb_left")?, num(3, "bb_top")?, num(4, "bb_width")?, num(5, "bb_height")?],
             conf: num(6, "conf")?,
         };
+        if rec.bbox[2] < 0.0 || rec.bbox[3] < 0.0 {
+            return Err(Error::parse(
+                path,
+                format!("line {line_no}"),
+                format!("a box with negative size ({} × {}); width and height must be ≥ 0", rec.bbox[2], rec.bbox[3]),
+            ));
+        }
         if let Some(first) = seen.insert((rec.frame, rec.id), line_no) {
             return Err(Error::parse(
                 path,

@@ -70,22 +70,31 @@ pub fn read_csv<T: serde::de::DeserializeOwned>(path: &Path) -> Result<Vec<T>> {
 /// As [`read_csv`], from text already read (`path` only names it in errors).
 pub fn read_csv_str<T: serde::de::DeserializeOwned>(path: &Path, text: &str) -> Result<Vec<T>> {
     let mut reader = csv::ReaderBuilder::new().trim(csv::Trim::All).comment(Some(b'#')).from_reader(text.as_bytes());
+    let header: Vec<String> = reader.headers().map(|h| h.iter().map(str::to_string).collect()).unwrap_or_default();
     let mut out = Vec::new();
     for record in reader.deserialize() {
-        out.push(record.map_err(|e| csv_error(path, &e))?);
+        out.push(record.map_err(|e| csv_error_in(path, &e, &header))?);
     }
     Ok(out)
 }
 
 /// Converts a csv error to ours with its line.
 pub fn csv_error(path: &Path, e: &csv::Error) -> Error {
+    csv_error_in(path, e, &[])
+}
+
+/// As [`csv_error`], naming the column of a bad cell from the file's `header`.
+fn csv_error_in(path: &Path, e: &csv::Error, header: &[String]) -> Error {
     let location = match e.position() {
         Some(p) => format!("line {}", p.line()),
         None => "file".to_string(),
     };
     let message = match e.kind() {
         csv::ErrorKind::Deserialize { err, .. } => match err.field() {
-            Some(f) => format!("field {}: {}", f + 1, err.kind()),
+            Some(f) => match header.get(f as usize) {
+                Some(name) => format!("column '{name}': {}", err.kind()),
+                None => format!("field {}: {}", f + 1, err.kind()),
+            },
             None => err.kind().to_string(),
         },
         csv::ErrorKind::UnequalLengths { expected_len, len, .. } => {

@@ -212,6 +212,9 @@ fn validate_spec(path: &Path, spec: &ProjectSpec) -> Result<()> {
             return Err(Error::invalid(path, field("source"), "is empty"));
         }
     }
+    if let Err((field, message)) = spec.params.check() {
+        return Err(Error::invalid(path, format!("params.{field}"), message));
+    }
     let mut names = std::collections::HashSet::new();
     for (i, n) in spec.landmark_names.iter().enumerate() {
         if n.trim().is_empty() || !names.insert(n.as_str()) {

@@ -70,6 +70,33 @@ impl ImagePoints {
         Ok(out)
     }
 
+    /// As [`ImagePoints::load`], also refusing a row whose camera is not one of `cameras` or,
+    /// when `names` is not empty, whose name is not one of `names` (with its line).
+    pub fn load_for(path: &Path, cameras: &[String], names: &[String]) -> Result<Self> {
+        let points = Self::load(path)?;
+        if path.exists() {
+            let rows: Vec<ImagePointRow> = read_csv(path)?;
+            for (i, row) in rows.iter().enumerate() {
+                let line = format!("line {}", i + 2);
+                if !cameras.contains(&row.camera) {
+                    return Err(Error::parse(
+                        path,
+                        line,
+                        format!("camera '{}' is not in the project (cameras: {})", row.camera, cameras.join(", ")),
+                    ));
+                }
+                if !names.is_empty() && !names.contains(&row.name) {
+                    return Err(Error::parse(
+                        path,
+                        line,
+                        format!("'{}' is not one of the project's names; add it to the project's list first", row.name),
+                    ));
+                }
+            }
+        }
+        Ok(points)
+    }
+
     /// Writes the points atomically, sorted by camera then name.
     pub fn save(&self, path: &Path) -> Result<()> {
         let mut rows = Vec::new();
