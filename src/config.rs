@@ -13,6 +13,7 @@ pub struct EngineConfig {
     pub features: FeatureConfig,
     pub matching: MatchingConfig,
     pub tracking: TrackingConfig,
+    pub batch: BatchConfig,
 }
 
 /// Chessboard intrinsics, PnP extrinsics and bundle adjustment.
@@ -318,5 +319,26 @@ impl Default for TrackingConfig {
             switch_close_distance_m: 0.12,
             max_plausible_speed_m_per_s: 12.0,
         }
+    }
+}
+
+/// Batch processing in chunks (`aviary batch`): linking the chunks' tracks across boundaries.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct BatchConfig {
+    /// Two tracks of adjacent chunks agree in a frame of their overlap when their 3D positions
+    /// are at most this far apart, metres. Default 0.05: both chunks triangulate the same
+    /// detections, so one bird's two tracks agree to millimetres except where one coasts; two
+    /// birds are rarely within 5 cm of each other.
+    pub stitch_max_distance_m: f64,
+    /// Two tracks may be linked only if they agree in at least this many frames of the
+    /// overlap. Default 5 (the tracker's `min_track_hits`), so a few coincident frames of two
+    /// birds passing each other cannot link them.
+    pub stitch_min_shared_frames: u32,
+}
+
+impl Default for BatchConfig {
+    fn default() -> Self {
+        Self { stitch_max_distance_m: 0.05, stitch_min_shared_frames: 5 }
     }
 }

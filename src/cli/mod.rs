@@ -1,6 +1,7 @@
 //! The command line: clap arguments → resolved inputs → engine calls. `main` maps errors to exit
 //! codes (1: bad data or a failed step, 2: bad usage).
 
+pub mod batch;
 mod calibrate;
 pub mod eval;
 mod match_cmd;
@@ -90,6 +91,11 @@ pub enum Command {
         #[command(subcommand)]
         command: calibrate::CalibrateCommand,
     },
+    /// Batch processing in overlapping chunks, on Slurm or locally, and stitching the chunks.
+    Batch {
+        #[command(subcommand)]
+        command: batch::BatchCommand,
+    },
     /// Tracking metrics (CLEAR-MOT, IDF1, HOTA, the paper's table) against ground truth.
     Eval(eval::EvalArgs),
 }
@@ -115,6 +121,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
             match_cmd::run(&project, frames.as_deref(), pair.as_deref(), fast, json)
         }
         Some(Command::Eval(args)) => eval::run(args),
+        Some(Command::Batch { command }) => batch::run(command),
         Some(Command::Synth(args)) => synth::run(args),
     }
 }
