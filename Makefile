@@ -32,9 +32,11 @@ run: build demo
 	  target/release/aviary gui $(DEMO); \
 	fi
 
+# The Slurm test needs a local cluster; where none can be started it prints SKIP (never fails).
 test: setup
 	cargo fmt --check
 	cargo clippy --all-targets -- -D warnings
+	@bash scripts/slurm-local.sh start || echo "slurm: no local cluster (the batch Slurm test will print SKIP)"
 	cargo test --no-fail-fast
 
 lint: setup

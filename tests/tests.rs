@@ -3,6 +3,7 @@
 
 mod common;
 
+mod batch;
 mod calibration;
 mod cli;
 mod eval;
