@@ -22,7 +22,12 @@ die() { echo "slurm-local: $*" >&2; exit 1; }
 
 pid_alive() { [ -f "$1" ] && kill -0 "$(cat "$1")" 2>/dev/null; }
 
-node_idle() { timeout 5 sinfo -h -o %t 2>/dev/null | grep -Eq '^(idle|mix|alloc)'; }
+# Responding and usable ("idle*" means not responding).
+node_idle() { timeout 5 sinfo -h -o %t 2>/dev/null | grep -Eqx '(idle|mix|alloc)'; }
+
+# A failed install is remembered for an hour so that a second caller (make test, then the test
+# itself) does not wait for apt again.
+FAILED=/tmp/aviary-slurm-install-failed
 
 install_packages() {
   local missing=()
@@ -32,11 +37,20 @@ install_packages() {
   command -v munged >/dev/null || missing+=(munge)
   [ ${#missing[@]} -eq 0 ] && return 0
   command -v apt-get >/dev/null || die "Slurm is not installed and there is no apt-get to install it (${missing[*]})"
+  if [ -n "$(find "$FAILED" -mmin -60 2>/dev/null)" ]; then
+    die "installing Slurm failed less than an hour ago: $(cat "$FAILED") (delete $FAILED to retry)"
+  fi
   say "installing ${missing[*]} (apt)"
   export DEBIAN_FRONTEND=noninteractive
-  timeout 300 apt-get update -qq >/dev/null || die "apt-get update failed (no network or no package mirror?)"
-  timeout 600 apt-get install -y -qq --no-install-recommends "${missing[@]}" >/dev/null \
-    || die "apt-get install ${missing[*]} failed"
+  if ! timeout 180 apt-get update -qq >/dev/null; then
+    echo "apt-get update failed (no network or no package mirror?)" >"$FAILED"
+    die "$(cat "$FAILED")"
+  fi
+  if ! timeout 300 apt-get install -y -qq --no-install-recommends "${missing[@]}" >/dev/null; then
+    echo "apt-get install ${missing[*]} failed" >"$FAILED"
+    die "$(cat "$FAILED")"
+  fi
+  rm -f "$FAILED"
 }
 
 start() {

@@ -181,6 +181,14 @@ fn a_chunk_run_twice_gives_identical_output_and_a_duplicate_changes_nothing() {
     // A forced re-run replaces it with byte-identical files.
     batch::run_chunk(&bdir, 1, RunChunkOptions { rerun: true, ..Default::default() }).unwrap();
     assert_eq!(files_of(&out), before);
+    // Two tasks of the same chunk at once: one wins the rename, the other discards its copy.
+    let spawn = || Command::new(AVIARY).args(["batch", "run"]).arg(&bdir).args(["--chunk", "0"]).spawn().unwrap();
+    let (mut a, mut b) = (spawn(), spawn());
+    assert!(a.wait().unwrap().success() && b.wait().unwrap().success());
+    let chunk0 = batch::BatchLayout::new(&bdir).chunk(0);
+    let raced = files_of(&chunk0);
+    batch::run_chunk(&bdir, 0, RunChunkOptions { rerun: true, ..Default::default() }).unwrap();
+    assert_eq!(files_of(&chunk0), raced);
     // No temporary folder is left behind.
     let names: Vec<String> = std::fs::read_dir(out.parent().unwrap())
         .unwrap()
@@ -267,6 +275,11 @@ fn stitch_refuses_a_project_changed_since_planning_unless_forced() {
     let report = batch::stitch(&bdir, StitchOptions { ignore_project_changes: true, ..Default::default() }).unwrap();
     assert_eq!(report.project_changed, vec!["detections/cam2.csv".to_string()]);
     assert!(report.stitched.is_some());
+    // Status reads the chunk outputs.
+    let out = Command::new(AVIARY).args(["batch", "status"]).arg(&bdir).arg("--json").output().unwrap();
+    let statuses: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(statuses.as_array().unwrap().len(), 2);
+    assert!(statuses.as_array().unwrap().iter().all(|s| s["state"] == "done"), "{statuses}");
     // The CLI says the same and exits with the usage code.
     let out = Command::new(AVIARY).args(["batch", "stitch"]).arg(&bdir).output().unwrap();
     assert_eq!(out.status.code(), Some(2));

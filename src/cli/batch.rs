@@ -15,7 +15,7 @@ pub enum BatchCommand {
         chunk_seconds: f64,
         /// Frames shared by adjacent chunks, seconds (half before, half after each cut); keep it
         /// at least `tracking.gap_close_max_secs`.
-        #[arg(long, default_value_t = 2.0)]
+        #[arg(long, default_value_t = 4.0)]
         overlap_seconds: f64,
         /// Use the box-centre fast path in every chunk (no SIFT, no decoding).
         #[arg(long)]
@@ -108,6 +108,15 @@ pub fn run(command: BatchCommand) -> anyhow::Result<()> {
         BatchCommand::Plan { project, chunk_seconds, overlap_seconds, fast, out } => {
             let options = batch::PlanOptions { chunk_secs: chunk_seconds, overlap_secs: overlap_seconds, fast };
             let m = batch::plan(&project, &options, &out)?;
+            let gap_secs = batch::Batch::open(&out)?.frozen_project()?.spec.params.tracking.gap_close_max_secs;
+            if overlap_seconds / 2.0 < gap_secs {
+                eprintln!(
+                    "warning: half the overlap ({:.1} s) is shorter than tracking.gap_close_max_secs ({gap_secs} s): \
+                     identities near the cuts may differ from a single run; --overlap-seconds {} avoids it",
+                    overlap_seconds / 2.0,
+                    2.0 * gap_secs
+                );
+            }
             println!(
                 "planned {} chunks of {} frames (+{} overlap) over frames {}..{} into {}",
                 m.chunks.len(),

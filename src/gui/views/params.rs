@@ -3,8 +3,8 @@
 //! adding one line there. Every field shows its unit and, on hover, what it does.
 
 use crate::config::{
-    AssignmentMethod, CalibrationConfig, EngineConfig, FeatureConfig, LandmarkReference, MatchingConfig, SiftInput,
-    TrackingConfig, TriangulationConfig,
+    AssignmentMethod, BatchConfig, CalibrationConfig, EngineConfig, FeatureConfig, LandmarkReference, MatchingConfig,
+    SiftInput, TrackingConfig, TriangulationConfig,
 };
 use egui::emath::Numeric;
 use egui::Ui;
@@ -30,6 +30,7 @@ pub const SECTIONS: &[Section] = &[
     Section { title: "Masks and SIFT", fields: features_ui, reset: |c| c.features = FeatureConfig::default() },
     Section { title: "Matching and rejection", fields: matching_ui, reset: |c| c.matching = MatchingConfig::default() },
     Section { title: "Tracking", fields: tracking_ui, reset: |c| c.tracking = TrackingConfig::default() },
+    Section { title: "Batch stitching", fields: batch_ui, reset: |c| c.batch = BatchConfig::default() },
 ];
 
 /// A numeric field: label (help on hover), value with unit.
@@ -481,6 +482,28 @@ fn tracking_ui(ui: &mut Ui, config: &mut EngineConfig) -> bool {
         0.0..=1000.0,
         "m/s",
         "a track moving faster than this between two rows jumped",
+    );
+    changed
+}
+
+fn batch_ui(ui: &mut Ui, config: &mut EngineConfig) -> bool {
+    let b = &mut config.batch;
+    let mut changed = false;
+    changed |= number(
+        ui,
+        "stitch agreement distance",
+        &mut b.stitch_max_distance_m,
+        0.0..=10.0,
+        "m",
+        "two chunks' tracks agree in an overlap frame when this close",
+    );
+    changed |= number(
+        ui,
+        "stitch min agreeing frames",
+        &mut b.stitch_min_shared_frames,
+        0..=10_000,
+        "frames",
+        "two chunks' tracks are linked only if they agree in this many overlap frames",
     );
     changed
 }
