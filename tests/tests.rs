@@ -4,6 +4,7 @@
 mod common;
 
 mod bad_inputs;
+mod batch;
 mod calibration;
 mod cli;
 mod eval;
