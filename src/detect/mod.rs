@@ -1,5 +1,10 @@
 //! Detections: bird boxes per camera and frame, in the project's own CSV format
-//! `frame,xmin,ymin,xmax,ymax,confidence` (pixels, frame = the camera's own frame index).
+//! `frame,xmin,ymin,xmax,ymax,confidence` (pixels, frame = the camera's own frame index), the
+//! importers of other tools' formats, and the detectors that make boxes from frames.
+
+pub mod import;
+
+pub use import::{import, import_yolov5_csv, ImportFormat, ImportOptions};
 
 use crate::io::{read_csv, write_csv};
 use crate::{Error, Result};
@@ -139,54 +144,4 @@ impl DetectionTruth {
     pub fn birds(&self, frame: usize, index: usize) -> &[u32] {
         self.frames.get(&frame).and_then(|v| v.get(index)).map(|v| v.as_slice()).unwrap_or(&[])
     }
-}
-
-/// Imports YOLOv5 `detect.py --save-csv` output (`Frame,Path,Extra,Label,Confidence,xmin,ymin,xmax,ymax`,
-/// frames counted from 1). `labels` keeps only those labels (empty: keep all — the base COCO model
-/// labels small birds with many wrong classes).
-pub fn import_yolov5_csv(path: &Path, labels: &[String]) -> Result<DetectionTable> {
-    #[derive(Deserialize)]
-    #[serde(rename_all = "PascalCase")]
-    struct YoloRow {
-        frame: usize,
-        #[allow(dead_code)]
-        path: String,
-        #[allow(dead_code)]
-        extra: String,
-        label: String,
-        confidence: f64,
-        #[serde(rename = "xmin")]
-        xmin: f64,
-        #[serde(rename = "ymin")]
-        ymin: f64,
-        #[serde(rename = "xmax")]
-        xmax: f64,
-        #[serde(rename = "ymax")]
-        ymax: f64,
-    }
-    let rows: Vec<YoloRow> = read_csv(path)?;
-    let mut frames: BTreeMap<usize, Vec<Detection>> = BTreeMap::new();
-    for (i, r) in rows.into_iter().enumerate() {
-        let line = format!("line {}", i + 2);
-        if r.frame == 0 {
-            return Err(Error::parse(path, line, "YOLOv5 frames count from 1; found frame 0"));
-        }
-        if !labels.is_empty() && !labels.contains(&r.label) {
-            continue;
-        }
-        if r.xmax <= r.xmin
-            || r.ymax <= r.ymin
-            || ![r.xmin, r.ymin, r.xmax, r.ymax, r.confidence].iter().all(|v| v.is_finite())
-        {
-            return Err(Error::parse(path, line, "invalid box"));
-        }
-        frames.entry(r.frame - 1).or_default().push(Detection {
-            xmin: r.xmin,
-            ymin: r.ymin,
-            xmax: r.xmax,
-            ymax: r.ymax,
-            confidence: r.confidence,
-        });
-    }
-    Ok(DetectionTable { frames })
 }
