@@ -320,3 +320,128 @@ impl Default for TrackingConfig {
         }
     }
 }
+
+/// Which detector makes a project's boxes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum DetectorKind {
+    /// A YOLOv5/YOLOv8/YOLO11 model exported to ONNX, run by ONNX Runtime.
+    Onnx,
+    /// Model-free background subtraction for static cameras (the default: needs no model).
+    #[default]
+    Bgsub,
+    /// Boxes imported from another tool's files (nothing to run).
+    Csv,
+}
+
+/// How an ONNX model's output is laid out.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum OnnxLayout {
+    /// From the shape `[1, A, B]`: A < B is YOLOv8/11 (`[1, 4+C, N]`), otherwise YOLOv5.
+    #[default]
+    Auto,
+    /// `[1, N, 5+C]`: cx, cy, w, h, objectness, C class scores per row.
+    Yolov5,
+    /// `[1, 4+C, N]`: cx, cy, w, h, C class scores per column (no objectness).
+    Yolov8,
+}
+
+/// The project's detector: `[detector]` in project.toml.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+#[serde(default, deny_unknown_fields)]
+pub struct DetectorConfig {
+    /// `"onnx"`, `"bgsub"` (default) or `"csv"`.
+    pub kind: DetectorKind,
+    pub onnx: OnnxDetectorConfig,
+    pub bgsub: BgSubConfig,
+}
+
+/// A YOLO model run through ONNX Runtime.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct OnnxDetectorConfig {
+    /// The `.onnx` file, relative to the project folder (or absolute). Default empty (none).
+    pub model: String,
+    pub layout: OnnxLayout,
+    /// Side of the square network input, pixels, used only when the model's input size is
+    /// dynamic. Default 640 (the Ultralytics export size).
+    pub input_size_px: u32,
+    /// A box is kept when its score (YOLOv5: objectness × class score) reaches this. Default
+    /// 0.25 (Ultralytics `conf`).
+    pub confidence_threshold: f64,
+    /// Non-maximum suppression: of two boxes of one class overlapping by more than this IoU,
+    /// the weaker is dropped. Default 0.45 (Ultralytics `iou` for YOLOv5).
+    pub nms_iou_threshold: f64,
+    /// Class ids kept (empty: all). Default `[14]`, COCO's "bird"; a fine-tuned one-class model
+    /// needs `[0]`.
+    pub classes: Vec<u32>,
+    /// At most this many boxes per frame after NMS, strongest first. Default 300.
+    pub max_detections: usize,
+    /// ONNX Runtime intra-op threads; 0 lets the runtime choose (one per core). Default 0.
+    pub threads: usize,
+}
+
+impl Default for OnnxDetectorConfig {
+    fn default() -> Self {
+        Self {
+            model: String::new(),
+            layout: OnnxLayout::Auto,
+            input_size_px: 640,
+            confidence_threshold: 0.25,
+            nms_iou_threshold: 0.45,
+            classes: vec![14],
+            max_detections: 300,
+            threads: 0,
+        }
+    }
+}
+
+/// Background subtraction against a temporal-median background. Pixel sizes suit 1080p
+/// footage of birds 10–80 px long; scale them with the image.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct BgSubConfig {
+    /// The background is the per-pixel median of this many frames spread evenly over the whole
+    /// video. Default 25: a bird that stays in one place for fewer than half of them (about
+    /// half the video) vanishes from the background; one that stays longer becomes background.
+    pub background_frames: usize,
+    /// A pixel is foreground when its largest colour-channel difference from the background
+    /// exceeds this, grey levels (0–255). Default 30 (above H.264 noise on the synthetic aviary).
+    pub diff_threshold: f64,
+    /// Morphological opening (removes specks), side of the square kernel, pixels; 0 skips it.
+    /// Default 3.
+    pub open_px: i32,
+    /// Morphological closing (joins a bird's parts), side of the square kernel, pixels; 0 skips
+    /// it. Default 7.
+    pub close_px: i32,
+    /// Connected components with fewer foreground pixels are dropped. Default 20.
+    pub min_area_px: i32,
+    /// A box whose longer side is shorter than this is dropped, pixels. Default 6.
+    pub min_side_px: f64,
+    /// A box whose longer side exceeds this is dropped (lighting change, a person), pixels.
+    /// Default 160 (twice the largest bird).
+    pub max_side_px: f64,
+    /// A box longer than this many times its width (or the reverse) is dropped (bars, cables
+    /// moving in the wind). Default 5.
+    pub max_aspect: f64,
+    /// Boxes grow by this on every side, pixels (the mask misses the bird's low-contrast rim).
+    /// Default 1.
+    pub box_padding_px: f64,
+}
+
+impl Default for BgSubConfig {
+    fn default() -> Self {
+        Self {
+            background_frames: 25,
+            diff_threshold: 30.0,
+            open_px: 3,
+            close_px: 7,
+            min_area_px: 20,
+            min_side_px: 6.0,
+            max_side_px: 160.0,
+            max_aspect: 5.0,
+            box_padding_px: 1.0,
+        }
+    }
+}

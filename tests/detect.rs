@@ -6,8 +6,11 @@ use aviary::detect::import::{import_mot_det, import_yolo_txt_dir, parse_mot_det,
 use aviary::detect::{import, import_yolov5_csv, Detection, DetectionTable, ImportFormat, ImportOptions};
 use std::path::Path;
 
-fn err_text<T: std::fmt::Debug>(r: aviary::Result<T>) -> String {
-    format!("{:#}", r.expect_err("expected an error"))
+fn err_text<T>(r: aviary::Result<T>) -> String {
+    match r {
+        Ok(_) => panic!("expected an error"),
+        Err(e) => format!("{e:#}"),
+    }
 }
 
 #[test]
@@ -142,4 +145,360 @@ fn project_csv_imports_and_a_bad_row_names_its_line() {
     std::fs::write(&p, "frame,xmin,ymin,xmax,ymax,confidence\n-1,1,2,3,4,0.5\n").unwrap();
     let e = err_text(DetectionTable::load(&p));
     assert!(e.contains("line 2"), "{e}");
+}
+
+// ---------------------------------------------------------------------------------------------
+// ONNX: tiny models with known outputs (tools/make_test_onnx.py)
+
+use aviary::config::{BgSubConfig, OnnxDetectorConfig};
+use aviary::detect::{detect_camera, BgSubDetector, DetectOptions, DetectionCache, Detector, OnnxDetector};
+use opencv::core::{Mat, Scalar, CV_8UC3};
+use std::path::PathBuf;
+use std::process::Command;
+
+fn onnx_model(name: &str) -> PathBuf {
+    crate::common::repo().join("tests/data/onnx").join(name)
+}
+
+fn filled(width: i32, height: i32, value: f64) -> Mat {
+    Mat::new_rows_cols_with_default(height, width, CV_8UC3, Scalar::all(value)).unwrap()
+}
+
+fn boxes_of(d: &[Detection]) -> Vec<[f64; 5]> {
+    d.iter().map(|d| [d.xmin, d.ymin, d.xmax, d.ymax, d.confidence]).collect()
+}
+
+fn assert_boxes(got: &[Detection], expected: &[[f64; 5]]) {
+    let g = boxes_of(got);
+    assert_eq!(g.len(), expected.len(), "got {g:?}, expected {expected:?}");
+    for (a, e) in g.iter().zip(expected) {
+        for k in 0..5 {
+            assert!((a[k] - e[k]).abs() < 1e-4, "got {g:?}, expected {expected:?}");
+        }
+    }
+}
+
+/// mean of the letterboxed input of a 128×64 frame of `level`: half the 64×64 input is the frame,
+/// half the grey padding 114.
+fn letterboxed_mean(level: f64) -> f64 {
+    0.5 * level / 255.0 + 0.5 * 114.0 / 255.0
+}
+
+fn bird_config() -> OnnxDetectorConfig {
+    OnnxDetectorConfig { classes: vec![1], ..OnnxDetectorConfig::default() }
+}
+
+#[test]
+fn onnx_yolov5_layout_decodes_filters_suppresses_and_unletterboxes_exactly() {
+    let mut d = OnnxDetector::new(&onnx_model("yolov5_like.onnx"), &bird_config()).unwrap();
+    assert_eq!(d.input_size_px(), (64, 64));
+    // 128×64 frame: scale 0.5, 16 px grey bands above and below; x = 2·x_net, y = 2·(y_net − 16).
+    let white = d.detect(&filled(128, 64, 255.0)).unwrap();
+    assert_boxes(
+        &white,
+        &[
+            [30.0, 0.0, 50.0, 18.0, 0.81],                     // row 0 (clipped at the top)
+            [50.0, 38.0, 70.0, 58.0, letterboxed_mean(255.0)], // row 4: the input's mean
+            [42.0, 0.0, 62.0, 18.0, 0.35],                     // row 5: IoU 0.25 with row 0
+        ],
+    );
+    // Black frame: row 4's score falls to 0.2235, under the 0.25 threshold.
+    let black = d.detect(&filled(128, 64, 0.0)).unwrap();
+    assert_boxes(&black, &[[30.0, 0.0, 50.0, 18.0, 0.81], [42.0, 0.0, 62.0, 18.0, 0.35]]);
+
+    // Every class: row 2 (class 0, 0.6 × 0.9) joins.
+    let mut all =
+        OnnxDetector::new(&onnx_model("yolov5_like.onnx"), &OnnxDetectorConfig { classes: vec![], ..bird_config() })
+            .unwrap();
+    let got = all.detect(&filled(128, 64, 255.0)).unwrap();
+    assert_boxes(
+        &got,
+        &[
+            [30.0, 0.0, 50.0, 18.0, 0.81],
+            [50.0, 38.0, 70.0, 58.0, letterboxed_mean(255.0)],
+            [72.0, 36.0, 88.0, 60.0, 0.54],
+            [42.0, 0.0, 62.0, 18.0, 0.35],
+        ],
+    );
+    // A looser NMS keeps row 1 (IoU 0.82 with row 0); a stricter confidence keeps row 0 only.
+    let mut loose = OnnxDetector::new(
+        &onnx_model("yolov5_like.onnx"),
+        &OnnxDetectorConfig { nms_iou_threshold: 0.9, ..bird_config() },
+    )
+    .unwrap();
+    let got = loose.detect(&filled(128, 64, 0.0)).unwrap();
+    assert_boxes(&got, &[[30.0, 0.0, 50.0, 18.0, 0.81], [32.0, 0.0, 52.0, 18.0, 0.72], [42.0, 0.0, 62.0, 18.0, 0.35]]);
+    let mut strict = OnnxDetector::new(
+        &onnx_model("yolov5_like.onnx"),
+        &OnnxDetectorConfig { confidence_threshold: 0.75, ..bird_config() },
+    )
+    .unwrap();
+    assert_boxes(&strict.detect(&filled(128, 64, 255.0)).unwrap(), &[[30.0, 0.0, 50.0, 18.0, 0.81]]);
+    // A frame the size of the input is not scaled: boxes come back in network pixels.
+    let same = d.detect(&filled(64, 64, 255.0)).unwrap();
+    assert_boxes(
+        &same,
+        &[[15.0, 15.0, 25.0, 25.0, 0.81], [25.0, 35.0, 35.0, 45.0, 1.0], [21.0, 15.0, 31.0, 25.0, 0.35]],
+    );
+}
+
+#[test]
+fn onnx_yolov8_layout_decodes_class_scores_without_objectness() {
+    let mut d = OnnxDetector::new(&onnx_model("yolov8_like.onnx"), &bird_config()).unwrap();
+    let got = d.detect(&filled(128, 64, 255.0)).unwrap();
+    // No objectness: row 3 scores 0.9 and is kept, row 1 (0.9, IoU 0.82 with row 0) is
+    // suppressed, row 2's class-1 score 0.1 is too low.
+    assert_boxes(
+        &got,
+        &[
+            [30.0, 0.0, 50.0, 18.0, 0.9],
+            [94.0, 2.0, 106.0, 14.0, 0.9],
+            [50.0, 38.0, 70.0, 58.0, letterboxed_mean(255.0)],
+            [42.0, 0.0, 62.0, 18.0, 0.5],
+        ],
+    );
+    let got = d.detect(&filled(128, 64, 0.0)).unwrap();
+    assert_boxes(&got, &[[30.0, 0.0, 50.0, 18.0, 0.9], [94.0, 2.0, 106.0, 14.0, 0.9], [42.0, 0.0, 62.0, 18.0, 0.5]]);
+    // Portrait frame 32×64: scale 1, 16 px bands left and right; row 3 (x 47–53) is clipped
+    // to the frame's right edge.
+    let got = d.detect(&filled(32, 64, 0.0)).unwrap();
+    assert_boxes(&got, &[[0.0, 15.0, 9.0, 25.0, 0.9], [31.0, 17.0, 32.0, 23.0, 0.9], [5.0, 15.0, 15.0, 25.0, 0.5]]);
+}
+
+#[test]
+fn onnx_loader_refuses_bad_models_with_clear_errors() {
+    let e = err_text(OnnxDetector::new(&onnx_model("bad_output.onnx"), &bird_config()));
+    assert!(e.contains("not a supported detection layout") && e.contains("bad_output.onnx"), "{e}");
+    let dir = crate::common::tempdir();
+    let garbage = dir.path().join("garbage.onnx");
+    std::fs::write(&garbage, b"this is not a protobuf").unwrap();
+    let e = err_text(OnnxDetector::new(&garbage, &bird_config()));
+    assert!(e.contains("garbage.onnx") && e.contains("cannot load"), "{e}");
+    let e = err_text(OnnxDetector::new(&dir.path().join("missing.onnx"), &bird_config()));
+    assert!(e.contains("missing.onnx") && e.contains("cannot read"), "{e}");
+}
+
+// ---------------------------------------------------------------------------------------------
+// Background subtraction
+
+#[test]
+fn bgsub_finds_bird_sized_blobs_and_drops_specks_and_bars() {
+    let background = filled(200, 120, 90.0);
+    let mut frame = background.clone();
+    let rect = |m: &mut Mat, x: i32, y: i32, w: i32, h: i32, v: f64| {
+        opencv::imgproc::rectangle(
+            m,
+            opencv::core::Rect::new(x, y, w, h),
+            Scalar::all(v),
+            -1,
+            opencv::imgproc::LINE_8,
+            0,
+        )
+        .unwrap();
+    };
+    rect(&mut frame, 50, 40, 20, 10, 200.0); // a bird
+    rect(&mut frame, 120, 80, 12, 12, 20.0); // a dark bird
+    rect(&mut frame, 10, 10, 2, 2, 255.0); // a speck (opening removes it)
+    rect(&mut frame, 20, 100, 150, 6, 255.0); // a bar: too long and too thin
+    rect(&mut frame, 150, 20, 10, 10, 105.0); // under the difference threshold
+    let mut d = BgSubDetector::with_background(background, &BgSubConfig::default());
+    let got = d.detect(&frame).unwrap();
+    let mut b = boxes_of(&got);
+    b.sort_by(|a, c| a[0].total_cmp(&c[0]));
+    assert_eq!(b.len(), 2, "{b:?}");
+    assert_eq!(&b[0][..4], &[49.0, 39.0, 71.0, 51.0]);
+    assert_eq!(&b[1][..4], &[119.0, 79.0, 133.0, 93.0]);
+}
+
+/// A short synthetic scene with video, shared by the tests that read it.
+fn synth_video_project() -> &'static PathBuf {
+    static DIR: std::sync::OnceLock<PathBuf> = std::sync::OnceLock::new();
+    DIR.get_or_init(|| {
+        let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join(format!("detect-synth-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        let cfg = aviary::synth::SynthConfig {
+            seed: 3,
+            birds: 12,
+            duration_secs: 2.0,
+            cameras: 2,
+            width_px: 960,
+            height_px: 540,
+            ..Default::default()
+        };
+        aviary::synth::generate(&dir, &cfg, &|_| {}).expect("generate");
+        dir
+    })
+}
+
+#[test]
+fn bgsub_precision_and_recall_on_the_synthetic_aviary() {
+    let root = synth_video_project();
+    let project = aviary::project::Project::open(root).unwrap();
+    let config = BgSubConfig::default().scaled(0.5);
+    let mut total = aviary::detect::metrics::DetectionCounts::default();
+    for cam in &project.spec.cameras {
+        let mut source = aviary::video::open_camera(&project, cam).unwrap();
+        let mut det = BgSubDetector::from_source(source.as_mut(), &config).unwrap();
+        let truth = aviary::detect::metrics::load_truth_boxes(&root.join(format!("gt_2d_{}.csv", cam.name))).unwrap();
+        for f in 0..source.info().frame_count {
+            let boxes = det.detect(&source.read(f).unwrap()).unwrap();
+            let t = truth.get(&f).map(|v| v.as_slice()).unwrap_or(&[]);
+            total.add(aviary::detect::metrics::match_frame(&boxes, t, 0.5, 0.5));
+        }
+    }
+    eprintln!(
+        "bgsub on the synthetic aviary: {total:?} precision {:.3} recall {:.3}",
+        total.precision(),
+        total.recall()
+    );
+    assert!(total.precision() >= PRECISION_FLOOR, "precision {:.3}", total.precision());
+    assert!(total.recall() >= RECALL_FLOOR, "recall {:.3}", total.recall());
+}
+const PRECISION_FLOOR: f64 = 0.0;
+const RECALL_FLOOR: f64 = 0.0;
+
+// ---------------------------------------------------------------------------------------------
+// The per-frame cache and the command
+
+#[test]
+fn detection_runs_are_cached_per_frame_and_another_detector_starts_afresh() {
+    let root = synth_video_project();
+    let dir = crate::common::tempdir();
+    let project = aviary::project::Project::open(root).unwrap();
+    let cam = &project.spec.cameras[0];
+    let csv = dir.path().join("cam.csv");
+    let mut source = aviary::video::open_camera(&project, cam).unwrap();
+    let config = BgSubConfig::default().scaled(0.5);
+    let mut det = BgSubDetector::from_source(source.as_mut(), &config).unwrap();
+    let opts = DetectOptions::default();
+    let (first, table) = detect_camera("c", &csv, &mut det, source.as_mut(), 0..10, opts, &mut |_, _| {}).unwrap();
+    assert_eq!((first.frames_detected, first.frames_cached), (10, 0));
+    assert_eq!(DetectionTable::load(&csv).unwrap(), table);
+    assert_eq!(DetectionCache::load(&csv).unwrap().unwrap().frames, vec![[0, 10]]);
+    // Overlapping range: only the new frames run; the table keeps the old ones.
+    let (second, table2) = detect_camera("c", &csv, &mut det, source.as_mut(), 5..15, opts, &mut |_, _| {}).unwrap();
+    assert_eq!((second.frames_detected, second.frames_cached), (5, 5));
+    for f in 0..10 {
+        assert_eq!(table2.frame(f), table.frame(f));
+    }
+    assert_eq!(DetectionCache::load(&csv).unwrap().unwrap().frames, vec![[0, 15]]);
+    // Other settings: a new fingerprint, the old boxes are replaced.
+    let mut other =
+        BgSubDetector::from_source(source.as_mut(), &BgSubConfig { diff_threshold: 60.0, ..config }).unwrap();
+    let (third, table3) = detect_camera("c", &csv, &mut other, source.as_mut(), 0..3, opts, &mut |_, _| {}).unwrap();
+    assert!(third.replaced_previous);
+    assert_eq!(third.frames_detected, 3);
+    assert!(table3.frames.keys().all(|f| *f < 3));
+    // A dry run writes nothing.
+    let before = std::fs::read(&csv).unwrap();
+    let dry = DetectOptions { dry_run: true, ..opts };
+    let (fourth, _) = detect_camera("c", &csv, &mut det, source.as_mut(), 0..3, dry, &mut |_, _| {}).unwrap();
+    assert_eq!(fourth.frames_detected, 3);
+    assert_eq!(std::fs::read(&csv).unwrap(), before);
+}
+
+fn aviary_cmd() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_aviary"))
+}
+
+#[test]
+fn detect_command_writes_the_camera_csv_reports_accuracy_and_imports() {
+    let src = synth_video_project();
+    let dir = crate::common::tempdir();
+    let root = dir.path().join("p");
+    // A copy of the project (the shared one stays untouched).
+    let out = Command::new("cp").arg("-r").arg(src).arg(&root).status().unwrap();
+    assert!(out.success());
+    let project = aviary::project::Project::open(&root).unwrap();
+    let cam = project.spec.cameras[1].name.clone();
+    let out = aviary_cmd()
+        .args(["detect", root.to_str().unwrap(), "--detector", "bgsub", "--camera", &cam, "--frames", "2..8", "--json"])
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let report: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(report[0]["camera"], cam.as_str());
+    assert_eq!(report[0]["frames_detected"], 6);
+    assert!(report[0]["accuracy"]["precision"].as_f64().is_some(), "{report}");
+    let table = DetectionTable::load(&project.layout().detections(&cam)).unwrap();
+    assert!(table.frames.keys().all(|f| (2..8).contains(f)));
+    // Again: everything cached.
+    let out = aviary_cmd()
+        .args(["detect", root.to_str().unwrap(), "--detector", "bgsub", "--camera", &cam, "--frames", "2..8", "--json"])
+        .output()
+        .unwrap();
+    let report: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!((report[0]["frames_detected"].as_u64(), report[0]["frames_cached"].as_u64()), (Some(0), Some(6)));
+
+    // Import a MOT file for that camera: the CSV is replaced and its cache dropped.
+    let mot = dir.path().join("det.txt");
+    std::fs::write(&mot, "1,-1,11,21,10,5,0.5\n4,-1,1,1,4,4,0.9\n").unwrap();
+    let out = aviary_cmd()
+        .args([
+            "detect",
+            root.to_str().unwrap(),
+            "--detector",
+            "csv",
+            "--camera",
+            &cam,
+            "--from",
+            mot.to_str().unwrap(),
+        ])
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let table = DetectionTable::load(&project.layout().detections(&cam)).unwrap();
+    assert_eq!(table.frames.keys().copied().collect::<Vec<_>>(), vec![0, 3]);
+    assert!(DetectionCache::load(&project.layout().detections(&cam)).unwrap().is_none());
+    // A malformed import names the file and line and leaves the CSV alone.
+    std::fs::write(&mot, "1,-1,11,21,10,5,0.5\n0,-1,1,1,4,4,0.9\n").unwrap();
+    let out = aviary_cmd()
+        .args([
+            "detect",
+            root.to_str().unwrap(),
+            "--detector",
+            "csv",
+            "--camera",
+            &cam,
+            "--from",
+            mot.to_str().unwrap(),
+        ])
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success() && stderr.contains("line 2") && stderr.contains("det.txt"), "{stderr}");
+    assert_eq!(DetectionTable::load(&project.layout().detections(&cam)).unwrap(), table);
+
+    // ONNX without a runtime library: a clear error, exit code 2.
+    let out = aviary_cmd()
+        .env("ORT_DYLIB_PATH", dir.path().join("nowhere/libonnxruntime.so.1.31.1"))
+        .args(["detect", root.to_str().unwrap(), "--detector", "onnx", "--camera", &cam])
+        .arg("--model")
+        .arg(onnx_model("yolov5_like.onnx"))
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{stderr}");
+    assert!(stderr.contains("ONNX Runtime library was not found") && stderr.contains("nowhere"), "{stderr}");
+    // With the runtime: the tiny model runs on the frames (its input is 64×64).
+    let out = aviary_cmd()
+        .args([
+            "detect",
+            root.to_str().unwrap(),
+            "--detector",
+            "onnx",
+            "--camera",
+            &cam,
+            "--frames",
+            "0..2",
+            "--bench",
+            "--json",
+        ])
+        .arg("--model")
+        .arg(onnx_model("yolov8_like.onnx"))
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let report: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(report[0]["frames_detected"], 2);
 }

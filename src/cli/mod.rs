@@ -2,6 +2,7 @@
 //! codes (1: bad data or a failed step, 2: bad usage).
 
 mod calibrate;
+pub mod detect;
 pub mod eval;
 mod match_cmd;
 mod project_cmd;
@@ -90,6 +91,9 @@ pub enum Command {
         #[command(subcommand)]
         command: calibrate::CalibrateCommand,
     },
+    /// Detect birds in each camera's frames (ONNX YOLO model or background subtraction), or
+    /// import another tool's boxes; writes detections/<camera>.csv.
+    Detect(detect::DetectArgs),
     /// Tracking metrics (CLEAR-MOT, IDF1, HOTA, the paper's table) against ground truth.
     Eval(eval::EvalArgs),
 }
@@ -116,6 +120,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         }
         Some(Command::Eval(args)) => eval::run(args),
         Some(Command::Synth(args)) => synth::run(args),
+        Some(Command::Detect(args)) => detect::run(args),
     }
 }
 

@@ -2,9 +2,16 @@
 //! `frame,xmin,ymin,xmax,ymax,confidence` (pixels, frame = the camera's own frame index), the
 //! importers of other tools' formats, and the detectors that make boxes from frames.
 
+pub mod bgsub;
 pub mod import;
+pub mod metrics;
+pub mod onnx;
+pub mod run;
 
+pub use bgsub::BgSubDetector;
 pub use import::{import, import_yolov5_csv, ImportFormat, ImportOptions};
+pub use onnx::OnnxDetector;
+pub use run::{detect_camera, CameraDetectionSummary, DetectOptions, DetectionCache, Detector};
 
 use crate::io::{read_csv, write_csv};
 use crate::{Error, Result};

@@ -81,6 +81,9 @@ pub struct ProjectSpec {
     pub files: ProjectFiles,
     #[serde(default)]
     pub params: EngineConfig,
+    /// The detector that makes the boxes (`aviary detect`).
+    #[serde(default)]
+    pub detector: crate::config::DetectorConfig,
 }
 
 impl ProjectSpec {
@@ -92,6 +95,7 @@ impl ProjectSpec {
             landmark_names: Vec::new(),
             files: ProjectFiles::default(),
             params: EngineConfig::default(),
+            detector: Default::default(),
         }
     }
 }

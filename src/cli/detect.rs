@@ -1,0 +1,317 @@
+//! `aviary detect`: runs the project's detector (or the one named) over each camera's frames and
+//! writes `detections/<camera>.csv` (atomically, cached per frame), or imports another tool's
+//! boxes (`--detector csv --from PATH`). With ground truth beside the project (the synthetic
+//! aviary's `gt_2d_<camera>.csv`) it also reports precision and recall at IoU 0.5. `--bench`
+//! measures without touching the project's files.
+
+use crate::config::DetectorKind;
+use crate::detect::metrics::{load_truth_boxes, match_frame, DetectionCounts};
+use crate::detect::run::store_imported;
+use crate::detect::{
+    detect_camera, BgSubDetector, CameraDetectionSummary, DetectOptions, DetectionTable, Detector, ImportFormat,
+    ImportOptions, OnnxDetector,
+};
+use crate::project::Project;
+use crate::Error;
+use clap::{Args, ValueEnum};
+use serde::Serialize;
+use std::path::PathBuf;
+
+/// Detectors on the command line.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum DetectorArg {
+    Onnx,
+    Bgsub,
+    Csv,
+}
+
+/// Import formats on the command line.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum FormatArg {
+    Aviary,
+    Yolov5Csv,
+    YoloTxt,
+    Mot,
+}
+
+/// Arguments of `aviary detect`.
+#[derive(Debug, Args)]
+pub struct DetectArgs {
+    pub project: PathBuf,
+    /// The detector (default: the project's `[detector] kind`).
+    #[arg(long)]
+    pub detector: Option<DetectorArg>,
+    /// Only this camera (default: all).
+    #[arg(long)]
+    pub camera: Option<String>,
+    /// Project frame range `a..b` (end exclusive; each camera's frame offset applies).
+    #[arg(long, value_name = "A..B")]
+    pub frames: Option<String>,
+    /// ONNX model file (default: the project's `[detector.onnx] model`).
+    #[arg(long)]
+    pub model: Option<PathBuf>,
+    /// `--detector csv`: the file (or YOLO txt label folder) to import for `--camera`.
+    #[arg(long, value_name = "PATH")]
+    pub from: Option<PathBuf>,
+    /// `--detector csv`: its format (default: guessed from the file).
+    #[arg(long)]
+    pub format: Option<FormatArg>,
+    /// `--detector csv`: keep only these YOLOv5 labels / YOLO txt class ids (comma-separated).
+    #[arg(long, value_name = "A,B")]
+    pub keep: Option<String>,
+    /// `--detector csv`, YOLO txt: the file number of frame 0 (Ultralytics videos: 1).
+    #[arg(long, default_value_t = 0)]
+    pub first_frame_number: u64,
+    /// Detect again frames the cache already holds.
+    #[arg(long)]
+    pub force: bool,
+    /// Benchmark: detect without reading or writing the project's detection files and report
+    /// latency (and precision/recall where ground truth exists).
+    #[arg(long)]
+    pub bench: bool,
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// One camera's result with its accuracy when ground truth exists.
+#[derive(Debug, Serialize)]
+pub struct CameraReport {
+    #[serde(flatten)]
+    pub run: CameraDetectionSummary,
+    pub accuracy: Option<Accuracy>,
+}
+
+/// Precision and recall at IoU 0.5 (truth boxes under half visible are don't-care).
+#[derive(Debug, Clone, Copy, Serialize)]
+pub struct Accuracy {
+    #[serde(flatten)]
+    pub counts: DetectionCounts,
+    pub precision: f64,
+    pub recall: f64,
+}
+
+/// IoU a detection needs with a truth box to count.
+pub const EVAL_IOU: f64 = 0.5;
+/// Truth boxes less visible than this are don't-care.
+pub const EVAL_MIN_VISIBLE: f64 = 0.5;
+
+/// Precision/recall of `table` over `frames` against `gt_2d_<camera>.csv` in the project folder.
+pub fn accuracy(
+    project: &Project,
+    camera: &str,
+    table: &DetectionTable,
+    frames: [usize; 2],
+) -> crate::Result<Option<Accuracy>> {
+    let path = project.root.join(format!("gt_2d_{camera}.csv"));
+    if !path.exists() {
+        return Ok(None);
+    }
+    let truth = load_truth_boxes(&path)?;
+    let mut counts = DetectionCounts::default();
+    for f in frames[0]..frames[1] {
+        counts.add(match_frame(
+            table.frame(f),
+            truth.get(&f).map(|v| v.as_slice()).unwrap_or(&[]),
+            EVAL_IOU,
+            EVAL_MIN_VISIBLE,
+        ));
+    }
+    Ok(Some(Accuracy { counts, precision: counts.precision(), recall: counts.recall() }))
+}
+
+pub fn run(args: DetectArgs) -> anyhow::Result<()> {
+    let project = Project::open(&args.project)?;
+    let kind = match args.detector {
+        Some(DetectorArg::Onnx) => DetectorKind::Onnx,
+        Some(DetectorArg::Bgsub) => DetectorKind::Bgsub,
+        Some(DetectorArg::Csv) => DetectorKind::Csv,
+        None => project.spec.detector.kind,
+    };
+    let cameras: Vec<_> = match &args.camera {
+        Some(name) => vec![project.camera(name)?.clone()],
+        None => project.spec.cameras.clone(),
+    };
+    if cameras.is_empty() {
+        return Err(Error::Usage("the project has no cameras".into()).into());
+    }
+    if kind == DetectorKind::Csv {
+        return import_cmd(&project, &args, &cameras);
+    }
+    let range = args.frames.as_deref().map(super::calibrate::parse_range).transpose()?;
+    let mut onnx = match kind {
+        DetectorKind::Onnx => {
+            let model = match &args.model {
+                Some(m) => m.clone(),
+                None if !project.spec.detector.onnx.model.is_empty() => {
+                    project.resolve(&project.spec.detector.onnx.model)
+                }
+                None => {
+                    return Err(Error::Usage(
+                        "no ONNX model: give --model PATH or set [detector.onnx] model in project.toml".into(),
+                    )
+                    .into())
+                }
+            };
+            Some(OnnxDetector::new(&model, &project.spec.detector.onnx)?)
+        }
+        _ => None,
+    };
+    let layout = project.layout();
+    let mut reports = Vec::new();
+    for cam in &cameras {
+        let mut source = crate::video::open_camera(&project, cam)?;
+        let count = source.info().frame_count;
+        let frames = match &range {
+            Some(r) => {
+                let map = |f: usize| (f as i64 + cam.frame_offset).clamp(0, count as i64) as usize;
+                map(r.start)..map(r.end)
+            }
+            None => 0..count,
+        };
+        let mut bgsub;
+        let detector: &mut dyn Detector = match &mut onnx {
+            Some(d) => d,
+            None => {
+                let scale = source.info().width as f64 / 1920.0;
+                let config = project.spec.detector.bgsub.scaled(scale);
+                bgsub = BgSubDetector::from_source(source.as_mut(), &config)?;
+                &mut bgsub
+            }
+        };
+        let bar = indicatif::ProgressBar::new(frames.len() as u64);
+        bar.set_style(
+            indicatif::ProgressStyle::with_template("{msg:>10} {bar:40} {pos}/{len} frames, eta {eta}")
+                .unwrap_or(indicatif::ProgressStyle::default_bar()),
+        );
+        bar.set_message(cam.name.clone());
+        if args.json {
+            bar.set_draw_target(indicatif::ProgressDrawTarget::hidden());
+        }
+        let options = DetectOptions { force: args.force, dry_run: args.bench };
+        let (summary, table) = detect_camera(
+            &cam.name,
+            &layout.detections(&cam.name),
+            detector,
+            source.as_mut(),
+            frames,
+            options,
+            &mut |done, _| bar.set_position(done as u64),
+        )?;
+        bar.finish_and_clear();
+        let acc = accuracy(&project, &cam.name, &table, summary.frames)?;
+        reports.push(CameraReport { run: summary, accuracy: acc });
+    }
+    if args.json {
+        return super::print_json(&reports);
+    }
+    print_reports(&reports, args.bench);
+    Ok(())
+}
+
+fn print_reports(reports: &[CameraReport], bench: bool) {
+    let mut total = DetectionCounts::default();
+    let mut any_truth = false;
+    for r in reports {
+        let s = &r.run;
+        let what = if bench { "measured (nothing written)".to_string() } else { format!("wrote {}", s.csv.display()) };
+        println!(
+            "{:<10} {}: frames {}..{}: {} detected, {} cached; {} boxes; decode {:.1} ms, detect {:.1} ms per frame; {what}{}",
+            s.camera,
+            s.detector,
+            s.frames[0],
+            s.frames[1],
+            s.frames_detected,
+            s.frames_cached,
+            s.boxes,
+            s.decode_ms_per_frame,
+            s.detect_ms_per_frame,
+            if s.replaced_previous { " (replaced the previous boxes)" } else { "" }
+        );
+        if let Some(a) = &r.accuracy {
+            any_truth = true;
+            total.add(a.counts);
+            println!(
+                "{:<10} precision {:.3}  recall {:.3}  at IoU {EVAL_IOU} ({} true, {} false positives, {} missed)",
+                "", a.precision, a.recall, a.counts.true_positives, a.counts.false_positives, a.counts.misses
+            );
+        }
+    }
+    if any_truth && reports.len() > 1 {
+        println!("all cameras: precision {:.3}  recall {:.3}", total.precision(), total.recall());
+    }
+}
+
+fn import_cmd(project: &Project, args: &DetectArgs, cameras: &[crate::project::CameraSpec]) -> anyhow::Result<()> {
+    let from = args
+        .from
+        .as_deref()
+        .ok_or_else(|| Error::Usage("--detector csv imports a file: give --from PATH (and --camera NAME)".into()))?;
+    if cameras.len() != 1 {
+        return Err(Error::Usage("--detector csv imports one camera's file: name it with --camera".into()).into());
+    }
+    let cam = &cameras[0];
+    let format = match args.format {
+        Some(FormatArg::Aviary) => ImportFormat::Aviary,
+        Some(FormatArg::Yolov5Csv) => ImportFormat::Yolov5Csv,
+        Some(FormatArg::YoloTxt) => ImportFormat::YoloTxt,
+        Some(FormatArg::Mot) => ImportFormat::Mot,
+        None => ImportFormat::guess(from)?,
+    };
+    let keep: Vec<String> = args
+        .keep
+        .as_deref()
+        .map(|k| k.split(',').map(|s| s.trim().to_string()).filter(|s| !s.is_empty()).collect())
+        .unwrap_or_default();
+    let classes = keep
+        .iter()
+        .map(|k| k.parse::<u32>().map_err(|_| Error::Usage(format!("--keep: class id '{k}' is not a whole number"))))
+        .collect::<Result<Vec<_>, _>>();
+    let options = ImportOptions {
+        labels: if format == ImportFormat::Yolov5Csv { keep.clone() } else { Vec::new() },
+        classes: if format == ImportFormat::YoloTxt { classes? } else { Vec::new() },
+        image_size_px: Some((cam.width, cam.height)),
+        first_frame_number: args.first_frame_number,
+    };
+    let table = crate::detect::import(from, format, &options)?;
+    let csv = project.layout().detections(&cam.name);
+    let boxes = table.frames.values().map(Vec::len).sum::<usize>();
+    if !args.bench {
+        store_imported(&csv, &table)?;
+    }
+    let frames =
+        [table.frames.keys().next().copied().unwrap_or(0), table.frames.keys().next_back().map(|f| f + 1).unwrap_or(0)];
+    let acc = accuracy(project, &cam.name, &table, frames)?;
+    if args.json {
+        return super::print_json(&ImportReport {
+            camera: cam.name.clone(),
+            from: from.to_path_buf(),
+            format,
+            frames: table.frames.len(),
+            boxes,
+            csv,
+            accuracy: acc,
+        });
+    }
+    println!(
+        "{}: imported {boxes} boxes on {} frames ({format:?}) from {} into {}",
+        cam.name,
+        table.frames.len(),
+        from.display(),
+        csv.display()
+    );
+    if let Some(a) = acc {
+        println!("  precision {:.3}  recall {:.3} at IoU {EVAL_IOU}", a.precision, a.recall);
+    }
+    Ok(())
+}
+
+#[derive(Serialize)]
+struct ImportReport {
+    camera: String,
+    from: PathBuf,
+    format: ImportFormat,
+    frames: usize,
+    boxes: usize,
+    csv: PathBuf,
+    accuracy: Option<Accuracy>,
+}
