@@ -407,7 +407,8 @@ pub struct BgSubConfig {
     /// half the video) vanishes from the background; one that stays longer becomes background.
     pub background_frames: usize,
     /// A pixel is foreground when its largest colour-channel difference from the background
-    /// exceeds this, grey levels (0–255). Default 30 (above H.264 noise on the synthetic aviary).
+    /// exceeds this, grey levels (0–255). Default 15: on the synthetic aviary (H.264) 15 gave
+    /// precision 0.72 against 0.39 with 30 (a dull bird falls apart at 30) and 0.70 with 10.
     pub diff_threshold: f64,
     /// Morphological opening (removes specks), side of the square kernel, pixels; 0 skips it.
     /// Default 3.
@@ -425,6 +426,10 @@ pub struct BgSubConfig {
     /// A box longer than this many times its width (or the reverse) is dropped (bars, cables
     /// moving in the wind). Default 5.
     pub max_aspect: f64,
+    /// Components whose boxes come closer than this are one bird (a bird whose middle matches
+    /// the background falls apart into pieces), pixels; 0 merges only overlapping boxes.
+    /// Default 8. The size and aspect filters apply to the merged boxes.
+    pub merge_gap_px: f64,
     /// Boxes grow by this on every side, pixels (the mask misses the bird's low-contrast rim).
     /// Default 1.
     pub box_padding_px: f64,
@@ -434,13 +439,14 @@ impl Default for BgSubConfig {
     fn default() -> Self {
         Self {
             background_frames: 25,
-            diff_threshold: 30.0,
+            diff_threshold: 15.0,
             open_px: 3,
             close_px: 7,
             min_area_px: 20,
             min_side_px: 6.0,
             max_side_px: 160.0,
             max_aspect: 5.0,
+            merge_gap_px: 8.0,
             box_padding_px: 1.0,
         }
     }

@@ -238,7 +238,7 @@ fn onnx_yolov5_layout_decodes_filters_suppresses_and_unletterboxes_exactly() {
     let same = d.detect(&filled(64, 64, 255.0)).unwrap();
     assert_boxes(
         &same,
-        &[[15.0, 15.0, 25.0, 25.0, 0.81], [25.0, 35.0, 35.0, 45.0, 1.0], [21.0, 15.0, 31.0, 25.0, 0.35]],
+        &[[25.0, 35.0, 35.0, 45.0, 1.0], [15.0, 15.0, 25.0, 25.0, 0.81], [21.0, 15.0, 31.0, 25.0, 0.35]],
     );
 }
 
@@ -300,7 +300,7 @@ fn bgsub_finds_bird_sized_blobs_and_drops_specks_and_bars() {
     rect(&mut frame, 120, 80, 12, 12, 20.0); // a dark bird
     rect(&mut frame, 10, 10, 2, 2, 255.0); // a speck (opening removes it)
     rect(&mut frame, 20, 100, 150, 6, 255.0); // a bar: too long and too thin
-    rect(&mut frame, 150, 20, 10, 10, 105.0); // under the difference threshold
+    rect(&mut frame, 150, 20, 10, 10, 100.0); // under the difference threshold (15)
     let mut d = BgSubDetector::with_background(background, &BgSubConfig::default());
     let got = d.detect(&frame).unwrap();
     let mut b = boxes_of(&got);
@@ -332,30 +332,41 @@ fn synth_video_project() -> &'static PathBuf {
 
 #[test]
 fn bgsub_precision_and_recall_on_the_synthetic_aviary() {
+    // 2 cameras × 60 frames at 960×540, 12 birds (seed 3), IoU 0.5, boxes under half visible
+    // don't-care. Most birds perch through the 2 s scene and so belong to the median background:
+    // recall over all birds is low by design; over moving birds it is what the detector offers.
+    // Measured: all birds precision 0.721, recall 0.239; moving birds recall 0.681.
+    use aviary::detect::metrics::{load_bird_states, load_truth_boxes, match_frame, match_frame_counting, TruthBox};
     let root = synth_video_project();
     let project = aviary::project::Project::open(root).unwrap();
     let config = BgSubConfig::default().scaled(0.5);
-    let mut total = aviary::detect::metrics::DetectionCounts::default();
+    let states = load_bird_states(&root.join("gt_3d.csv")).unwrap();
+    let mut all = aviary::detect::metrics::DetectionCounts::default();
+    let mut moving = all;
     for cam in &project.spec.cameras {
         let mut source = aviary::video::open_camera(&project, cam).unwrap();
         let mut det = BgSubDetector::from_source(source.as_mut(), &config).unwrap();
-        let truth = aviary::detect::metrics::load_truth_boxes(&root.join(format!("gt_2d_{}.csv", cam.name))).unwrap();
+        let truth = load_truth_boxes(&root.join(format!("gt_2d_{}.csv", cam.name))).unwrap();
         for f in 0..source.info().frame_count {
             let boxes = det.detect(&source.read(f).unwrap()).unwrap();
             let t = truth.get(&f).map(|v| v.as_slice()).unwrap_or(&[]);
-            total.add(aviary::detect::metrics::match_frame(&boxes, t, 0.5, 0.5));
+            all.add(match_frame(&boxes, t, 0.5, 0.5));
+            let counted =
+                |b: &TruthBox| b.visible_fraction >= 0.5 && states.get(&(f, b.bird_id)).is_some_and(|s| s != "perched");
+            moving.add(match_frame_counting(&boxes, t, 0.5, &counted));
         }
     }
     eprintln!(
-        "bgsub on the synthetic aviary: {total:?} precision {:.3} recall {:.3}",
-        total.precision(),
-        total.recall()
+        "bgsub on the synthetic aviary: all {all:?} precision {:.3} recall {:.3}; moving {moving:?} recall {:.3}",
+        all.precision(),
+        all.recall(),
+        moving.recall()
     );
-    assert!(total.precision() >= PRECISION_FLOOR, "precision {:.3}", total.precision());
-    assert!(total.recall() >= RECALL_FLOOR, "recall {:.3}", total.recall());
+    assert!(moving.true_positives + moving.misses > 100, "too few moving birds to measure: {moving:?}");
+    assert!(all.precision() >= 0.65, "precision {:.3}", all.precision());
+    assert!(all.recall() >= 0.2, "recall {:.3}", all.recall());
+    assert!(moving.recall() >= 0.6, "moving-bird recall {:.3}", moving.recall());
 }
-const PRECISION_FLOOR: f64 = 0.0;
-const RECALL_FLOOR: f64 = 0.0;
 
 // ---------------------------------------------------------------------------------------------
 // The per-frame cache and the command

@@ -5,7 +5,7 @@
 //! measures without touching the project's files.
 
 use crate::config::DetectorKind;
-use crate::detect::metrics::{load_truth_boxes, match_frame, DetectionCounts};
+use crate::detect::metrics::{load_bird_states, load_truth_boxes, match_frame, match_frame_counting, DetectionCounts};
 use crate::detect::run::store_imported;
 use crate::detect::{
     detect_camera, BgSubDetector, CameraDetectionSummary, DetectOptions, DetectionTable, Detector, ImportFormat,
@@ -88,6 +88,18 @@ pub struct Accuracy {
     pub counts: DetectionCounts,
     pub precision: f64,
     pub recall: f64,
+    /// The same with perched birds as don't-care (when `gt_3d.csv` gives the birds' states):
+    /// what a detector that needs motion can reach.
+    pub moving: Option<MovingAccuracy>,
+}
+
+/// Precision and recall counting moving (not perched) birds only.
+#[derive(Debug, Clone, Copy, Serialize)]
+pub struct MovingAccuracy {
+    #[serde(flatten)]
+    pub counts: DetectionCounts,
+    pub precision: f64,
+    pub recall: f64,
 }
 
 /// IoU a detection needs with a truth box to count.
@@ -107,16 +119,26 @@ pub fn accuracy(
         return Ok(None);
     }
     let truth = load_truth_boxes(&path)?;
+    let states_path = project.root.join("gt_3d.csv");
+    let states = if states_path.exists() { Some(load_bird_states(&states_path)?) } else { None };
     let mut counts = DetectionCounts::default();
+    let mut moving = DetectionCounts::default();
     for f in frames[0]..frames[1] {
-        counts.add(match_frame(
-            table.frame(f),
-            truth.get(&f).map(|v| v.as_slice()).unwrap_or(&[]),
-            EVAL_IOU,
-            EVAL_MIN_VISIBLE,
-        ));
+        let t = truth.get(&f).map(|v| v.as_slice()).unwrap_or(&[]);
+        counts.add(match_frame(table.frame(f), t, EVAL_IOU, EVAL_MIN_VISIBLE));
+        if let Some(states) = &states {
+            let counted = |b: &crate::detect::metrics::TruthBox| {
+                b.visible_fraction >= EVAL_MIN_VISIBLE && states.get(&(f, b.bird_id)).is_some_and(|s| s != "perched")
+            };
+            moving.add(match_frame_counting(table.frame(f), t, EVAL_IOU, &counted));
+        }
     }
-    Ok(Some(Accuracy { counts, precision: counts.precision(), recall: counts.recall() }))
+    let moving = states.is_some().then(|| MovingAccuracy {
+        counts: moving,
+        precision: moving.precision(),
+        recall: moving.recall(),
+    });
+    Ok(Some(Accuracy { counts, precision: counts.precision(), recall: counts.recall(), moving }))
 }
 
 pub fn run(args: DetectArgs) -> anyhow::Result<()> {
@@ -210,6 +232,7 @@ pub fn run(args: DetectArgs) -> anyhow::Result<()> {
 
 fn print_reports(reports: &[CameraReport], bench: bool) {
     let mut total = DetectionCounts::default();
+    let mut moving_total = DetectionCounts::default();
     let mut any_truth = false;
     for r in reports {
         let s = &r.run;
@@ -234,10 +257,23 @@ fn print_reports(reports: &[CameraReport], bench: bool) {
                 "{:<10} precision {:.3}  recall {:.3}  at IoU {EVAL_IOU} ({} true, {} false positives, {} missed)",
                 "", a.precision, a.recall, a.counts.true_positives, a.counts.false_positives, a.counts.misses
             );
+            if let Some(m) = &a.moving {
+                moving_total.add(m.counts);
+                println!(
+                    "{:<10} moving birds only (perched ones don't-care): precision {:.3}  recall {:.3}",
+                    "", m.precision, m.recall
+                );
+            }
         }
     }
     if any_truth && reports.len() > 1 {
-        println!("all cameras: precision {:.3}  recall {:.3}", total.precision(), total.recall());
+        println!(
+            "all cameras: precision {:.3}  recall {:.3}; moving birds: precision {:.3}  recall {:.3}",
+            total.precision(),
+            total.recall(),
+            moving_total.precision(),
+            moving_total.recall()
+        );
     }
 }
 

@@ -42,6 +42,7 @@ impl BgSubConfig {
             min_side_px: self.min_side_px * factor,
             max_side_px: self.max_side_px * factor,
             box_padding_px: self.box_padding_px * factor,
+            merge_gap_px: self.merge_gap_px * factor,
             ..self.clone()
         }
     }
@@ -178,12 +179,18 @@ impl Detector for BgSubDetector {
         let n = imgproc::connected_components_with_stats(&mask, &mut labels, &mut stats, &mut centroids, 8, CV_32S)?;
         let c = &self.config;
         let (w, h) = (image.cols() as f64, image.rows() as f64);
-        let mut out = Vec::new();
+        // Components as boxes [left, top, right, bottom] with their foreground area.
+        let mut blobs: Vec<([f64; 4], f64)> = Vec::with_capacity(n.max(1) as usize - 1);
         for label in 1..n {
             let stat = |k: i32| -> Result<f64> { Ok(*stats.at_2d::<i32>(label, k)? as f64) };
             let (left, top) = (stat(imgproc::CC_STAT_LEFT)?, stat(imgproc::CC_STAT_TOP)?);
             let (bw, bh) = (stat(imgproc::CC_STAT_WIDTH)?, stat(imgproc::CC_STAT_HEIGHT)?);
-            let area = stat(imgproc::CC_STAT_AREA)?;
+            blobs.push(([left, top, left + bw, top + bh], stat(imgproc::CC_STAT_AREA)?));
+        }
+        let blobs = merge_close(blobs, c.merge_gap_px);
+        let mut out = Vec::new();
+        for ([left, top, right, bottom], area) in blobs {
+            let (bw, bh) = (right - left, bottom - top);
             let long = bw.max(bh);
             if area < c.min_area_px as f64 || long < c.min_side_px || long > c.max_side_px {
                 continue;
@@ -202,5 +209,29 @@ impl Detector for BgSubDetector {
         }
         out.sort_by(|a, b| b.confidence.total_cmp(&a.confidence));
         Ok(out)
+    }
+}
+
+/// Joins boxes closer than `gap` (on both axes) until none are, summing their areas.
+fn merge_close(mut blobs: Vec<([f64; 4], f64)>, gap: f64) -> Vec<([f64; 4], f64)> {
+    let near =
+        |a: &[f64; 4], b: &[f64; 4]| a[0] - gap < b[2] && b[0] - gap < a[2] && a[1] - gap < b[3] && b[1] - gap < a[3];
+    loop {
+        let mut merged_any = false;
+        let mut out: Vec<([f64; 4], f64)> = Vec::with_capacity(blobs.len());
+        for (b, area) in blobs {
+            match out.iter_mut().find(|(o, _)| near(o, &b)) {
+                Some((o, oa)) => {
+                    *o = [o[0].min(b[0]), o[1].min(b[1]), o[2].max(b[2]), o[3].max(b[3])];
+                    *oa += area;
+                    merged_any = true;
+                }
+                None => out.push((b, area)),
+            }
+        }
+        blobs = out;
+        if !merged_any {
+            return blobs;
+        }
     }
 }

@@ -28,13 +28,24 @@ pub fn load_truth_boxes(path: &Path) -> Result<BTreeMap<usize, Vec<TruthBox>>> {
     #[derive(Deserialize)]
     struct Row {
         frame: usize,
-        #[serde(flatten)]
-        b: TruthBox,
+        bird_id: u32,
+        xmin: f64,
+        ymin: f64,
+        xmax: f64,
+        ymax: f64,
+        visible_fraction: f64,
     }
     let rows: Vec<Row> = read_csv(path)?;
     let mut out: BTreeMap<usize, Vec<TruthBox>> = BTreeMap::new();
     for r in rows {
-        out.entry(r.frame).or_default().push(r.b);
+        out.entry(r.frame).or_default().push(TruthBox {
+            bird_id: r.bird_id,
+            xmin: r.xmin,
+            ymin: r.ymin,
+            xmax: r.xmax,
+            ymax: r.ymax,
+            visible_fraction: r.visible_fraction,
+        });
     }
     Ok(out)
 }
@@ -92,6 +103,17 @@ pub fn match_frame(
     iou_threshold: f64,
     min_visible: f64,
 ) -> DetectionCounts {
+    match_frame_counting(detections, truth, iou_threshold, &|t: &TruthBox| t.visible_fraction >= min_visible)
+}
+
+/// As [`match_frame`], with the truth boxes that count chosen by `counted` (the others are
+/// don't-care).
+pub fn match_frame_counting(
+    detections: &[Detection],
+    truth: &[TruthBox],
+    iou_threshold: f64,
+    counted: &dyn Fn(&TruthBox) -> bool,
+) -> DetectionCounts {
     let mut order: Vec<usize> = (0..detections.len()).collect();
     order.sort_by(|&a, &b| detections[b].confidence.total_cmp(&detections[a].confidence));
     let tb = |t: &TruthBox| [t.xmin, t.ymin, t.xmax, t.ymax];
@@ -108,13 +130,26 @@ pub fn match_frame(
         match best {
             Some((k, _)) => {
                 taken[k] = true;
-                if truth[k].visible_fraction >= min_visible {
+                if counted(&truth[k]) {
                     counts.true_positives += 1;
                 }
             }
             None => counts.false_positives += 1,
         }
     }
-    counts.misses = truth.iter().zip(&taken).filter(|(t, taken)| !**taken && t.visible_fraction >= min_visible).count();
+    counts.misses = truth.iter().zip(&taken).filter(|(t, taken)| !**taken && counted(t)).count();
     counts
+}
+
+/// The synthetic aviary's bird states per frame (`gt_3d.csv`: `frame,bird_id,x,y,z,state`):
+/// (frame, bird_id) → "perched", "flying", "hopping"…
+pub fn load_bird_states(path: &Path) -> Result<std::collections::HashMap<(usize, u32), String>> {
+    #[derive(Deserialize)]
+    struct Row {
+        frame: usize,
+        bird_id: u32,
+        state: String,
+    }
+    let rows: Vec<Row> = read_csv(path)?;
+    Ok(rows.into_iter().map(|r| ((r.frame, r.bird_id), r.state)).collect())
 }
