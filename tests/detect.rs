@@ -152,7 +152,7 @@ fn project_csv_imports_and_a_bad_row_names_its_line() {
 
 use aviary::config::{BgSubConfig, OnnxDetectorConfig};
 use aviary::detect::{detect_camera, BgSubDetector, DetectOptions, DetectionCache, Detector, OnnxDetector};
-use opencv::core::{Mat, Scalar, CV_8UC3};
+use opencv::core::{Mat, MatTraitConst, Scalar, CV_8UC3};
 use std::path::PathBuf;
 use std::process::Command;
 
@@ -512,4 +512,65 @@ fn detect_command_writes_the_camera_csv_reports_accuracy_and_imports() {
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     let report: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     assert_eq!(report[0]["frames_detected"], 2);
+}
+
+// ---------------------------------------------------------------------------------------------
+// Annotations and the Ultralytics dataset export
+
+#[test]
+fn annotations_export_as_an_ultralytics_dataset_whose_labels_read_back() {
+    use aviary::detect::dataset::{export_dataset, sample_annotations, sample_frames, Annotations, ExportOptions};
+    assert_eq!(sample_frames(60, 4), vec![7, 22, 37, 52]);
+    assert_eq!(sample_frames(3, 10), vec![0, 1, 2]);
+    let src = synth_video_project();
+    let dir = crate::common::tempdir();
+    let root = dir.path().join("p");
+    assert!(Command::new("cp").arg("-r").arg(src).arg(&root).status().unwrap().success());
+    let project = aviary::project::Project::open(&root).unwrap();
+    let added = sample_annotations(&project, 10).unwrap();
+    assert!(added.iter().all(|(_, k)| *k == 10), "{added:?}");
+    // A second sampling keeps the frames (and any corrections) already there.
+    let cam = &project.spec.cameras[0].name;
+    let path = Annotations::path(&project, cam);
+    let mut a = Annotations::load(&path).unwrap();
+    a.frames.insert(3, vec![]);
+    a.frames.insert(7, vec![[10.0, 20.0, 30.0, 50.0]]);
+    a.save(&path).unwrap();
+    sample_annotations(&project, 10).unwrap();
+    let a = Annotations::load(&path).unwrap();
+    assert_eq!(a.frames[&7], vec![[10.0, 20.0, 30.0, 50.0]]);
+    assert_eq!(a.frames.len(), 11);
+
+    let out = dir.path().join("dataset");
+    let s = export_dataset(&project, &out, &ExportOptions { val_fraction: 0.3, ..Default::default() }).unwrap();
+    assert_eq!(s.train_images + s.val_images, 21);
+    assert!(s.val_images >= 1 && s.train_images >= 1, "{s:?}");
+    let yaml = std::fs::read_to_string(out.join("data.yaml")).unwrap();
+    assert!(yaml.contains("train: images/train") && yaml.contains("val: images/val") && yaml.contains("0: bird"));
+    // Every label file has its image, and the labels read back as the annotated boxes.
+    let mut boxes = 0;
+    for split in ["train", "val"] {
+        for entry in std::fs::read_dir(out.join("labels").join(split)).unwrap() {
+            let p = entry.unwrap().path();
+            let stem = p.file_stem().unwrap().to_str().unwrap().to_string();
+            let image = out.join("images").join(split).join(format!("{stem}.jpg"));
+            let img = opencv::imgcodecs::imread(image.to_str().unwrap(), opencv::imgcodecs::IMREAD_COLOR).unwrap();
+            assert_eq!((img.cols(), img.rows()), (960, 540), "{}", image.display());
+            let (camera, frame) = stem.rsplit_once('_').unwrap();
+            let frame: usize = frame.parse().unwrap();
+            let expected = &Annotations::load(&Annotations::path(&project, camera)).unwrap().frames[&frame];
+            let text = std::fs::read_to_string(&p).unwrap();
+            let got = parse_yolo_txt(&p, &text, 960.0, 540.0, &[0]).unwrap();
+            assert_eq!(got.len(), expected.len(), "{stem}");
+            for (g, e) in got.iter().zip(expected) {
+                let e = [e[0].max(0.0), e[1].max(0.0), e[2].min(960.0), e[3].min(540.0)];
+                for (a, b) in [g.xmin, g.ymin, g.xmax, g.ymax].iter().zip(e) {
+                    assert!((a - b).abs() < 1e-3, "{stem}: {g:?} vs {e:?}");
+                }
+            }
+            boxes += got.len();
+        }
+    }
+    assert_eq!(boxes, s.boxes);
+    assert!(boxes > 0);
 }

@@ -69,6 +69,17 @@ pub struct DetectArgs {
     /// latency (and precision/recall where ground truth exists).
     #[arg(long)]
     pub bench: bool,
+    /// Pick N frames spread over each camera's video for annotation (annotations/<camera>.json),
+    /// pre-filled with the camera's detections; already annotated frames are kept.
+    #[arg(long, value_name = "N")]
+    pub sample_annotations: Option<usize>,
+    /// Export the project's annotations as an Ultralytics/YOLOv5 dataset (images/, labels/,
+    /// data.yaml) in DIR.
+    #[arg(long, value_name = "DIR")]
+    pub export_dataset: Option<PathBuf>,
+    /// `--export-dataset`: fraction of the frames in the validation split.
+    #[arg(long, default_value_t = 0.2)]
+    pub val_fraction: f64,
     #[arg(long)]
     pub json: bool,
 }
@@ -143,6 +154,29 @@ pub fn accuracy(
 
 pub fn run(args: DetectArgs) -> anyhow::Result<()> {
     let project = Project::open(&args.project)?;
+    if let Some(n) = args.sample_annotations {
+        let added = crate::detect::dataset::sample_annotations(&project, n)?;
+        for (camera, k) in &added {
+            println!("{camera}: {k} frames added to annotations/{camera}.json");
+        }
+        return Ok(());
+    }
+    if let Some(out) = &args.export_dataset {
+        let options = crate::detect::dataset::ExportOptions { val_fraction: args.val_fraction, ..Default::default() };
+        let summary = crate::detect::dataset::export_dataset(&project, out, &options)?;
+        if args.json {
+            return super::print_json(&summary);
+        }
+        println!(
+            "wrote {} train and {} val images ({} boxes) to {}; train with `yolo train data={}`",
+            summary.train_images,
+            summary.val_images,
+            summary.boxes,
+            out.display(),
+            out.join("data.yaml").display()
+        );
+        return Ok(());
+    }
     let kind = match args.detector {
         Some(DetectorArg::Onnx) => DetectorKind::Onnx,
         Some(DetectorArg::Bgsub) => DetectorKind::Bgsub,

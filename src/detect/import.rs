@@ -142,9 +142,9 @@ fn trailing_number(stem: &str) -> Option<u64> {
 
 /// Imports a folder of YOLO txt label files: one `*.txt` per frame whose name ends in the frame
 /// number (`000012.txt`, `video_12.txt`), lines `class cx cy w h [conf]` normalised to the image
-/// size (`width_px` × `height_px`); a frame without a file has no boxes; a missing confidence is
-/// 1. Frame = file number − `first_frame_number`. Files without a number (`classes.txt`) are
-/// skipped. `classes` keeps only those class ids (empty: all).
+/// size (`width_px` × `height_px`); a frame without a file has no boxes; a missing confidence
+/// is one. Frame = file number − `first_frame_number`. Files without a number (`classes.txt`)
+/// are skipped. `classes` keeps only those class ids (empty: all).
 pub fn import_yolo_txt_dir(
     dir: &Path,
     width_px: u32,

@@ -3,6 +3,7 @@
 //! importers of other tools' formats, and the detectors that make boxes from frames.
 
 pub mod bgsub;
+pub mod dataset;
 pub mod import;
 pub mod metrics;
 pub mod onnx;

@@ -154,7 +154,7 @@ fn decode(data: &[f32], layout: ResolvedLayout, n: usize, config: &OnnxDetectorC
             .map(|c| (c, objectness * at(first_class + c)))
             .max_by(|a, b| a.1.total_cmp(&b.1));
         let Some((class, score)) = best else { continue };
-        if !(score >= config.confidence_threshold) {
+        if score.is_nan() || score < config.confidence_threshold {
             continue;
         }
         let (cx, cy, w, h) = (at(0), at(1), at(2), at(3));
