@@ -382,12 +382,14 @@ fn detection_runs_are_cached_per_frame_and_another_detector_starts_afresh() {
     let config = BgSubConfig::default().scaled(0.5);
     let mut det = BgSubDetector::from_source(source.as_mut(), &config).unwrap();
     let opts = DetectOptions::default();
-    let (first, table) = detect_camera("c", &csv, &mut det, source.as_mut(), 0..10, opts, &mut |_, _| {}).unwrap();
+    let aviary::detect::CameraDetection { summary: first, table } =
+        detect_camera("c", &csv, &mut det, source.as_mut(), 0..10, opts, &mut |_, _| {}).unwrap();
     assert_eq!((first.frames_detected, first.frames_cached), (10, 0));
     assert_eq!(DetectionTable::load(&csv).unwrap(), table);
     assert_eq!(DetectionCache::load(&csv).unwrap().unwrap().frames, vec![[0, 10]]);
     // Overlapping range: only the new frames run; the table keeps the old ones.
-    let (second, table2) = detect_camera("c", &csv, &mut det, source.as_mut(), 5..15, opts, &mut |_, _| {}).unwrap();
+    let aviary::detect::CameraDetection { summary: second, table: table2 } =
+        detect_camera("c", &csv, &mut det, source.as_mut(), 5..15, opts, &mut |_, _| {}).unwrap();
     assert_eq!((second.frames_detected, second.frames_cached), (5, 5));
     for f in 0..10 {
         assert_eq!(table2.frame(f), table.frame(f));
@@ -396,14 +398,16 @@ fn detection_runs_are_cached_per_frame_and_another_detector_starts_afresh() {
     // Other settings: a new fingerprint, the old boxes are replaced.
     let mut other =
         BgSubDetector::from_source(source.as_mut(), &BgSubConfig { diff_threshold: 60.0, ..config }).unwrap();
-    let (third, table3) = detect_camera("c", &csv, &mut other, source.as_mut(), 0..3, opts, &mut |_, _| {}).unwrap();
+    let aviary::detect::CameraDetection { summary: third, table: table3 } =
+        detect_camera("c", &csv, &mut other, source.as_mut(), 0..3, opts, &mut |_, _| {}).unwrap();
     assert!(third.replaced_previous);
     assert_eq!(third.frames_detected, 3);
     assert!(table3.frames.keys().all(|f| *f < 3));
     // A dry run writes nothing.
     let before = std::fs::read(&csv).unwrap();
     let dry = DetectOptions { dry_run: true, ..opts };
-    let (fourth, _) = detect_camera("c", &csv, &mut det, source.as_mut(), 0..3, dry, &mut |_, _| {}).unwrap();
+    let aviary::detect::CameraDetection { summary: fourth, .. } =
+        detect_camera("c", &csv, &mut det, source.as_mut(), 0..3, dry, &mut |_, _| {}).unwrap();
     assert_eq!(fourth.frames_detected, 3);
     assert_eq!(std::fs::read(&csv).unwrap(), before);
 }

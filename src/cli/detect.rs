@@ -244,7 +244,7 @@ pub fn run(args: DetectArgs) -> anyhow::Result<()> {
             bar.set_draw_target(indicatif::ProgressDrawTarget::hidden());
         }
         let options = DetectOptions { force: args.force, dry_run: args.bench };
-        let (summary, table) = detect_camera(
+        let crate::detect::CameraDetection { summary, table } = detect_camera(
             &cam.name,
             &layout.detections(&cam.name),
             detector,

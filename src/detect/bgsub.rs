@@ -80,7 +80,9 @@ pub fn median_background(frames: &[Mat]) -> Result<Mat> {
             *o = *v.select_nth_unstable(mid).1;
         }
     });
-    crate::synth::to_mat(&out, w as u32, h as u32)
+    let mut mat = Mat::new_rows_cols_with_default(h, w, CV_8UC3, Scalar::all(0.0))?;
+    mat.data_bytes_mut()?.copy_from_slice(&out);
+    Ok(mat)
 }
 
 impl BgSubDetector {

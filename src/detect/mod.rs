@@ -12,7 +12,7 @@ pub mod run;
 pub use bgsub::BgSubDetector;
 pub use import::{import, import_yolov5_csv, ImportFormat, ImportOptions};
 pub use onnx::OnnxDetector;
-pub use run::{detect_camera, CameraDetectionSummary, DetectOptions, DetectionCache, Detector};
+pub use run::{detect_camera, CameraDetection, CameraDetectionSummary, DetectOptions, DetectionCache, Detector};
 
 use crate::io::{read_csv, write_csv};
 use crate::{Error, Result};

@@ -100,6 +100,13 @@ pub struct CameraDetectionSummary {
     pub detect_ms_per_frame: f64,
 }
 
+/// A camera's run: its summary and the camera's whole table afterwards.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CameraDetection {
+    pub summary: CameraDetectionSummary,
+    pub table: DetectionTable,
+}
+
 /// How [`detect_camera`] treats the project's files.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub struct DetectOptions {
@@ -111,8 +118,7 @@ pub struct DetectOptions {
 
 /// Runs `detector` over `frames` of `source` and stores the boxes in `csv` (atomically, every
 /// 300 detected frames and at the end), skipping frames the cache holds for this detector
-/// unless `options.force`. `progress(done, total)` is called after each frame. Returns the
-/// summary and the camera's whole table after the run.
+/// unless `options.force`. `progress(done, total)` is called after each frame.
 pub fn detect_camera(
     camera: &str,
     csv: &Path,
@@ -121,7 +127,7 @@ pub fn detect_camera(
     frames: Range<usize>,
     options: DetectOptions,
     progress: &mut dyn FnMut(usize, usize),
-) -> Result<(CameraDetectionSummary, DetectionTable)> {
+) -> Result<CameraDetection> {
     const SAVE_EVERY: usize = 300;
     let fingerprint = detector.fingerprint();
     let force = options.force || options.dry_run;
@@ -180,7 +186,7 @@ pub fn detect_camera(
         decode_ms_per_frame: per(decode_secs),
         detect_ms_per_frame: per(detect_secs),
     };
-    Ok((summary, table))
+    Ok(CameraDetection { summary, table })
 }
 
 /// Writes imported boxes as a camera's detection CSV (atomically) and drops its cache: the
