@@ -3,6 +3,7 @@
 
 pub mod batch;
 mod calibrate;
+pub mod detect;
 pub mod eval;
 mod match_cmd;
 mod project_cmd;
@@ -96,6 +97,9 @@ pub enum Command {
         #[command(subcommand)]
         command: batch::BatchCommand,
     },
+    /// Detect birds in each camera's frames (ONNX YOLO model or background subtraction), or
+    /// import another tool's boxes; writes detections/<camera>.csv.
+    Detect(detect::DetectArgs),
     /// Tracking metrics (CLEAR-MOT, IDF1, HOTA, the paper's table) against ground truth.
     Eval(eval::EvalArgs),
 }
@@ -123,6 +127,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Some(Command::Eval(args)) => eval::run(args),
         Some(Command::Batch { command }) => batch::run(command),
         Some(Command::Synth(args)) => synth::run(args),
+        Some(Command::Detect(args)) => detect::run(args),
     }
 }
 
