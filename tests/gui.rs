@@ -1189,3 +1189,83 @@ fn smoke_test_the_binary_in_a_real_window_under_xvfb() {
         distinct.len()
     );
 }
+
+// ---------------------------------------------------------------------------------------------
+// Runs, trajectories, ID-switch review
+
+/// A small synthetic aviary of detections only (no video), with its exact calibration.
+fn synthetic_detections_project(seed: u64, birds: usize, secs: f64) -> tempfile::TempDir {
+    let dir = tempdir();
+    let config = aviary::synth::SynthConfig {
+        seed,
+        birds,
+        duration_secs: secs,
+        render_video: false,
+        ..aviary::synth::SynthConfig::default()
+    };
+    aviary::synth::generate(dir.path(), &config, &|_| {}).expect("generate");
+    dir
+}
+
+#[test]
+fn a_run_from_the_run_panel_loads_its_results_and_past_runs_reopen() {
+    let dir = synthetic_detections_project(7, 4, 2.0);
+    let mut h = open(dir.path(), [1400.0, 900.0]);
+    press(&mut h, "Runs & tracks");
+    assert_eq!(h.state().state.mode, Mode::Tracks);
+    h.get_by_label("No runs yet.");
+    // Without video the frames are those with detections (2 s at 30 fps).
+    assert_eq!(h.state().frame_count(), 60);
+    assert_eq!(h.state().run_form.end_frame, 60);
+    h.state_mut().run_form.first_frame = 10;
+    h.state_mut().run_form.end_frame = 40;
+    press(&mut h, "Box centres only (fast: no SIFT, no video decoding)");
+    assert!(h.state().run_form.fast);
+    press(&mut h, "Start run");
+    wait_until(&mut h, "the run's results", |a| a.session.as_ref().is_some_and(|s| s.run.is_some()));
+    wait_until(&mut h, "the run list", |a| a.session.as_ref().is_some_and(|s| s.runs.len() == 1));
+    let s = h.state().session.as_ref().unwrap();
+    let run = s.run.as_ref().unwrap();
+    assert!(matches!(&s.run_status, aviary::gui::runs::RunStatus::Finished(d) if *d == run.layout.dir));
+    // What the app shows is what the engine wrote.
+    let on_disk = aviary::track::read_trajectories(&run.layout.trajectories).unwrap();
+    assert_eq!(run.rows.len(), on_disk.len());
+    assert!(!run.rows.is_empty());
+    assert!(run.rows.iter().all(|r| (10..40).contains(&r.frame)));
+    assert_eq!(run.summary["frames"], serde_json::json!([10, 40]));
+    let candidates = aviary::track::output::read_switch_candidates(&run.layout.id_switch_candidates).unwrap();
+    assert_eq!(run.candidates.len(), candidates.len());
+    assert!(run.candidates.windows(2).all(|w| w[0].score >= w[1].score), "worst first");
+    assert!(run.layout.dir.starts_with(dir.path().join("runs")));
+    let run_dir = run.layout.dir.clone();
+    assert!(s.runs[0].complete && s.runs[0].frames == Some([10, 40]));
+    // Forget it, then open it again from the list of past runs.
+    h.state_mut().session.as_mut().unwrap().run = None;
+    let label = s_run_label(&h);
+    press(&mut h, &label);
+    wait_until(&mut h, "the reopened run", |a| a.session.as_ref().is_some_and(|s| s.run.is_some()));
+    assert_eq!(h.state().session.as_ref().unwrap().run.as_ref().unwrap().layout.dir, run_dir);
+}
+
+/// The label of the first past run's button.
+fn s_run_label(h: &AppHarness) -> String {
+    let run = &h.state().session.as_ref().unwrap().runs[0];
+    let [a, b] = run.frames.unwrap();
+    format!("{}  frames {a}..{b}  {} tracks", run.id, run.tracks.unwrap())
+}
+
+#[test]
+fn a_failed_run_shows_its_error_in_the_panel() {
+    let dir = synthetic_detections_project(8, 2, 0.5);
+    std::fs::remove_file(dir.path().join("calibration.json")).unwrap();
+    let mut h = open(dir.path(), [1400.0, 900.0]);
+    press(&mut h, "Runs & tracks");
+    press(&mut h, "Start run");
+    wait_until(&mut h, "the run to fail", |a| {
+        a.session.as_ref().is_some_and(|s| matches!(s.run_status, aviary::gui::runs::RunStatus::Failed(_)))
+    });
+    h.step();
+    h.get_by_label_contains("The run failed: calibration: cameras without calibration: cam1, cam2");
+    assert!(h.state().messages.iter().any(|m| m.contains("cameras without calibration")));
+    assert!(h.state().session.as_ref().unwrap().run.is_none());
+}

@@ -51,3 +51,50 @@ fn a_run_without_calibration_names_the_cameras() {
     let err = aviary::cli::run_cmd::run_project(&project, None, None, true).unwrap_err().to_string();
     assert!(err.contains("cameras without calibration") && err.contains("cam1") && err.contains("cam5"), "{err}");
 }
+
+#[test]
+fn the_engine_run_reports_progress_per_frame_and_a_cancel_writes_nothing() {
+    use aviary::pipeline::run::{is_cancelled, run_engine, RunProgress};
+    use std::sync::atomic::AtomicBool;
+    let dir = tempdir();
+    let project = dir.path().join("scene");
+    let cfg =
+        aviary::synth::SynthConfig { seed: 4, birds: 3, duration_secs: 1.0, render_video: false, ..Default::default() };
+    aviary::synth::generate(&project, &cfg, &|_| {}).unwrap();
+    let mut opened = aviary::project::Project::open(&project).unwrap();
+    opened.spec.params.matching.box_centre_association = true;
+    let mut seen: Vec<RunProgress> = Vec::new();
+    let out = dir.path().join("run");
+    let outcome =
+        run_engine(&opened, Some(5..20), Some(out.clone()), &mut |p| seen.push(p), &AtomicBool::new(false)).unwrap();
+    assert_eq!(outcome.dir, out);
+    assert_eq!(outcome.frames, 5..20);
+    // One report before the first frame, one after each.
+    assert_eq!(seen.len(), 16);
+    for (k, p) in seen.iter().enumerate() {
+        assert_eq!(*p, RunProgress { frames_done: k, frames_total: 15 });
+    }
+    let rows = aviary::track::read_trajectories(&RunLayout::new(&out).trajectories).unwrap();
+    assert!(rows.iter().all(|r| (5..20).contains(&r.frame)), "rows outside the range");
+    assert_eq!(outcome.tracks, rows.iter().map(|r| r.id).collect::<std::collections::BTreeSet<_>>().len());
+    // A cancelled run stops and writes no folder.
+    let cancelled = dir.path().join("cancelled");
+    let cancel = AtomicBool::new(false);
+    let mut frames = 0;
+    let err = run_engine(
+        &opened,
+        None,
+        Some(cancelled.clone()),
+        &mut |p| {
+            frames = p.frames_done;
+            if p.frames_done == 3 {
+                cancel.store(true, std::sync::atomic::Ordering::Relaxed);
+            }
+        },
+        &cancel,
+    )
+    .unwrap_err();
+    assert!(is_cancelled(&err), "{err}");
+    assert_eq!(frames, 3);
+    assert!(!cancelled.exists());
+}

@@ -1,64 +1,11 @@
-//! `aviary run`: the whole engine over a frame range — detections, masks, features, matching,
-//! rejection, clustering, triangulation, tracking — frame by frame with bounded memory, writing a
-//! run folder (see `project::layout`). With ground truth in the project (`gt_3d.csv`, as
-//! `aviary synth` writes) the summary also holds the tracking metrics.
+//! `aviary run`: the whole engine over a frame range ([`crate::pipeline::run`]) with a progress
+//! bar, then a short report of what it wrote.
 
-use super::calibrate::open_frames;
-use crate::calib::CalibrationSet;
-use crate::pipeline::{FrameResult, Pipeline, StatsAccumulator};
-use crate::project::layout::RunLayout;
+pub use crate::pipeline::run::observations;
+use crate::pipeline::run::{run_engine, RunProgress};
 use crate::project::Project;
-use crate::track::{BirdObservation3d, BoxRef, FrameObservations, SingleViewObservation, Tracker};
-use crate::{Error, Result};
-use nalgebra::{Point2, Point3};
-use serde::Serialize;
 use std::path::{Path, PathBuf};
-
-/// Converts the engine's frame result to the tracker's input.
-pub fn observations(result: &FrameResult, cameras: &[crate::geometry::Camera]) -> FrameObservations {
-    FrameObservations {
-        frame: result.frame as i64,
-        birds: result
-            .birds
-            .iter()
-            .map(|b| BirdObservation3d {
-                position_m: Point3::from(b.position_m),
-                reprojection_px: b.residuals_px.clone(),
-                n_views: b.views.len(),
-                sources: b.views.iter().map(|&(c, i)| BoxRef { camera_index: c, box_index: i }).collect(),
-            })
-            .collect(),
-        single_view: result
-            .singles
-            .iter()
-            .map(|s| {
-                SingleViewObservation::new(
-                    &cameras[s.camera_index],
-                    BoxRef { camera_index: s.camera_index, box_index: s.box_index },
-                    Point2::new(s.pixel[0], s.pixel[1]),
-                )
-            })
-            .collect(),
-    }
-}
-
-#[derive(Serialize)]
-struct RunSummary<'a> {
-    project: &'a str,
-    frames: [usize; 2],
-    matching: &'a crate::matching::RunMatchStats,
-    tracking: &'a crate::track::TrackingSummary,
-    #[serde(skip_serializing_if = "Option::is_none")]
-    evaluation: Option<crate::eval::EvalReport>,
-}
-
-#[derive(Serialize)]
-struct Tracks2dRow {
-    frame: i64,
-    track_id: u64,
-    x_px: f64,
-    y_px: f64,
-}
+use std::sync::atomic::AtomicBool;
 
 /// As [`run_project`] with the box-centre fast path (no SIFT, no decoding).
 pub fn run_project_fast(path: &Path, frames: Option<&str>, out: Option<PathBuf>) -> anyhow::Result<PathBuf> {
@@ -72,46 +19,15 @@ pub fn run_project(path: &Path, frames: Option<&str>, out: Option<PathBuf>, quie
     run_opened(Project::open(path)?, frames, out, quiet)
 }
 
-/// Runs the engine on an opened project (its parameters as given).
+/// Runs the engine on an opened project (its parameters as given), with a progress bar.
 pub fn run_opened(
     project: Project,
     frames: Option<&str>,
     out: Option<PathBuf>,
     quiet: bool,
 ) -> anyhow::Result<PathBuf> {
-    let layout = project.layout();
-    let calibration = if layout.calibration.exists() {
-        CalibrationSet::load(&layout.calibration)?
-    } else {
-        CalibrationSet::default()
-    };
-    let missing: Vec<&str> = project
-        .spec
-        .cameras
-        .iter()
-        .filter(|c| calibration.camera(&c.name).is_none())
-        .map(|c| c.name.as_str())
-        .collect();
-    if !missing.is_empty() {
-        return Err(Error::Calibration(format!(
-            "cameras without calibration: {} — calibrate them (aviary calibrate …) before a run ({})",
-            missing.join(", "),
-            layout.calibration.display()
-        ))
-        .into());
-    }
-    let cameras: Vec<_> =
-        project.spec.cameras.iter().map(|c| calibration.camera(&c.name).cloned().expect("checked")).collect();
-    let mut pipeline = Pipeline::new(&project, None)?;
-    let (mut reader, range, available) = open_frames(&project, &pipeline, frames)?;
-    if range.is_empty() {
-        return Err(Error::Usage(format!("no frames to run: the project has {available} synchronized frames")).into());
-    }
-    let fps = project.spec.cameras.first().map(|c| c.fps).unwrap_or(30.0);
-    let mut tracker = Tracker::new(&project.spec.params.tracking, fps, cameras.clone())?;
-    let run_dir = out.unwrap_or_else(|| layout.runs_dir.join(run_id()));
-    let run = RunLayout::new(&run_dir);
-    let bar = indicatif::ProgressBar::new(range.len() as u64);
+    let frames = frames.map(super::calibrate::parse_range).transpose()?;
+    let bar = indicatif::ProgressBar::new(0);
     bar.set_style(
         indicatif::ProgressStyle::with_template("{msg} {bar:40} {pos}/{len} frames  {per_sec}  eta {eta}")
             .expect("template"),
@@ -120,62 +36,30 @@ pub fn run_opened(
     if quiet {
         bar.set_draw_target(indicatif::ProgressDrawTarget::hidden());
     }
-    let mut stats = StatsAccumulator::default();
-    for frame in range.clone() {
-        let images = match &mut reader {
-            Some(r) => r.read(frame)?,
-            None => Vec::new(),
-        };
-        let result = pipeline.process(frame, &images)?;
-        stats.add(&pipeline, &result);
-        tracker.step(&observations(&result, &cameras))?;
-        bar.inc(1);
-    }
+    let mut progress = |p: RunProgress| {
+        bar.set_length(p.frames_total as u64);
+        bar.set_position(p.frames_done as u64);
+    };
+    let never = AtomicBool::new(false);
+    let outcome = run_engine(&project, frames, out, &mut progress, &never);
     bar.finish_and_clear();
-    let tracking = tracker.finish();
-    let matching = stats.finish(&pipeline);
-    std::fs::create_dir_all(&run.dir).map_err(|source| Error::Write { path: run.dir.clone(), source })?;
-    let run_toml = toml::to_string_pretty(&project.spec.params).map_err(|e| Error::Usage(e.to_string()))?;
-    crate::io::write_atomic(
-        &run.run_config,
-        format!("# aviary run of project '{}', frames {}..{}\n{run_toml}", project.spec.name, range.start, range.end)
-            .as_bytes(),
-    )?;
-    tracking.write(&run)?;
-    write_tracks_2d(&run, &tracking, &cameras)?;
-    let gt_path = project.root.join("gt_3d.csv");
-    let evaluation = if gt_path.exists() {
-        let gt = crate::track::output::read_point_table(&gt_path, "bird_id")?;
-        let gt: Vec<_> = gt.into_iter().filter(|r| range.contains(&(r.frame.max(0) as usize))).collect();
-        let pred = crate::track::read_trajectories(&run.trajectories)?;
-        Some(crate::eval::evaluate_points(&gt, &pred, 0.1, fps))
-    } else {
-        None
-    };
-    let summary = RunSummary {
-        project: &project.spec.name,
-        frames: [range.start, range.end],
-        matching: &matching,
-        tracking: &tracking.summary,
-        evaluation,
-    };
-    let json = serde_json::to_vec_pretty(&summary)?;
-    crate::io::write_atomic(&run.summary, &json)?;
+    let outcome = outcome?;
     if !quiet {
+        let matching = &outcome.matching;
         for w in &matching.warnings {
             eprintln!("warning: {w}");
         }
-        println!("run written to {}", run.dir.display());
+        println!("run written to {}", outcome.dir.display());
         println!(
             "  {} frames, {} tracks, {} ID-switch candidates",
-            range.len(),
-            tracking.summary.tracks,
-            tracking.id_switch_candidates.len()
+            outcome.frames.len(),
+            outcome.tracks,
+            outcome.id_switch_candidates
         );
         if let Some(p) = matching.all_pairs.precision {
             println!("  match precision {p:.4}, recall {:.4}", matching.all_pairs.recall.unwrap_or(0.0));
         }
-        if let Some(e) = &summary.evaluation {
+        if let Some(e) = &outcome.evaluation {
             println!(
                 "  vs ground truth: IDF1 {:.4}  HOTA {:.4}  MOTA {:.4}  ID switches {}  3D RMSE {:.2} cm",
                 e.identity.idf1,
@@ -186,47 +70,5 @@ pub fn run_opened(
             );
         }
     }
-    Ok(run.dir)
-}
-
-fn write_tracks_2d(
-    run: &RunLayout,
-    result: &crate::track::TrackingResult,
-    cameras: &[crate::geometry::Camera],
-) -> Result<()> {
-    for cam in cameras {
-        let mut rows = Vec::new();
-        for t in &result.trajectories {
-            for p in &t.points {
-                if let Some(q) = cam.project(&p.position_m).filter(|q| cam.contains(q)) {
-                    rows.push(Tracks2dRow { frame: p.frame, track_id: t.track_id, x_px: q.x, y_px: q.y });
-                }
-            }
-        }
-        rows.sort_by(|a, b| a.frame.cmp(&b.frame).then(a.track_id.cmp(&b.track_id)));
-        if rows.is_empty() {
-            crate::io::write_atomic(&run.tracks_2d(&cam.name), b"frame,track_id,x_px,y_px\n")?;
-        } else {
-            crate::io::write_csv(&run.tracks_2d(&cam.name), &rows)?;
-        }
-    }
-    Ok(())
-}
-
-/// A run id from the wall clock: `run-YYYYMMDD-HHMMSS` (UTC).
-fn run_id() -> String {
-    let secs = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map(|d| d.as_secs()).unwrap_or(0);
-    let days = secs / 86_400;
-    let rem = secs % 86_400;
-    // Civil date from days since 1970-01-01 (proleptic Gregorian).
-    let z = days as i64 + 719_468;
-    let era = z.div_euclid(146_097);
-    let doe = z - era * 146_097;
-    let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
-    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
-    let mp = (5 * doy + 2) / 153;
-    let d = doy - (153 * mp + 2) / 5 + 1;
-    let m = if mp < 10 { mp + 3 } else { mp - 9 };
-    let y = yoe + era * 400 + if m <= 2 { 1 } else { 0 };
-    format!("run-{y:04}{m:02}{d:02}-{:02}{:02}{:02}", rem / 3600, rem % 3600 / 60, rem % 60)
+    Ok(outcome.dir)
 }

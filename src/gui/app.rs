@@ -4,6 +4,7 @@
 //! actions into undoable edits and worker jobs, and drains the worker's events each frame.
 
 use super::document::{discard_recovery, Document, Edit, History, PointSet, Recovery};
+use super::runs::RunStatus;
 use super::session::Session;
 use super::state::{default_config_dir, Mode, State};
 use super::views::calibration::{
@@ -16,8 +17,11 @@ use super::views::camera::{
 use super::views::landmarks::{landmarks_panel_ui, LandmarkAction, LandmarkList, LandmarkPanelState};
 use super::views::params::params_ui;
 use super::views::project::{project_panel_ui, welcome_ui, ProjectAction, ProjectPanelInput, WelcomeAction};
+use super::views::runs::{run_panel_ui, RunAction, RunForm, RunPanelInput};
 use super::views::scrubber::{scrubber_ui, ScrubberAction, ScrubberInput, ScrubberState};
-use super::worker::{ChessboardSource, Event, FrameCommand, IntrinsicsRequest, Job, RefineRequest, Worker};
+use super::worker::{
+    ChessboardSource, Event, FrameCommand, IntrinsicsRequest, Job, RefineRequest, RunEnd, RunRequest, Worker,
+};
 use crate::calib::bundle::Observation;
 use crate::calib::intrinsics::Chessboard;
 use crate::geometry::Camera;
@@ -75,6 +79,8 @@ pub struct AviaryApp {
     landmark_panel: LandmarkPanelState,
     calibration_panel: CalibrationPanelState,
     preview: Option<BoardPreview>,
+    /// The Run panel's frame range and options.
+    pub run_form: RunForm,
     smoke: Option<SmokeRun>,
     title: String,
     now_secs: f64,
@@ -132,6 +138,7 @@ impl AviaryApp {
             landmark_panel: LandmarkPanelState::default(),
             calibration_panel: CalibrationPanelState::default(),
             preview: None,
+            run_form: RunForm::default(),
             smoke: None,
             title: String::new(),
             now_secs: 0.0,
@@ -316,7 +323,9 @@ impl AviaryApp {
                 let mut session = Session::new(*doc, History::new());
                 session.detections = detections;
                 session.sync_sources(&self.worker);
+                self.worker.job(Job::ListRuns(session.doc.project.layout().runs_dir));
                 self.session = Some(session);
+                self.run_form = RunForm::default();
                 self.recovery = recovery;
                 self.preview = None;
                 self.calibration_panel = CalibrationPanelState::default();
@@ -414,8 +423,132 @@ impl AviaryApp {
                     }
                 }
             }
+            Event::RunProgress(p) => {
+                if let Some(RunStatus::Running { frames_done, frames_total, .. }) =
+                    self.session.as_mut().map(|s| &mut s.run_status)
+                {
+                    *frames_done = p.frames_done;
+                    *frames_total = p.frames_total;
+                }
+            }
+            Event::RunFinished(end) => {
+                let status = match end {
+                    RunEnd::Done(dir) => {
+                        self.status = format!("run finished: {}", dir.display());
+                        RunStatus::Finished(dir)
+                    }
+                    RunEnd::Cancelled => {
+                        self.status = "the run was cancelled".into();
+                        RunStatus::Cancelled
+                    }
+                    RunEnd::Failed(e) => {
+                        self.say(format!("the run failed: {e}"));
+                        RunStatus::Failed(e)
+                    }
+                };
+                if let Some(s) = &mut self.session {
+                    s.run_status = status;
+                }
+            }
+            Event::RunsListed { runs_dir, result } => {
+                let Some(s) = &mut self.session else { return };
+                if s.doc.project.layout().runs_dir != runs_dir {
+                    return;
+                }
+                match result {
+                    Ok(runs) => s.runs = runs,
+                    Err(e) => self.say(format!("cannot list the runs: {e}")),
+                }
+            }
+            Event::RunLoaded(result) => {
+                let Some(s) = &mut self.session else { return };
+                s.run_loading = None;
+                match result {
+                    Ok(run) => {
+                        self.status = format!(
+                            "opened run {} ({} trajectory points, {} ID-switch candidates)",
+                            run.id(),
+                            run.rows.len(),
+                            run.candidates.len()
+                        );
+                        s.run = Some(*run);
+                    }
+                    Err(e) => self.say(format!("cannot open the run: {e}")),
+                }
+            }
             Event::Info(m) => self.status = m,
             Event::Error(e) => self.say(e),
+        }
+    }
+
+    /// Starts a run of the engine over the Run panel's frame range (saving unsaved changes first:
+    /// the engine reads the project's files).
+    pub fn start_run(&mut self) {
+        if self.is_dirty() {
+            self.save();
+        }
+        let form = self.run_form.clone();
+        let Some(s) = &mut self.session else { return };
+        if s.run_status.is_running() {
+            return;
+        }
+        let mut project = s.doc.project.clone();
+        if form.fast {
+            project.spec.params.matching.box_centre_association = true;
+        }
+        let frames = form.first_frame..form.end_frame.max(form.first_frame + 1);
+        let cancel = Arc::new(std::sync::atomic::AtomicBool::new(false));
+        s.run_status = RunStatus::Running {
+            frames_done: 0,
+            frames_total: frames.len(),
+            started: std::time::Instant::now(),
+            cancel: cancel.clone(),
+        };
+        self.status = format!("running frames {}..{} ...", frames.start, frames.end);
+        self.worker.job(Job::Run(Box::new(RunRequest { project, frames, cancel })));
+    }
+
+    /// Asks the run in progress to stop before its next frame.
+    pub fn cancel_run(&mut self) {
+        if let Some(RunStatus::Running { cancel, .. }) = self.session.as_ref().map(|s| &s.run_status) {
+            cancel.store(true, std::sync::atomic::Ordering::Relaxed);
+            self.status = "cancelling the run ...".into();
+        }
+    }
+
+    /// Reads a run folder's results (on the worker) and shows them.
+    pub fn open_run(&mut self, dir: PathBuf) {
+        if let Some(s) = &mut self.session {
+            s.run_loading = Some(dir.clone());
+            self.worker.job(Job::LoadRun(dir));
+        }
+    }
+
+    fn tracks_panel(&mut self, ui: &mut egui::Ui) {
+        let Some(s) = &self.session else { return };
+        let input = RunPanelInput {
+            status: &s.run_status,
+            runs: &s.runs,
+            loaded: s.run.as_ref(),
+            frame_count: s.frame_count(),
+            current_frame: s.frame,
+            dirty: s.is_dirty(),
+        };
+        let actions = run_panel_ui(ui, &input, &mut self.run_form);
+        if s.run_status.is_running() {
+            ui.ctx().request_repaint_after(std::time::Duration::from_millis(250));
+        }
+        for action in actions {
+            match action {
+                RunAction::Start => self.start_run(),
+                RunAction::Cancel => self.cancel_run(),
+                RunAction::Open(dir) => self.open_run(dir),
+                RunAction::Refresh => {
+                    if let Some(s) = &self.session {
+                        self.worker.job(Job::ListRuns(s.doc.project.layout().runs_dir));
+                    }
+                }
+            }
         }
     }
 
@@ -822,6 +955,8 @@ impl AviaryApp {
                     .on_hover_text("click landmarks");
                 ui.selectable_value(&mut self.state.mode, Mode::Calibration, "Calibration")
                     .on_hover_text("solve the cameras' poses");
+                ui.selectable_value(&mut self.state.mode, Mode::Tracks, "Runs & tracks")
+                    .on_hover_text("run the engine, view trajectories in 3D, review ID switches");
                 ui.toggle_value(&mut self.state.show_params, "Parameters");
             });
             ui.separator();
@@ -900,6 +1035,7 @@ impl AviaryApp {
             Mode::Project => self.project_panel(ui),
             Mode::Landmarks => self.landmark_panel(ui),
             Mode::Calibration => self.calibration_panel(ui),
+            Mode::Tracks => self.tracks_panel(ui),
         }
     }
 
@@ -1589,6 +1725,7 @@ fn point_set(mode: Mode) -> Option<PointSet> {
         Mode::Project => None,
         Mode::Landmarks => Some(PointSet::Landmarks),
         Mode::Calibration => Some(PointSet::CalibrationClicks),
+        Mode::Tracks => None,
     }
 }
 

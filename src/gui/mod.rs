@@ -7,11 +7,13 @@
 //! - `document.rs`: the edited project files, undoable edits and history, save and autosave.
 //! - `state.rs`: persisted interface preferences.
 //! - `worker.rs`, `frame_cache.rs`: background threads, decoded-frame cache and read-ahead.
+//! - `runs.rs`: the project's run folders, a loaded run, a run in progress.
 //! - `views/`: camera view, landmark list, calibration, parameters, project, scrubber.
 
 pub mod app;
 pub mod document;
 pub mod frame_cache;
+pub mod runs;
 pub mod session;
 pub mod state;
 pub mod views;

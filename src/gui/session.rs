@@ -4,6 +4,7 @@
 //! worker in step with the document (sources, live solves, autosave).
 
 use super::document::{Document, Edit, History, PointSet};
+use super::runs::{LoadedRun, RunEntry, RunStatus};
 use super::views::calibration::{IntrinsicsStatus, RefineStatus, SolveStatus};
 use super::views::camera::{DragState, ViewTransform, VoronoiOverlay};
 use super::worker::{FrameCommand, Job, SolveRequest, Worker};
@@ -100,6 +101,14 @@ pub struct Session {
     pub refine: RefineStatus,
     /// Per camera: the last Voronoi overlay built.
     voronoi: BTreeMap<String, VoronoiCache>,
+    /// The project's run folders, newest first.
+    pub runs: Vec<RunEntry>,
+    /// The run whose results are shown.
+    pub run: Option<LoadedRun>,
+    /// A run folder being read.
+    pub run_loading: Option<std::path::PathBuf>,
+    /// A run started from the app.
+    pub run_status: RunStatus,
 }
 
 impl Session {
@@ -131,6 +140,10 @@ impl Session {
             intrinsics: IntrinsicsStatus::Idle,
             refine: RefineStatus::Idle,
             voronoi: BTreeMap::new(),
+            runs: Vec::new(),
+            run: None,
+            run_loading: None,
+            run_status: RunStatus::Idle,
         }
     }
 
@@ -205,14 +218,21 @@ impl Session {
         }
     }
 
-    /// Number of synchronized frames: the shortest camera after offsets.
+    /// Number of synchronized frames: the shortest camera after offsets. Without any usable
+    /// source (a project of detections only) the frames that have detections or trajectories.
     pub fn frame_count(&self) -> usize {
-        self.cameras
+        let decoded = self
+            .cameras
             .iter()
             .zip(&self.doc.project.spec.cameras)
             .filter_map(|(rt, spec)| rt.info().map(|i| (i.frame_count as i64 - spec.frame_offset).max(0) as usize))
-            .min()
-            .unwrap_or(0)
+            .min();
+        decoded.unwrap_or_else(|| {
+            let detected = self.detections.values().filter_map(|d| d.frames.keys().next_back().map(|f| f + 1)).max();
+            let tracked =
+                self.run.as_ref().and_then(|r| r.rows.iter().map(|p| p.frame).max()).map(|f| f.max(0) as usize + 1);
+            detected.unwrap_or(0).max(tracked.unwrap_or(0))
+        })
     }
 
     /// Whether every usable view shows the current frame (or knows it cannot).
@@ -441,6 +461,8 @@ impl Session {
             || self.solves.values().any(|s| s.pending.is_some())
             || matches!(self.intrinsics, IntrinsicsStatus::Running { .. })
             || matches!(self.refine, RefineStatus::Running)
+            || self.run_status.is_running()
+            || self.run_loading.is_some()
     }
 
     /// The point set edited in a mode.

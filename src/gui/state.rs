@@ -18,6 +18,8 @@ pub enum Mode {
     Landmarks,
     /// Click known 3D points, solve and refine camera poses, chessboard intrinsics.
     Calibration,
+    /// Run the engine, open past runs, view trajectories in 3D, review ID switches.
+    Tracks,
 }
 
 /// How many recent projects are remembered.

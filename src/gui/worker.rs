@@ -9,6 +9,7 @@
 
 use super::document::{discard_recovery, load_recovery, Document, Recovery};
 use super::frame_cache::{FrameCache, FrameKey};
+use super::runs::{list_runs, load_run, LoadedRun, RunEntry};
 use super::state::State;
 use crate::calib::bundle::{adjust, BundleReport, Observation};
 use crate::calib::extrinsics::{solve_pose, PointCorrespondence, PoseSolution};
@@ -18,6 +19,7 @@ use crate::calib::CalibrationSet;
 use crate::config::CalibrationConfig;
 use crate::detect::DetectionTable;
 use crate::geometry::Camera;
+use crate::pipeline::run::{is_cancelled, run_engine, RunProgress};
 use crate::project::{CameraSpec, Project};
 use crate::video::{open_source, to_rgba, FrameSource, SourceInfo};
 use crossbeam_channel::{Receiver, Sender, TryRecvError};
@@ -25,6 +27,7 @@ use egui::ColorImage;
 use nalgebra::Point3;
 use std::collections::{BTreeMap, VecDeque};
 use std::path::{Path, PathBuf};
+use std::sync::atomic::AtomicBool;
 use std::sync::Arc;
 
 /// Commands for the frame thread.
@@ -136,6 +139,29 @@ pub enum Job {
         path: PathBuf,
         image: Arc<ColorImage>,
     },
+    /// Runs the engine on a thread of its own (the project as saved, with these parameters).
+    Run(Box<RunRequest>),
+    /// Lists the run folders of a project.
+    ListRuns(PathBuf),
+    /// Reads a run folder's results.
+    LoadRun(PathBuf),
+}
+
+/// A run of the engine started from the app.
+#[derive(Debug, Clone)]
+pub struct RunRequest {
+    pub project: Project,
+    pub frames: std::ops::Range<usize>,
+    /// Set by Cancel; the run stops before its next frame.
+    pub cancel: Arc<AtomicBool>,
+}
+
+/// How a run ended.
+#[derive(Debug, Clone, PartialEq)]
+pub enum RunEnd {
+    Done(PathBuf),
+    Cancelled,
+    Failed(String),
 }
 
 /// A decoded frame for a camera view.
@@ -198,6 +224,13 @@ pub enum Event {
         path: PathBuf,
         result: Result<Arc<ColorImage>, String>,
     },
+    RunProgress(RunProgress),
+    RunFinished(RunEnd),
+    RunsListed {
+        runs_dir: PathBuf,
+        result: Result<Vec<RunEntry>, String>,
+    },
+    RunLoaded(Result<Box<LoadedRun>, String>),
     /// Something finished that the user should hear about.
     Info(String),
     Error(String),
@@ -567,7 +600,47 @@ fn run_job(job: Job, sink: &EventSink) {
             Ok(()) => sink.send(Event::Info(format!("screenshot written to {}", path.display()))),
             Err(e) => sink.send(Event::Error(format!("{e:#}"))),
         },
+        Job::Run(r) => {
+            let sink = sink.clone();
+            std::thread::Builder::new()
+                .name("aviary-run".into())
+                .spawn(move || run_in_background(&r, &sink))
+                .expect("spawn the run thread");
+        }
+        Job::ListRuns(runs_dir) => {
+            let result = text(list_runs(&runs_dir));
+            sink.send(Event::RunsListed { runs_dir, result });
+        }
+        Job::LoadRun(dir) => sink.send(Event::RunLoaded(text(load_run(&dir)).map(Box::new))),
     }
+}
+
+/// Progress events are sent at most this often (a fast run does thousands of frames a second).
+const RUN_PROGRESS_INTERVAL_SECS: f64 = 0.05;
+
+fn run_in_background(r: &RunRequest, sink: &EventSink) {
+    let mut last = std::time::Instant::now();
+    let mut progress = |p: RunProgress| {
+        if p.frames_done == 0
+            || p.frames_done == p.frames_total
+            || last.elapsed().as_secs_f64() >= RUN_PROGRESS_INTERVAL_SECS
+        {
+            last = std::time::Instant::now();
+            sink.send(Event::RunProgress(p));
+        }
+    };
+    let end = match run_engine(&r.project, Some(r.frames.clone()), None, &mut progress, &r.cancel) {
+        Ok(outcome) => RunEnd::Done(outcome.dir),
+        Err(e) if is_cancelled(&e) => RunEnd::Cancelled,
+        Err(e) => RunEnd::Failed(format!("{e:#}")),
+    };
+    if let RunEnd::Done(dir) = &end {
+        sink.send(Event::RunLoaded(text(load_run(dir)).map(Box::new)));
+    }
+    sink.send(Event::RunFinished(end));
+    let runs_dir = r.project.layout().runs_dir;
+    let result = text(list_runs(&runs_dir));
+    sink.send(Event::RunsListed { runs_dir, result });
 }
 
 fn load_image(path: &Path) -> crate::Result<(u32, u32, Vec<u8>)> {

@@ -2,6 +2,8 @@
 //! box correspondences → multi-view bird observations → triangulated 3D points. All parameters
 //! come from the project's one `EngineConfig`.
 
+pub mod run;
+
 use crate::calib::CalibrationSet;
 use crate::config::EngineConfig;
 use crate::detect::{DetectionTable, DetectionTruth};

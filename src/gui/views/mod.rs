@@ -7,4 +7,5 @@ pub mod camera;
 pub mod landmarks;
 pub mod params;
 pub mod project;
+pub mod runs;
 pub mod scrubber;

@@ -1,0 +1,166 @@
+//! Runs of the engine as the app sees them: the project's past run folders ([`RunEntry`]), one
+//! run loaded for viewing ([`LoadedRun`]: trajectories, ID-switch candidates, summary), and the
+//! state of a run in progress ([`RunStatus`]). Reading run folders is file IO: the app calls
+//! [`list_runs`] and [`load_run`] on its worker thread only.
+
+use crate::project::layout::RunLayout;
+use crate::track::output::{read_switch_candidates, TrajectoryRow};
+use crate::track::IdSwitchCandidate;
+use crate::Result;
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::sync::atomic::AtomicBool;
+use std::sync::Arc;
+
+/// One run folder of the project.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RunEntry {
+    /// The folder's name (`run-YYYYMMDD-HHMMSS`).
+    pub id: String,
+    pub dir: PathBuf,
+    /// Frame range from its summary, when readable.
+    pub frames: Option<[usize; 2]>,
+    pub tracks: Option<u64>,
+    /// Whether the run finished (its trajectories exist).
+    pub complete: bool,
+}
+
+/// The run folders under `runs_dir`, newest first (a missing folder gives none).
+pub fn list_runs(runs_dir: &Path) -> Result<Vec<RunEntry>> {
+    if !runs_dir.exists() {
+        return Ok(Vec::new());
+    }
+    let entries =
+        std::fs::read_dir(runs_dir).map_err(|source| crate::Error::Read { path: runs_dir.to_path_buf(), source })?;
+    let mut runs = Vec::new();
+    for entry in entries.flatten() {
+        let dir = entry.path();
+        if !dir.is_dir() {
+            continue;
+        }
+        let layout = RunLayout::new(&dir);
+        let summary: Option<serde_json::Value> =
+            std::fs::read(&layout.summary).ok().and_then(|b| serde_json::from_slice(&b).ok());
+        let frames = summary.as_ref().and_then(|s| {
+            let f = s.get("frames")?.as_array()?;
+            Some([f.first()?.as_u64()? as usize, f.get(1)?.as_u64()? as usize])
+        });
+        let tracks = summary.as_ref().and_then(|s| s.get("tracking")?.get("tracks")?.as_u64());
+        runs.push(RunEntry {
+            id: entry.file_name().to_string_lossy().to_string(),
+            dir,
+            frames,
+            tracks,
+            complete: layout.trajectories.exists(),
+        });
+    }
+    runs.sort_by(|a, b| b.id.cmp(&a.id));
+    Ok(runs)
+}
+
+/// One track's points, in frame order.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TrackSeries {
+    pub track_id: u64,
+    pub rows: Vec<TrajectoryRow>,
+}
+
+impl TrackSeries {
+    pub fn first_frame(&self) -> i64 {
+        self.rows.first().map(|r| r.frame).unwrap_or(0)
+    }
+
+    pub fn last_frame(&self) -> i64 {
+        self.rows.last().map(|r| r.frame).unwrap_or(0)
+    }
+
+    /// The point at `frame`, if the track has one.
+    pub fn at(&self, frame: i64) -> Option<&TrajectoryRow> {
+        self.rows.binary_search_by_key(&frame, |r| r.frame).ok().map(|i| &self.rows[i])
+    }
+}
+
+/// Groups trajectory rows by track (tracks by id, points by frame).
+pub fn group_tracks(rows: &[TrajectoryRow]) -> Vec<TrackSeries> {
+    let mut by_id: BTreeMap<u64, Vec<TrajectoryRow>> = BTreeMap::new();
+    for r in rows {
+        by_id.entry(r.track_id).or_default().push(r.clone());
+    }
+    by_id
+        .into_iter()
+        .map(|(track_id, mut rows)| {
+            rows.sort_by_key(|r| r.frame);
+            TrackSeries { track_id, rows }
+        })
+        .collect()
+}
+
+/// A finished run, read from its folder.
+#[derive(Debug, Clone)]
+pub struct LoadedRun {
+    pub layout: RunLayout,
+    /// `trajectories.csv` as the engine wrote it.
+    pub rows: Vec<TrajectoryRow>,
+    /// Worst first.
+    pub candidates: Vec<IdSwitchCandidate>,
+    /// `summary.json` (statistics of the run).
+    pub summary: serde_json::Value,
+}
+
+impl LoadedRun {
+    pub fn id(&self) -> String {
+        self.layout.dir.file_name().map(|n| n.to_string_lossy().to_string()).unwrap_or_default()
+    }
+}
+
+/// Reads a run folder.
+pub fn load_run(dir: &Path) -> Result<LoadedRun> {
+    let layout = RunLayout::new(dir);
+    let rows: Vec<TrajectoryRow> = crate::io::read_csv(&layout.trajectories)?;
+    let mut candidates = if layout.id_switch_candidates.exists() {
+        read_switch_candidates(&layout.id_switch_candidates)?
+    } else {
+        Vec::new()
+    };
+    crate::track::switches::sort_worst_first(&mut candidates);
+    let summary = if layout.summary.exists() {
+        crate::io::parse_json(&layout.summary, &crate::io::read_text(&layout.summary)?)?
+    } else {
+        serde_json::Value::Null
+    };
+    Ok(LoadedRun { layout, rows, candidates, summary })
+}
+
+/// A run started from the app.
+#[derive(Debug, Clone, Default)]
+pub enum RunStatus {
+    #[default]
+    Idle,
+    Running {
+        frames_done: usize,
+        frames_total: usize,
+        started: std::time::Instant,
+        cancel: Arc<AtomicBool>,
+    },
+    /// Finished: the run folder (its results load next).
+    Finished(PathBuf),
+    Cancelled,
+    Failed(String),
+}
+
+impl RunStatus {
+    pub fn is_running(&self) -> bool {
+        matches!(self, RunStatus::Running { .. })
+    }
+
+    /// Seconds left, from the mean time per frame so far.
+    pub fn eta_secs(&self) -> Option<f64> {
+        match self {
+            RunStatus::Running { frames_done, frames_total, started, .. } if *frames_done > 0 => {
+                let per_frame = started.elapsed().as_secs_f64() / *frames_done as f64;
+                Some(per_frame * frames_total.saturating_sub(*frames_done) as f64)
+            }
+            _ => None,
+        }
+    }
+}

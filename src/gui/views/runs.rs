@@ -1,0 +1,154 @@
+//! The Run panel: a frame range, Start, a progress bar with ETA and Cancel for a run of the engine
+//! in the background, its error if it failed, and the project's past runs to open.
+
+use crate::gui::runs::{LoadedRun, RunEntry, RunStatus};
+use egui::{Color32, RichText};
+use std::path::PathBuf;
+
+/// What the user set up for the next run.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct RunForm {
+    pub first_frame: usize,
+    /// Exclusive.
+    pub end_frame: usize,
+    /// Box centres only: no SIFT, no decoding (as `aviary run --fast`).
+    pub fast: bool,
+    /// The frame count the range was initialised for (it resets when that changes).
+    pub initialised_for: Option<usize>,
+}
+
+pub struct RunPanelInput<'a> {
+    pub status: &'a RunStatus,
+    pub runs: &'a [RunEntry],
+    pub loaded: Option<&'a LoadedRun>,
+    /// Synchronized frames of the project (`0` while the sources open).
+    pub frame_count: usize,
+    pub current_frame: usize,
+    pub dirty: bool,
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub enum RunAction {
+    Start,
+    Cancel,
+    Open(PathBuf),
+    Refresh,
+}
+
+/// "1 min 05 s" style.
+pub fn format_secs(secs: f64) -> String {
+    let s = secs.max(0.0).round() as u64;
+    if s >= 60 {
+        format!("{} min {:02} s", s / 60, s % 60)
+    } else {
+        format!("{s} s")
+    }
+}
+
+pub fn run_panel_ui(ui: &mut egui::Ui, input: &RunPanelInput<'_>, form: &mut RunForm) -> Vec<RunAction> {
+    let mut actions = Vec::new();
+    if form.initialised_for != Some(input.frame_count) && input.frame_count > 0 {
+        form.first_frame = 0;
+        form.end_frame = input.frame_count;
+        form.initialised_for = Some(input.frame_count);
+    }
+    ui.heading("Run the engine");
+    ui.label(
+        RichText::new("Detections, matching, triangulation and tracking over a frame range; the results open here.")
+            .weak(),
+    );
+    let running = input.status.is_running();
+    ui.add_enabled_ui(!running, |ui| {
+        egui::Grid::new("run-range").num_columns(2).show(ui, |ui| {
+            let max = input.frame_count.max(1);
+            ui.label("First frame");
+            ui.add(egui::DragValue::new(&mut form.first_frame).range(0..=max - 1))
+                .on_hover_text("the run starts at this synchronized frame");
+            ui.end_row();
+            ui.label("End frame");
+            ui.add(egui::DragValue::new(&mut form.end_frame).range(1..=max))
+                .on_hover_text("the run stops before this frame");
+            ui.end_row();
+        });
+        form.end_frame = form.end_frame.max(form.first_frame + 1);
+        ui.horizontal(|ui| {
+            if ui.small_button("All frames").clicked() {
+                form.first_frame = 0;
+                form.end_frame = input.frame_count.max(1);
+            }
+            if ui.small_button("From here").on_hover_text("start at the current frame of the scrubber").clicked() {
+                form.first_frame = input.current_frame;
+                form.end_frame = form.end_frame.max(form.first_frame + 1);
+            }
+        });
+        ui.checkbox(&mut form.fast, "Box centres only (fast: no SIFT, no video decoding)");
+    });
+    ui.horizontal(|ui| {
+        let hint = if input.dirty { "saves the project first, then runs on it" } else { "runs on the saved project" };
+        if ui
+            .add_enabled(!running && input.frame_count > 0, egui::Button::new("Start run"))
+            .on_hover_text(hint)
+            .clicked()
+        {
+            actions.push(RunAction::Start);
+        }
+        if ui.add_enabled(running, egui::Button::new("Cancel")).on_hover_text("stop after the current frame").clicked()
+        {
+            actions.push(RunAction::Cancel);
+        }
+    });
+    match input.status {
+        RunStatus::Idle => {}
+        RunStatus::Running { frames_done, frames_total, .. } => {
+            let fraction = if *frames_total > 0 { *frames_done as f32 / *frames_total as f32 } else { 0.0 };
+            let eta = input.status.eta_secs().map(|s| format!(", about {} left", format_secs(s))).unwrap_or_default();
+            ui.add(egui::ProgressBar::new(fraction).text(format!("{frames_done}/{frames_total} frames{eta}")));
+            ui.label(RichText::new("You can keep working while it runs.").weak());
+        }
+        RunStatus::Finished(dir) => {
+            ui.label(format!("Finished: {}", dir.file_name().map(|n| n.to_string_lossy()).unwrap_or_default()));
+        }
+        RunStatus::Cancelled => {
+            ui.label(
+                RichText::new("The run was cancelled; nothing was written.").color(Color32::from_rgb(255, 170, 60)),
+            );
+        }
+        RunStatus::Failed(e) => {
+            ui.colored_label(Color32::LIGHT_RED, format!("The run failed: {e}"));
+        }
+    }
+    ui.separator();
+    ui.horizontal(|ui| {
+        ui.strong("Past runs");
+        if ui.small_button("Refresh").on_hover_text("list the project's run folders again").clicked() {
+            actions.push(RunAction::Refresh);
+        }
+    });
+    if input.runs.is_empty() {
+        ui.label(RichText::new("No runs yet.").weak());
+    }
+    let loaded_dir = input.loaded.map(|r| r.layout.dir.clone());
+    egui::ScrollArea::vertical().id_salt("past-runs").max_height(160.0).show(ui, |ui| {
+        for run in input.runs {
+            let mut text = run.id.clone();
+            if let Some([a, b]) = run.frames {
+                text.push_str(&format!("  frames {a}..{b}"));
+            }
+            if let Some(t) = run.tracks {
+                text.push_str(&format!("  {t} tracks"));
+            }
+            if !run.complete {
+                text.push_str("  (incomplete)");
+            }
+            let selected = loaded_dir.as_ref() == Some(&run.dir);
+            if ui
+                .add_enabled(run.complete, egui::Button::selectable(selected, text))
+                .on_hover_text(run.dir.display().to_string())
+                .clicked()
+            {
+                actions.push(RunAction::Open(run.dir.clone()));
+            }
+        }
+    });
+    actions
+}

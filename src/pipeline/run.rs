@@ -1,0 +1,257 @@
+//! A whole run of the engine over a frame range — detections, masks, features, matching,
+//! rejection, clustering, triangulation, tracking — frame by frame with bounded memory, writing a
+//! run folder (see `project::layout`). Shared by `aviary run` (which draws a progress bar) and the
+//! desktop app (which runs it on a thread of its own): progress goes to a callback and a flag
+//! cancels it between frames. With ground truth in the project (`gt_3d.csv`, as `aviary synth`
+//! writes) the summary also holds the tracking metrics.
+
+use super::{FrameReader, FrameResult, Pipeline, StatsAccumulator};
+use crate::calib::CalibrationSet;
+use crate::project::layout::RunLayout;
+use crate::project::Project;
+use crate::track::{BirdObservation3d, BoxRef, FrameObservations, SingleViewObservation, Tracker};
+use crate::{Error, Result};
+use nalgebra::{Point2, Point3};
+use serde::Serialize;
+use std::ops::Range;
+use std::path::PathBuf;
+use std::sync::atomic::{AtomicBool, Ordering};
+
+/// How far a run has come.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct RunProgress {
+    pub frames_done: usize,
+    pub frames_total: usize,
+}
+
+/// What a run wrote, for the caller to report.
+#[derive(Debug, Clone)]
+pub struct RunOutcome {
+    /// The run folder.
+    pub dir: PathBuf,
+    pub frames: Range<usize>,
+    pub tracks: usize,
+    pub id_switch_candidates: usize,
+    pub matching: crate::matching::RunMatchStats,
+    pub evaluation: Option<crate::eval::EvalReport>,
+}
+
+/// The message of the error a cancelled run returns.
+pub const CANCELLED: &str = "the run was cancelled";
+
+/// Whether an error is the one a cancelled run returns.
+pub fn is_cancelled(error: &Error) -> bool {
+    matches!(error, Error::Usage(m) if m == CANCELLED)
+}
+
+/// Converts the engine's frame result to the tracker's input.
+pub fn observations(result: &FrameResult, cameras: &[crate::geometry::Camera]) -> FrameObservations {
+    FrameObservations {
+        frame: result.frame as i64,
+        birds: result
+            .birds
+            .iter()
+            .map(|b| BirdObservation3d {
+                position_m: Point3::from(b.position_m),
+                reprojection_px: b.residuals_px.clone(),
+                n_views: b.views.len(),
+                sources: b.views.iter().map(|&(c, i)| BoxRef { camera_index: c, box_index: i }).collect(),
+            })
+            .collect(),
+        single_view: result
+            .singles
+            .iter()
+            .map(|s| {
+                SingleViewObservation::new(
+                    &cameras[s.camera_index],
+                    BoxRef { camera_index: s.camera_index, box_index: s.box_index },
+                    Point2::new(s.pixel[0], s.pixel[1]),
+                )
+            })
+            .collect(),
+    }
+}
+
+#[derive(Serialize)]
+struct RunSummary<'a> {
+    project: &'a str,
+    frames: [usize; 2],
+    matching: &'a crate::matching::RunMatchStats,
+    tracking: &'a crate::track::TrackingSummary,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    evaluation: Option<crate::eval::EvalReport>,
+}
+
+#[derive(Serialize)]
+struct Tracks2dRow {
+    frame: i64,
+    track_id: u64,
+    x_px: f64,
+    y_px: f64,
+}
+
+/// The frame reader a run needs (none on the SIFT-free path), the requested range clipped to the
+/// frames every camera has, and that number of frames.
+fn open_frames(
+    project: &Project,
+    pipeline: &Pipeline,
+    frames: Option<Range<usize>>,
+) -> Result<(Option<FrameReader>, Range<usize>, usize)> {
+    let reader = if pipeline.needs_images() { Some(FrameReader::open(project)?) } else { None };
+    let available = match &reader {
+        Some(r) => r.frame_count(),
+        None => {
+            pipeline.detections.iter().filter_map(|d| d.frames.keys().next_back().map(|f| f + 1)).max().unwrap_or(0)
+        }
+    };
+    let range = frames.unwrap_or(0..available);
+    Ok((reader, range.start.min(available)..range.end.min(available), available))
+}
+
+/// The project's synchronized frame count as a run sees it (decoded sources, or the detections on
+/// the SIFT-free path).
+pub fn available_frames(project: &Project) -> Result<usize> {
+    let pipeline = Pipeline::new(project, None)?;
+    Ok(open_frames(project, &pipeline, None)?.2)
+}
+
+/// Runs the engine on an opened project (its parameters as given) over `frames` (all when
+/// `None`), writing the run folder `out` (default `PROJECT/runs/run-YYYYMMDD-HHMMSS`).
+/// `progress` hears after every frame; setting `cancel` stops the run before the next frame with
+/// the [`CANCELLED`] error and nothing written.
+pub fn run_engine(
+    project: &Project,
+    frames: Option<Range<usize>>,
+    out: Option<PathBuf>,
+    progress: &mut dyn FnMut(RunProgress),
+    cancel: &AtomicBool,
+) -> Result<RunOutcome> {
+    let layout = project.layout();
+    let calibration = if layout.calibration.exists() {
+        CalibrationSet::load(&layout.calibration)?
+    } else {
+        CalibrationSet::default()
+    };
+    let missing: Vec<&str> = project
+        .spec
+        .cameras
+        .iter()
+        .filter(|c| calibration.camera(&c.name).is_none())
+        .map(|c| c.name.as_str())
+        .collect();
+    if !missing.is_empty() {
+        return Err(Error::Calibration(format!(
+            "cameras without calibration: {} — calibrate them (aviary calibrate …) before a run ({})",
+            missing.join(", "),
+            layout.calibration.display()
+        )));
+    }
+    let cameras: Vec<_> =
+        project.spec.cameras.iter().map(|c| calibration.camera(&c.name).cloned().expect("checked")).collect();
+    let mut pipeline = Pipeline::new(project, None)?;
+    let (mut reader, range, available) = open_frames(project, &pipeline, frames)?;
+    if range.is_empty() {
+        return Err(Error::Usage(format!("no frames to run: the project has {available} synchronized frames")));
+    }
+    let fps = project.spec.cameras.first().map(|c| c.fps).unwrap_or(30.0);
+    let mut tracker = Tracker::new(&project.spec.params.tracking, fps, cameras.clone())?;
+    let run_dir = out.unwrap_or_else(|| layout.runs_dir.join(run_id()));
+    let run = RunLayout::new(&run_dir);
+    let mut stats = StatsAccumulator::default();
+    let total = range.len();
+    progress(RunProgress { frames_done: 0, frames_total: total });
+    for (done, frame) in range.clone().enumerate() {
+        if cancel.load(Ordering::Relaxed) {
+            return Err(Error::Usage(CANCELLED.into()));
+        }
+        let images = match &mut reader {
+            Some(r) => r.read(frame)?,
+            None => Vec::new(),
+        };
+        let result = pipeline.process(frame, &images)?;
+        stats.add(&pipeline, &result);
+        tracker.step(&observations(&result, &cameras))?;
+        progress(RunProgress { frames_done: done + 1, frames_total: total });
+    }
+    let tracking = tracker.finish();
+    let matching = stats.finish(&pipeline);
+    std::fs::create_dir_all(&run.dir).map_err(|source| Error::Write { path: run.dir.clone(), source })?;
+    let run_toml = toml::to_string_pretty(&project.spec.params).map_err(|e| Error::Usage(e.to_string()))?;
+    crate::io::write_atomic(
+        &run.run_config,
+        format!("# aviary run of project '{}', frames {}..{}\n{run_toml}", project.spec.name, range.start, range.end)
+            .as_bytes(),
+    )?;
+    tracking.write(&run)?;
+    write_tracks_2d(&run, &tracking, &cameras)?;
+    let gt_path = project.root.join("gt_3d.csv");
+    let evaluation = if gt_path.exists() {
+        let gt = crate::track::output::read_point_table(&gt_path, "bird_id")?;
+        let gt: Vec<_> = gt.into_iter().filter(|r| range.contains(&(r.frame.max(0) as usize))).collect();
+        let pred = crate::track::read_trajectories(&run.trajectories)?;
+        Some(crate::eval::evaluate_points(&gt, &pred, 0.1, fps))
+    } else {
+        None
+    };
+    let summary = RunSummary {
+        project: &project.spec.name,
+        frames: [range.start, range.end],
+        matching: &matching,
+        tracking: &tracking.summary,
+        evaluation,
+    };
+    let json = serde_json::to_vec_pretty(&summary)
+        .map_err(|e| Error::Write { path: run.summary.clone(), source: std::io::Error::other(e.to_string()) })?;
+    crate::io::write_atomic(&run.summary, &json)?;
+    let evaluation = summary.evaluation;
+    Ok(RunOutcome {
+        dir: run.dir,
+        frames: range,
+        tracks: tracking.summary.tracks,
+        id_switch_candidates: tracking.id_switch_candidates.len(),
+        matching,
+        evaluation,
+    })
+}
+
+fn write_tracks_2d(
+    run: &RunLayout,
+    result: &crate::track::TrackingResult,
+    cameras: &[crate::geometry::Camera],
+) -> Result<()> {
+    for cam in cameras {
+        let mut rows = Vec::new();
+        for t in &result.trajectories {
+            for p in &t.points {
+                if let Some(q) = cam.project(&p.position_m).filter(|q| cam.contains(q)) {
+                    rows.push(Tracks2dRow { frame: p.frame, track_id: t.track_id, x_px: q.x, y_px: q.y });
+                }
+            }
+        }
+        rows.sort_by(|a, b| a.frame.cmp(&b.frame).then(a.track_id.cmp(&b.track_id)));
+        if rows.is_empty() {
+            crate::io::write_atomic(&run.tracks_2d(&cam.name), b"frame,track_id,x_px,y_px\n")?;
+        } else {
+            crate::io::write_csv(&run.tracks_2d(&cam.name), &rows)?;
+        }
+    }
+    Ok(())
+}
+
+/// A run id from the wall clock: `run-YYYYMMDD-HHMMSS` (UTC).
+pub fn run_id() -> String {
+    let secs = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map(|d| d.as_secs()).unwrap_or(0);
+    let days = secs / 86_400;
+    let rem = secs % 86_400;
+    // Civil date from days since 1970-01-01 (proleptic Gregorian).
+    let z = days as i64 + 719_468;
+    let era = z.div_euclid(146_097);
+    let doe = z - era * 146_097;
+    let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
+    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
+    let mp = (5 * doy + 2) / 153;
+    let d = doy - (153 * mp + 2) / 5 + 1;
+    let m = if mp < 10 { mp + 3 } else { mp - 9 };
+    let y = yoe + era * 400 + if m <= 2 { 1 } else { 0 };
+    format!("run-{y:04}{m:02}{d:02}-{:02}{:02}{:02}", rem / 3600, rem % 3600 / 60, rem % 60)
+}
