@@ -1269,3 +1269,107 @@ fn a_failed_run_shows_its_error_in_the_panel() {
     assert!(h.state().messages.iter().any(|m| m.contains("cameras without calibration")));
     assert!(h.state().session.as_ref().unwrap().run.is_none());
 }
+
+/// Opens the project, runs the engine's fast path over all frames from the app and waits for
+/// its results, in the Runs & tracks mode.
+fn open_and_run(dir: &Path) -> AppHarness {
+    let mut h = open(dir, [1400.0, 900.0]);
+    press(&mut h, "Runs & tracks");
+    h.state_mut().run_form.fast = true;
+    h.state_mut().start_run();
+    wait_until(&mut h, "the run's results", |a| a.session.as_ref().is_some_and(|s| s.run.is_some()));
+    h.step();
+    h.step();
+    h
+}
+
+#[test]
+fn the_3d_view_orbits_zooms_picks_a_track_and_reprojects_it_onto_every_camera() {
+    use aviary::gui::views::tracks3d::{Orbit, PICK_RADIUS_PT};
+    // The projection: the target is drawn at the centre, up is up, behind the eye is not drawn.
+    let orbit = Orbit::fit([0.0; 3], [2.0, 4.0, 2.0]);
+    let rect = egui::Rect::from_min_size(Pos2::new(100.0, 50.0), Vec2::new(400.0, 300.0));
+    let c = orbit.project(&Point3::new(1.0, 2.0, 1.0), rect).unwrap();
+    assert!((c - rect.center()).length() < 1e-3, "{c:?}");
+    assert!(orbit.project(&Point3::new(1.0, 2.0, 1.5), rect).unwrap().y < c.y);
+    let behind = orbit.eye_m() + (orbit.eye_m() - Point3::new(1.0, 2.0, 1.0));
+    assert!(orbit.project(&behind, rect).is_none());
+
+    let dir = synthetic_detections_project(11, 5, 3.0);
+    let mut h = open_and_run(dir.path());
+    let tracks = h.state().session.as_ref().unwrap().run.as_ref().unwrap().tracks.clone();
+    let s = h.state().session.as_ref().unwrap();
+    let (orbit, rect) = (s.orbit.unwrap(), s.view3d_rect.unwrap());
+    let trail_frames = h.state().state.trail_frames as i64;
+    // A track and frame where no other track's drawn trail comes within the pick radius.
+    let alone = |track: &aviary::gui::runs::TrackSeries, frame: i64| -> Option<Pos2> {
+        let r = track.at(frame)?;
+        let pos = orbit.project(&Point3::new(r.x, r.y, r.z), rect).filter(|p| rect.shrink(30.0).contains(*p))?;
+        let others: Vec<_> = tracks.iter().filter(|t| t.track_id != track.track_id).cloned().collect();
+        let none = std::collections::BTreeSet::new();
+        let scene = aviary::gui::views::tracks3d::Scene3d {
+            tracks: &others,
+            enclosure_m: None,
+            cameras: &[],
+            frame,
+            trail_frames,
+            selected: &none,
+        };
+        aviary::gui::views::tracks3d::pick_track(&orbit, rect, &scene, pos).is_none().then_some(pos)
+    };
+    let (track, frame, pos) = tracks
+        .iter()
+        .flat_map(|t| t.rows.iter().skip(10).step_by(5).map(move |r| (t, r.frame)))
+        .find_map(|(t, f)| alone(t, f).map(|p| (t.clone(), f, p)))
+        .expect("a track drawn apart from the others");
+    assert!(PICK_RADIUS_PT > 0.0);
+    h.state_mut().session.as_mut().unwrap().set_frame(frame);
+    h.step();
+    h.step();
+    click_at(&mut h, pos);
+    h.step();
+    let selected: Vec<u64> = h.state().session.as_ref().unwrap().selected_tracks.iter().copied().collect();
+    assert_eq!(selected, vec![track.track_id]);
+    // Reprojected onto every camera as the engine's own 2D tracks say.
+    let s = h.state().session.as_ref().unwrap();
+    let run = s.run.as_ref().unwrap();
+    for (i, name) in s.camera_names().iter().enumerate() {
+        let overlays = aviary::gui::app::track_overlays(s, i, 30);
+        let rows: Vec<(i64, u64, f64, f64)> = aviary::io::read_csv(&run.layout.tracks_2d(name)).unwrap();
+        let expected = rows.iter().find(|r| r.0 == frame && r.1 == track.track_id);
+        let shown = overlays.iter().find(|o| o.track_id == track.track_id);
+        match (expected, shown) {
+            (Some(e), Some(o)) => {
+                let q = o.current_px.unwrap();
+                assert_abs_diff_eq!(q[0], e.2, epsilon = 1e-6);
+                assert_abs_diff_eq!(q[1], e.3, epsilon = 1e-6);
+                assert!(o.selected && o.trail_px.len() > 1, "{name}: the selected track has a trail");
+            }
+            // The engine writes only points inside the image; the overlay may draw one just outside.
+            (None, _) => {}
+            (Some(_), None) => panic!("{name}: track {} not drawn", track.track_id),
+        }
+    }
+    // Drag orbits, the wheel zooms, a click on nothing clears the selection.
+    let before = h.state().session.as_ref().unwrap().orbit.unwrap();
+    let empty = rect.left_top() + Vec2::new(20.0, 20.0);
+    drag(&mut h, empty, empty + Vec2::new(50.0, 20.0));
+    let after = h.state().session.as_ref().unwrap().orbit.unwrap();
+    assert_abs_diff_eq!(after.yaw_rad, before.yaw_rad - 0.5, epsilon = 1e-3);
+    assert_abs_diff_eq!(after.pitch_rad, before.pitch_rad + 0.2, epsilon = 1e-3);
+    h.hover_at(rect.center());
+    h.event(egui::Event::MouseWheel {
+        unit: egui::MouseWheelUnit::Line,
+        delta: Vec2::new(0.0, 3.0),
+        phase: egui::TouchPhase::Move,
+        source: egui::MouseWheelSource::Wheel,
+        modifiers: Modifiers::NONE,
+    });
+    for _ in 0..20 {
+        h.step();
+    }
+    assert!(h.state().session.as_ref().unwrap().orbit.unwrap().distance_m < after.distance_m * 0.9);
+    click_at(&mut h, empty);
+    h.step();
+    assert!(h.state().session.as_ref().unwrap().selected_tracks.is_empty());
+}

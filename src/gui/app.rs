@@ -471,6 +471,8 @@ impl AviaryApp {
                             run.rows.len(),
                             run.candidates.len()
                         );
+                        s.selected_tracks.retain(|t| run.track(*t).is_some());
+                        s.orbit = None;
                         s.run = Some(*run);
                     }
                     Err(e) => self.say(format!("cannot open the run: {e}")),
@@ -513,6 +515,96 @@ impl AviaryApp {
         if let Some(RunStatus::Running { cancel, .. }) = self.session.as_ref().map(|s| &s.run_status) {
             cancel.store(true, std::sync::atomic::Ordering::Relaxed);
             self.status = "cancelling the run ...".into();
+        }
+    }
+
+    /// Selects one track (`None`: clears the selection); `add` toggles it in the selection.
+    pub fn select_track(&mut self, track: Option<u64>, add: bool) {
+        let Some(s) = &mut self.session else { return };
+        match (track, add) {
+            (Some(t), true) => {
+                if !s.selected_tracks.remove(&t) {
+                    s.selected_tracks.insert(t);
+                }
+            }
+            (Some(t), false) => s.selected_tracks = [t].into_iter().collect(),
+            (None, _) => s.selected_tracks.clear(),
+        }
+    }
+
+    fn view3d_ui(&mut self, ui: &mut egui::Ui) {
+        use super::views::tracks3d::{view3d_ui, Orbit, Scene3d, View3dAction};
+        let trail_frames = self.state.trail_frames as i64;
+        let Some(s) = &mut self.session else { return };
+        let Some(run) = &s.run else { return };
+        let rect = ui.available_rect_before_wrap().shrink(2.0);
+        let bounds = |pts: &mut dyn Iterator<Item = [f64; 3]>| {
+            let mut lo = [f64::INFINITY; 3];
+            let mut hi = [f64::NEG_INFINITY; 3];
+            let mut any = false;
+            for p in pts {
+                any = true;
+                for k in 0..3 {
+                    lo[k] = lo[k].min(p[k]);
+                    hi[k] = hi[k].max(p[k]);
+                }
+            }
+            any.then_some((lo, hi))
+        };
+        let enclosure = if s.doc.world_points.len() >= 2 {
+            bounds(&mut s.doc.world_points.iter().map(|p| [p.x_m, p.y_m, p.z_m]))
+        } else {
+            None
+        };
+        let cameras: Vec<Camera> = s
+            .camera_names()
+            .iter()
+            .filter_map(|n| s.doc.calibration.camera(n).filter(|c| is_posed(c)).cloned())
+            .collect();
+        let fit = || {
+            let extent = enclosure.or_else(|| bounds(&mut run.rows.iter().map(|r| [r.x, r.y, r.z])));
+            extent.map(|(lo, hi)| Orbit::fit(lo, hi)).unwrap_or_default()
+        };
+        let mut orbit = s.orbit.unwrap_or_else(fit);
+        let scene = Scene3d {
+            tracks: &run.tracks,
+            enclosure_m: enclosure,
+            cameras: &cameras,
+            frame: s.frame as i64,
+            trail_frames,
+            selected: &s.selected_tracks,
+        };
+        let action = view3d_ui(ui, rect, &mut orbit, &scene);
+        if ui.rect_contains_pointer(rect) && ui.input(|i| i.pointer.button_double_clicked(egui::PointerButton::Primary))
+        {
+            orbit = fit();
+        }
+        s.orbit = Some(orbit);
+        s.view3d_rect = Some(rect);
+        if let Some(View3dAction::Pick(track)) = action {
+            let add = ui.input(|i| i.modifiers.shift || i.modifiers.command);
+            self.select_track(track, add);
+        }
+    }
+
+    fn timeline_panel_ui(&mut self, ui: &mut egui::Ui) {
+        use super::views::tracks3d::position_plots_ui;
+        ui.horizontal(|ui| {
+            ui.strong("Positions of the selected tracks");
+            ui.add(egui::Slider::new(&mut self.state.trail_frames, 0..=600).text("trail (frames)"))
+                .on_hover_text("how much of each track is drawn behind the current frame");
+            if let Some(s) = &self.session {
+                if s.selected_tracks.is_empty() {
+                    ui.label(RichText::new("click a track in the 3D view to plot it").weak());
+                }
+            }
+        });
+        let Some(s) = &mut self.session else { return };
+        let Some(run) = &s.run else { return };
+        let tracks: Vec<&super::runs::TrackSeries> =
+            run.tracks.iter().filter(|t| s.selected_tracks.contains(&t.track_id)).collect();
+        if let Some(frame) = position_plots_ui(ui, &tracks, s.frame as i64) {
+            s.set_frame(frame);
         }
     }
 
@@ -781,8 +873,20 @@ impl AviaryApp {
                 });
             }
         }
+        let tracks_view = self.state.mode == Mode::Tracks && self.session.as_ref().is_some_and(|s| s.run.is_some());
+        if tracks_view {
+            egui::Panel::bottom("timeline")
+                .default_size(230.0)
+                .resizable(true)
+                .show(ui, |ui| self.timeline_panel_ui(ui));
+        }
         egui::CentralPanel::default().show(ui, |ui| {
-            if self.session.is_some() {
+            if tracks_view {
+                let area = ui.available_rect_before_wrap();
+                let (left, right) = area.split_left_right_at_fraction(0.5);
+                ui.scope_builder(egui::UiBuilder::new().max_rect(left), |ui| self.cameras_ui(ui));
+                ui.scope_builder(egui::UiBuilder::new().max_rect(right), |ui| self.view3d_ui(ui));
+            } else if self.session.is_some() {
                 self.cameras_ui(ui);
             } else if let Some(action) = welcome_ui(ui, &self.state.recent_projects) {
                 self.welcome_action(action);
@@ -1474,6 +1578,11 @@ impl AviaryApp {
                     wireframe,
                     corners,
                     voronoi: voronoi.as_ref(),
+                    tracks: if mode == Mode::Tracks {
+                        track_overlays(s, i, self.state.trail_frames as i64)
+                    } else {
+                        Vec::new()
+                    },
                 },
                 loupe: (self.state.loupe && set.is_some()).then_some(self.state.loupe_points_per_px),
                 labels: s.focused.is_some(),
@@ -1717,6 +1826,32 @@ impl AviaryApp {
             }
         }
     }
+}
+
+/// The loaded run's tracks reprojected into camera `i` (selected tracks with their trails, the
+/// others only where they are now).
+pub fn track_overlays(s: &Session, i: usize, trail_frames: i64) -> Vec<super::views::camera::TrackOverlay> {
+    use super::views::tracks3d::{track_color, trail};
+    let (Some(run), Some(name)) = (&s.run, s.camera_names().get(i).cloned()) else { return Vec::new() };
+    let Some(cam) = s.doc.calibration.camera(&name).filter(|c| is_posed(c)) else { return Vec::new() };
+    let frame = s.frame as i64;
+    let project = |p: &nalgebra::Point3<f64>| cam.project(p).map(|q| [q.x, q.y]);
+    run.tracks
+        .iter()
+        .filter_map(|t| {
+            let selected = s.selected_tracks.contains(&t.track_id);
+            let current_px = t.at(frame).and_then(|r| project(&nalgebra::Point3::new(r.x, r.y, r.z)));
+            let trail_px: Vec<[f64; 2]> =
+                if selected { trail(t, frame, trail_frames).filter_map(|p| project(&p)).collect() } else { Vec::new() };
+            (current_px.is_some() || !trail_px.is_empty()).then(|| super::views::camera::TrackOverlay {
+                track_id: t.track_id,
+                color: track_color(t.track_id),
+                trail_px,
+                current_px,
+                selected,
+            })
+        })
+        .collect()
 }
 
 /// The point set a mode edits.

@@ -105,9 +105,15 @@ pub struct LoadedRun {
     pub candidates: Vec<IdSwitchCandidate>,
     /// `summary.json` (statistics of the run).
     pub summary: serde_json::Value,
+    /// The trajectories by track.
+    pub tracks: Vec<TrackSeries>,
 }
 
 impl LoadedRun {
+    pub fn track(&self, track_id: u64) -> Option<&TrackSeries> {
+        self.tracks.iter().find(|t| t.track_id == track_id)
+    }
+
     pub fn id(&self) -> String {
         self.layout.dir.file_name().map(|n| n.to_string_lossy().to_string()).unwrap_or_default()
     }
@@ -128,7 +134,8 @@ pub fn load_run(dir: &Path) -> Result<LoadedRun> {
     } else {
         serde_json::Value::Null
     };
-    Ok(LoadedRun { layout, rows, candidates, summary })
+    let tracks = group_tracks(&rows);
+    Ok(LoadedRun { layout, rows, candidates, summary, tracks })
 }
 
 /// A run started from the app.

@@ -109,6 +109,12 @@ pub struct Session {
     pub run_loading: Option<std::path::PathBuf>,
     /// A run started from the app.
     pub run_status: RunStatus,
+    /// Tracks selected in the 3D view, the timeline or the lists.
+    pub selected_tracks: std::collections::BTreeSet<u64>,
+    /// The 3D view's camera (`None`: fit to the scene when next drawn).
+    pub orbit: Option<super::views::tracks3d::Orbit>,
+    /// Where the 3D view was last drawn (for tests and picking).
+    pub view3d_rect: Option<egui::Rect>,
 }
 
 impl Session {
@@ -144,6 +150,9 @@ impl Session {
             run: None,
             run_loading: None,
             run_status: RunStatus::Idle,
+            selected_tracks: Default::default(),
+            orbit: None,
+            view3d_rect: None,
         }
     }
 

@@ -59,6 +59,8 @@ pub struct State {
     pub voronoi: BTreeMap<String, bool>,
     /// Fill the Voronoi cells with translucent colours.
     pub voronoi_fill: bool,
+    /// Frames of trajectory trail drawn behind the current frame (3D view and camera views).
+    pub trail_frames: usize,
 }
 
 impl Default for State {
@@ -81,6 +83,7 @@ impl Default for State {
             autosave_secs: 3.0,
             voronoi: BTreeMap::new(),
             voronoi_fill: false,
+            trail_frames: 60,
         }
     }
 }

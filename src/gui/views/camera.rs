@@ -108,6 +108,18 @@ pub struct Overlays<'a> {
     /// Detected chessboard corners, in board order.
     pub corners: Option<&'a [[f64; 2]]>,
     pub voronoi: Option<&'a VoronoiOverlay>,
+    /// Trajectories reprojected by the camera's calibration.
+    pub tracks: Vec<TrackOverlay>,
+}
+
+/// One track reprojected into a view: its trail up to the current frame and where it is now.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TrackOverlay {
+    pub track_id: u64,
+    pub color: Color32,
+    pub trail_px: Vec<[f64; 2]>,
+    pub current_px: Option<[f64; 2]>,
+    pub selected: bool,
 }
 
 /// Everything one view shows; the narrowest context it needs.
@@ -312,6 +324,24 @@ fn paint(ui: &Ui, rect: Rect, t: &RectTransform, input: &CameraViewInput<'_>) {
     for line in &o.wireframe {
         let points: Vec<Pos2> = line.iter().map(|p| tp(*p)).collect();
         painter.add(Shape::line(points, Stroke::new(1.5, WIREFRAME)));
+    }
+    for track in &o.tracks {
+        let points: Vec<Pos2> = track.trail_px.iter().map(|p| tp(*p)).collect();
+        let width = if track.selected { 2.5 } else { 1.0 };
+        if points.len() >= 2 {
+            painter.add(Shape::line(points, Stroke::new(width, track.color)));
+        }
+        if let Some(p) = track.current_px {
+            let q = tp(p);
+            painter.circle_stroke(q, if track.selected { 7.0 } else { 4.0 }, Stroke::new(width + 0.5, track.color));
+            painter.text(
+                q + Vec2::new(7.0, -7.0),
+                Align2::LEFT_BOTTOM,
+                track.track_id.to_string(),
+                FontId::proportional(12.0),
+                track.color,
+            );
+        }
     }
     for d in &o.detections {
         let r = Rect::from_min_max(tp([d.xmin, d.ymin]), tp([d.xmax, d.ymax]));

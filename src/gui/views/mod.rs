@@ -9,3 +9,4 @@ pub mod params;
 pub mod project;
 pub mod runs;
 pub mod scrubber;
+pub mod tracks3d;
