@@ -1285,7 +1285,7 @@ fn open_and_run(dir: &Path) -> AppHarness {
 
 #[test]
 fn the_3d_view_orbits_zooms_picks_a_track_and_reprojects_it_onto_every_camera() {
-    use aviary::gui::views::tracks3d::{Orbit, PICK_RADIUS_PT};
+    use aviary::gui::views::tracks3d::Orbit;
     // The projection: the target is drawn at the centre, up is up, behind the eye is not drawn.
     let orbit = Orbit::fit([0.0; 3], [2.0, 4.0, 2.0]);
     let rect = egui::Rect::from_min_size(Pos2::new(100.0, 50.0), Vec2::new(400.0, 300.0));
@@ -1322,7 +1322,6 @@ fn the_3d_view_orbits_zooms_picks_a_track_and_reprojects_it_onto_every_camera() 
         .flat_map(|t| t.rows.iter().skip(10).step_by(5).map(move |r| (t, r.frame)))
         .find_map(|(t, f)| alone(t, f).map(|p| (t.clone(), f, p)))
         .expect("a track drawn apart from the others");
-    assert!(PICK_RADIUS_PT > 0.0);
     h.state_mut().session.as_mut().unwrap().set_frame(frame);
     h.step();
     h.step();
