@@ -5,6 +5,7 @@ mod common;
 
 mod calibration;
 mod cli;
+mod corrections;
 mod eval;
 mod formats;
 mod geometry;

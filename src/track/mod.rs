@@ -14,6 +14,7 @@
 //! Memory: the online tracker holds only live tracks; what grows is the output trajectories.
 
 pub mod assignment;
+pub mod corrections;
 pub mod gap_closing;
 pub mod kalman;
 pub mod output;
