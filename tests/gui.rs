@@ -903,6 +903,7 @@ fn empty_doc(root: &Path) -> Document {
         calibration_clicks: ImagePoints::default(),
         world_points: Vec::new(),
         calibration: CalibrationSet::default(),
+        corrections: Default::default(),
     }
 }
 
@@ -1371,4 +1372,117 @@ fn the_3d_view_orbits_zooms_picks_a_track_and_reprojects_it_onto_every_camera() 
     click_at(&mut h, empty);
     h.step();
     assert!(h.state().session.as_ref().unwrap().selected_tracks.is_empty());
+}
+
+fn press_key(h: &mut AppHarness, key: egui::Key) {
+    h.key_press(key);
+    h.step();
+    h.step();
+}
+
+fn run_state(h: &AppHarness) -> &aviary::gui::runs::LoadedRun {
+    h.state().session.as_ref().unwrap().run.as_ref().unwrap()
+}
+
+fn corrections_of(h: &AppHarness) -> Vec<aviary::track::corrections::Correction> {
+    let s = h.state().session.as_ref().unwrap();
+    s.doc.corrections.get(&s.run.as_ref().unwrap().layout.dir).cloned().unwrap_or_default()
+}
+
+#[test]
+fn id_switch_review_jumps_to_candidates_swaps_splits_deletes_undoes_saves_and_exports() {
+    use aviary::gui::runs::group_tracks;
+    use aviary::gui::views::review::{candidate_label, lane_pos};
+    use aviary::track::corrections::{apply_corrections, load_corrections, Correction};
+    let dir = synthetic_detections_project(5, 10, 4.0);
+    let mut h = open_and_run(dir.path());
+    let run = run_state(&h).clone();
+    assert!(run.candidates.iter().any(|c| c.track_b.is_some()), "the scene has two-track candidates");
+    // The worst two-track candidate: selecting it jumps to its frame and selects both tracks.
+    let (i, c) = run.candidates.iter().enumerate().find(|(_, c)| c.track_b.is_some()).unwrap();
+    let c = c.clone();
+    press(&mut h, &candidate_label(&c));
+    let s = h.state().session.as_ref().unwrap();
+    assert_eq!(s.frame as i64, c.frame);
+    assert_eq!(s.review_candidate, Some(i));
+    assert_eq!(s.selected_tracks.iter().copied().collect::<Vec<_>>(), {
+        let mut v = vec![c.track_a, c.track_b.unwrap()];
+        v.sort();
+        v
+    });
+    // S swaps their identities from this frame on; the shown tracks follow.
+    press_key(&mut h, egui::Key::S);
+    let swap = Correction::Swap {
+        frame: c.frame,
+        track_a: c.track_a.min(c.track_b.unwrap()),
+        track_b: c.track_a.max(c.track_b.unwrap()),
+    };
+    assert_eq!(corrections_of(&h), vec![swap.clone()]);
+    assert_eq!(run_state(&h).tracks, group_tracks(&apply_corrections(&run.rows, &[swap.clone()])));
+    assert!(h.state().is_dirty());
+    // Undo and redo through the history.
+    h.state_mut().undo();
+    h.step();
+    assert!(corrections_of(&h).is_empty());
+    assert_eq!(run_state(&h).tracks, run.tracks);
+    h.state_mut().redo();
+    h.step();
+    assert_eq!(corrections_of(&h), vec![swap.clone()]);
+    // Click the first track's lane a few frames later: it alone is selected, the frame follows.
+    press(&mut h, "Track lanes");
+    let lanes = h.state().session.as_ref().unwrap().lanes_rect.expect("lanes drawn");
+    let count = h.state().frame_count() as i64;
+    let lane_track = run_state(&h).tracks[0].clone();
+    let at = lane_track.rows[lane_track.rows.len() / 2].frame;
+    click_at(&mut h, lane_pos(lanes, 0, at, count));
+    h.step();
+    let s = h.state().session.as_ref().unwrap();
+    assert_eq!(s.selected_tracks.iter().copied().collect::<Vec<_>>(), vec![lane_track.track_id]);
+    assert!((s.frame as i64 - at).abs() <= 1, "frame {} for {at}", s.frame);
+    let split_frame = s.frame as i64;
+    // K splits it here into a new track; B..D deletes a segment of the new track.
+    press_key(&mut h, egui::Key::K);
+    let new_track = run.rows.iter().map(|r| r.track_id).max().unwrap() + 1;
+    let split = Correction::Split { track: lane_track.track_id, frame: split_frame, new_track };
+    assert_eq!(corrections_of(&h), vec![swap.clone(), split.clone()]);
+    assert_eq!(run_state(&h).track(new_track).unwrap().first_frame(), split_frame);
+    h.state_mut().select_track(Some(new_track), false);
+    press_key(&mut h, egui::Key::B);
+    h.state_mut().session.as_mut().unwrap().set_frame(split_frame + 3);
+    h.step();
+    press_key(&mut h, egui::Key::D);
+    let delete = Correction::DeleteSegment { track: new_track, first_frame: split_frame, last_frame: split_frame + 3 };
+    let all = vec![swap.clone(), split.clone(), delete.clone()];
+    assert_eq!(corrections_of(&h), all);
+    let expected = group_tracks(&apply_corrections(&run.rows, &all));
+    assert_eq!(run_state(&h).tracks, expected);
+    assert!(run_state(&h).track(new_track).is_none_or(|t| t.first_frame() > split_frame + 3));
+    // Saving writes them with the run; exporting writes the corrected trajectories.
+    h.key_press_modifiers(Modifiers::COMMAND, egui::Key::S);
+    h.step();
+    wait_idle(&mut h);
+    assert!(!h.state().is_dirty());
+    let layout = run.layout.clone();
+    let saved = load_corrections(&aviary::track::corrections::corrections_path(&layout)).unwrap();
+    assert_eq!(saved, all);
+    press(&mut h, "Export corrected trajectories");
+    let exported = aviary::track::corrections::corrected_trajectories_path(&layout);
+    wait_until(&mut h, "the export", |_| exported.exists());
+    let rows: Vec<aviary::track::output::TrajectoryRow> = aviary::io::read_csv(&exported).unwrap();
+    assert_eq!(rows, apply_corrections(&run.rows, &all));
+    // The engine's own file is untouched.
+    assert_eq!(aviary::io::read_csv::<aviary::track::output::TrajectoryRow>(&layout.trajectories).unwrap(), run.rows);
+    // Reopening the run brings its corrections back.
+    h.state_mut().open_run(layout.dir.clone());
+    wait_idle(&mut h);
+    assert_eq!(corrections_of(&h), all);
+    assert_eq!(run_state(&h).tracks, expected);
+    // N / P walk the candidates; H shows the shortcuts.
+    press_key(&mut h, egui::Key::N);
+    assert_eq!(h.state().session.as_ref().unwrap().review_candidate, Some(0));
+    press_key(&mut h, egui::Key::P);
+    assert_eq!(h.state().session.as_ref().unwrap().review_candidate, Some(run.candidates.len() - 1));
+    press_key(&mut h, egui::Key::H);
+    assert!(h.state().show_help);
+    h.get_by_label("Keyboard shortcuts: ID-switch review");
 }

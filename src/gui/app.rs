@@ -17,6 +17,7 @@ use super::views::camera::{
 use super::views::landmarks::{landmarks_panel_ui, LandmarkAction, LandmarkList, LandmarkPanelState};
 use super::views::params::params_ui;
 use super::views::project::{project_panel_ui, welcome_ui, ProjectAction, ProjectPanelInput, WelcomeAction};
+use super::views::review::{help_ui, review_panel_ui, swimlanes_ui, ReviewAction, ReviewInput};
 use super::views::runs::{run_panel_ui, RunAction, RunForm, RunPanelInput};
 use super::views::scrubber::{scrubber_ui, ScrubberAction, ScrubberInput, ScrubberState};
 use super::worker::{
@@ -27,6 +28,7 @@ use crate::calib::intrinsics::Chessboard;
 use crate::geometry::Camera;
 use crate::project::points::enclosure_corners;
 use crate::project::{CameraSpec, ImagePoint};
+use crate::track::corrections::{unused_track_id, Correction};
 use egui::{Color32, Key, KeyboardShortcut, Modifiers, Pos2, Rect, RichText, Vec2};
 use nalgebra::{Matrix3, Point2};
 use std::path::{Path, PathBuf};
@@ -81,6 +83,10 @@ pub struct AviaryApp {
     preview: Option<BoardPreview>,
     /// The Run panel's frame range and options.
     pub run_form: RunForm,
+    /// The keyboard-shortcut help window.
+    pub show_help: bool,
+    /// The bottom panel of the tracks view shows the swimlanes (else the x/y/z plots).
+    pub show_lanes: bool,
     smoke: Option<SmokeRun>,
     title: String,
     now_secs: f64,
@@ -139,6 +145,8 @@ impl AviaryApp {
             calibration_panel: CalibrationPanelState::default(),
             preview: None,
             run_form: RunForm::default(),
+            show_help: false,
+            show_lanes: true,
             smoke: None,
             title: String::new(),
             now_secs: 0.0,
@@ -473,6 +481,9 @@ impl AviaryApp {
                         );
                         s.selected_tracks.retain(|t| run.track(*t).is_some());
                         s.orbit = None;
+                        s.review_candidate = None;
+                        s.segment_start = None;
+                        s.doc.corrections.insert(run.layout.dir.clone(), run.saved_corrections.clone());
                         s.run = Some(*run);
                     }
                     Err(e) => self.say(format!("cannot open the run: {e}")),
@@ -590,7 +601,10 @@ impl AviaryApp {
     fn timeline_panel_ui(&mut self, ui: &mut egui::Ui) {
         use super::views::tracks3d::position_plots_ui;
         ui.horizontal(|ui| {
-            ui.strong("Positions of the selected tracks");
+            ui.selectable_value(&mut self.show_lanes, true, "Track lanes")
+                .on_hover_text("one lane per track; red marks are ID-switch candidates; click a lane to select");
+            ui.selectable_value(&mut self.show_lanes, false, "x / y / z plots")
+                .on_hover_text("positions of the selected tracks against frame; click to jump");
             ui.add(egui::Slider::new(&mut self.state.trail_frames, 0..=600).text("trail (frames)"))
                 .on_hover_text("how much of each track is drawn behind the current frame");
             if let Some(s) = &self.session {
@@ -599,6 +613,19 @@ impl AviaryApp {
                 }
             }
         });
+        if self.show_lanes {
+            let Some(s) = &mut self.session else { return };
+            let Some(run) = &s.run else { return };
+            let count = s.frame_count() as i64;
+            let (click, rect) =
+                swimlanes_ui(ui, &run.tracks, &run.candidates, s.frame as i64, count, &s.selected_tracks);
+            s.lanes_rect = rect;
+            if let Some(c) = click {
+                s.set_frame(c.frame);
+                self.select_track(Some(c.track_id), c.add);
+            }
+            return;
+        }
         let Some(s) = &mut self.session else { return };
         let Some(run) = &s.run else { return };
         let tracks: Vec<&super::runs::TrackSeries> =
@@ -606,6 +633,114 @@ impl AviaryApp {
         if let Some(frame) = position_plots_ui(ui, &tracks, s.frame as i64) {
             s.set_frame(frame);
         }
+    }
+
+    /// Does one review action (from the panel or a shortcut).
+    pub fn review_action(&mut self, action: ReviewAction) {
+        let Some(s) = &mut self.session else { return };
+        let Some(run) = &s.run else { return };
+        let frame = s.frame as i64;
+        let selected: Vec<u64> = s.selected_tracks.iter().copied().collect();
+        let correction = match action {
+            ReviewAction::Jump(i) => {
+                let n = run.candidates.len();
+                if let Some((f, a, b)) = run.candidates.get(i).map(|c| (c.frame, c.track_a, c.track_b)) {
+                    s.review_candidate = Some(i);
+                    s.set_frame(f);
+                    s.selected_tracks = [Some(a), b].into_iter().flatten().collect();
+                    self.status = format!("candidate {} of {n}", i + 1);
+                }
+                None
+            }
+            ReviewAction::Swap => match selected.as_slice() {
+                &[a, b] => Some(Correction::Swap { frame, track_a: a, track_b: b }),
+                _ => {
+                    self.status = "select two tracks to swap".into();
+                    None
+                }
+            },
+            ReviewAction::Merge => match selected.as_slice() {
+                &[a, b] => Some(Correction::Merge { keep: a.min(b), absorb: a.max(b) }),
+                _ => {
+                    self.status = "select two tracks to merge".into();
+                    None
+                }
+            },
+            ReviewAction::Split => match selected.as_slice() {
+                &[track] => {
+                    let list = s.doc.corrections.get(&run.layout.dir).cloned().unwrap_or_default();
+                    let new_track = unused_track_id(&run.rows, &list);
+                    Some(Correction::Split { track, frame, new_track })
+                }
+                _ => {
+                    self.status = "select one track to split".into();
+                    None
+                }
+            },
+            ReviewAction::MarkSegmentStart => {
+                s.segment_start = Some(frame);
+                self.status = format!("segment starts at frame {frame}");
+                None
+            }
+            ReviewAction::DeleteSegment => match selected.as_slice() {
+                &[track] => {
+                    let start = s.segment_start.take().unwrap_or(frame);
+                    Some(Correction::DeleteSegment {
+                        track,
+                        first_frame: start.min(frame),
+                        last_frame: start.max(frame),
+                    })
+                }
+                _ => {
+                    self.status = "select one track to delete a segment of".into();
+                    None
+                }
+            },
+            ReviewAction::Export => {
+                let corrections = s.doc.corrections.get(&run.layout.dir).cloned().unwrap_or_default();
+                self.worker.job(Job::ExportCorrected { run: run.layout.clone(), rows: run.rows.clone(), corrections });
+                None
+            }
+            ReviewAction::ToggleHelp => {
+                self.show_help = !self.show_help;
+                None
+            }
+        };
+        if let Some(c) = correction {
+            self.add_correction(c);
+        }
+    }
+
+    /// Appends a correction to the loaded run's list, as one undoable edit.
+    fn add_correction(&mut self, correction: Correction) {
+        let Some(s) = &mut self.session else { return };
+        let Some(run) = &s.run else { return };
+        let dir = run.layout.dir.clone();
+        let before = s.doc.corrections.get(&dir).cloned().unwrap_or_default();
+        let mut after = before.clone();
+        after.push(correction);
+        s.history.seal();
+        self.apply(Edit::SetCorrections { run: dir, before, after });
+        if let Some(s) = &mut self.session {
+            s.history.seal();
+        }
+    }
+
+    /// Moves the review to the next (`+1`) or previous (`-1`) candidate.
+    pub fn step_candidate(&mut self, delta: i64) {
+        let Some(s) = &self.session else { return };
+        let Some(run) = &s.run else { return };
+        let n = run.candidates.len() as i64;
+        if n == 0 {
+            self.status = "this run has no ID-switch candidates".into();
+            return;
+        }
+        let next = match s.review_candidate {
+            Some(i) => (i as i64 + delta).rem_euclid(n),
+            None if delta >= 0 => 0,
+            None => n - 1,
+        };
+        self.review_action(ReviewAction::Jump(next as usize));
     }
 
     /// Reads a run folder's results (on the worker) and shows them.
@@ -629,6 +764,22 @@ impl AviaryApp {
         let actions = run_panel_ui(ui, &input, &mut self.run_form);
         if s.run_status.is_running() {
             ui.ctx().request_repaint_after(std::time::Duration::from_millis(250));
+        }
+        let review = s.run.as_ref().map(|run| {
+            ui.separator();
+            let corrections = s.doc.corrections.get(&run.layout.dir).map(Vec::as_slice).unwrap_or(&[]);
+            let input = ReviewInput {
+                candidates: &run.candidates,
+                current_candidate: s.review_candidate,
+                selected: &s.selected_tracks,
+                frame: s.frame as i64,
+                segment_start: s.segment_start,
+                corrections,
+            };
+            egui::ScrollArea::vertical().id_salt("review").show(ui, |ui| review_panel_ui(ui, &input)).inner
+        });
+        for action in review.unwrap_or_default() {
+            self.review_action(action);
         }
         for action in actions {
             match action {
@@ -796,6 +947,29 @@ impl AviaryApp {
         if pressed(Key::F) {
             s.focused = if s.focused.is_some() { None } else { s.active };
         }
+        if mode == Mode::Tracks {
+            let keys: [(Key, Option<ReviewAction>); 6] = [
+                (Key::S, Some(ReviewAction::Swap)),
+                (Key::M, Some(ReviewAction::Merge)),
+                (Key::K, Some(ReviewAction::Split)),
+                (Key::B, Some(ReviewAction::MarkSegmentStart)),
+                (Key::D, Some(ReviewAction::DeleteSegment)),
+                (Key::H, Some(ReviewAction::ToggleHelp)),
+            ];
+            let (next, previous) = (pressed(Key::N), pressed(Key::P));
+            let chosen: Vec<ReviewAction> =
+                keys.into_iter().filter(|(k, _)| pressed(*k)).filter_map(|(_, a)| a).collect();
+            for action in chosen {
+                self.review_action(action);
+            }
+            if next {
+                self.step_candidate(1);
+            }
+            if previous {
+                self.step_candidate(-1);
+            }
+            return;
+        }
         let Some(set) = point_set(mode) else { return };
         if pressed(Key::ArrowDown) || pressed(Key::ArrowUp) {
             let names = s.names(set);
@@ -848,6 +1022,12 @@ impl AviaryApp {
         self.close_request(&ctx);
         self.keyboard(ui);
         self.background(&ctx);
+        if let Some(s) = &mut self.session {
+            if let Some(run) = &mut s.run {
+                let list = s.doc.corrections.get(&run.layout.dir).cloned().unwrap_or_default();
+                run.apply(&list);
+            }
+        }
 
         egui::Panel::top("menu").show(ui, |ui| self.top_bar_ui(ui));
         egui::Panel::bottom("scrubber").show(ui, |ui| self.scrubber_panel_ui(ui));
@@ -892,6 +1072,11 @@ impl AviaryApp {
                 self.welcome_action(action);
             }
         });
+        if self.show_help {
+            let mut open = true;
+            egui::Window::new("Keyboard shortcuts: ID-switch review").open(&mut open).show(&ctx, help_ui);
+            self.show_help = open;
+        }
         self.dialogs_ui(&ctx);
         if ui.input(|i| i.pointer.any_released()) {
             if let Some(s) = &mut self.session {

@@ -12,8 +12,10 @@ use crate::geometry::Camera;
 use crate::io::{parse_json, read_text, write_atomic};
 use crate::project::points::{load_world_points, save_world_points};
 use crate::project::{CameraSpec, ImagePoint, ImagePoints, Project, WorldPoint, PROJECT_FILE};
+use crate::track::corrections::{corrections_path, save_corrections, Correction};
 use crate::{Error, Result};
 use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 /// Name of the recovery folder inside a project folder.
@@ -27,6 +29,9 @@ pub struct Document {
     pub calibration_clicks: ImagePoints,
     pub world_points: Vec<WorldPoint>,
     pub calibration: CalibrationSet,
+    /// Identity corrections per run folder (of the runs opened in this session); saved as each
+    /// run's `corrections.json`.
+    pub corrections: BTreeMap<PathBuf, Vec<Correction>>,
 }
 
 /// Which clicked-point set an edit concerns.
@@ -69,6 +74,12 @@ pub enum Edit {
     SetParams {
         before: Box<EngineConfig>,
         after: Box<EngineConfig>,
+    },
+    /// The identity corrections of a run.
+    SetCorrections {
+        run: PathBuf,
+        before: Vec<Correction>,
+        after: Vec<Correction>,
     },
     /// Several edits that undo as one.
     Batch {
@@ -118,6 +129,9 @@ impl Edit {
                 None => doc.calibration.cameras.retain(|c| &c.name != camera),
             },
             Edit::SetParams { after, .. } => doc.project.spec.params = (**after).clone(),
+            Edit::SetCorrections { run, after, .. } => {
+                doc.corrections.insert(run.clone(), after.clone());
+            }
             Edit::Batch { edits, .. } => edits.iter().for_each(|e| e.apply(doc)),
         }
     }
@@ -135,6 +149,7 @@ impl Edit {
                 Edit::SetCalibration { camera, before: after, after: before }
             }
             Edit::SetParams { before, after } => Edit::SetParams { before: after, after: before },
+            Edit::SetCorrections { run, before, after } => Edit::SetCorrections { run, before: after, after: before },
             Edit::Batch { label, edits } => {
                 Edit::Batch { label, edits: edits.iter().rev().map(Edit::inverse).collect() }
             }
@@ -150,6 +165,7 @@ impl Edit {
             Edit::SetCameras { before, after } => before == after,
             Edit::SetCalibration { before, after, .. } => before == after,
             Edit::SetParams { before, after } => before == after,
+            Edit::SetCorrections { before, after, .. } => before == after,
             Edit::Batch { edits, .. } => edits.iter().all(Edit::is_noop),
         }
     }
@@ -171,6 +187,10 @@ impl Edit {
             Edit::SetCameras { .. } => "change cameras".into(),
             Edit::SetCalibration { camera, .. } => format!("change calibration of {camera}"),
             Edit::SetParams { .. } => "change parameters".into(),
+            Edit::SetCorrections { before, after, .. } => match after.last() {
+                Some(c) if after.len() > before.len() => c.label(),
+                _ => "change identity corrections".into(),
+            },
             Edit::Batch { label, .. } => label.clone(),
         }
     }
@@ -475,6 +495,7 @@ impl Document {
             world_points: load_world_points(&layout.calibration_points)?,
             calibration,
             project,
+            corrections: BTreeMap::new(),
         })
     }
 
@@ -489,7 +510,14 @@ impl Document {
             &layout.calibration_points,
             &layout.calibration,
             false,
-        )
+        )?;
+        for (run, list) in &self.corrections {
+            let path = corrections_path(&crate::project::layout::RunLayout::new(run));
+            if !list.is_empty() || path.exists() {
+                save_corrections(&path, list)?;
+            }
+        }
+        Ok(())
     }
 
     fn write_files(
@@ -582,6 +610,7 @@ pub fn load_recovery(root: &Path) -> Result<Option<Recovery>> {
         } else {
             Default::default()
         },
+        corrections: BTreeMap::new(),
     };
     Ok(Some(Recovery { doc, info }))
 }

@@ -4,6 +4,7 @@
 //! [`list_runs`] and [`load_run`] on its worker thread only.
 
 use crate::project::layout::RunLayout;
+use crate::track::corrections::{apply_corrections, corrections_path, load_corrections, Correction};
 use crate::track::output::{read_switch_candidates, TrajectoryRow};
 use crate::track::IdSwitchCandidate;
 use crate::Result;
@@ -105,11 +106,23 @@ pub struct LoadedRun {
     pub candidates: Vec<IdSwitchCandidate>,
     /// `summary.json` (statistics of the run).
     pub summary: serde_json::Value,
-    /// The trajectories by track.
+    /// The identity corrections saved with the run (`corrections.json`).
+    pub saved_corrections: Vec<Correction>,
+    /// The corrections `tracks` has applied.
+    pub applied: Vec<Correction>,
+    /// The trajectories by track, corrections applied.
     pub tracks: Vec<TrackSeries>,
 }
 
 impl LoadedRun {
+    /// Shows the trajectories with these corrections (recomputed only when they changed).
+    pub fn apply(&mut self, corrections: &[Correction]) {
+        if self.applied != corrections {
+            self.tracks = group_tracks(&apply_corrections(&self.rows, corrections));
+            self.applied = corrections.to_vec();
+        }
+    }
+
     pub fn track(&self, track_id: u64) -> Option<&TrackSeries> {
         self.tracks.iter().find(|t| t.track_id == track_id)
     }
@@ -134,8 +147,9 @@ pub fn load_run(dir: &Path) -> Result<LoadedRun> {
     } else {
         serde_json::Value::Null
     };
-    let tracks = group_tracks(&rows);
-    Ok(LoadedRun { layout, rows, candidates, summary, tracks })
+    let saved_corrections = load_corrections(&corrections_path(&layout))?;
+    let tracks = group_tracks(&apply_corrections(&rows, &saved_corrections));
+    Ok(LoadedRun { layout, rows, candidates, summary, applied: saved_corrections.clone(), saved_corrections, tracks })
 }
 
 /// A run started from the app.

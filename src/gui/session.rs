@@ -115,6 +115,12 @@ pub struct Session {
     pub orbit: Option<super::views::tracks3d::Orbit>,
     /// Where the 3D view was last drawn (for tests and picking).
     pub view3d_rect: Option<egui::Rect>,
+    /// The ID-switch candidate under review (index in the run's list).
+    pub review_candidate: Option<usize>,
+    /// Where a segment to delete starts.
+    pub segment_start: Option<i64>,
+    /// Where the swimlanes were last drawn.
+    pub lanes_rect: Option<egui::Rect>,
 }
 
 impl Session {
@@ -153,6 +159,9 @@ impl Session {
             selected_tracks: Default::default(),
             orbit: None,
             view3d_rect: None,
+            review_candidate: None,
+            segment_start: None,
+            lanes_rect: None,
         }
     }
 

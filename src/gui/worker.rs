@@ -145,6 +145,12 @@ pub enum Job {
     ListRuns(PathBuf),
     /// Reads a run folder's results.
     LoadRun(PathBuf),
+    /// Writes a run's trajectories with the corrections applied.
+    ExportCorrected {
+        run: crate::project::layout::RunLayout,
+        rows: Vec<crate::track::output::TrajectoryRow>,
+        corrections: Vec<crate::track::corrections::Correction>,
+    },
 }
 
 /// A run of the engine started from the app.
@@ -610,6 +616,12 @@ fn run_job(job: Job, sink: &EventSink) {
         Job::ListRuns(runs_dir) => {
             let result = text(list_runs(&runs_dir));
             sink.send(Event::RunsListed { runs_dir, result });
+        }
+        Job::ExportCorrected { run, rows, corrections } => {
+            match crate::track::corrections::export_corrected(&run, &rows, &corrections) {
+                Ok(path) => sink.send(Event::Info(format!("wrote {}", path.display()))),
+                Err(e) => sink.send(Event::Error(format!("export failed: {e:#}"))),
+            }
         }
         Job::LoadRun(dir) => sink.send(Event::RunLoaded(text(load_run(&dir)).map(Box::new))),
     }

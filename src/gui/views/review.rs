@@ -1,0 +1,270 @@
+//! ID-switch review: the run's ID-switch candidates worst first (selecting one jumps to its
+//! frame and selects its tracks), the correction actions with their keyboard shortcuts, the
+//! corrections made so far, and the swimlane timeline of tracks (one lane per track, candidate
+//! marks, the time cursor; a click selects a track and jumps to that frame).
+
+use crate::gui::runs::TrackSeries;
+use crate::gui::views::tracks3d::track_color;
+use crate::track::corrections::Correction;
+use crate::track::IdSwitchCandidate;
+use egui::{Color32, Pos2, Rect, RichText, Sense, Stroke, Vec2};
+use std::collections::BTreeSet;
+
+/// The review's keyboard shortcuts (key, what it does), shown in tooltips and the help panel.
+pub const SHORTCUTS: &[(&str, &str)] = &[
+    ("N / P", "next / previous ID-switch candidate (jumps to its frame, selects its tracks)"),
+    ("S", "swap the two selected tracks' identities from this frame on"),
+    ("M", "merge the two selected tracks (the higher id into the lower)"),
+    ("K", "split the selected track here: from this frame on it is a new track"),
+    ("B", "mark the start of a segment to delete (at this frame)"),
+    ("D", "delete the selected track from the mark to this frame"),
+    ("Left / Right", "previous / next frame"),
+    ("Home / End", "first / last frame"),
+    ("Space", "play / pause"),
+    ("Ctrl+Z / Ctrl+Shift+Z", "undo / redo a correction"),
+    ("Ctrl+S", "save the project (and the corrections with their run)"),
+    ("Shift+click", "add a track to the selection (3D view, lanes)"),
+    ("H", "show / hide this help"),
+];
+
+/// The shortcut of an action, for its tooltip.
+pub fn shortcut(key: &str) -> String {
+    SHORTCUTS.iter().find(|(k, _)| *k == key).map(|(k, what)| format!("{what} ({k})")).unwrap_or_default()
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub enum ReviewAction {
+    /// Jump to the candidate with this index in the list.
+    Jump(usize),
+    Swap,
+    Merge,
+    Split,
+    MarkSegmentStart,
+    DeleteSegment,
+    Export,
+    ToggleHelp,
+}
+
+pub struct ReviewInput<'a> {
+    /// Worst first.
+    pub candidates: &'a [IdSwitchCandidate],
+    pub current_candidate: Option<usize>,
+    pub selected: &'a BTreeSet<u64>,
+    pub frame: i64,
+    pub segment_start: Option<i64>,
+    pub corrections: &'a [Correction],
+}
+
+fn describe(c: &IdSwitchCandidate) -> String {
+    let tracks = match c.track_b {
+        Some(b) => format!("tracks {} / {b}", c.track_a),
+        None => format!("track {}", c.track_a),
+    };
+    format!("frame {}  {tracks}  {:?}  score {:.2}", c.frame, c.kind, c.score)
+}
+
+/// The candidate's row label (as the list shows it).
+pub fn candidate_label(c: &IdSwitchCandidate) -> String {
+    describe(c)
+}
+
+pub fn review_panel_ui(ui: &mut egui::Ui, input: &ReviewInput<'_>) -> Vec<ReviewAction> {
+    let mut actions = Vec::new();
+    ui.horizontal(|ui| {
+        ui.heading("Review ID switches");
+        if ui.small_button("Help").on_hover_text(shortcut("H")).clicked() {
+            actions.push(ReviewAction::ToggleHelp);
+        }
+    });
+    ui.label(
+        RichText::new(format!(
+            "{} candidates, worst first. Pick one (or press N), check the views and the 3D paths, then correct.",
+            input.candidates.len()
+        ))
+        .weak(),
+    );
+    egui::ScrollArea::vertical().id_salt("candidates").max_height(180.0).show(ui, |ui| {
+        for (i, c) in input.candidates.iter().enumerate() {
+            let selected = input.current_candidate == Some(i);
+            let response = ui.selectable_label(selected, candidate_label(c)).on_hover_text(shortcut("N / P"));
+            if selected && response.gained_focus() {
+                response.scroll_to_me(None);
+            }
+            if response.clicked() {
+                actions.push(ReviewAction::Jump(i));
+            }
+        }
+    });
+    let selected: Vec<u64> = input.selected.iter().copied().collect();
+    let sel_text = match selected.as_slice() {
+        [] => "no track selected (click one in the 3D view or the lanes)".to_string(),
+        [a] => format!("selected: track {a}"),
+        many => format!("selected: tracks {}", many.iter().map(u64::to_string).collect::<Vec<_>>().join(", ")),
+    };
+    ui.label(format!("Frame {}; {sel_text}", input.frame));
+    ui.horizontal_wrapped(|ui| {
+        let two = selected.len() == 2;
+        let one = selected.len() == 1;
+        if ui.add_enabled(two, egui::Button::new("Swap from here")).on_hover_text(shortcut("S")).clicked() {
+            actions.push(ReviewAction::Swap);
+        }
+        if ui.add_enabled(two, egui::Button::new("Merge")).on_hover_text(shortcut("M")).clicked() {
+            actions.push(ReviewAction::Merge);
+        }
+        if ui.add_enabled(one, egui::Button::new("Split here")).on_hover_text(shortcut("K")).clicked() {
+            actions.push(ReviewAction::Split);
+        }
+        if ui.button("Mark segment start").on_hover_text(shortcut("B")).clicked() {
+            actions.push(ReviewAction::MarkSegmentStart);
+        }
+        let delete_text = match input.segment_start {
+            Some(s) => format!("Delete frames {}..={}", s.min(input.frame), s.max(input.frame)),
+            None => "Delete this frame".to_string(),
+        };
+        if ui.add_enabled(one, egui::Button::new(delete_text)).on_hover_text(shortcut("D")).clicked() {
+            actions.push(ReviewAction::DeleteSegment);
+        }
+    });
+    ui.separator();
+    ui.horizontal(|ui| {
+        ui.strong(format!("Corrections ({})", input.corrections.len()));
+        if ui
+            .button("Export corrected trajectories")
+            .on_hover_text("writes trajectories_corrected.csv in the run folder")
+            .clicked()
+        {
+            actions.push(ReviewAction::Export);
+        }
+    });
+    if input.corrections.is_empty() {
+        ui.label(RichText::new("none yet").weak());
+    }
+    egui::ScrollArea::vertical().id_salt("corrections").max_height(120.0).show(ui, |ui| {
+        for c in input.corrections {
+            ui.label(c.label());
+        }
+    });
+    actions
+}
+
+/// The help panel's content.
+pub fn help_ui(ui: &mut egui::Ui) {
+    egui::Grid::new("shortcuts").num_columns(2).striped(true).show(ui, |ui| {
+        for (key, what) in SHORTCUTS {
+            ui.strong(*key);
+            ui.label(*what);
+            ui.end_row();
+        }
+    });
+}
+
+/// A click in the lanes.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LaneClick {
+    pub track_id: u64,
+    pub frame: i64,
+    /// Shift or Ctrl held: add to the selection.
+    pub add: bool,
+}
+
+/// Height of one lane, points.
+pub const LANE_HEIGHT_PT: f32 = 14.0;
+/// Width of the lanes' track-id column, points.
+const LANE_LABEL_PT: f32 = 48.0;
+
+/// The swimlane timeline over frames `0..frame_count`.
+pub fn swimlanes_ui(
+    ui: &mut egui::Ui,
+    tracks: &[TrackSeries],
+    candidates: &[IdSwitchCandidate],
+    frame: i64,
+    frame_count: i64,
+    selected: &BTreeSet<u64>,
+) -> (Option<LaneClick>, Option<Rect>) {
+    let mut click = None;
+    let mut drawn = None;
+    egui::ScrollArea::vertical().id_salt("lanes").auto_shrink([false, false]).show(ui, |ui| {
+        let width = ui.available_width();
+        let height = LANE_HEIGHT_PT * tracks.len().max(1) as f32;
+        let (rect, response) = ui.allocate_exact_size(Vec2::new(width, height), Sense::click());
+        drawn = Some(rect);
+        let painter = ui.painter_at(rect);
+        let n = frame_count.max(1) as f32;
+        let lanes = Rect::from_min_max(rect.min + Vec2::new(LANE_LABEL_PT, 0.0), rect.max);
+        let x_of = |f: i64| lanes.left() + lanes.width() * (f as f32 + 0.5) / n;
+        let frame_of = |x: f32| (((x - lanes.left()) / lanes.width()) * n - 0.5).round() as i64;
+        for (k, t) in tracks.iter().enumerate() {
+            let y0 = rect.top() + k as f32 * LANE_HEIGHT_PT;
+            let lane = Rect::from_min_size(Pos2::new(rect.left(), y0), Vec2::new(width, LANE_HEIGHT_PT));
+            let is_selected = selected.contains(&t.track_id);
+            if is_selected {
+                painter.rect_filled(lane, 0.0, Color32::from_white_alpha(18));
+            }
+            painter.text(
+                Pos2::new(rect.left() + 2.0, y0 + LANE_HEIGHT_PT / 2.0),
+                egui::Align2::LEFT_CENTER,
+                t.track_id.to_string(),
+                egui::FontId::monospace(11.0),
+                if is_selected { Color32::WHITE } else { Color32::GRAY },
+            );
+            // Contiguous runs of frames as bars; coasted points (no views) thinner.
+            let color = track_color(t.track_id);
+            let mut start: Option<(i64, i64)> = None;
+            let mut bars = Vec::new();
+            for r in &t.rows {
+                start = match start {
+                    Some((a, b)) if r.frame == b + 1 => Some((a, r.frame)),
+                    Some(seg) => {
+                        bars.push(seg);
+                        Some((r.frame, r.frame))
+                    }
+                    None => Some((r.frame, r.frame)),
+                };
+            }
+            bars.extend(start);
+            for (a, b) in bars {
+                let bar = Rect::from_min_max(
+                    Pos2::new(x_of(a) - 0.5, y0 + 3.0),
+                    Pos2::new(x_of(b) + 0.5, y0 + LANE_HEIGHT_PT - 3.0),
+                );
+                painter.rect_filled(bar, 1.0, if is_selected { color } else { color.gamma_multiply(0.6) });
+            }
+        }
+        for c in candidates {
+            let x = x_of(c.frame);
+            for id in [Some(c.track_a), c.track_b].into_iter().flatten() {
+                if let Some(k) = tracks.iter().position(|t| t.track_id == id) {
+                    let y0 = rect.top() + k as f32 * LANE_HEIGHT_PT;
+                    painter.line_segment(
+                        [Pos2::new(x, y0), Pos2::new(x, y0 + LANE_HEIGHT_PT)],
+                        Stroke::new(2.0, Color32::from_rgb(255, 80, 80)),
+                    );
+                }
+            }
+        }
+        let x = x_of(frame);
+        painter.line_segment([Pos2::new(x, rect.top()), Pos2::new(x, rect.bottom())], Stroke::new(1.0, Color32::WHITE));
+        if response.clicked() {
+            if let Some(pos) = response.interact_pointer_pos() {
+                let k = ((pos.y - rect.top()) / LANE_HEIGHT_PT).floor() as usize;
+                if let Some(t) = tracks.get(k) {
+                    let add = ui.input(|i| i.modifiers.shift || i.modifiers.command);
+                    click =
+                        Some(LaneClick { track_id: t.track_id, frame: frame_of(pos.x).clamp(0, frame_count - 1), add });
+                }
+            }
+        }
+    });
+    (click, drawn)
+}
+
+/// Where a track's lane is drawn at `frame` in a lanes rectangle starting at `lanes_rect` (for
+/// tests driving clicks).
+pub fn lane_pos(lanes_rect: Rect, lane_index: usize, frame: i64, frame_count: i64) -> Pos2 {
+    let lanes = Rect::from_min_max(lanes_rect.min + Vec2::new(LANE_LABEL_PT, 0.0), lanes_rect.max);
+    let n = frame_count.max(1) as f32;
+    Pos2::new(
+        lanes.left() + lanes.width() * (frame as f32 + 0.5) / n,
+        lanes_rect.top() + (lane_index as f32 + 0.5) * LANE_HEIGHT_PT,
+    )
+}
