@@ -1418,7 +1418,7 @@ fn id_switch_review_jumps_to_candidates_swaps_splits_deletes_undoes_saves_and_ex
         track_b: c.track_a.max(c.track_b.unwrap()),
     };
     assert_eq!(corrections_of(&h), vec![swap.clone()]);
-    assert_eq!(run_state(&h).tracks, group_tracks(&apply_corrections(&run.rows, &[swap.clone()])));
+    assert_eq!(run_state(&h).tracks, group_tracks(&apply_corrections(&run.rows, std::slice::from_ref(&swap))));
     assert!(h.state().is_dirty());
     // Undo and redo through the history.
     h.state_mut().undo();
