@@ -1486,3 +1486,38 @@ fn id_switch_review_jumps_to_candidates_swaps_splits_deletes_undoes_saves_and_ex
     assert!(h.state().show_help);
     h.get_by_label("Keyboard shortcuts: ID-switch review");
 }
+
+#[test]
+fn snapshot_tracks_3d_view_lanes_and_review() {
+    let dir = tempdir();
+    let config = aviary::synth::SynthConfig {
+        seed: 9,
+        birds: 6,
+        duration_secs: 1.0,
+        cameras: 4,
+        width_px: 480,
+        height_px: 270,
+        ..aviary::synth::SynthConfig::default()
+    };
+    aviary::synth::generate(dir.path(), &config, &|_| {}).expect("generate");
+    // A run folder with a fixed name (the app names its runs by the clock).
+    let mut project = Project::open(dir.path()).unwrap();
+    project.spec.params.matching.box_centre_association = true;
+    let run_dir = dir.path().join("runs/run-snapshot");
+    let never = std::sync::atomic::AtomicBool::new(false);
+    aviary::pipeline::run::run_engine(&project, None, Some(run_dir.clone()), &mut |_| {}, &never).unwrap();
+    let mut h = open(dir.path(), [1400.0, 900.0]);
+    press(&mut h, "Runs & tracks");
+    h.state_mut().open_run(run_dir);
+    wait_until(&mut h, "the run", |a| a.session.as_ref().is_some_and(|s| s.run.is_some() && s.runs.len() == 1));
+    let track = run_state(&h).tracks.iter().max_by_key(|t| t.rows.len()).unwrap().track_id;
+    h.state_mut().select_track(Some(track), false);
+    h.state_mut().session.as_mut().unwrap().set_frame(20);
+    wait_until(&mut h, "frames", |a| a.frames_ready());
+    // Nothing that names the temporary folder.
+    h.state_mut().session.as_mut().unwrap().doc.project.spec.name = "synthetic aviary".into();
+    h.state_mut().status = "opened run run-snapshot".into();
+    h.remove_cursor();
+    h.run_steps(3);
+    h.snapshot("tracks_3d_lanes_review");
+}

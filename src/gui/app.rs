@@ -1722,9 +1722,11 @@ impl AviaryApp {
                 Vec::new()
             };
             let corners = s.board_corners(i);
-            let landmarks_readonly = (set != Some(PointSet::Landmarks) && self.state.show_landmarks)
-                .then(|| s.doc.landmarks.by_camera.get(&name))
-                .flatten();
+            // The tracks view shows tracks, not landmarks.
+            let landmarks_readonly =
+                (set != Some(PointSet::Landmarks) && self.state.show_landmarks && mode != Mode::Tracks)
+                    .then(|| s.doc.landmarks.by_camera.get(&name))
+                    .flatten();
             let editing = set.map(|set| EditablePoints {
                 points: s.doc.points(set).by_camera.get(&name),
                 selected: s.selected(set).map(String::as_str),

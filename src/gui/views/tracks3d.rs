@@ -204,7 +204,7 @@ pub fn view3d_ui(ui: &mut egui::Ui, rect: Rect, orbit: &mut Orbit, scene: &Scene
         }
     }
     for cam in scene.cameras {
-        let (c, corners) = frustum_m(cam, 0.4);
+        let (c, corners) = frustum_m(cam, 0.25);
         let stroke = Stroke::new(1.0, Color32::from_rgb(240, 200, 80));
         for k in 0..4 {
             line(&c, &corners[k], stroke);
