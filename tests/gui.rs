@@ -1521,3 +1521,29 @@ fn snapshot_tracks_3d_view_lanes_and_review() {
     h.run_steps(3);
     h.snapshot("tracks_3d_lanes_review");
 }
+
+#[test]
+fn the_run_report_shows_the_summary_metrics_and_a_reprojection_histogram() {
+    use aviary::gui::views::report::{number, reprojection_histogram, HISTOGRAM_BIN_PX};
+    let dir = synthetic_detections_project(12, 5, 2.0);
+    let mut h = open_and_run(dir.path());
+    press(&mut h, "Report");
+    let run = run_state(&h).clone();
+    let idf1 = number(&run.summary, "evaluation/identity/idf1").expect("the synthetic project has ground truth");
+    let mota = number(&run.summary, "evaluation/motmetrics/mota").unwrap();
+    h.get_by_label("IDF1");
+    h.get_by_label("MOTA");
+    assert!(h.query_all_by_label(&format!("{idf1:.3}")).count() >= 1, "IDF1 {idf1:.3} shown");
+    assert!(h.query_all_by_label(&format!("{mota:.3}")).count() >= 1, "MOTA {mota:.3} shown");
+    let tracks = number(&run.summary, "tracking/tracks").unwrap();
+    assert_eq!(tracks as usize, run.tracks.len());
+    h.get_by_label("all pairs");
+    // The histogram counts every point with a reprojection error, each in its bin.
+    let bins = reprojection_histogram(&run.rows, HISTOGRAM_BIN_PX);
+    let with_error: Vec<f64> = run.rows.iter().filter_map(|r| r.reproj_px).collect();
+    assert!(!with_error.is_empty());
+    assert_eq!(bins.iter().map(|b| b.1).sum::<usize>(), with_error.len());
+    let first = with_error[0];
+    let bin = bins.iter().find(|(x, _)| first >= *x && first < x + HISTOGRAM_BIN_PX).expect("its bin");
+    assert!(bin.1 >= 1);
+}

@@ -34,6 +34,17 @@ use nalgebra::{Matrix3, Point2};
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
+/// The bottom panel of the tracks view.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum TimelineTab {
+    /// Swimlanes of tracks with the ID-switch candidates.
+    Lanes,
+    /// x/y/z against frame of the selected tracks.
+    Plots,
+    /// The run's statistics.
+    Report,
+}
+
 /// Options of a smoke-test run: render, take a screenshot, exit.
 #[derive(Debug, Clone, Default)]
 pub struct SmokeTest {
@@ -85,8 +96,8 @@ pub struct AviaryApp {
     pub run_form: RunForm,
     /// The keyboard-shortcut help window.
     pub show_help: bool,
-    /// The bottom panel of the tracks view shows the swimlanes (else the x/y/z plots).
-    pub show_lanes: bool,
+    /// What the bottom panel of the tracks view shows.
+    pub timeline_tab: TimelineTab,
     smoke: Option<SmokeRun>,
     title: String,
     now_secs: f64,
@@ -146,7 +157,7 @@ impl AviaryApp {
             preview: None,
             run_form: RunForm::default(),
             show_help: false,
-            show_lanes: true,
+            timeline_tab: TimelineTab::Lanes,
             smoke: None,
             title: String::new(),
             now_secs: 0.0,
@@ -470,8 +481,12 @@ impl AviaryApp {
             }
             Event::RunLoaded(result) => {
                 let Some(s) = &mut self.session else { return };
-                s.run_loading = None;
+                let asked = s.run_loading.take();
                 match result {
+                    // A run of a project opened before this one.
+                    Ok(run)
+                        if asked.as_ref() != Some(&run.layout.dir)
+                            && !run.layout.dir.starts_with(s.doc.project.layout().runs_dir) => {}
                     Ok(run) => {
                         self.status = format!(
                             "opened run {} ({} trajectory points, {} ID-switch candidates)",
@@ -601,10 +616,12 @@ impl AviaryApp {
     fn timeline_panel_ui(&mut self, ui: &mut egui::Ui) {
         use super::views::tracks3d::position_plots_ui;
         ui.horizontal(|ui| {
-            ui.selectable_value(&mut self.show_lanes, true, "Track lanes")
+            ui.selectable_value(&mut self.timeline_tab, TimelineTab::Lanes, "Track lanes")
                 .on_hover_text("one lane per track; red marks are ID-switch candidates; click a lane to select");
-            ui.selectable_value(&mut self.show_lanes, false, "x / y / z plots")
+            ui.selectable_value(&mut self.timeline_tab, TimelineTab::Plots, "x / y / z plots")
                 .on_hover_text("positions of the selected tracks against frame; click to jump");
+            ui.selectable_value(&mut self.timeline_tab, TimelineTab::Report, "Report")
+                .on_hover_text("matching, rejection, tracking and ground-truth statistics of the run");
             ui.add(egui::Slider::new(&mut self.state.trail_frames, 0..=600).text("trail (frames)"))
                 .on_hover_text("how much of each track is drawn behind the current frame");
             if let Some(s) = &self.session {
@@ -613,7 +630,13 @@ impl AviaryApp {
                 }
             }
         });
-        if self.show_lanes {
+        if self.timeline_tab == TimelineTab::Report {
+            if let Some(run) = self.session.as_ref().and_then(|s| s.run.as_ref()) {
+                super::views::report::report_ui(ui, &run.summary, &run.rows);
+            }
+            return;
+        }
+        if self.timeline_tab == TimelineTab::Lanes {
             let Some(s) = &mut self.session else { return };
             let Some(run) = &s.run else { return };
             let count = s.frame_count() as i64;

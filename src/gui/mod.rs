@@ -7,8 +7,10 @@
 //! - `document.rs`: the edited project files, undoable edits and history, save and autosave.
 //! - `state.rs`: persisted interface preferences.
 //! - `worker.rs`, `frame_cache.rs`: background threads, decoded-frame cache and read-ahead.
-//! - `runs.rs`: the project's run folders, a loaded run, a run in progress.
-//! - `views/`: camera view, landmark list, calibration, parameters, project, scrubber.
+//! - `runs.rs`: the project's run folders, a loaded run (with its identity corrections applied),
+//!   a run in progress.
+//! - `views/`: camera view, landmark list, calibration, parameters, project, scrubber, runs,
+//!   3D trajectories (`tracks3d.rs`), ID-switch review and swimlanes (`review.rs`), run report.
 
 pub mod app;
 pub mod document;

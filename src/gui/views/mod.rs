@@ -7,6 +7,7 @@ pub mod camera;
 pub mod landmarks;
 pub mod params;
 pub mod project;
+pub mod report;
 pub mod review;
 pub mod runs;
 pub mod scrubber;
