@@ -1519,7 +1519,9 @@ fn snapshot_tracks_3d_view_lanes_and_review() {
     h.state_mut().status = "opened run run-snapshot".into();
     h.remove_cursor();
     h.run_steps(3);
-    h.snapshot("tracks_3d_lanes_review");
+    // A few dozen pixels in one camera view were seen to differ between runs (24 of 1.26 M);
+    // the layout, the 3D view and the lanes must not.
+    h.snapshot_options("tracks_3d_lanes_review", &egui_kittest::SnapshotOptions::new().max_failed_pixels(200));
 }
 
 #[test]
