@@ -96,7 +96,7 @@ pub fn project_panel_ui(ui: &mut Ui, input: &ProjectPanelInput<'_>) -> Vec<Proje
     ui.label(
         RichText::new(
             "Views: wheel zoom at the cursor, drag to pan, double-click (or F) to focus one view, Esc back to the grid. \
-             Modes at the top: Landmarks to click landmarks, Calibration to solve the cameras.",
+             Modes at the top: Landmarks to click landmarks, Calibration to solve the cameras, Runs & tracks to run the engine and review the trajectories.",
         )
         .small()
         .weak(),
