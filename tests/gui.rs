@@ -903,6 +903,7 @@ fn empty_doc(root: &Path) -> Document {
         calibration_clicks: ImagePoints::default(),
         world_points: Vec::new(),
         calibration: CalibrationSet::default(),
+        corrections: Default::default(),
     }
 }
 
@@ -1188,4 +1189,363 @@ fn smoke_test_the_binary_in_a_real_window_under_xvfb() {
         "the screenshot looks blank: std {std:.1}, {} colours",
         distinct.len()
     );
+}
+
+// ---------------------------------------------------------------------------------------------
+// Runs, trajectories, ID-switch review
+
+/// A small synthetic aviary of detections only (no video), with its exact calibration.
+fn synthetic_detections_project(seed: u64, birds: usize, secs: f64) -> tempfile::TempDir {
+    let dir = tempdir();
+    let config = aviary::synth::SynthConfig {
+        seed,
+        birds,
+        duration_secs: secs,
+        render_video: false,
+        ..aviary::synth::SynthConfig::default()
+    };
+    aviary::synth::generate(dir.path(), &config, &|_| {}).expect("generate");
+    dir
+}
+
+#[test]
+fn a_run_from_the_run_panel_loads_its_results_and_past_runs_reopen() {
+    let dir = synthetic_detections_project(7, 4, 2.0);
+    let mut h = open(dir.path(), [1400.0, 900.0]);
+    press(&mut h, "Runs & tracks");
+    assert_eq!(h.state().state.mode, Mode::Tracks);
+    h.get_by_label("No runs yet.");
+    // Without video the frames are those with detections (2 s at 30 fps).
+    assert_eq!(h.state().frame_count(), 60);
+    assert_eq!(h.state().run_form.end_frame, 60);
+    h.state_mut().run_form.first_frame = 10;
+    h.state_mut().run_form.end_frame = 40;
+    press(&mut h, "Box centres only (fast: no SIFT, no video decoding)");
+    assert!(h.state().run_form.fast);
+    press(&mut h, "Start run");
+    wait_until(&mut h, "the run's results", |a| a.session.as_ref().is_some_and(|s| s.run.is_some()));
+    wait_until(&mut h, "the run list", |a| a.session.as_ref().is_some_and(|s| s.runs.len() == 1));
+    let s = h.state().session.as_ref().unwrap();
+    let run = s.run.as_ref().unwrap();
+    assert!(matches!(&s.run_status, aviary::gui::runs::RunStatus::Finished(d) if *d == run.layout.dir));
+    // What the app shows is what the engine wrote.
+    let on_disk = aviary::track::read_trajectories(&run.layout.trajectories).unwrap();
+    assert_eq!(run.rows.len(), on_disk.len());
+    assert!(!run.rows.is_empty());
+    assert!(run.rows.iter().all(|r| (10..40).contains(&r.frame)));
+    assert_eq!(run.summary["frames"], serde_json::json!([10, 40]));
+    let candidates = aviary::track::output::read_switch_candidates(&run.layout.id_switch_candidates).unwrap();
+    assert_eq!(run.candidates.len(), candidates.len());
+    assert!(run.candidates.windows(2).all(|w| w[0].score >= w[1].score), "worst first");
+    assert!(run.layout.dir.starts_with(dir.path().join("runs")));
+    let run_dir = run.layout.dir.clone();
+    assert!(s.runs[0].complete && s.runs[0].frames == Some([10, 40]));
+    // Forget it, then open it again from the list of past runs.
+    h.state_mut().session.as_mut().unwrap().run = None;
+    let label = s_run_label(&h);
+    press(&mut h, &label);
+    wait_until(&mut h, "the reopened run", |a| a.session.as_ref().is_some_and(|s| s.run.is_some()));
+    assert_eq!(h.state().session.as_ref().unwrap().run.as_ref().unwrap().layout.dir, run_dir);
+}
+
+/// The label of the first past run's button.
+fn s_run_label(h: &AppHarness) -> String {
+    let run = &h.state().session.as_ref().unwrap().runs[0];
+    let [a, b] = run.frames.unwrap();
+    format!("{}  frames {a}..{b}  {} tracks", run.id, run.tracks.unwrap())
+}
+
+#[test]
+fn a_failed_run_shows_its_error_in_the_panel() {
+    let dir = synthetic_detections_project(8, 2, 0.5);
+    std::fs::remove_file(dir.path().join("calibration.json")).unwrap();
+    let mut h = open(dir.path(), [1400.0, 900.0]);
+    press(&mut h, "Runs & tracks");
+    press(&mut h, "Start run");
+    wait_until(&mut h, "the run to fail", |a| {
+        a.session.as_ref().is_some_and(|s| matches!(s.run_status, aviary::gui::runs::RunStatus::Failed(_)))
+    });
+    h.step();
+    h.get_by_label_contains("The run failed: calibration: cameras without calibration: cam1, cam2");
+    assert!(h.state().messages.iter().any(|m| m.contains("cameras without calibration")));
+    assert!(h.state().session.as_ref().unwrap().run.is_none());
+}
+
+/// Opens the project, runs the engine's fast path over all frames from the app and waits for
+/// its results, in the Runs & tracks mode.
+fn open_and_run(dir: &Path) -> AppHarness {
+    let mut h = open(dir, [1400.0, 900.0]);
+    press(&mut h, "Runs & tracks");
+    h.state_mut().run_form.fast = true;
+    h.state_mut().start_run();
+    wait_until(&mut h, "the run's results", |a| a.session.as_ref().is_some_and(|s| s.run.is_some()));
+    h.step();
+    h.step();
+    h
+}
+
+#[test]
+fn the_3d_view_orbits_zooms_picks_a_track_and_reprojects_it_onto_every_camera() {
+    use aviary::gui::views::tracks3d::Orbit;
+    // The projection: the target is drawn at the centre, up is up, behind the eye is not drawn.
+    let orbit = Orbit::fit([0.0; 3], [2.0, 4.0, 2.0]);
+    let rect = egui::Rect::from_min_size(Pos2::new(100.0, 50.0), Vec2::new(400.0, 300.0));
+    let c = orbit.project(&Point3::new(1.0, 2.0, 1.0), rect).unwrap();
+    assert!((c - rect.center()).length() < 1e-3, "{c:?}");
+    assert!(orbit.project(&Point3::new(1.0, 2.0, 1.5), rect).unwrap().y < c.y);
+    let behind = orbit.eye_m() + (orbit.eye_m() - Point3::new(1.0, 2.0, 1.0));
+    assert!(orbit.project(&behind, rect).is_none());
+
+    let dir = synthetic_detections_project(11, 5, 3.0);
+    let mut h = open_and_run(dir.path());
+    let tracks = h.state().session.as_ref().unwrap().run.as_ref().unwrap().tracks.clone();
+    let s = h.state().session.as_ref().unwrap();
+    let (orbit, rect) = (s.orbit.unwrap(), s.view3d_rect.unwrap());
+    let trail_frames = h.state().state.trail_frames as i64;
+    // A track and frame where no other track's drawn trail comes within the pick radius.
+    let alone = |track: &aviary::gui::runs::TrackSeries, frame: i64| -> Option<Pos2> {
+        let r = track.at(frame)?;
+        let pos = orbit.project(&Point3::new(r.x, r.y, r.z), rect).filter(|p| rect.shrink(30.0).contains(*p))?;
+        let others: Vec<_> = tracks.iter().filter(|t| t.track_id != track.track_id).cloned().collect();
+        let none = std::collections::BTreeSet::new();
+        let scene = aviary::gui::views::tracks3d::Scene3d {
+            tracks: &others,
+            enclosure_m: None,
+            cameras: &[],
+            frame,
+            trail_frames,
+            selected: &none,
+        };
+        aviary::gui::views::tracks3d::pick_track(&orbit, rect, &scene, pos).is_none().then_some(pos)
+    };
+    let (track, frame, pos) = tracks
+        .iter()
+        .flat_map(|t| t.rows.iter().skip(10).step_by(5).map(move |r| (t, r.frame)))
+        .find_map(|(t, f)| alone(t, f).map(|p| (t.clone(), f, p)))
+        .expect("a track drawn apart from the others");
+    h.state_mut().session.as_mut().unwrap().set_frame(frame);
+    h.step();
+    h.step();
+    click_at(&mut h, pos);
+    h.step();
+    let selected: Vec<u64> = h.state().session.as_ref().unwrap().selected_tracks.iter().copied().collect();
+    assert_eq!(selected, vec![track.track_id]);
+    // Reprojected onto every camera as the engine's own 2D tracks say.
+    let s = h.state().session.as_ref().unwrap();
+    let run = s.run.as_ref().unwrap();
+    for (i, name) in s.camera_names().iter().enumerate() {
+        let overlays = aviary::gui::app::track_overlays(s, i, 30);
+        let rows: Vec<(i64, u64, f64, f64)> = aviary::io::read_csv(&run.layout.tracks_2d(name)).unwrap();
+        let expected = rows.iter().find(|r| r.0 == frame && r.1 == track.track_id);
+        let shown = overlays.iter().find(|o| o.track_id == track.track_id);
+        match (expected, shown) {
+            (Some(e), Some(o)) => {
+                let q = o.current_px.unwrap();
+                assert_abs_diff_eq!(q[0], e.2, epsilon = 1e-6);
+                assert_abs_diff_eq!(q[1], e.3, epsilon = 1e-6);
+                assert!(o.selected && o.trail_px.len() > 1, "{name}: the selected track has a trail");
+            }
+            // The engine writes only points inside the image; the overlay may draw one just outside.
+            (None, _) => {}
+            (Some(_), None) => panic!("{name}: track {} not drawn", track.track_id),
+        }
+    }
+    // Drag orbits, the wheel zooms, a click on nothing clears the selection.
+    let before = h.state().session.as_ref().unwrap().orbit.unwrap();
+    let empty = rect.left_top() + Vec2::new(20.0, 20.0);
+    drag(&mut h, empty, empty + Vec2::new(50.0, 20.0));
+    let after = h.state().session.as_ref().unwrap().orbit.unwrap();
+    assert_abs_diff_eq!(after.yaw_rad, before.yaw_rad - 0.5, epsilon = 1e-3);
+    assert_abs_diff_eq!(after.pitch_rad, before.pitch_rad + 0.2, epsilon = 1e-3);
+    h.hover_at(rect.center());
+    h.event(egui::Event::MouseWheel {
+        unit: egui::MouseWheelUnit::Line,
+        delta: Vec2::new(0.0, 3.0),
+        phase: egui::TouchPhase::Move,
+        source: egui::MouseWheelSource::Wheel,
+        modifiers: Modifiers::NONE,
+    });
+    for _ in 0..20 {
+        h.step();
+    }
+    assert!(h.state().session.as_ref().unwrap().orbit.unwrap().distance_m < after.distance_m * 0.9);
+    click_at(&mut h, empty);
+    h.step();
+    assert!(h.state().session.as_ref().unwrap().selected_tracks.is_empty());
+}
+
+fn press_key(h: &mut AppHarness, key: egui::Key) {
+    h.key_press(key);
+    h.step();
+    h.step();
+}
+
+fn run_state(h: &AppHarness) -> &aviary::gui::runs::LoadedRun {
+    h.state().session.as_ref().unwrap().run.as_ref().unwrap()
+}
+
+fn corrections_of(h: &AppHarness) -> Vec<aviary::track::corrections::Correction> {
+    let s = h.state().session.as_ref().unwrap();
+    s.doc.corrections.get(&s.run.as_ref().unwrap().layout.dir).cloned().unwrap_or_default()
+}
+
+#[test]
+fn id_switch_review_jumps_to_candidates_swaps_splits_deletes_undoes_saves_and_exports() {
+    use aviary::gui::runs::group_tracks;
+    use aviary::gui::views::review::{candidate_label, lane_pos};
+    use aviary::track::corrections::{apply_corrections, load_corrections, Correction};
+    let dir = synthetic_detections_project(5, 10, 4.0);
+    let mut h = open_and_run(dir.path());
+    let run = run_state(&h).clone();
+    assert!(run.candidates.iter().any(|c| c.track_b.is_some()), "the scene has two-track candidates");
+    // The worst two-track candidate: selecting it jumps to its frame and selects both tracks.
+    let (i, c) = run.candidates.iter().enumerate().find(|(_, c)| c.track_b.is_some()).unwrap();
+    let c = c.clone();
+    press(&mut h, &candidate_label(&c));
+    let s = h.state().session.as_ref().unwrap();
+    assert_eq!(s.frame as i64, c.frame);
+    assert_eq!(s.review_candidate, Some(i));
+    assert_eq!(s.selected_tracks.iter().copied().collect::<Vec<_>>(), {
+        let mut v = vec![c.track_a, c.track_b.unwrap()];
+        v.sort();
+        v
+    });
+    // S swaps their identities from this frame on; the shown tracks follow.
+    press_key(&mut h, egui::Key::S);
+    let swap = Correction::Swap {
+        frame: c.frame,
+        track_a: c.track_a.min(c.track_b.unwrap()),
+        track_b: c.track_a.max(c.track_b.unwrap()),
+    };
+    assert_eq!(corrections_of(&h), vec![swap.clone()]);
+    assert_eq!(run_state(&h).tracks, group_tracks(&apply_corrections(&run.rows, std::slice::from_ref(&swap))));
+    assert!(h.state().is_dirty());
+    // Undo and redo through the history.
+    h.state_mut().undo();
+    h.step();
+    assert!(corrections_of(&h).is_empty());
+    assert_eq!(run_state(&h).tracks, run.tracks);
+    h.state_mut().redo();
+    h.step();
+    assert_eq!(corrections_of(&h), vec![swap.clone()]);
+    // Click the first track's lane a few frames later: it alone is selected, the frame follows.
+    press(&mut h, "Track lanes");
+    let lanes = h.state().session.as_ref().unwrap().lanes_rect.expect("lanes drawn");
+    let count = h.state().frame_count() as i64;
+    let lane_track = run_state(&h).tracks[0].clone();
+    let at = lane_track.rows[lane_track.rows.len() / 2].frame;
+    click_at(&mut h, lane_pos(lanes, 0, at, count));
+    h.step();
+    let s = h.state().session.as_ref().unwrap();
+    assert_eq!(s.selected_tracks.iter().copied().collect::<Vec<_>>(), vec![lane_track.track_id]);
+    assert!((s.frame as i64 - at).abs() <= 1, "frame {} for {at}", s.frame);
+    let split_frame = s.frame as i64;
+    // K splits it here into a new track; B..D deletes a segment of the new track.
+    press_key(&mut h, egui::Key::K);
+    let new_track = run.rows.iter().map(|r| r.track_id).max().unwrap() + 1;
+    let split = Correction::Split { track: lane_track.track_id, frame: split_frame, new_track };
+    assert_eq!(corrections_of(&h), vec![swap.clone(), split.clone()]);
+    assert_eq!(run_state(&h).track(new_track).unwrap().first_frame(), split_frame);
+    h.state_mut().select_track(Some(new_track), false);
+    press_key(&mut h, egui::Key::B);
+    h.state_mut().session.as_mut().unwrap().set_frame(split_frame + 3);
+    h.step();
+    press_key(&mut h, egui::Key::D);
+    let delete = Correction::DeleteSegment { track: new_track, first_frame: split_frame, last_frame: split_frame + 3 };
+    let all = vec![swap.clone(), split.clone(), delete.clone()];
+    assert_eq!(corrections_of(&h), all);
+    let expected = group_tracks(&apply_corrections(&run.rows, &all));
+    assert_eq!(run_state(&h).tracks, expected);
+    assert!(run_state(&h).track(new_track).is_none_or(|t| t.first_frame() > split_frame + 3));
+    // Saving writes them with the run; exporting writes the corrected trajectories.
+    h.key_press_modifiers(Modifiers::COMMAND, egui::Key::S);
+    h.step();
+    wait_idle(&mut h);
+    assert!(!h.state().is_dirty());
+    let layout = run.layout.clone();
+    let saved = load_corrections(&aviary::track::corrections::corrections_path(&layout)).unwrap();
+    assert_eq!(saved, all);
+    press(&mut h, "Export corrected trajectories");
+    let exported = aviary::track::corrections::corrected_trajectories_path(&layout);
+    wait_until(&mut h, "the export", |_| exported.exists());
+    let rows: Vec<aviary::track::output::TrajectoryRow> = aviary::io::read_csv(&exported).unwrap();
+    assert_eq!(rows, apply_corrections(&run.rows, &all));
+    // The engine's own file is untouched.
+    assert_eq!(aviary::io::read_csv::<aviary::track::output::TrajectoryRow>(&layout.trajectories).unwrap(), run.rows);
+    // Reopening the run brings its corrections back.
+    h.state_mut().open_run(layout.dir.clone());
+    wait_idle(&mut h);
+    assert_eq!(corrections_of(&h), all);
+    assert_eq!(run_state(&h).tracks, expected);
+    // N / P walk the candidates; H shows the shortcuts.
+    press_key(&mut h, egui::Key::N);
+    assert_eq!(h.state().session.as_ref().unwrap().review_candidate, Some(0));
+    press_key(&mut h, egui::Key::P);
+    assert_eq!(h.state().session.as_ref().unwrap().review_candidate, Some(run.candidates.len() - 1));
+    press_key(&mut h, egui::Key::H);
+    assert!(h.state().show_help);
+    h.get_by_label("Keyboard shortcuts: ID-switch review");
+}
+
+#[test]
+fn snapshot_tracks_3d_view_lanes_and_review() {
+    let dir = tempdir();
+    let config = aviary::synth::SynthConfig {
+        seed: 9,
+        birds: 6,
+        duration_secs: 1.0,
+        cameras: 4,
+        width_px: 480,
+        height_px: 270,
+        ..aviary::synth::SynthConfig::default()
+    };
+    aviary::synth::generate(dir.path(), &config, &|_| {}).expect("generate");
+    // A run folder with a fixed name (the app names its runs by the clock).
+    let mut project = Project::open(dir.path()).unwrap();
+    project.spec.params.matching.box_centre_association = true;
+    let run_dir = dir.path().join("runs/run-snapshot");
+    let never = std::sync::atomic::AtomicBool::new(false);
+    aviary::pipeline::run::run_engine(&project, None, Some(run_dir.clone()), &mut |_| {}, &never).unwrap();
+    let mut h = open(dir.path(), [1400.0, 900.0]);
+    press(&mut h, "Runs & tracks");
+    h.state_mut().open_run(run_dir);
+    wait_until(&mut h, "the run", |a| a.session.as_ref().is_some_and(|s| s.run.is_some() && s.runs.len() == 1));
+    let track = run_state(&h).tracks.iter().max_by_key(|t| t.rows.len()).unwrap().track_id;
+    h.state_mut().select_track(Some(track), false);
+    h.state_mut().session.as_mut().unwrap().set_frame(20);
+    wait_until(&mut h, "frames", |a| a.frames_ready());
+    // Nothing that names the temporary folder.
+    h.state_mut().session.as_mut().unwrap().doc.project.spec.name = "synthetic aviary".into();
+    h.state_mut().status = "opened run run-snapshot".into();
+    h.remove_cursor();
+    h.run_steps(3);
+    // A few dozen pixels in one camera view were seen to differ between runs (24 of 1.26 M);
+    // the layout, the 3D view and the lanes must not.
+    h.snapshot_options("tracks_3d_lanes_review", &egui_kittest::SnapshotOptions::new().max_failed_pixels(200));
+}
+
+#[test]
+fn the_run_report_shows_the_summary_metrics_and_a_reprojection_histogram() {
+    use aviary::gui::views::report::{number, reprojection_histogram, HISTOGRAM_BIN_PX};
+    let dir = synthetic_detections_project(12, 5, 2.0);
+    let mut h = open_and_run(dir.path());
+    press(&mut h, "Report");
+    let run = run_state(&h).clone();
+    let idf1 = number(&run.summary, "evaluation/identity/idf1").expect("the synthetic project has ground truth");
+    let mota = number(&run.summary, "evaluation/motmetrics/mota").unwrap();
+    h.get_by_label("IDF1");
+    h.get_by_label("MOTA");
+    assert!(h.query_all_by_label(&format!("{idf1:.3}")).count() >= 1, "IDF1 {idf1:.3} shown");
+    assert!(h.query_all_by_label(&format!("{mota:.3}")).count() >= 1, "MOTA {mota:.3} shown");
+    let tracks = number(&run.summary, "tracking/tracks").unwrap();
+    assert_eq!(tracks as usize, run.tracks.len());
+    h.get_by_label("all pairs");
+    // The histogram counts every point with a reprojection error, each in its bin.
+    let bins = reprojection_histogram(&run.rows, HISTOGRAM_BIN_PX);
+    let with_error: Vec<f64> = run.rows.iter().filter_map(|r| r.reproj_px).collect();
+    assert!(!with_error.is_empty());
+    assert_eq!(bins.iter().map(|b| b.1).sum::<usize>(), with_error.len());
+    let first = with_error[0];
+    let bin = bins.iter().find(|(x, _)| first >= *x && first < x + HISTOGRAM_BIN_PX).expect("its bin");
+    assert!(bin.1 >= 1);
 }

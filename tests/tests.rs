@@ -7,6 +7,7 @@ mod bad_inputs;
 mod batch;
 mod calibration;
 mod cli;
+mod corrections;
 mod detect;
 mod eval;
 mod formats;

@@ -4,6 +4,7 @@
 //! actions into undoable edits and worker jobs, and drains the worker's events each frame.
 
 use super::document::{discard_recovery, Document, Edit, History, PointSet, Recovery};
+use super::runs::RunStatus;
 use super::session::Session;
 use super::state::{default_config_dir, Mode, State};
 use super::views::calibration::{
@@ -16,17 +17,33 @@ use super::views::camera::{
 use super::views::landmarks::{landmarks_panel_ui, LandmarkAction, LandmarkList, LandmarkPanelState};
 use super::views::params::params_ui;
 use super::views::project::{project_panel_ui, welcome_ui, ProjectAction, ProjectPanelInput, WelcomeAction};
+use super::views::review::{help_ui, review_panel_ui, swimlanes_ui, ReviewAction, ReviewInput};
+use super::views::runs::{run_panel_ui, RunAction, RunForm, RunPanelInput};
 use super::views::scrubber::{scrubber_ui, ScrubberAction, ScrubberInput, ScrubberState};
-use super::worker::{ChessboardSource, Event, FrameCommand, IntrinsicsRequest, Job, RefineRequest, Worker};
+use super::worker::{
+    ChessboardSource, Event, FrameCommand, IntrinsicsRequest, Job, RefineRequest, RunEnd, RunRequest, Worker,
+};
 use crate::calib::bundle::Observation;
 use crate::calib::intrinsics::Chessboard;
 use crate::geometry::Camera;
 use crate::project::points::enclosure_corners;
 use crate::project::{CameraSpec, ImagePoint};
+use crate::track::corrections::{unused_track_id, Correction};
 use egui::{Color32, Key, KeyboardShortcut, Modifiers, Pos2, Rect, RichText, Vec2};
 use nalgebra::{Matrix3, Point2};
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
+
+/// The bottom panel of the tracks view.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum TimelineTab {
+    /// Swimlanes of tracks with the ID-switch candidates.
+    Lanes,
+    /// x/y/z against frame of the selected tracks.
+    Plots,
+    /// The run's statistics.
+    Report,
+}
 
 /// Options of a smoke-test run: render, take a screenshot, exit.
 #[derive(Debug, Clone, Default)]
@@ -75,6 +92,12 @@ pub struct AviaryApp {
     landmark_panel: LandmarkPanelState,
     calibration_panel: CalibrationPanelState,
     preview: Option<BoardPreview>,
+    /// The Run panel's frame range and options.
+    pub run_form: RunForm,
+    /// The keyboard-shortcut help window.
+    pub show_help: bool,
+    /// What the bottom panel of the tracks view shows.
+    pub timeline_tab: TimelineTab,
     smoke: Option<SmokeRun>,
     title: String,
     now_secs: f64,
@@ -132,6 +155,9 @@ impl AviaryApp {
             landmark_panel: LandmarkPanelState::default(),
             calibration_panel: CalibrationPanelState::default(),
             preview: None,
+            run_form: RunForm::default(),
+            show_help: false,
+            timeline_tab: TimelineTab::Lanes,
             smoke: None,
             title: String::new(),
             now_secs: 0.0,
@@ -316,7 +342,9 @@ impl AviaryApp {
                 let mut session = Session::new(*doc, History::new());
                 session.detections = detections;
                 session.sync_sources(&self.worker);
+                self.worker.job(Job::ListRuns(session.doc.project.layout().runs_dir));
                 self.session = Some(session);
+                self.run_form = RunForm::default();
                 self.recovery = recovery;
                 self.preview = None;
                 self.calibration_panel = CalibrationPanelState::default();
@@ -414,8 +442,379 @@ impl AviaryApp {
                     }
                 }
             }
+            Event::RunProgress(p) => {
+                if let Some(RunStatus::Running { frames_done, frames_total, .. }) =
+                    self.session.as_mut().map(|s| &mut s.run_status)
+                {
+                    *frames_done = p.frames_done;
+                    *frames_total = p.frames_total;
+                }
+            }
+            Event::RunFinished(end) => {
+                let status = match end {
+                    RunEnd::Done(dir) => {
+                        self.status = format!("run finished: {}", dir.display());
+                        RunStatus::Finished(dir)
+                    }
+                    RunEnd::Cancelled => {
+                        self.status = "the run was cancelled".into();
+                        RunStatus::Cancelled
+                    }
+                    RunEnd::Failed(e) => {
+                        self.say(format!("the run failed: {e}"));
+                        RunStatus::Failed(e)
+                    }
+                };
+                if let Some(s) = &mut self.session {
+                    s.run_status = status;
+                }
+            }
+            Event::RunsListed { runs_dir, result } => {
+                let Some(s) = &mut self.session else { return };
+                if s.doc.project.layout().runs_dir != runs_dir {
+                    return;
+                }
+                match result {
+                    Ok(runs) => s.runs = runs,
+                    Err(e) => self.say(format!("cannot list the runs: {e}")),
+                }
+            }
+            Event::RunLoaded(result) => {
+                let Some(s) = &mut self.session else { return };
+                let asked = s.run_loading.take();
+                match result {
+                    // A run of a project opened before this one.
+                    Ok(run)
+                        if asked.as_ref() != Some(&run.layout.dir)
+                            && !run.layout.dir.starts_with(s.doc.project.layout().runs_dir) => {}
+                    Ok(run) => {
+                        self.status = format!(
+                            "opened run {} ({} trajectory points, {} ID-switch candidates)",
+                            run.id(),
+                            run.rows.len(),
+                            run.candidates.len()
+                        );
+                        s.selected_tracks.retain(|t| run.track(*t).is_some());
+                        s.orbit = None;
+                        s.review_candidate = None;
+                        s.segment_start = None;
+                        s.doc.corrections.insert(run.layout.dir.clone(), run.saved_corrections.clone());
+                        s.run = Some(*run);
+                    }
+                    Err(e) => self.say(format!("cannot open the run: {e}")),
+                }
+            }
             Event::Info(m) => self.status = m,
             Event::Error(e) => self.say(e),
+        }
+    }
+
+    /// Starts a run of the engine over the Run panel's frame range (saving unsaved changes first:
+    /// the engine reads the project's files).
+    pub fn start_run(&mut self) {
+        if self.is_dirty() {
+            self.save();
+        }
+        let form = self.run_form.clone();
+        let Some(s) = &mut self.session else { return };
+        if s.run_status.is_running() {
+            return;
+        }
+        let mut project = s.doc.project.clone();
+        if form.fast {
+            project.spec.params.matching.box_centre_association = true;
+        }
+        let frames = form.first_frame..form.end_frame.max(form.first_frame + 1);
+        let cancel = Arc::new(std::sync::atomic::AtomicBool::new(false));
+        s.run_status = RunStatus::Running {
+            frames_done: 0,
+            frames_total: frames.len(),
+            started: std::time::Instant::now(),
+            cancel: cancel.clone(),
+        };
+        self.status = format!("running frames {}..{} ...", frames.start, frames.end);
+        self.worker.job(Job::Run(Box::new(RunRequest { project, frames, cancel })));
+    }
+
+    /// Asks the run in progress to stop before its next frame.
+    pub fn cancel_run(&mut self) {
+        if let Some(RunStatus::Running { cancel, .. }) = self.session.as_ref().map(|s| &s.run_status) {
+            cancel.store(true, std::sync::atomic::Ordering::Relaxed);
+            self.status = "cancelling the run ...".into();
+        }
+    }
+
+    /// Selects one track (`None`: clears the selection); `add` toggles it in the selection.
+    pub fn select_track(&mut self, track: Option<u64>, add: bool) {
+        let Some(s) = &mut self.session else { return };
+        match (track, add) {
+            (Some(t), true) => {
+                if !s.selected_tracks.remove(&t) {
+                    s.selected_tracks.insert(t);
+                }
+            }
+            (Some(t), false) => s.selected_tracks = [t].into_iter().collect(),
+            (None, _) => s.selected_tracks.clear(),
+        }
+    }
+
+    fn view3d_ui(&mut self, ui: &mut egui::Ui) {
+        use super::views::tracks3d::{view3d_ui, Orbit, Scene3d, View3dAction};
+        let trail_frames = self.state.trail_frames as i64;
+        let Some(s) = &mut self.session else { return };
+        let Some(run) = &s.run else { return };
+        let rect = ui.available_rect_before_wrap().shrink(2.0);
+        let bounds = |pts: &mut dyn Iterator<Item = [f64; 3]>| {
+            let mut lo = [f64::INFINITY; 3];
+            let mut hi = [f64::NEG_INFINITY; 3];
+            let mut any = false;
+            for p in pts {
+                any = true;
+                for k in 0..3 {
+                    lo[k] = lo[k].min(p[k]);
+                    hi[k] = hi[k].max(p[k]);
+                }
+            }
+            any.then_some((lo, hi))
+        };
+        let enclosure = if s.doc.world_points.len() >= 2 {
+            bounds(&mut s.doc.world_points.iter().map(|p| [p.x_m, p.y_m, p.z_m]))
+        } else {
+            None
+        };
+        let cameras: Vec<Camera> = s
+            .camera_names()
+            .iter()
+            .filter_map(|n| s.doc.calibration.camera(n).filter(|c| is_posed(c)).cloned())
+            .collect();
+        let fit = || {
+            let extent = enclosure.or_else(|| bounds(&mut run.rows.iter().map(|r| [r.x, r.y, r.z])));
+            extent.map(|(lo, hi)| Orbit::fit(lo, hi)).unwrap_or_default()
+        };
+        let mut orbit = s.orbit.unwrap_or_else(fit);
+        let scene = Scene3d {
+            tracks: &run.tracks,
+            enclosure_m: enclosure,
+            cameras: &cameras,
+            frame: s.frame as i64,
+            trail_frames,
+            selected: &s.selected_tracks,
+        };
+        let action = view3d_ui(ui, rect, &mut orbit, &scene);
+        if ui.rect_contains_pointer(rect) && ui.input(|i| i.pointer.button_double_clicked(egui::PointerButton::Primary))
+        {
+            orbit = fit();
+        }
+        s.orbit = Some(orbit);
+        s.view3d_rect = Some(rect);
+        if let Some(View3dAction::Pick(track)) = action {
+            let add = ui.input(|i| i.modifiers.shift || i.modifiers.command);
+            self.select_track(track, add);
+        }
+    }
+
+    fn timeline_panel_ui(&mut self, ui: &mut egui::Ui) {
+        use super::views::tracks3d::position_plots_ui;
+        ui.horizontal(|ui| {
+            ui.selectable_value(&mut self.timeline_tab, TimelineTab::Lanes, "Track lanes")
+                .on_hover_text("one lane per track; red marks are ID-switch candidates; click a lane to select");
+            ui.selectable_value(&mut self.timeline_tab, TimelineTab::Plots, "x / y / z plots")
+                .on_hover_text("positions of the selected tracks against frame; click to jump");
+            ui.selectable_value(&mut self.timeline_tab, TimelineTab::Report, "Report")
+                .on_hover_text("matching, rejection, tracking and ground-truth statistics of the run");
+            ui.add(egui::Slider::new(&mut self.state.trail_frames, 0..=600).text("trail (frames)"))
+                .on_hover_text("how much of each track is drawn behind the current frame");
+            if let Some(s) = &self.session {
+                if s.selected_tracks.is_empty() {
+                    ui.label(RichText::new("click a track in the 3D view to plot it").weak());
+                }
+            }
+        });
+        if self.timeline_tab == TimelineTab::Report {
+            if let Some(run) = self.session.as_ref().and_then(|s| s.run.as_ref()) {
+                super::views::report::report_ui(ui, &run.summary, &run.rows);
+            }
+            return;
+        }
+        if self.timeline_tab == TimelineTab::Lanes {
+            let Some(s) = &mut self.session else { return };
+            let Some(run) = &s.run else { return };
+            let count = s.frame_count() as i64;
+            let (click, rect) =
+                swimlanes_ui(ui, &run.tracks, &run.candidates, s.frame as i64, count, &s.selected_tracks);
+            s.lanes_rect = rect;
+            if let Some(c) = click {
+                s.set_frame(c.frame);
+                self.select_track(Some(c.track_id), c.add);
+            }
+            return;
+        }
+        let Some(s) = &mut self.session else { return };
+        let Some(run) = &s.run else { return };
+        let tracks: Vec<&super::runs::TrackSeries> =
+            run.tracks.iter().filter(|t| s.selected_tracks.contains(&t.track_id)).collect();
+        if let Some(frame) = position_plots_ui(ui, &tracks, s.frame as i64) {
+            s.set_frame(frame);
+        }
+    }
+
+    /// Does one review action (from the panel or a shortcut).
+    pub fn review_action(&mut self, action: ReviewAction) {
+        let Some(s) = &mut self.session else { return };
+        let Some(run) = &s.run else { return };
+        let frame = s.frame as i64;
+        let selected: Vec<u64> = s.selected_tracks.iter().copied().collect();
+        let correction = match action {
+            ReviewAction::Jump(i) => {
+                let n = run.candidates.len();
+                if let Some((f, a, b)) = run.candidates.get(i).map(|c| (c.frame, c.track_a, c.track_b)) {
+                    s.review_candidate = Some(i);
+                    s.set_frame(f);
+                    s.selected_tracks = [Some(a), b].into_iter().flatten().collect();
+                    self.status = format!("candidate {} of {n}", i + 1);
+                }
+                None
+            }
+            ReviewAction::Swap => match selected.as_slice() {
+                &[a, b] => Some(Correction::Swap { frame, track_a: a, track_b: b }),
+                _ => {
+                    self.status = "select two tracks to swap".into();
+                    None
+                }
+            },
+            ReviewAction::Merge => match selected.as_slice() {
+                &[a, b] => Some(Correction::Merge { keep: a.min(b), absorb: a.max(b) }),
+                _ => {
+                    self.status = "select two tracks to merge".into();
+                    None
+                }
+            },
+            ReviewAction::Split => match selected.as_slice() {
+                &[track] => {
+                    let list = s.doc.corrections.get(&run.layout.dir).cloned().unwrap_or_default();
+                    let new_track = unused_track_id(&run.rows, &list);
+                    Some(Correction::Split { track, frame, new_track })
+                }
+                _ => {
+                    self.status = "select one track to split".into();
+                    None
+                }
+            },
+            ReviewAction::MarkSegmentStart => {
+                s.segment_start = Some(frame);
+                self.status = format!("segment starts at frame {frame}");
+                None
+            }
+            ReviewAction::DeleteSegment => match selected.as_slice() {
+                &[track] => {
+                    let start = s.segment_start.take().unwrap_or(frame);
+                    Some(Correction::DeleteSegment {
+                        track,
+                        first_frame: start.min(frame),
+                        last_frame: start.max(frame),
+                    })
+                }
+                _ => {
+                    self.status = "select one track to delete a segment of".into();
+                    None
+                }
+            },
+            ReviewAction::Export => {
+                let corrections = s.doc.corrections.get(&run.layout.dir).cloned().unwrap_or_default();
+                self.worker.job(Job::ExportCorrected { run: run.layout.clone(), rows: run.rows.clone(), corrections });
+                None
+            }
+            ReviewAction::ToggleHelp => {
+                self.show_help = !self.show_help;
+                None
+            }
+        };
+        if let Some(c) = correction {
+            self.add_correction(c);
+        }
+    }
+
+    /// Appends a correction to the loaded run's list, as one undoable edit.
+    fn add_correction(&mut self, correction: Correction) {
+        let Some(s) = &mut self.session else { return };
+        let Some(run) = &s.run else { return };
+        let dir = run.layout.dir.clone();
+        let before = s.doc.corrections.get(&dir).cloned().unwrap_or_default();
+        let mut after = before.clone();
+        after.push(correction);
+        s.history.seal();
+        self.apply(Edit::SetCorrections { run: dir, before, after });
+        if let Some(s) = &mut self.session {
+            s.history.seal();
+        }
+    }
+
+    /// Moves the review to the next (`+1`) or previous (`-1`) candidate.
+    pub fn step_candidate(&mut self, delta: i64) {
+        let Some(s) = &self.session else { return };
+        let Some(run) = &s.run else { return };
+        let n = run.candidates.len() as i64;
+        if n == 0 {
+            self.status = "this run has no ID-switch candidates".into();
+            return;
+        }
+        let next = match s.review_candidate {
+            Some(i) => (i as i64 + delta).rem_euclid(n),
+            None if delta >= 0 => 0,
+            None => n - 1,
+        };
+        self.review_action(ReviewAction::Jump(next as usize));
+    }
+
+    /// Reads a run folder's results (on the worker) and shows them.
+    pub fn open_run(&mut self, dir: PathBuf) {
+        if let Some(s) = &mut self.session {
+            s.run_loading = Some(dir.clone());
+            self.worker.job(Job::LoadRun(dir));
+        }
+    }
+
+    fn tracks_panel(&mut self, ui: &mut egui::Ui) {
+        let Some(s) = &self.session else { return };
+        let input = RunPanelInput {
+            status: &s.run_status,
+            runs: &s.runs,
+            loaded: s.run.as_ref(),
+            frame_count: s.frame_count(),
+            current_frame: s.frame,
+            dirty: s.is_dirty(),
+        };
+        let actions = run_panel_ui(ui, &input, &mut self.run_form);
+        if s.run_status.is_running() {
+            ui.ctx().request_repaint_after(std::time::Duration::from_millis(250));
+        }
+        let review = s.run.as_ref().map(|run| {
+            ui.separator();
+            let corrections = s.doc.corrections.get(&run.layout.dir).map(Vec::as_slice).unwrap_or(&[]);
+            let input = ReviewInput {
+                candidates: &run.candidates,
+                current_candidate: s.review_candidate,
+                selected: &s.selected_tracks,
+                frame: s.frame as i64,
+                segment_start: s.segment_start,
+                corrections,
+            };
+            egui::ScrollArea::vertical().id_salt("review").show(ui, |ui| review_panel_ui(ui, &input)).inner
+        });
+        for action in review.unwrap_or_default() {
+            self.review_action(action);
+        }
+        for action in actions {
+            match action {
+                RunAction::Start => self.start_run(),
+                RunAction::Cancel => self.cancel_run(),
+                RunAction::Open(dir) => self.open_run(dir),
+                RunAction::Refresh => {
+                    if let Some(s) = &self.session {
+                        self.worker.job(Job::ListRuns(s.doc.project.layout().runs_dir));
+                    }
+                }
+            }
         }
     }
 
@@ -571,6 +970,29 @@ impl AviaryApp {
         if pressed(Key::F) {
             s.focused = if s.focused.is_some() { None } else { s.active };
         }
+        if mode == Mode::Tracks {
+            let keys: [(Key, Option<ReviewAction>); 6] = [
+                (Key::S, Some(ReviewAction::Swap)),
+                (Key::M, Some(ReviewAction::Merge)),
+                (Key::K, Some(ReviewAction::Split)),
+                (Key::B, Some(ReviewAction::MarkSegmentStart)),
+                (Key::D, Some(ReviewAction::DeleteSegment)),
+                (Key::H, Some(ReviewAction::ToggleHelp)),
+            ];
+            let (next, previous) = (pressed(Key::N), pressed(Key::P));
+            let chosen: Vec<ReviewAction> =
+                keys.into_iter().filter(|(k, _)| pressed(*k)).filter_map(|(_, a)| a).collect();
+            for action in chosen {
+                self.review_action(action);
+            }
+            if next {
+                self.step_candidate(1);
+            }
+            if previous {
+                self.step_candidate(-1);
+            }
+            return;
+        }
         let Some(set) = point_set(mode) else { return };
         if pressed(Key::ArrowDown) || pressed(Key::ArrowUp) {
             let names = s.names(set);
@@ -623,6 +1045,12 @@ impl AviaryApp {
         self.close_request(&ctx);
         self.keyboard(ui);
         self.background(&ctx);
+        if let Some(s) = &mut self.session {
+            if let Some(run) = &mut s.run {
+                let list = s.doc.corrections.get(&run.layout.dir).cloned().unwrap_or_default();
+                run.apply(&list);
+            }
+        }
 
         egui::Panel::top("menu").show(ui, |ui| self.top_bar_ui(ui));
         egui::Panel::bottom("scrubber").show(ui, |ui| self.scrubber_panel_ui(ui));
@@ -648,13 +1076,30 @@ impl AviaryApp {
                 });
             }
         }
+        let tracks_view = self.state.mode == Mode::Tracks && self.session.as_ref().is_some_and(|s| s.run.is_some());
+        if tracks_view {
+            egui::Panel::bottom("timeline")
+                .default_size(230.0)
+                .resizable(true)
+                .show(ui, |ui| self.timeline_panel_ui(ui));
+        }
         egui::CentralPanel::default().show(ui, |ui| {
-            if self.session.is_some() {
+            if tracks_view {
+                let area = ui.available_rect_before_wrap();
+                let (left, right) = area.split_left_right_at_fraction(0.5);
+                ui.scope_builder(egui::UiBuilder::new().max_rect(left), |ui| self.cameras_ui(ui));
+                ui.scope_builder(egui::UiBuilder::new().max_rect(right), |ui| self.view3d_ui(ui));
+            } else if self.session.is_some() {
                 self.cameras_ui(ui);
             } else if let Some(action) = welcome_ui(ui, &self.state.recent_projects) {
                 self.welcome_action(action);
             }
         });
+        if self.show_help {
+            let mut open = true;
+            egui::Window::new("Keyboard shortcuts: ID-switch review").open(&mut open).show(&ctx, help_ui);
+            self.show_help = open;
+        }
         self.dialogs_ui(&ctx);
         if ui.input(|i| i.pointer.any_released()) {
             if let Some(s) = &mut self.session {
@@ -822,6 +1267,8 @@ impl AviaryApp {
                     .on_hover_text("click landmarks");
                 ui.selectable_value(&mut self.state.mode, Mode::Calibration, "Calibration")
                     .on_hover_text("solve the cameras' poses");
+                ui.selectable_value(&mut self.state.mode, Mode::Tracks, "Runs & tracks")
+                    .on_hover_text("run the engine, view trajectories in 3D, review ID switches");
                 ui.toggle_value(&mut self.state.show_params, "Parameters");
             });
             ui.separator();
@@ -900,6 +1347,7 @@ impl AviaryApp {
             Mode::Project => self.project_panel(ui),
             Mode::Landmarks => self.landmark_panel(ui),
             Mode::Calibration => self.calibration_panel(ui),
+            Mode::Tracks => self.tracks_panel(ui),
         }
     }
 
@@ -1297,9 +1745,11 @@ impl AviaryApp {
                 Vec::new()
             };
             let corners = s.board_corners(i);
-            let landmarks_readonly = (set != Some(PointSet::Landmarks) && self.state.show_landmarks)
-                .then(|| s.doc.landmarks.by_camera.get(&name))
-                .flatten();
+            // The tracks view shows tracks, not landmarks.
+            let landmarks_readonly =
+                (set != Some(PointSet::Landmarks) && self.state.show_landmarks && mode != Mode::Tracks)
+                    .then(|| s.doc.landmarks.by_camera.get(&name))
+                    .flatten();
             let editing = set.map(|set| EditablePoints {
                 points: s.doc.points(set).by_camera.get(&name),
                 selected: s.selected(set).map(String::as_str),
@@ -1338,6 +1788,11 @@ impl AviaryApp {
                     wireframe,
                     corners,
                     voronoi: voronoi.as_ref(),
+                    tracks: if mode == Mode::Tracks {
+                        track_overlays(s, i, self.state.trail_frames as i64)
+                    } else {
+                        Vec::new()
+                    },
                 },
                 loupe: (self.state.loupe && set.is_some()).then_some(self.state.loupe_points_per_px),
                 labels: s.focused.is_some(),
@@ -1583,12 +2038,39 @@ impl AviaryApp {
     }
 }
 
+/// The loaded run's tracks reprojected into camera `i` (selected tracks with their trails, the
+/// others only where they are now).
+pub fn track_overlays(s: &Session, i: usize, trail_frames: i64) -> Vec<super::views::camera::TrackOverlay> {
+    use super::views::tracks3d::{track_color, trail};
+    let (Some(run), Some(name)) = (&s.run, s.camera_names().get(i).cloned()) else { return Vec::new() };
+    let Some(cam) = s.doc.calibration.camera(&name).filter(|c| is_posed(c)) else { return Vec::new() };
+    let frame = s.frame as i64;
+    let project = |p: &nalgebra::Point3<f64>| cam.project(p).map(|q| [q.x, q.y]);
+    run.tracks
+        .iter()
+        .filter_map(|t| {
+            let selected = s.selected_tracks.contains(&t.track_id);
+            let current_px = t.at(frame).and_then(|r| project(&nalgebra::Point3::new(r.x, r.y, r.z)));
+            let trail_px: Vec<[f64; 2]> =
+                if selected { trail(t, frame, trail_frames).filter_map(|p| project(&p)).collect() } else { Vec::new() };
+            (current_px.is_some() || !trail_px.is_empty()).then(|| super::views::camera::TrackOverlay {
+                track_id: t.track_id,
+                color: track_color(t.track_id),
+                trail_px,
+                current_px,
+                selected,
+            })
+        })
+        .collect()
+}
+
 /// The point set a mode edits.
 fn point_set(mode: Mode) -> Option<PointSet> {
     match mode {
         Mode::Project => None,
         Mode::Landmarks => Some(PointSet::Landmarks),
         Mode::Calibration => Some(PointSet::CalibrationClicks),
+        Mode::Tracks => None,
     }
 }
 

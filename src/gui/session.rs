@@ -4,6 +4,7 @@
 //! worker in step with the document (sources, live solves, autosave).
 
 use super::document::{Document, Edit, History, PointSet};
+use super::runs::{LoadedRun, RunEntry, RunStatus};
 use super::views::calibration::{IntrinsicsStatus, RefineStatus, SolveStatus};
 use super::views::camera::{DragState, ViewTransform, VoronoiOverlay};
 use super::worker::{FrameCommand, Job, SolveRequest, Worker};
@@ -100,6 +101,26 @@ pub struct Session {
     pub refine: RefineStatus,
     /// Per camera: the last Voronoi overlay built.
     voronoi: BTreeMap<String, VoronoiCache>,
+    /// The project's run folders, newest first.
+    pub runs: Vec<RunEntry>,
+    /// The run whose results are shown.
+    pub run: Option<LoadedRun>,
+    /// A run folder being read.
+    pub run_loading: Option<std::path::PathBuf>,
+    /// A run started from the app.
+    pub run_status: RunStatus,
+    /// Tracks selected in the 3D view, the timeline or the lists.
+    pub selected_tracks: std::collections::BTreeSet<u64>,
+    /// The 3D view's camera (`None`: fit to the scene when next drawn).
+    pub orbit: Option<super::views::tracks3d::Orbit>,
+    /// Where the 3D view was last drawn (for tests and picking).
+    pub view3d_rect: Option<egui::Rect>,
+    /// The ID-switch candidate under review (index in the run's list).
+    pub review_candidate: Option<usize>,
+    /// Where a segment to delete starts.
+    pub segment_start: Option<i64>,
+    /// Where the swimlanes were last drawn.
+    pub lanes_rect: Option<egui::Rect>,
 }
 
 impl Session {
@@ -131,6 +152,16 @@ impl Session {
             intrinsics: IntrinsicsStatus::Idle,
             refine: RefineStatus::Idle,
             voronoi: BTreeMap::new(),
+            runs: Vec::new(),
+            run: None,
+            run_loading: None,
+            run_status: RunStatus::Idle,
+            selected_tracks: Default::default(),
+            orbit: None,
+            view3d_rect: None,
+            review_candidate: None,
+            segment_start: None,
+            lanes_rect: None,
         }
     }
 
@@ -205,14 +236,21 @@ impl Session {
         }
     }
 
-    /// Number of synchronized frames: the shortest camera after offsets.
+    /// Number of synchronized frames: the shortest camera after offsets. Without any usable
+    /// source (a project of detections only) the frames that have detections or trajectories.
     pub fn frame_count(&self) -> usize {
-        self.cameras
+        let decoded = self
+            .cameras
             .iter()
             .zip(&self.doc.project.spec.cameras)
             .filter_map(|(rt, spec)| rt.info().map(|i| (i.frame_count as i64 - spec.frame_offset).max(0) as usize))
-            .min()
-            .unwrap_or(0)
+            .min();
+        decoded.unwrap_or_else(|| {
+            let detected = self.detections.values().filter_map(|d| d.frames.keys().next_back().map(|f| f + 1)).max();
+            let tracked =
+                self.run.as_ref().and_then(|r| r.rows.iter().map(|p| p.frame).max()).map(|f| f.max(0) as usize + 1);
+            detected.unwrap_or(0).max(tracked.unwrap_or(0))
+        })
     }
 
     /// Whether every usable view shows the current frame (or knows it cannot).
@@ -441,6 +479,8 @@ impl Session {
             || self.solves.values().any(|s| s.pending.is_some())
             || matches!(self.intrinsics, IntrinsicsStatus::Running { .. })
             || matches!(self.refine, RefineStatus::Running)
+            || self.run_status.is_running()
+            || self.run_loading.is_some()
     }
 
     /// The point set edited in a mode.

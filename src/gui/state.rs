@@ -18,6 +18,8 @@ pub enum Mode {
     Landmarks,
     /// Click known 3D points, solve and refine camera poses, chessboard intrinsics.
     Calibration,
+    /// Run the engine, open past runs, view trajectories in 3D, review ID switches.
+    Tracks,
 }
 
 /// How many recent projects are remembered.
@@ -57,6 +59,8 @@ pub struct State {
     pub voronoi: BTreeMap<String, bool>,
     /// Fill the Voronoi cells with translucent colours.
     pub voronoi_fill: bool,
+    /// Frames of trajectory trail drawn behind the current frame (3D view and camera views).
+    pub trail_frames: usize,
 }
 
 impl Default for State {
@@ -79,6 +83,7 @@ impl Default for State {
             autosave_secs: 3.0,
             voronoi: BTreeMap::new(),
             voronoi_fill: false,
+            trail_frames: 60,
         }
     }
 }

@@ -7,4 +7,8 @@ pub mod camera;
 pub mod landmarks;
 pub mod params;
 pub mod project;
+pub mod report;
+pub mod review;
+pub mod runs;
 pub mod scrubber;
+pub mod tracks3d;
