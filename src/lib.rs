@@ -17,6 +17,7 @@
 //! - Frame indices are zero-based; a camera's `frame_offset` maps the project's (synchronized) frame
 //!   index to the camera's own: `camera_frame = project_frame + frame_offset`.
 
+pub mod bench;
 pub mod calib;
 pub mod cli;
 pub mod config;

@@ -1,6 +1,7 @@
 //! The command line: clap arguments → resolved inputs → engine calls. `main` maps errors to exit
 //! codes (1: bad data or a failed step, 2: bad usage).
 
+mod bench;
 mod calibrate;
 pub mod eval;
 mod match_cmd;
@@ -90,6 +91,8 @@ pub enum Command {
         #[command(subcommand)]
         command: calibrate::CalibrateCommand,
     },
+    /// Benchmark: decode-only vs each pipeline stage vs the full pipeline, memory, seeks.
+    Bench(bench::BenchArgs),
     /// Tracking metrics (CLEAR-MOT, IDF1, HOTA, the paper's table) against ground truth.
     Eval(eval::EvalArgs),
 }
@@ -116,6 +119,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         }
         Some(Command::Eval(args)) => eval::run(args),
         Some(Command::Synth(args)) => synth::run(args),
+        Some(Command::Bench(args)) => bench::run(args),
     }
 }
 

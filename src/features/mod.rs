@@ -35,6 +35,15 @@ impl FrameFeatures {
     }
 }
 
+/// Thread-CPU seconds of one camera-frame's feature steps (see [`FeatureExtractor::extract_timed`]).
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct FeatureTimes {
+    /// Grey conversion, crops, Canny and the lateral fill.
+    pub masking_secs: f64,
+    /// SIFT detection and description on the crops.
+    pub sift_secs: f64,
+}
+
 /// Owns a SIFT detector (create once per thread, reuse across frames).
 pub struct FeatureExtractor {
     sift: Ptr<SIFT>,
@@ -65,6 +74,18 @@ impl FeatureExtractor {
 
     /// Keypoints and descriptors of every box of one frame (grey image).
     pub fn extract(&mut self, grey: &Mat, boxes: &[Detection]) -> Result<FrameFeatures> {
+        self.extract_timed(grey, boxes, None)
+    }
+
+    /// As [`Self::extract`], adding the thread-CPU time of masking and of SIFT to `times` when
+    /// given (the benchmark's hook; `None` reads no clock).
+    pub fn extract_timed(
+        &mut self,
+        grey: &Mat,
+        boxes: &[Detection],
+        mut times: Option<&mut FeatureTimes>,
+    ) -> Result<FrameFeatures> {
+        let mut lap = crate::bench::Lap::start(times.is_some());
         let (w, h) = (grey.cols(), grey.rows());
         let mut keypoints = Vec::new();
         let mut rows = Vector::<Mat>::new();
@@ -86,7 +107,11 @@ impl FeatureExtractor {
                 let mut dst = Mat::roi_mut(&mut crop_mask, box_in_crop)?;
                 fill.copy_to(&mut dst)?;
             }
-            if core::count_non_zero(&crop_mask)? == 0 {
+            let nonzero = core::count_non_zero(&crop_mask)?;
+            if let Some(t) = times.as_deref_mut() {
+                t.masking_secs += lap.take();
+            }
+            if nonzero == 0 {
                 continue;
             }
             let image = match self.config.sift_input {
@@ -97,6 +122,9 @@ impl FeatureExtractor {
             let mut desc = Mat::default();
             self.sift.detect_and_compute(&image, &crop_mask, &mut kps, &mut desc, false)?;
             if kps.is_empty() {
+                if let Some(t) = times.as_deref_mut() {
+                    t.sift_secs += lap.take();
+                }
                 continue;
             }
             let kps: Vec<KeyPoint> = kps.to_vec();
@@ -117,12 +145,18 @@ impl FeatureExtractor {
                 });
                 rows.push(desc.row(i as i32)?.try_clone()?);
             }
+            if let Some(t) = times.as_deref_mut() {
+                t.sift_secs += lap.take();
+            }
         }
         let mut descriptors = Mat::default();
         if !rows.is_empty() {
             core::vconcat(&rows, &mut descriptors)?;
         } else {
             descriptors = Mat::new_rows_cols_with_default(0, 128, CV_32F, core::Scalar::all(0.0))?;
+        }
+        if let Some(t) = times {
+            t.sift_secs += lap.take();
         }
         Ok(FrameFeatures { keypoints, descriptors })
     }

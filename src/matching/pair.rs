@@ -179,16 +179,38 @@ impl PairContext {
         boxes_b: &[Detection],
         config: &MatchingConfig,
     ) -> Result<PairMatches> {
+        self.match_frame_timed(features_a, features_b, boxes_a, boxes_b, config, None)
+    }
+
+    /// As [`Self::match_frame`], adding each step's thread-CPU time to `times` when given (the
+    /// benchmark's hook; `None` reads no clock).
+    pub fn match_frame_timed(
+        &self,
+        features_a: &FrameFeatures,
+        features_b: &FrameFeatures,
+        boxes_a: &[Detection],
+        boxes_b: &[Detection],
+        config: &MatchingConfig,
+        times: Option<&mut PairStageTimes>,
+    ) -> Result<PairMatches> {
+        let mut lap = crate::bench::Lap::start(times.is_some());
         let raw =
             match_descriptors(&features_a.descriptors, &features_b.descriptors, config.ratio, config.cross_check)?;
+        let matching_secs = lap.take();
         let mut matches: Vec<ViewMatch> =
             raw.iter().map(|m| self.judge(m, features_a, features_b, boxes_a, boxes_b, config)).collect();
+        let rejection_secs = lap.take();
         let plausible = |a: usize, b: usize| self.plausible_pair(&boxes_a[a], &boxes_b[b], config);
         let correspondences = vote(&matches, boxes_a.len(), boxes_b.len(), config.min_votes, &plausible);
         for m in matches.iter_mut().filter(|m| m.fate == MatchFate::Kept) {
             if !correspondences.iter().any(|c| c.box_a == m.box_a && c.box_b == m.box_b) {
                 m.fate = MatchFate::RejectedCluster;
             }
+        }
+        if let Some(t) = times {
+            t.matching_secs += matching_secs;
+            t.rejection_secs += rejection_secs;
+            t.clustering_secs += lap.take();
         }
         Ok(PairMatches { camera_a: self.camera_a, camera_b: self.camera_b, matches, correspondences })
     }
@@ -271,6 +293,17 @@ impl PairContext {
             .collect();
         PairMatches { camera_a: self.camera_a, camera_b: self.camera_b, matches: Vec::new(), correspondences }
     }
+}
+
+/// Thread-CPU seconds of one pair's matching steps (filled by [`PairContext::match_frame_timed`]).
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct PairStageTimes {
+    /// Descriptor kNN with the ratio test (and cross check).
+    pub matching_secs: f64,
+    /// The landmark and epipolar rules applied to every match.
+    pub rejection_secs: f64,
+    /// Voting matches into box correspondences.
+    pub clustering_secs: f64,
 }
 
 /// Votes kept matches per (box A, box B) and resolves a one-to-one correspondence by

@@ -5,8 +5,9 @@
 use crate::calib::CalibrationSet;
 use crate::config::EngineConfig;
 use crate::detect::{DetectionTable, DetectionTruth};
-use crate::features::{FeatureExtractor, FrameFeatures};
+use crate::features::{FeatureExtractor, FeatureTimes, FrameFeatures};
 use crate::geometry::{triangulate, Camera, ViewObservation};
+use crate::matching::pair::PairStageTimes;
 use crate::matching::stats::{observation_stats, pair_stats, MatchStats, ObservationStats};
 use crate::matching::{associate_checked, BirdObservation, PairContext, PairMatches};
 use crate::project::{ImagePoints, Project};
@@ -17,6 +18,29 @@ use opencv::core::Mat;
 use rayon::prelude::*;
 use serde::Serialize;
 use std::collections::BTreeMap;
+
+/// Thread-CPU seconds spent in each stage, summed over frames and cameras (filled by
+/// [`Pipeline::process_timed`]; decoding and tracking happen outside the pipeline and are added by
+/// their caller).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
+pub struct StageTimes {
+    /// Frames processed.
+    pub frames: usize,
+    /// Camera-frames that went through masking and SIFT.
+    pub camera_frames: usize,
+    pub decode_secs: f64,
+    /// Grey conversion, Canny and lateral fill of the boxes.
+    pub masking_secs: f64,
+    pub sift_secs: f64,
+    /// Descriptor matching (kNN, ratio test, cross check).
+    pub matching_secs: f64,
+    /// The landmark and epipolar rules.
+    pub rejection_secs: f64,
+    /// Voting into box correspondences and the cross-view association.
+    pub clustering_secs: f64,
+    pub triangulation_secs: f64,
+    pub tracking_secs: f64,
+}
 
 /// A bird triangulated from several views.
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -177,6 +201,18 @@ impl Pipeline {
 
     /// Runs one frame. `images[c]` is camera c's decoded BGR frame (ignored on the fast path).
     pub fn process(&mut self, frame: usize, images: &[Option<Mat>]) -> Result<FrameResult> {
+        self.process_timed(frame, images, None)
+    }
+
+    /// As [`Self::process`], adding each stage's thread-CPU time to `times` when given (the
+    /// benchmark's hook; `None` reads no clock, so `process` pays nothing for it).
+    pub fn process_timed(
+        &mut self,
+        frame: usize,
+        images: &[Option<Mat>],
+        mut times: Option<&mut StageTimes>,
+    ) -> Result<FrameResult> {
+        let timed = times.is_some();
         let n = self.camera_names.len();
         let boxes: Vec<_> = (0..n)
             .map(|c| self.camera_frame(c, frame).map(|f| self.detections[c].frame(f).to_vec()).unwrap_or_default())
@@ -184,37 +220,67 @@ impl Pipeline {
         let mut pairs = Vec::with_capacity(self.pairs.len());
         let mut keypoints = vec![0; n];
         if self.config.matching.box_centre_association {
+            let mut lap = crate::bench::Lap::start(timed);
             for ctx in &self.pairs {
                 pairs.push(ctx.associate_centres(&boxes[ctx.camera_a], &boxes[ctx.camera_b], &self.config.matching));
             }
+            if let Some(t) = times.as_deref_mut() {
+                t.clustering_secs += lap.take();
+            }
         } else {
-            let features: Vec<FrameFeatures> = self
+            let extracted: Vec<(FrameFeatures, FeatureTimes)> = self
                 .extractors
                 .par_iter_mut()
                 .enumerate()
                 .map(|(c, ex)| match images.get(c).and_then(|m| m.as_ref()).filter(|_| self.involved[c]) {
-                    Some(img) => FeatureExtractor::grey(img).and_then(|g| ex.extract(&g, &boxes[c])),
-                    None => Ok(FrameFeatures::empty()),
+                    Some(img) => {
+                        let mut ft = FeatureTimes::default();
+                        let mut lap = crate::bench::Lap::start(timed);
+                        let grey = FeatureExtractor::grey(img)?;
+                        ft.masking_secs += lap.take();
+                        let f = ex.extract_timed(&grey, &boxes[c], timed.then_some(&mut ft))?;
+                        Ok((f, ft))
+                    }
+                    None => Ok((FrameFeatures::empty(), FeatureTimes::default())),
                 })
                 .collect::<Result<_>>()?;
-            for (c, f) in features.iter().enumerate() {
+            let mut features = Vec::with_capacity(extracted.len());
+            for (c, (f, ft)) in extracted.into_iter().enumerate() {
                 keypoints[c] = f.keypoints.len();
+                if let Some(t) = times.as_deref_mut() {
+                    t.masking_secs += ft.masking_secs;
+                    t.sift_secs += ft.sift_secs;
+                    t.camera_frames += usize::from(self.involved[c] && images.get(c).is_some_and(|m| m.is_some()));
+                }
+                features.push(f);
             }
             let config = &self.config.matching;
-            pairs = self
+            let matched: Vec<(PairMatches, PairStageTimes)> = self
                 .pairs
                 .par_iter()
                 .map(|ctx| {
-                    ctx.match_frame(
+                    let mut pt = PairStageTimes::default();
+                    let m = ctx.match_frame_timed(
                         &features[ctx.camera_a],
                         &features[ctx.camera_b],
                         &boxes[ctx.camera_a],
                         &boxes[ctx.camera_b],
                         config,
-                    )
+                        timed.then_some(&mut pt),
+                    )?;
+                    Ok((m, pt))
                 })
                 .collect::<Result<_>>()?;
+            for (m, pt) in matched {
+                if let Some(t) = times.as_deref_mut() {
+                    t.matching_secs += pt.matching_secs;
+                    t.rejection_secs += pt.rejection_secs;
+                    t.clustering_secs += pt.clustering_secs;
+                }
+                pairs.push(m);
+            }
         }
+        let mut lap = crate::bench::Lap::start(timed);
         let counts: Vec<usize> = boxes.iter().map(|b| b.len()).collect();
         let max_res = self.config.matching.association_max_residual_px;
         let tri_cfg = crate::config::TriangulationConfig {
@@ -240,6 +306,9 @@ impl Pipeline {
             triangulate(&obs, &tri_cfg).is_some_and(|t| t.residuals_px.iter().all(|r| *r <= max_res))
         };
         let observations = associate_checked(&pairs, &counts, &consistent);
+        if let Some(t) = times.as_deref_mut() {
+            t.clustering_secs += lap.take();
+        }
         let mut birds = Vec::new();
         let mut used = vec![vec![false; 0]; n];
         for (c, b) in boxes.iter().enumerate() {
@@ -302,6 +371,10 @@ impl Pipeline {
                     singles.push(SingleView { camera_index: c, box_index: i, pixel: d.centre_px() });
                 }
             }
+        }
+        if let Some(t) = times {
+            t.triangulation_secs += lap.take();
+            t.frames += 1;
         }
         Ok(FrameResult { frame, keypoints, pairs, observations, birds, singles })
     }

@@ -1,0 +1,156 @@
+//! `aviary bench`: measures decoding, each pipeline stage and the full pipeline on a project in
+//! one process (see `crate::bench`), optionally also random seeks and the Voronoi rebuild, and
+//! prints the ratios the performance targets are stated in.
+
+use crate::bench::{seek_benchmark, voronoi_benchmark, BenchOptions, BenchReport, TimingSummary, VoronoiBench};
+use crate::project::Project;
+use clap::Args;
+use serde::Serialize;
+use std::path::PathBuf;
+
+/// Arguments of `aviary bench`.
+#[derive(Debug, Args)]
+pub struct BenchArgs {
+    pub project: PathBuf,
+    /// Number of frames to measure.
+    #[arg(long, default_value_t = 100)]
+    pub frames: usize,
+    /// First frame.
+    #[arg(long, default_value_t = 0)]
+    pub start: usize,
+    /// Only these cameras, comma-separated names (e.g. GoPro3,GoPro4).
+    #[arg(long, value_name = "A,B,…")]
+    pub cameras: Option<String>,
+    /// Sample resident memory every N frames of the full run.
+    #[arg(long, default_value_t = 10)]
+    pub rss_every: usize,
+    /// Also time N random seeks in the first selected camera's video (0 = skip).
+    #[arg(long, default_value_t = 0)]
+    pub seeks: usize,
+    /// Also time N Voronoi rebuilds per camera after a simulated landmark drag (0 = skip).
+    #[arg(long, default_value_t = 0)]
+    pub voronoi: usize,
+    /// Skip the pipeline phases (only seeks / Voronoi).
+    #[arg(long)]
+    pub no_pipeline: bool,
+    #[arg(long)]
+    pub json: bool,
+}
+
+#[derive(Serialize)]
+struct Output {
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pipeline: Option<BenchReport>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    seeks: Option<SeekOutput>,
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    voronoi: Vec<VoronoiBench>,
+}
+
+#[derive(Serialize)]
+struct SeekOutput {
+    video: PathBuf,
+    timing: TimingSummary,
+}
+
+pub fn run(args: BenchArgs) -> anyhow::Result<()> {
+    let mut project = Project::open(&args.project)?;
+    let cameras: Option<Vec<String>> =
+        args.cameras.as_deref().map(|t| t.split(',').map(|s| s.trim().to_string()).filter(|s| !s.is_empty()).collect());
+    if let Some(names) = &cameras {
+        crate::bench::select_cameras(&mut project, names)?;
+    }
+    let pipeline = if args.no_pipeline {
+        None
+    } else {
+        let options =
+            BenchOptions { start_frame: args.start, frames: args.frames, cameras: None, rss_every: args.rss_every };
+        Some(crate::bench::run(project.clone(), &options)?)
+    };
+    let seeks = if args.seeks > 0 {
+        let cam =
+            project.spec.cameras.first().ok_or_else(|| crate::Error::Usage("the project has no cameras".into()))?;
+        let video = project.resolve(&cam.source);
+        let timing = seek_benchmark(&video, args.seeks, 7)?;
+        Some(SeekOutput { video, timing })
+    } else {
+        None
+    };
+    let voronoi = if args.voronoi > 0 { voronoi_benchmark(&project, args.voronoi, 11)? } else { Vec::new() };
+    let out = Output { pipeline, seeks, voronoi };
+    if args.json {
+        return super::print_json(&out);
+    }
+    if let Some(r) = &out.pipeline {
+        print_pipeline(r);
+    }
+    if let Some(s) = &out.seeks {
+        println!(
+            "random seeks in {} ({} seeks): mean {:.1} ms, max {:.1} ms, min {:.1} ms",
+            s.video.display(),
+            s.timing.count,
+            s.timing.mean_ms,
+            s.timing.max_ms,
+            s.timing.min_ms
+        );
+    }
+    for v in &out.voronoi {
+        println!(
+            "Voronoi rebuild {} ({} landmarks, {} drags): mean {:.3} ms, max {:.3} ms",
+            v.camera, v.landmarks, v.rebuild.count, v.rebuild.mean_ms, v.rebuild.max_ms
+        );
+    }
+    Ok(())
+}
+
+fn print_pipeline(r: &BenchReport) {
+    println!(
+        "project {} · cameras {} · frames {}..{} · {} pair(s) · {:.1} boxes per camera-frame · {} threads",
+        r.project,
+        r.cameras.join(","),
+        r.frames[0],
+        r.frames[1],
+        r.pairs,
+        r.boxes_per_camera_frame,
+        r.threads
+    );
+    for w in &r.warnings {
+        println!("  note: {w}");
+    }
+    println!(
+        "{:<26} {:>9} {:>9} {:>12} {:>12} {:>14}",
+        "phase", "wall s", "CPU s", "wall ms/fr", "CPU ms/fr", "cam-frames/s"
+    );
+    for (name, p) in
+        [("(a) decode only", &r.decode_only), ("(b) pipeline, stage hooks", &r.staged), ("(c) full pipeline", &r.full)]
+    {
+        println!(
+            "{:<26} {:>9.2} {:>9.2} {:>12.1} {:>12.1} {:>14.1}",
+            name, p.wall_secs, p.cpu_secs, p.wall_ms_per_frame, p.cpu_ms_per_frame, p.camera_frames_per_sec
+        );
+    }
+    let s = &r.stage_ms;
+    println!("stages, thread-CPU ms (decode/masking/SIFT per camera-frame, the rest per frame):");
+    println!(
+        "  decode {:.2} · masking {:.2} · SIFT {:.2} · matching {:.2} · rejection {:.3} · clustering {:.3} · triangulation {:.3} · tracking {}",
+        s.decode,
+        s.masking,
+        s.sift,
+        s.matching,
+        s.rejection,
+        s.clustering,
+        s.triangulation,
+        if r.tracking { format!("{:.3}", s.tracking) } else { "(not run)".into() }
+    );
+    println!(
+        "full / decode-only: {:.2}× wall, {:.2}× CPU · CPU per frame {:.1} ms end to end · peak RSS {}",
+        r.full_over_decode_wall,
+        r.full_over_decode_cpu,
+        r.full.cpu_ms_per_frame,
+        r.peak_rss_mib.map(|m| format!("{m:.0} MiB")).unwrap_or_else(|| "n/a".into())
+    );
+    if !r.rss_curve.is_empty() {
+        let curve: Vec<String> = r.rss_curve.iter().map(|p| format!("{}:{:.0}", p.frame, p.rss_mib)).collect();
+        println!("RSS MiB by frame: {}", curve.join(" "));
+    }
+}
