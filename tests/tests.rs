@@ -3,6 +3,7 @@
 
 mod common;
 
+mod bench;
 mod calibration;
 mod cli;
 mod eval;

@@ -6,12 +6,13 @@
 
 use crate::calib::CalibrationSet;
 use crate::landmarks::{BoundedVoronoi, Landmark2d};
-use crate::pipeline::{Pipeline, StageTimes, StatsAccumulator};
+use crate::pipeline::{FrameReader, Pipeline, StageTimes, StatsAccumulator};
 use crate::project::{ImagePoints, Project};
 use crate::track::Tracker;
 use crate::video::{FrameSource, VideoFile};
 use crate::{Error, Result};
 use serde::Serialize;
+use std::ops::Range;
 use std::path::Path;
 use std::time::Instant;
 
@@ -88,11 +89,44 @@ pub struct BenchOptions {
     pub cameras: Option<Vec<String>>,
     /// Sample the resident memory every this many frames of the full run (0 = never).
     pub rss_every: usize,
+    /// How frames are decoded in every phase.
+    pub reader: ReaderMode,
+}
+
+/// How the benchmark decodes: as `aviary run` does (read-ahead threads) or inline on the calling
+/// thread with rayon across cameras (the earlier way, kept for comparison).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, clap::ValueEnum)]
+#[serde(rename_all = "snake_case")]
+pub enum ReaderMode {
+    Prefetch,
+    Inline,
+}
+
+enum Frames {
+    Prefetch(crate::pipeline::PrefetchReader),
+    Inline(FrameReader),
+}
+
+impl Frames {
+    fn open(project: &Project, mode: ReaderMode, range: Range<usize>) -> Result<Self> {
+        let reader = FrameReader::open(project)?;
+        Ok(match mode {
+            ReaderMode::Prefetch => Frames::Prefetch(reader.prefetch(range, crate::pipeline::PREFETCH_DEPTH)),
+            ReaderMode::Inline => Frames::Inline(reader),
+        })
+    }
+
+    fn read(&mut self, frame: usize) -> Result<Vec<Option<opencv::core::Mat>>> {
+        match self {
+            Frames::Prefetch(p) => p.read(frame),
+            Frames::Inline(r) => r.read(frame),
+        }
+    }
 }
 
 impl Default for BenchOptions {
     fn default() -> Self {
-        Self { start_frame: 0, frames: 100, cameras: None, rss_every: 10 }
+        Self { start_frame: 0, frames: 100, cameras: None, rss_every: 10, reader: ReaderMode::Prefetch }
     }
 }
 
@@ -156,6 +190,7 @@ pub struct BenchReport {
     /// Whether the full run included tracking (needs every camera calibrated).
     pub tracking: bool,
     pub sift: bool,
+    pub reader: ReaderMode,
     pub threads: usize,
     pub open_secs: f64,
     pub decode_only: PhaseTiming,
@@ -194,7 +229,7 @@ pub fn run(mut project: Project, options: &BenchOptions) -> Result<BenchReport> 
     project.spec.params.matching.box_centre_association = false;
     let opened = Instant::now();
     let mut pipeline = Pipeline::new(&project, None)?;
-    let reader = crate::pipeline::FrameReader::open(&project)?;
+    let reader = FrameReader::open(&project)?;
     let open_secs = opened.elapsed().as_secs_f64();
     let available = reader.frame_count();
     drop(reader);
@@ -233,7 +268,7 @@ pub fn run(mut project: Project, options: &BenchOptions) -> Result<BenchReport> 
 
     // (a) decode only.
     let decode_only = {
-        let mut reader = crate::pipeline::FrameReader::open(&project)?;
+        let mut reader = Frames::open(&project, options.reader, range.clone())?;
         let (t0, c0) = (Instant::now(), process_cpu_secs());
         for frame in range.clone() {
             let images = reader.read(frame)?;
@@ -245,7 +280,7 @@ pub fn run(mut project: Project, options: &BenchOptions) -> Result<BenchReport> 
     // (b) the pipeline with the stage hooks.
     let mut totals = StageTimes::default();
     let staged = {
-        let mut reader = crate::pipeline::FrameReader::open(&project)?;
+        let mut reader = Frames::open(&project, options.reader, range.clone())?;
         let mut tracker = match &cameras {
             Some(cams) => Some(Tracker::new(&project.spec.params.tracking, fps, cams.clone())?),
             None => None,
@@ -266,7 +301,7 @@ pub fn run(mut project: Project, options: &BenchOptions) -> Result<BenchReport> 
     // (c) the full pipeline as `aviary run` drives it.
     let mut rss_curve = Vec::new();
     let full = {
-        let mut reader = crate::pipeline::FrameReader::open(&project)?;
+        let mut reader = Frames::open(&project, options.reader, range.clone())?;
         let mut tracker = match &cameras {
             Some(cams) => Some(Tracker::new(&project.spec.params.tracking, fps, cams.clone())?),
             None => None,
@@ -317,6 +352,7 @@ pub fn run(mut project: Project, options: &BenchOptions) -> Result<BenchReport> 
         boxes_per_camera_frame: boxes as f64 / decoded,
         tracking: cameras.is_some(),
         sift: true,
+        reader: options.reader,
         threads: rayon::current_num_threads(),
         open_secs,
         decode_only,

@@ -2,7 +2,9 @@
 //! one process (see `crate::bench`), optionally also random seeks and the Voronoi rebuild, and
 //! prints the ratios the performance targets are stated in.
 
-use crate::bench::{seek_benchmark, voronoi_benchmark, BenchOptions, BenchReport, TimingSummary, VoronoiBench};
+use crate::bench::{
+    seek_benchmark, voronoi_benchmark, BenchOptions, BenchReport, ReaderMode, TimingSummary, VoronoiBench,
+};
 use crate::project::Project;
 use clap::Args;
 use serde::Serialize;
@@ -21,6 +23,9 @@ pub struct BenchArgs {
     /// Only these cameras, comma-separated names (e.g. GoPro3,GoPro4).
     #[arg(long, value_name = "A,B,…")]
     pub cameras: Option<String>,
+    /// How frames are decoded: read-ahead threads (as `aviary run`) or inline (the old way).
+    #[arg(long, value_enum, default_value_t = ReaderMode::Prefetch)]
+    pub reader: ReaderMode,
     /// Sample resident memory every N frames of the full run.
     #[arg(long, default_value_t = 10)]
     pub rss_every: usize,
@@ -63,8 +68,13 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
     let pipeline = if args.no_pipeline {
         None
     } else {
-        let options =
-            BenchOptions { start_frame: args.start, frames: args.frames, cameras: None, rss_every: args.rss_every };
+        let options = BenchOptions {
+            start_frame: args.start,
+            frames: args.frames,
+            cameras: None,
+            rss_every: args.rss_every,
+            reader: args.reader,
+        };
         Some(crate::bench::run(project.clone(), &options)?)
     };
     let seeks = if args.seeks > 0 {
@@ -105,14 +115,15 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
 
 fn print_pipeline(r: &BenchReport) {
     println!(
-        "project {} · cameras {} · frames {}..{} · {} pair(s) · {:.1} boxes per camera-frame · {} threads",
+        "project {} · cameras {} · frames {}..{} · {} pair(s) · {:.1} boxes per camera-frame · {} threads · reader {:?}",
         r.project,
         r.cameras.join(","),
         r.frames[0],
         r.frames[1],
         r.pairs,
         r.boxes_per_camera_frame,
-        r.threads
+        r.threads,
+        r.reader
     );
     for w in &r.warnings {
         println!("  note: {w}");

@@ -103,7 +103,7 @@ pub fn run_opened(
     let cameras: Vec<_> =
         project.spec.cameras.iter().map(|c| calibration.camera(&c.name).cloned().expect("checked")).collect();
     let mut pipeline = Pipeline::new(&project, None)?;
-    let (mut reader, range, available) = open_frames(&project, &pipeline, frames)?;
+    let (reader, range, available) = open_frames(&project, &pipeline, frames)?;
     if range.is_empty() {
         return Err(Error::Usage(format!("no frames to run: the project has {available} synchronized frames")).into());
     }
@@ -121,6 +121,7 @@ pub fn run_opened(
         bar.set_draw_target(indicatif::ProgressDrawTarget::hidden());
     }
     let mut stats = StatsAccumulator::default();
+    let mut reader = reader.map(|r| r.prefetch(range.clone(), crate::pipeline::PREFETCH_DEPTH));
     for frame in range.clone() {
         let images = match &mut reader {
             Some(r) => r.read(frame)?,

@@ -35,6 +35,17 @@ impl FrameFeatures {
     }
 }
 
+/// A grey copy of `rect` of a grey or BGR image.
+fn grey_crop(image: &Mat, rect: Rect) -> Result<Mat> {
+    let roi = Mat::roi(image, rect)?;
+    if image.channels() == 1 {
+        return Ok(roi.try_clone()?);
+    }
+    let mut grey = Mat::default();
+    imgproc::cvt_color_def(&roi, &mut grey, imgproc::COLOR_BGR2GRAY)?;
+    Ok(grey)
+}
+
 /// Thread-CPU seconds of one camera-frame's feature steps (see [`FeatureExtractor::extract_timed`]).
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct FeatureTimes {
@@ -72,21 +83,23 @@ impl FeatureExtractor {
         Ok(grey)
     }
 
-    /// Keypoints and descriptors of every box of one frame (grey image).
-    pub fn extract(&mut self, grey: &Mat, boxes: &[Detection]) -> Result<FrameFeatures> {
-        self.extract_timed(grey, boxes, None)
+    /// Keypoints and descriptors of every box of one frame: a grey image, or a BGR one that is
+    /// converted crop by crop (the same pixels as converting the whole frame, at a fraction of
+    /// the cost when the boxes cover little of it).
+    pub fn extract(&mut self, image: &Mat, boxes: &[Detection]) -> Result<FrameFeatures> {
+        self.extract_timed(image, boxes, None)
     }
 
-    /// As [`Self::extract`], adding the thread-CPU time of masking and of SIFT to `times` when
+    /// As [`Self::extract`] (grey or BGR image), adding the thread-CPU time of masking and of SIFT to `times` when
     /// given (the benchmark's hook; `None` reads no clock).
     pub fn extract_timed(
         &mut self,
-        grey: &Mat,
+        image: &Mat,
         boxes: &[Detection],
         mut times: Option<&mut FeatureTimes>,
     ) -> Result<FrameFeatures> {
         let mut lap = crate::bench::Lap::start(times.is_some());
-        let (w, h) = (grey.cols(), grey.rows());
+        let (w, h) = (image.cols(), image.rows());
         let mut keypoints = Vec::new();
         let mut rows = Vector::<Mat>::new();
         for (box_index, det) in boxes.iter().enumerate() {
@@ -96,7 +109,7 @@ impl FeatureExtractor {
             let x1 = (bx.x + bx.width + pad).min(w);
             let y1 = (bx.y + bx.height + pad).min(h);
             let crop_rect = Rect::new(crop_rect.x, crop_rect.y, x1 - crop_rect.x, y1 - crop_rect.y);
-            let crop = Mat::roi(grey, crop_rect)?.try_clone()?;
+            let crop = grey_crop(image, crop_rect)?;
             // The box's lateral-fill mask, placed in crop coordinates.
             let box_in_crop = Rect::new(bx.x - crop_rect.x, bx.y - crop_rect.y, bx.width, bx.height);
             let box_grey = Mat::roi(&crop, box_in_crop)?.try_clone()?;

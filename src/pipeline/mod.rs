@@ -19,6 +19,9 @@ use rayon::prelude::*;
 use serde::Serialize;
 use std::collections::BTreeMap;
 
+mod prefetch;
+pub use prefetch::{PrefetchReader, DEFAULT_DEPTH as PREFETCH_DEPTH};
+
 /// Thread-CPU seconds spent in each stage, summed over frames and cameras (filled by
 /// [`Pipeline::process_timed`]; decoding and tracking happen outside the pipeline and are added by
 /// their caller).
@@ -234,11 +237,9 @@ impl Pipeline {
                 .enumerate()
                 .map(|(c, ex)| match images.get(c).and_then(|m| m.as_ref()).filter(|_| self.involved[c]) {
                     Some(img) => {
+                        // BGR in: the extractor converts only the crops to grey.
                         let mut ft = FeatureTimes::default();
-                        let mut lap = crate::bench::Lap::start(timed);
-                        let grey = FeatureExtractor::grey(img)?;
-                        ft.masking_secs += lap.take();
-                        let f = ex.extract_timed(&grey, &boxes[c], timed.then_some(&mut ft))?;
+                        let f = ex.extract_timed(img, &boxes[c], timed.then_some(&mut ft))?;
                         Ok((f, ft))
                     }
                     None => Ok((FrameFeatures::empty(), FeatureTimes::default())),
@@ -408,6 +409,12 @@ impl FrameReader {
             .map(|(s, o)| (s.info().frame_count as i64 - o).max(0) as usize)
             .min()
             .unwrap_or(0)
+    }
+
+    /// Hands the sources to one read-ahead decoding thread per camera for the frames of `range`
+    /// (`depth` frames decoded ahead per camera).
+    pub fn prefetch(self, range: std::ops::Range<usize>, depth: usize) -> PrefetchReader {
+        PrefetchReader::start(self.sources, self.offsets, range, depth)
     }
 
     /// Decodes one project frame of every camera (in parallel across cameras).

@@ -1,0 +1,89 @@
+//! Read-ahead decoding: one dedicated thread per camera decodes its frames in order into a bounded
+//! queue, so decoding of the next frames overlaps the processing of the current one and the
+//! cameras decode in parallel without taking rayon's workers. Memory stays bounded by the queue
+//! depth (frames × cameras decoded images).
+
+use crate::video::FrameSource;
+use crate::{Error, Result};
+use crossbeam_channel::{bounded, Receiver};
+use opencv::core::Mat;
+use std::ops::Range;
+use std::thread::JoinHandle;
+
+/// Frames decoded ahead per camera when the caller does not say.
+pub const DEFAULT_DEPTH: usize = 4;
+
+/// Frames of a fixed range, decoded ahead on one thread per camera.
+pub struct PrefetchReader {
+    receivers: Vec<Receiver<Result<Option<Mat>>>>,
+    threads: Vec<JoinHandle<()>>,
+    next_frame: usize,
+    end_frame: usize,
+}
+
+impl PrefetchReader {
+    /// Starts decoding `range` (project frames) of every source; `offsets[c]` maps a project frame
+    /// to camera c's own frame index. `depth` (≥ 1) frames per camera are decoded ahead.
+    pub fn start(sources: Vec<Box<dyn FrameSource>>, offsets: Vec<i64>, range: Range<usize>, depth: usize) -> Self {
+        let mut receivers = Vec::with_capacity(sources.len());
+        let mut threads = Vec::with_capacity(sources.len());
+        for (c, (mut source, offset)) in sources.into_iter().zip(offsets).enumerate() {
+            let (tx, rx) = bounded(depth.max(1));
+            let frames = range.clone();
+            let spawned = std::thread::Builder::new().name(format!("decode-{c}")).spawn(move || {
+                for frame in frames {
+                    let own = frame as i64 + offset;
+                    let item = if own < 0 { Ok(None) } else { source.read(own as usize).map(Some) };
+                    let failed = item.is_err();
+                    // The receiver is gone when the run stopped early: stop decoding.
+                    if tx.send(item).is_err() || failed {
+                        return;
+                    }
+                }
+            });
+            match spawned {
+                Ok(handle) => threads.push(handle),
+                Err(e) => {
+                    // No thread: hand the failure to the first read of this camera.
+                    let (tx, rx_err) = bounded(1);
+                    let _ = tx.send(Err(Error::Usage(format!("cannot start a decoding thread: {e}"))));
+                    receivers.push(rx_err);
+                    continue;
+                }
+            }
+            receivers.push(rx);
+        }
+        Self { receivers, threads, next_frame: range.start, end_frame: range.end }
+    }
+
+    /// The decoded frames of every camera for project frame `frame`, which must be the next frame
+    /// of the range.
+    pub fn read(&mut self, frame: usize) -> Result<Vec<Option<Mat>>> {
+        if frame != self.next_frame || frame >= self.end_frame {
+            return Err(Error::Usage(format!(
+                "read-ahead decoder: asked for frame {frame}, next is {} (range ends at {})",
+                self.next_frame, self.end_frame
+            )));
+        }
+        let images = self
+            .receivers
+            .iter()
+            .map(|rx| {
+                rx.recv()
+                    .unwrap_or_else(|_| Err(Error::Usage(format!("the decoding thread stopped before frame {frame}"))))
+            })
+            .collect::<Result<Vec<_>>>()?;
+        self.next_frame += 1;
+        Ok(images)
+    }
+}
+
+impl Drop for PrefetchReader {
+    fn drop(&mut self) {
+        // Dropping the receivers makes blocked senders fail, so every thread ends.
+        self.receivers.clear();
+        for t in self.threads.drain(..) {
+            let _ = t.join();
+        }
+    }
+}
