@@ -154,6 +154,8 @@ fn the_read_ahead_decoder_yields_the_inline_readers_frames() {
             let (x, y) = (x.as_ref().unwrap(), y.as_ref().unwrap());
             assert_eq!(x.data_bytes().unwrap(), y.data_bytes().unwrap(), "frame {f}");
         }
+        // Buffers handed back are decoded into again: the next frames must still be exact.
+        ahead.recycle(b);
     }
     // Out of order or past the end: a clear error, no hang.
     let err = ahead.read(3).unwrap_err().to_string();
@@ -173,6 +175,7 @@ fn the_benchmark_report_adds_up() {
         cameras: Some(vec!["GoPro3".into(), "GoPro4".into()]),
         rss_every: 1,
         reader: ReaderMode::Prefetch,
+        full_only: false,
     };
     let r = aviary::bench::run(project, &options).unwrap();
     assert_eq!(r.cameras, ["GoPro3", "GoPro4"]);

@@ -91,6 +91,8 @@ pub struct BenchOptions {
     pub rss_every: usize,
     /// How frames are decoded in every phase.
     pub reader: ReaderMode,
+    /// Only the full run (for long memory curves): no decode-only and no stage-hook phase.
+    pub full_only: bool,
 }
 
 /// How the benchmark decodes: as `aviary run` does (read-ahead threads) or inline on the calling
@@ -122,11 +124,24 @@ impl Frames {
             Frames::Inline(r) => r.read(frame),
         }
     }
+
+    fn recycle(&self, images: Vec<Option<opencv::core::Mat>>) {
+        if let Frames::Prefetch(p) = self {
+            p.recycle(images);
+        }
+    }
 }
 
 impl Default for BenchOptions {
     fn default() -> Self {
-        Self { start_frame: 0, frames: 100, cameras: None, rss_every: 10, reader: ReaderMode::Prefetch }
+        Self {
+            start_frame: 0,
+            frames: 100,
+            cameras: None,
+            rss_every: 10,
+            reader: ReaderMode::Prefetch,
+            full_only: false,
+        }
     }
 }
 
@@ -267,19 +282,24 @@ pub fn run(mut project: Project, options: &BenchOptions) -> Result<BenchReport> 
     }
 
     // (a) decode only.
-    let decode_only = {
+    let decode_only = if options.full_only {
+        PhaseTiming::new(0.0, 0.0, 0, n_cams)
+    } else {
         let mut reader = Frames::open(&project, options.reader, range.clone())?;
         let (t0, c0) = (Instant::now(), process_cpu_secs());
         for frame in range.clone() {
             let images = reader.read(frame)?;
             std::hint::black_box(&images);
+            reader.recycle(images);
         }
         PhaseTiming::new(t0.elapsed().as_secs_f64(), process_cpu_secs() - c0, range.len(), n_cams)
     };
 
     // (b) the pipeline with the stage hooks.
     let mut totals = StageTimes::default();
-    let staged = {
+    let staged = if options.full_only {
+        PhaseTiming::new(0.0, 0.0, 0, n_cams)
+    } else {
         let mut reader = Frames::open(&project, options.reader, range.clone())?;
         let mut tracker = match &cameras {
             Some(cams) => Some(Tracker::new(&project.spec.params.tracking, fps, cams.clone())?),
@@ -289,6 +309,7 @@ pub fn run(mut project: Project, options: &BenchOptions) -> Result<BenchReport> 
         for frame in range.clone() {
             let images = reader.read(frame)?;
             let result = pipeline.process_timed(frame, &images, Some(&mut totals))?;
+            reader.recycle(images);
             if let (Some(t), Some(cams)) = (&mut tracker, &cameras) {
                 let mut lap = Lap::start(true);
                 t.step(&crate::cli::run_cmd::observations(&result, cams))?;
@@ -311,6 +332,7 @@ pub fn run(mut project: Project, options: &BenchOptions) -> Result<BenchReport> 
         for (i, frame) in range.clone().enumerate() {
             let images = reader.read(frame)?;
             let result = pipeline.process(frame, &images)?;
+            reader.recycle(images);
             stats.add(&pipeline, &result);
             if let (Some(t), Some(cams)) = (&mut tracker, &cameras) {
                 t.step(&crate::cli::run_cmd::observations(&result, cams))?;

@@ -35,6 +35,9 @@ pub struct BenchArgs {
     /// Also time N Voronoi rebuilds per camera after a simulated landmark drag (0 = skip).
     #[arg(long, default_value_t = 0)]
     pub voronoi: usize,
+    /// Only the full-pipeline phase (long memory curves).
+    #[arg(long)]
+    pub full_only: bool,
     /// Skip the pipeline phases (only seeks / Voronoi).
     #[arg(long)]
     pub no_pipeline: bool,
@@ -74,6 +77,7 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
             cameras: None,
             rss_every: args.rss_every,
             reader: args.reader,
+            full_only: args.full_only,
         };
         Some(crate::bench::run(project.clone(), &options)?)
     };

@@ -128,6 +128,9 @@ pub fn run_opened(
             None => Vec::new(),
         };
         let result = pipeline.process(frame, &images)?;
+        if let Some(r) = &reader {
+            r.recycle(images);
+        }
         stats.add(&pipeline, &result);
         tracker.step(&observations(&result, &cameras))?;
         bar.inc(1);

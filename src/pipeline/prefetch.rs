@@ -5,7 +5,7 @@
 
 use crate::video::FrameSource;
 use crate::{Error, Result};
-use crossbeam_channel::{bounded, Receiver};
+use crossbeam_channel::{bounded, Receiver, Sender};
 use opencv::core::Mat;
 use std::ops::Range;
 use std::thread::JoinHandle;
@@ -16,6 +16,8 @@ pub const DEFAULT_DEPTH: usize = 4;
 /// Frames of a fixed range, decoded ahead on one thread per camera.
 pub struct PrefetchReader {
     receivers: Vec<Receiver<Result<Option<Mat>>>>,
+    /// Decoded frames handed back for their buffers to be decoded into again.
+    recycle: Vec<Sender<Mat>>,
     threads: Vec<JoinHandle<()>>,
     next_frame: usize,
     end_frame: usize,
@@ -26,14 +28,23 @@ impl PrefetchReader {
     /// to camera c's own frame index. `depth` (≥ 1) frames per camera are decoded ahead.
     pub fn start(sources: Vec<Box<dyn FrameSource>>, offsets: Vec<i64>, range: Range<usize>, depth: usize) -> Self {
         let mut receivers = Vec::with_capacity(sources.len());
+        let mut recycle = Vec::with_capacity(sources.len());
         let mut threads = Vec::with_capacity(sources.len());
         for (c, (mut source, offset)) in sources.into_iter().zip(offsets).enumerate() {
             let (tx, rx) = bounded(depth.max(1));
+            // Room for every frame that can be out at once: queued, in the caller's hands, returned.
+            let (back_tx, back_rx) = bounded::<Mat>(depth.max(1) + 2);
+            recycle.push(back_tx);
             let frames = range.clone();
             let spawned = std::thread::Builder::new().name(format!("decode-{c}")).spawn(move || {
                 for frame in frames {
                     let own = frame as i64 + offset;
-                    let item = if own < 0 { Ok(None) } else { source.read(own as usize).map(Some) };
+                    let item = if own < 0 {
+                        Ok(None)
+                    } else {
+                        let mut image = back_rx.try_recv().unwrap_or_default();
+                        source.read_into(own as usize, &mut image).map(|()| Some(image))
+                    };
                     let failed = item.is_err();
                     // The receiver is gone when the run stopped early: stop decoding.
                     if tx.send(item).is_err() || failed {
@@ -53,7 +64,7 @@ impl PrefetchReader {
             }
             receivers.push(rx);
         }
-        Self { receivers, threads, next_frame: range.start, end_frame: range.end }
+        Self { receivers, recycle, threads, next_frame: range.start, end_frame: range.end }
     }
 
     /// The decoded frames of every camera for project frame `frame`, which must be the next frame
@@ -76,12 +87,24 @@ impl PrefetchReader {
         self.next_frame += 1;
         Ok(images)
     }
+
+    /// Hands frames from [`Self::read`] back so that their buffers are decoded into again instead
+    /// of allocating (and page-faulting) a new 6 MB image per 1080p frame. Optional.
+    pub fn recycle(&self, images: Vec<Option<Mat>>) {
+        for (tx, image) in self.recycle.iter().zip(images) {
+            if let Some(image) = image {
+                // A full return queue just drops the frame.
+                let _ = tx.try_send(image);
+            }
+        }
+    }
 }
 
 impl Drop for PrefetchReader {
     fn drop(&mut self) {
         // Dropping the receivers makes blocked senders fail, so every thread ends.
         self.receivers.clear();
+        self.recycle.clear();
         for t in self.threads.drain(..) {
             let _ = t.join();
         }

@@ -23,6 +23,12 @@ pub trait FrameSource: Send {
     fn info(&self) -> &SourceInfo;
     /// Decodes frame `index` (0-based). Sequential reads are cheap; a jump seeks.
     fn read(&mut self, index: usize) -> Result<Mat>;
+    /// As [`Self::read`], decoding into `frame` (its buffer is reused when it has the frame's
+    /// size and type and no other owner).
+    fn read_into(&mut self, index: usize, frame: &mut Mat) -> Result<()> {
+        *frame = self.read(index)?;
+        Ok(())
+    }
 }
 
 /// Opens a camera's source as the project describes it.
@@ -100,6 +106,12 @@ impl FrameSource for VideoFile {
     }
 
     fn read(&mut self, index: usize) -> Result<Mat> {
+        let mut frame = Mat::default();
+        self.read_into(index, &mut frame)?;
+        Ok(frame)
+    }
+
+    fn read_into(&mut self, index: usize, frame: &mut Mat) -> Result<()> {
         if index >= self.info.frame_count {
             return Err(Error::video(
                 &self.info.path,
@@ -120,8 +132,7 @@ impl FrameSource for VideoFile {
                 self.next_index = index;
             }
         }
-        let mut frame = Mat::default();
-        let ok = self.capture.read(&mut frame)?;
+        let ok = self.capture.read(frame)?;
         if !ok || frame.empty() {
             self.next_index = usize::MAX;
             return Err(Error::video(
@@ -130,7 +141,7 @@ impl FrameSource for VideoFile {
             ));
         }
         self.next_index = index + 1;
-        Ok(frame)
+        Ok(())
     }
 }
 
