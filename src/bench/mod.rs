@@ -429,18 +429,31 @@ impl SplitMix64 {
 
 /// Random-access reads of a video: `count` jumps to seeded random frames, each timed from the
 /// request to the decoded frame (what the GUI's scrubbing pays on a cache miss).
-pub fn seek_benchmark(video: &Path, count: usize, seed: u64) -> Result<TimingSummary> {
+pub fn seek_benchmark(video: &Path, count: usize, seed: u64) -> Result<SeekBench> {
     let mut source = VideoFile::open(video)?;
     let n = source.info().frame_count;
     let mut rng = SplitMix64(seed);
-    let mut samples = Vec::with_capacity(count);
+    let mut wall = Vec::with_capacity(count);
+    let mut cpu = Vec::with_capacity(count);
+    let mut frames = Vec::with_capacity(count);
     for _ in 0..count {
         let index = rng.below(n);
-        let t0 = Instant::now();
+        let (t0, c0) = (Instant::now(), process_cpu_secs());
         std::hint::black_box(source.read(index)?);
-        samples.push(1000.0 * t0.elapsed().as_secs_f64());
+        wall.push(1000.0 * t0.elapsed().as_secs_f64());
+        cpu.push(1000.0 * (process_cpu_secs() - c0));
+        frames.push(index);
     }
-    Ok(TimingSummary::of(samples))
+    Ok(SeekBench { frames, wall: TimingSummary::of(wall), cpu: TimingSummary::of(cpu) })
+}
+
+/// Random seeks: the frames asked for and the wall and process-CPU time of each.
+#[derive(Debug, Clone, Serialize)]
+pub struct SeekBench {
+    pub frames: Vec<usize>,
+    pub wall: TimingSummary,
+    /// CPU of all threads (FFmpeg decodes on several): a load-independent measure.
+    pub cpu: TimingSummary,
 }
 
 /// Voronoi rebuild per camera after a simulated landmark drag: each of `count` rebuilds moves one

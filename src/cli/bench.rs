@@ -2,9 +2,7 @@
 //! one process (see `crate::bench`), optionally also random seeks and the Voronoi rebuild, and
 //! prints the ratios the performance targets are stated in.
 
-use crate::bench::{
-    seek_benchmark, voronoi_benchmark, BenchOptions, BenchReport, ReaderMode, TimingSummary, VoronoiBench,
-};
+use crate::bench::{seek_benchmark, voronoi_benchmark, BenchOptions, BenchReport, ReaderMode, SeekBench, VoronoiBench};
 use crate::project::Project;
 use clap::Args;
 use serde::Serialize;
@@ -58,7 +56,7 @@ struct Output {
 #[derive(Serialize)]
 struct SeekOutput {
     video: PathBuf,
-    timing: TimingSummary,
+    timing: SeekBench,
 }
 
 pub fn run(args: BenchArgs) -> anyhow::Result<()> {
@@ -99,13 +97,16 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
         print_pipeline(r);
     }
     if let Some(s) = &out.seeks {
+        let (w, c) = (&s.timing.wall, &s.timing.cpu);
         println!(
-            "random seeks in {} ({} seeks): mean {:.1} ms, max {:.1} ms, min {:.1} ms",
+            "random seeks in {} ({} seeks): wall mean {:.1} ms, max {:.1} ms, min {:.1} ms · CPU mean {:.1} ms, max {:.1} ms",
             s.video.display(),
-            s.timing.count,
-            s.timing.mean_ms,
-            s.timing.max_ms,
-            s.timing.min_ms
+            w.count,
+            w.mean_ms,
+            w.max_ms,
+            w.min_ms,
+            c.mean_ms,
+            c.max_ms
         );
     }
     for v in &out.voronoi {
