@@ -10,8 +10,9 @@ use opencv::core::Mat;
 use std::ops::Range;
 use std::thread::JoinHandle;
 
-/// Frames decoded ahead per camera when the caller does not say.
-pub const DEFAULT_DEPTH: usize = 4;
+/// Frames decoded ahead per camera by `aviary run` and the benchmark (each 1080p BGR frame is
+/// 6 MB; with 4 the demo's peak RSS rose from 359 to 528 MiB over inline decoding).
+pub const DEFAULT_DEPTH: usize = 2;
 
 /// Frames of a fixed range, decoded ahead on one thread per camera.
 pub struct PrefetchReader {
