@@ -18,6 +18,7 @@
 //!   index to the camera's own: `camera_frame = project_frame + frame_offset`.
 
 pub mod batch;
+pub mod bench;
 pub mod calib;
 pub mod cli;
 pub mod config;

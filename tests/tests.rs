@@ -5,6 +5,7 @@ mod common;
 
 mod bad_inputs;
 mod batch;
+mod bench;
 mod calibration;
 mod cli;
 mod corrections;

@@ -2,6 +2,7 @@
 //! codes (1: bad data or a failed step, 2: bad usage).
 
 pub mod batch;
+mod bench;
 mod calibrate;
 pub mod detect;
 pub mod eval;
@@ -100,6 +101,8 @@ pub enum Command {
     /// Detect birds in each camera's frames (ONNX YOLO model or background subtraction), or
     /// import another tool's boxes; writes detections/<camera>.csv.
     Detect(detect::DetectArgs),
+    /// Benchmark: decode-only vs each pipeline stage vs the full pipeline, memory, seeks.
+    Bench(bench::BenchArgs),
     /// Tracking metrics (CLEAR-MOT, IDF1, HOTA, the paper's table) against ground truth.
     Eval(eval::EvalArgs),
 }
@@ -128,6 +131,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Some(Command::Batch { command }) => batch::run(command),
         Some(Command::Synth(args)) => synth::run(args),
         Some(Command::Detect(args)) => detect::run(args),
+        Some(Command::Bench(args)) => bench::run(args),
     }
 }
 

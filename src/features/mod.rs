@@ -35,6 +35,26 @@ impl FrameFeatures {
     }
 }
 
+/// A grey copy of `rect` of a grey or BGR image.
+fn grey_crop(image: &Mat, rect: Rect) -> Result<Mat> {
+    let roi = Mat::roi(image, rect)?;
+    if image.channels() == 1 {
+        return Ok(roi.try_clone()?);
+    }
+    let mut grey = Mat::default();
+    imgproc::cvt_color_def(&roi, &mut grey, imgproc::COLOR_BGR2GRAY)?;
+    Ok(grey)
+}
+
+/// Thread-CPU seconds of one camera-frame's feature steps (see [`FeatureExtractor::extract_timed`]).
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct FeatureTimes {
+    /// Grey conversion, crops, Canny and the lateral fill.
+    pub masking_secs: f64,
+    /// SIFT detection and description on the crops.
+    pub sift_secs: f64,
+}
+
 /// Owns a SIFT detector (create once per thread, reuse across frames).
 pub struct FeatureExtractor {
     sift: Ptr<SIFT>,
@@ -63,9 +83,23 @@ impl FeatureExtractor {
         Ok(grey)
     }
 
-    /// Keypoints and descriptors of every box of one frame (grey image).
-    pub fn extract(&mut self, grey: &Mat, boxes: &[Detection]) -> Result<FrameFeatures> {
-        let (w, h) = (grey.cols(), grey.rows());
+    /// Keypoints and descriptors of every box of one frame: a grey image, or a BGR one that is
+    /// converted crop by crop (the same pixels as converting the whole frame, at a fraction of
+    /// the cost when the boxes cover little of it).
+    pub fn extract(&mut self, image: &Mat, boxes: &[Detection]) -> Result<FrameFeatures> {
+        self.extract_timed(image, boxes, None)
+    }
+
+    /// As [`Self::extract`] (grey or BGR image), adding the thread-CPU time of masking and of SIFT to `times` when
+    /// given (the benchmark's hook; `None` reads no clock).
+    pub fn extract_timed(
+        &mut self,
+        image: &Mat,
+        boxes: &[Detection],
+        mut times: Option<&mut FeatureTimes>,
+    ) -> Result<FrameFeatures> {
+        let mut lap = crate::bench::Lap::start(times.is_some());
+        let (w, h) = (image.cols(), image.rows());
         let mut keypoints = Vec::new();
         let mut rows = Vector::<Mat>::new();
         for (box_index, det) in boxes.iter().enumerate() {
@@ -75,7 +109,7 @@ impl FeatureExtractor {
             let x1 = (bx.x + bx.width + pad).min(w);
             let y1 = (bx.y + bx.height + pad).min(h);
             let crop_rect = Rect::new(crop_rect.x, crop_rect.y, x1 - crop_rect.x, y1 - crop_rect.y);
-            let crop = Mat::roi(grey, crop_rect)?.try_clone()?;
+            let crop = grey_crop(image, crop_rect)?;
             // The box's lateral-fill mask, placed in crop coordinates.
             let box_in_crop = Rect::new(bx.x - crop_rect.x, bx.y - crop_rect.y, bx.width, bx.height);
             let box_grey = Mat::roi(&crop, box_in_crop)?.try_clone()?;
@@ -86,7 +120,11 @@ impl FeatureExtractor {
                 let mut dst = Mat::roi_mut(&mut crop_mask, box_in_crop)?;
                 fill.copy_to(&mut dst)?;
             }
-            if core::count_non_zero(&crop_mask)? == 0 {
+            let nonzero = core::count_non_zero(&crop_mask)?;
+            if let Some(t) = times.as_deref_mut() {
+                t.masking_secs += lap.take();
+            }
+            if nonzero == 0 {
                 continue;
             }
             let image = match self.config.sift_input {
@@ -97,6 +135,9 @@ impl FeatureExtractor {
             let mut desc = Mat::default();
             self.sift.detect_and_compute(&image, &crop_mask, &mut kps, &mut desc, false)?;
             if kps.is_empty() {
+                if let Some(t) = times.as_deref_mut() {
+                    t.sift_secs += lap.take();
+                }
                 continue;
             }
             let kps: Vec<KeyPoint> = kps.to_vec();
@@ -117,12 +158,18 @@ impl FeatureExtractor {
                 });
                 rows.push(desc.row(i as i32)?.try_clone()?);
             }
+            if let Some(t) = times.as_deref_mut() {
+                t.sift_secs += lap.take();
+            }
         }
         let mut descriptors = Mat::default();
         if !rows.is_empty() {
             core::vconcat(&rows, &mut descriptors)?;
         } else {
             descriptors = Mat::new_rows_cols_with_default(0, 128, CV_32F, core::Scalar::all(0.0))?;
+        }
+        if let Some(t) = times {
+            t.sift_secs += lap.take();
         }
         Ok(FrameFeatures { keypoints, descriptors })
     }

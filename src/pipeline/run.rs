@@ -166,7 +166,7 @@ pub fn run_engine(
     let cameras: Vec<_> =
         project.spec.cameras.iter().map(|c| calibration.camera(&c.name).cloned().expect("checked")).collect();
     let mut pipeline = Pipeline::new(project, None)?;
-    let (mut reader, range, available) = open_frames(project, &pipeline, frames)?;
+    let (reader, range, available) = open_frames(project, &pipeline, frames)?;
     if range.is_empty() {
         return Err(Error::Usage(format!("no frames to run: the project has {available} synchronized frames")));
     }
@@ -178,6 +178,7 @@ pub fn run_engine(
     let mut stats = StatsAccumulator::default();
     let total = range.len();
     progress(RunProgress { frames_done: 0, frames_total: total });
+    let mut reader = reader.map(|r| r.prefetch(range.clone(), crate::pipeline::PREFETCH_DEPTH));
     for (done, frame) in range.clone().enumerate() {
         if cancel.load(Ordering::Relaxed) {
             return Err(Error::Usage(CANCELLED.into()));
@@ -187,6 +188,9 @@ pub fn run_engine(
             None => Vec::new(),
         };
         let result = pipeline.process(frame, &images)?;
+        if let Some(r) = &reader {
+            r.recycle(images);
+        }
         stats.add(&pipeline, &result);
         tracker.step(&observations(&result, &cameras))?;
         progress(RunProgress { frames_done: done + 1, frames_total: total });
