@@ -1248,6 +1248,49 @@ fn a_run_from_the_run_panel_loads_its_results_and_past_runs_reopen() {
     assert_eq!(h.state().session.as_ref().unwrap().run.as_ref().unwrap().layout.dir, run_dir);
 }
 
+/// A local batch from the Run panel: the project in overlapping chunks, stitched; the stitched
+/// run opens in the app and its ID-switch review works on it (a swap lands in its corrections).
+#[test]
+fn a_local_batch_from_the_run_panel_opens_its_stitched_run_for_review() {
+    let dir = synthetic_detections_project(7, 4, 3.0);
+    let mut h = open(dir.path(), [1400.0, 900.0]);
+    press(&mut h, "Runs & tracks");
+    press(&mut h, "Box centres only (fast: no SIFT, no video decoding)");
+    press(&mut h, "As a batch of chunks (whole project, stitched)");
+    assert!(h.state().run_form.batch);
+    h.state_mut().run_form.chunk_secs = 1.0;
+    h.state_mut().run_form.overlap_secs = 0.5;
+    press(&mut h, "Start run");
+    wait_until(&mut h, "the stitched run", |a| a.session.as_ref().is_some_and(|s| s.run.is_some()));
+    let s = h.state().session.as_ref().unwrap();
+    let run = s.run.as_ref().unwrap();
+    assert!(matches!(&s.run_status, aviary::gui::runs::RunStatus::Finished(d) if *d == run.layout.dir));
+    let batch_dir = run.layout.dir.parent().unwrap().to_path_buf();
+    assert!(run.layout.dir.ends_with("stitched") && batch_dir.starts_with(dir.path().join("runs")));
+    let manifest: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(batch_dir.join("manifest.json")).unwrap()).unwrap();
+    assert_eq!(manifest["chunks"].as_array().unwrap().len(), 3);
+    // What the app shows is what the stitch wrote, over every frame of the project.
+    let on_disk = aviary::track::read_trajectories(&run.layout.trajectories).unwrap();
+    assert_eq!(run.rows.len(), on_disk.len());
+    assert!(run.rows.iter().any(|r| r.frame < 15) && run.rows.iter().any(|r| r.frame >= 75));
+    // Review: select two tracks at a frame, swap them; the correction is kept for this run.
+    let mut ids: Vec<u64> = run.tracks.iter().map(|t| t.track_id).collect();
+    ids.truncate(2);
+    assert_eq!(ids.len(), 2, "the stitched run has at least two tracks");
+    let dir_of_run = run.layout.dir.clone();
+    h.state_mut().session.as_mut().unwrap().set_frame(45);
+    for (k, id) in ids.iter().enumerate() {
+        h.state_mut().select_track(Some(*id), k > 0);
+    }
+    h.state_mut().review_action(aviary::gui::views::review::ReviewAction::Swap);
+    let corrections = h.state().session.as_ref().unwrap().doc.corrections.get(&dir_of_run).cloned().unwrap_or_default();
+    assert_eq!(
+        corrections,
+        vec![aviary::track::corrections::Correction::Swap { frame: 45, track_a: ids[0], track_b: ids[1] }]
+    );
+}
+
 /// The label of the first past run's button.
 fn s_run_label(h: &AppHarness) -> String {
     let run = &h.state().session.as_ref().unwrap().runs[0];

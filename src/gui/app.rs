@@ -533,7 +533,13 @@ impl AviaryApp {
             cancel: cancel.clone(),
         };
         self.status = format!("running frames {}..{} ...", frames.start, frames.end);
-        self.worker.job(Job::Run(Box::new(RunRequest { project, frames, cancel })));
+        let batch = form
+            .batch
+            .then_some(super::worker::BatchRequest { chunk_secs: form.chunk_secs, overlap_secs: form.overlap_secs });
+        if batch.is_some() {
+            self.status = "running the project as a local batch of chunks ...".into();
+        }
+        self.worker.job(Job::Run(Box::new(RunRequest { project, frames, cancel, batch })));
     }
 
     /// Asks the run in progress to stop before its next frame.

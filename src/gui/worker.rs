@@ -160,6 +160,16 @@ pub struct RunRequest {
     pub frames: std::ops::Range<usize>,
     /// Set by Cancel; the run stops before its next frame.
     pub cancel: Arc<AtomicBool>,
+    /// Run the whole project as a local batch of overlapping chunks instead (as `aviary batch
+    /// plan` + `local`), stitched into one run folder.
+    pub batch: Option<BatchRequest>,
+}
+
+/// A local batch started from the app.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct BatchRequest {
+    pub chunk_secs: f64,
+    pub overlap_secs: f64,
 }
 
 /// How a run ended.
@@ -641,10 +651,17 @@ fn run_in_background(r: &RunRequest, sink: &EventSink) {
             sink.send(Event::RunProgress(p));
         }
     };
-    let end = match run_engine(&r.project, Some(r.frames.clone()), None, &mut progress, &r.cancel) {
-        Ok(outcome) => RunEnd::Done(outcome.dir),
-        Err(e) if is_cancelled(&e) => RunEnd::Cancelled,
-        Err(e) => RunEnd::Failed(format!("{e:#}")),
+    let end = match r.batch {
+        Some(b) => match run_batch(&r.project, b, &mut progress, &r.cancel) {
+            Ok(Some(dir)) => RunEnd::Done(dir),
+            Ok(None) => RunEnd::Cancelled,
+            Err(e) => RunEnd::Failed(format!("{e:#}")),
+        },
+        None => match run_engine(&r.project, Some(r.frames.clone()), None, &mut progress, &r.cancel) {
+            Ok(outcome) => RunEnd::Done(outcome.dir),
+            Err(e) if is_cancelled(&e) => RunEnd::Cancelled,
+            Err(e) => RunEnd::Failed(format!("{e:#}")),
+        },
     };
     if let RunEnd::Done(dir) = &end {
         sink.send(Event::RunLoaded(text(load_run(dir)).map(Box::new)));
@@ -653,6 +670,37 @@ fn run_in_background(r: &RunRequest, sink: &EventSink) {
     let runs_dir = r.project.layout().runs_dir;
     let result = text(list_runs(&runs_dir));
     sink.send(Event::RunsListed { runs_dir, result });
+}
+
+/// Plans the saved project as a batch under its runs folder (`batch-<time>`), runs the chunks
+/// one after another (progress in frames of the chunks' cores; Cancel stops between chunks and
+/// leaves the batch folder, whose finished chunks `aviary batch local` can reuse), stitches, and
+/// returns the stitched run folder (`None` when cancelled).
+fn run_batch(
+    project: &Project,
+    b: BatchRequest,
+    progress: &mut dyn FnMut(RunProgress),
+    cancel: &AtomicBool,
+) -> anyhow::Result<Option<PathBuf>> {
+    use crate::batch::{manifest::PlanOptions, run_chunk, stitch, RunChunkOptions, StitchOptions};
+    let fast = project.spec.params.matching.box_centre_association;
+    let stamp = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map(|d| d.as_secs()).unwrap_or(0);
+    let dir = project.layout().runs_dir.join(format!("batch-{stamp}"));
+    let options = PlanOptions { chunk_secs: b.chunk_secs, overlap_secs: b.overlap_secs, fast };
+    let manifest = crate::batch::manifest::plan(&project.root, &options, &dir)?;
+    let total: usize = manifest.chunks.iter().map(|c| c.core[1] - c.core[0]).sum();
+    let mut done = 0;
+    progress(RunProgress { frames_done: 0, frames_total: total });
+    for chunk in &manifest.chunks {
+        if cancel.load(std::sync::atomic::Ordering::Relaxed) {
+            return Ok(None);
+        }
+        run_chunk(&dir, chunk.index, RunChunkOptions::default())?;
+        done += chunk.core[1] - chunk.core[0];
+        progress(RunProgress { frames_done: done, frames_total: total });
+    }
+    let report = stitch(&dir, StitchOptions { ignore_project_changes: false, allow_missing: false })?;
+    report.stitched.map(Some).ok_or_else(|| anyhow::anyhow!("the batch in {} stitched nothing", dir.display()))
 }
 
 fn load_image(path: &Path) -> crate::Result<(u32, u32, Vec<u8>)> {

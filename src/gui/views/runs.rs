@@ -6,7 +6,7 @@ use egui::{Color32, RichText};
 use std::path::PathBuf;
 
 /// What the user set up for the next run.
-#[derive(Debug, Clone, PartialEq, Default)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct RunForm {
     pub first_frame: usize,
     /// Exclusive.
@@ -15,6 +15,27 @@ pub struct RunForm {
     pub fast: bool,
     /// The frame count the range was initialised for (it resets when that changes).
     pub initialised_for: Option<usize>,
+    /// Run the whole project as a local batch of overlapping chunks, stitched (as `aviary
+    /// batch plan` + `aviary batch local`).
+    pub batch: bool,
+    /// Batch: seconds of video per chunk.
+    pub chunk_secs: f64,
+    /// Batch: seconds two neighbouring chunks share.
+    pub overlap_secs: f64,
+}
+
+impl Default for RunForm {
+    fn default() -> Self {
+        Self {
+            first_frame: 0,
+            end_frame: 0,
+            fast: false,
+            initialised_for: None,
+            batch: false,
+            chunk_secs: 60.0,
+            overlap_secs: 4.0,
+        }
+    }
 }
 
 pub struct RunPanelInput<'a> {
@@ -82,6 +103,22 @@ pub fn run_panel_ui(ui: &mut egui::Ui, input: &RunPanelInput<'_>, form: &mut Run
             }
         });
         ui.checkbox(&mut form.fast, "Box centres only (fast: no SIFT, no video decoding)");
+        ui.checkbox(&mut form.batch, "As a batch of chunks (whole project, stitched)").on_hover_text(
+            "plans the project in overlapping chunks, runs them one after another and stitches the tracks \
+             (aviary batch plan + local); the same plan runs on a Slurm cluster with aviary batch slurm",
+        );
+        if form.batch {
+            egui::Grid::new("batch-chunks").num_columns(2).show(ui, |ui| {
+                ui.label("Chunk length");
+                ui.add(egui::DragValue::new(&mut form.chunk_secs).range(1.0..=3600.0).suffix(" s"))
+                    .on_hover_text("seconds of video per chunk");
+                ui.end_row();
+                ui.label("Overlap");
+                ui.add(egui::DragValue::new(&mut form.overlap_secs).range(0.0..=600.0).suffix(" s"))
+                    .on_hover_text("seconds shared by neighbouring chunks, where tracks are linked (4 s or more)");
+                ui.end_row();
+            });
+        }
     });
     ui.horizontal(|ui| {
         let hint = if input.dirty { "saves the project first, then runs on it" } else { "runs on the saved project" };
