@@ -21,7 +21,7 @@ pub struct EvalArgs {
     #[arg(long, value_enum)]
     pub kind: Option<KindArg>,
     /// Points: largest 3D distance of a match, metres (HOTA similarity is max(0, 1 − d/(2·threshold))).
-    #[arg(long, default_value_t = 0.1)]
+    #[arg(long, alias = "threshold", default_value_t = 0.1)]
     pub threshold_m: f64,
     /// Frame rate, for ID switches per minute and tracked durations.
     #[arg(long, default_value_t = 30.0)]
