@@ -15,6 +15,8 @@ mod formats;
 mod geometry;
 #[cfg(feature = "gui")]
 mod gui;
+#[cfg(feature = "gui")]
+mod gui_matches;
 mod landmarks;
 mod matching;
 mod project;

@@ -15,13 +15,15 @@ use super::views::camera::{
     camera_view_ui, CameraViewAction, CameraViewInput, EditablePoints, Overlays, ViewTransform, VoronoiOverlay,
 };
 use super::views::landmarks::{landmarks_panel_ui, LandmarkAction, LandmarkList, LandmarkPanelState};
+use super::views::matches::{match_panel_ui, match_view_ui, MatchViewState};
 use super::views::params::params_ui;
 use super::views::project::{project_panel_ui, welcome_ui, ProjectAction, ProjectPanelInput, WelcomeAction};
 use super::views::review::{help_ui, review_panel_ui, swimlanes_ui, ReviewAction, ReviewInput};
 use super::views::runs::{run_panel_ui, RunAction, RunForm, RunPanelInput};
 use super::views::scrubber::{scrubber_ui, ScrubberAction, ScrubberInput, ScrubberState};
 use super::worker::{
-    ChessboardSource, Event, FrameCommand, IntrinsicsRequest, Job, RefineRequest, RunEnd, RunRequest, Worker,
+    ChessboardSource, Event, FrameCommand, IntrinsicsRequest, Job, MatchRequest, RefineRequest, RunEnd, RunRequest,
+    Worker,
 };
 use crate::calib::bundle::Observation;
 use crate::calib::intrinsics::Chessboard;
@@ -99,6 +101,8 @@ pub struct AviaryApp {
     /// What the bottom panel of the tracks view shows.
     pub timeline_tab: TimelineTab,
     smoke: Option<SmokeRun>,
+    /// The live match view (Matches mode).
+    pub match_view: MatchViewState,
     title: String,
     now_secs: f64,
 }
@@ -159,6 +163,7 @@ impl AviaryApp {
             show_help: false,
             timeline_tab: TimelineTab::Lanes,
             smoke: None,
+            match_view: MatchViewState::default(),
             title: String::new(),
             now_secs: 0.0,
         }
@@ -349,6 +354,7 @@ impl AviaryApp {
                 self.preview = None;
                 self.calibration_panel = CalibrationPanelState::default();
                 self.landmark_panel = LandmarkPanelState::default();
+                self.match_view = MatchViewState::default();
                 for p in problems {
                     self.say(p);
                 }
@@ -504,6 +510,7 @@ impl AviaryApp {
                     Err(e) => self.say(format!("cannot open the run: {e}")),
                 }
             }
+            Event::Matched { key, result } => self.match_view.answered(ctx, key, result),
             Event::Info(m) => self.status = m,
             Event::Error(e) => self.say(e),
         }
@@ -908,6 +915,20 @@ impl AviaryApp {
                 ctx.request_repaint();
             }
             s.request_frames(&self.worker);
+            if self.state.mode == Mode::Matches {
+                let wanted = self.match_view.wanted(s.frame, &s.doc.project.spec.params);
+                if let Some((key, inputs)) = self.match_view.poll(wanted, std::time::Instant::now()) {
+                    let mut project = s.doc.project.clone();
+                    project.spec.params = inputs.params;
+                    let (camera_a, camera_b, frame) = (inputs.camera_a, inputs.camera_b, inputs.frame);
+                    self.worker.matches(MatchRequest { key, project, frame, camera_a, camera_b });
+                }
+                if self.match_view.pending.is_some() {
+                    ctx.request_repaint_after(std::time::Duration::from_secs_f64(
+                        super::views::matches::MATCH_DEBOUNCE_SECS / 2.0,
+                    ));
+                }
+            }
             let due = now - s.last_change_secs >= self.state.autosave_secs as f64;
             if s.is_dirty() && s.autosaved != s.change {
                 if due {
@@ -1089,6 +1110,8 @@ impl AviaryApp {
                 let (left, right) = area.split_left_right_at_fraction(0.5);
                 ui.scope_builder(egui::UiBuilder::new().max_rect(left), |ui| self.cameras_ui(ui));
                 ui.scope_builder(egui::UiBuilder::new().max_rect(right), |ui| self.view3d_ui(ui));
+            } else if self.session.is_some() && self.state.mode == Mode::Matches {
+                match_view_ui(ui, &self.match_view);
             } else if self.session.is_some() {
                 self.cameras_ui(ui);
             } else if let Some(action) = welcome_ui(ui, &self.state.recent_projects) {
@@ -1267,6 +1290,8 @@ impl AviaryApp {
                     .on_hover_text("click landmarks");
                 ui.selectable_value(&mut self.state.mode, Mode::Calibration, "Calibration")
                     .on_hover_text("solve the cameras' poses");
+                ui.selectable_value(&mut self.state.mode, Mode::Matches, "Matches")
+                    .on_hover_text("the engine's matches of two cameras in this frame, live with the parameters");
                 ui.selectable_value(&mut self.state.mode, Mode::Tracks, "Runs & tracks")
                     .on_hover_text("run the engine, view trajectories in 3D, review ID switches");
                 ui.toggle_value(&mut self.state.show_params, "Parameters");
@@ -1348,6 +1373,13 @@ impl AviaryApp {
             Mode::Landmarks => self.landmark_panel(ui),
             Mode::Calibration => self.calibration_panel(ui),
             Mode::Tracks => self.tracks_panel(ui),
+            Mode::Matches => {
+                if let Some(s) = &self.session {
+                    let names = s.camera_names();
+                    let frame = s.frame;
+                    match_panel_ui(ui, &mut self.match_view, &names, frame);
+                }
+            }
         }
     }
 
@@ -2070,7 +2102,7 @@ fn point_set(mode: Mode) -> Option<PointSet> {
         Mode::Project => None,
         Mode::Landmarks => Some(PointSet::Landmarks),
         Mode::Calibration => Some(PointSet::CalibrationClicks),
-        Mode::Tracks => None,
+        Mode::Tracks | Mode::Matches => None,
     }
 }
 

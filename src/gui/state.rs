@@ -18,6 +18,8 @@ pub enum Mode {
     Landmarks,
     /// Click known 3D points, solve and refine camera poses, chessboard intrinsics.
     Calibration,
+    /// The engine's matches of two cameras in the current frame, live with the parameters.
+    Matches,
     /// Run the engine, open past runs, view trajectories in 3D, review ID switches.
     Tracks,
 }

@@ -6,6 +6,8 @@
 //! - The job thread opens and saves projects, probes sources, solves poses (PnP, coalesced per
 //!   camera so a drag only solves the newest clicks) and runs imports/exports; long jobs
 //!   (chessboard intrinsics, bundle adjustment) get a thread of their own.
+//! - The match thread runs the engine's matching of one camera pair in one frame for the match
+//!   view; of several waiting requests only the newest is computed.
 
 use super::document::{discard_recovery, load_recovery, Document, Recovery};
 use super::frame_cache::{FrameCache, FrameKey};
@@ -19,6 +21,10 @@ use crate::calib::CalibrationSet;
 use crate::config::CalibrationConfig;
 use crate::detect::DetectionTable;
 use crate::geometry::Camera;
+use crate::features::FeatureExtractor;
+use crate::matching::stats::{pair_stats, MatchStats};
+use crate::matching::PairMatches;
+use crate::pipeline::Pipeline;
 use crate::pipeline::run::{is_cancelled, run_engine, RunProgress};
 use crate::project::{CameraSpec, Project};
 use crate::video::{open_source, to_rgba, FrameSource, SourceInfo};
@@ -170,6 +176,40 @@ pub enum RunEnd {
     Failed(String),
 }
 
+/// The match view's request: one pair of cameras in one project frame, with the project's
+/// (possibly unsaved) parameters; landmarks, calibration and detections are read from its files.
+#[derive(Debug, Clone)]
+pub struct MatchRequest {
+    /// Echoed back, so the app can drop stale answers.
+    pub key: u64,
+    pub project: Project,
+    pub frame: usize,
+    /// Project camera indices, `camera_a < camera_b`.
+    pub camera_a: usize,
+    pub camera_b: usize,
+}
+
+/// What the engine's matching found for a [`MatchRequest`].
+#[derive(Debug, Clone)]
+pub struct MatchOutcome {
+    pub key: u64,
+    pub frame: usize,
+    pub camera_a: usize,
+    pub camera_b: usize,
+    /// The two decoded frames the matching ran on (`None`: the camera has no such frame).
+    pub image_a: Option<Arc<ColorImage>>,
+    pub image_b: Option<Arc<ColorImage>>,
+    /// Keypoint positions of each view, pixels.
+    pub keypoints_a: Vec<[f64; 2]>,
+    pub keypoints_b: Vec<[f64; 2]>,
+    /// The pair's putative matches with their fates and its box correspondences.
+    pub pair: PairMatches,
+    /// The pair's counts (precision when the project has ground truth).
+    pub stats: MatchStats,
+    /// Why a rule was skipped for this pair, and similar notices.
+    pub warnings: Vec<String>,
+}
+
 /// A decoded frame for a camera view.
 #[derive(Debug, Clone)]
 pub struct FrameImage {
@@ -237,6 +277,11 @@ pub enum Event {
         result: Result<Vec<RunEntry>, String>,
     },
     RunLoaded(Result<Box<LoadedRun>, String>),
+    /// The match view's answer (`key` of the request it answers).
+    Matched {
+        key: u64,
+        result: Result<Box<MatchOutcome>, String>,
+    },
     /// Something finished that the user should hear about.
     Info(String),
     Error(String),
@@ -246,6 +291,7 @@ pub enum Event {
 pub struct Worker {
     frames: Sender<FrameCommand>,
     jobs: Sender<Job>,
+    matches: Sender<MatchRequest>,
     pub events: Receiver<Event>,
 }
 
@@ -258,6 +304,12 @@ impl Worker {
         let (event_tx, event_rx) = crossbeam_channel::unbounded();
         let sink = EventSink { events: event_tx, wake };
         let frame_sink = sink.clone();
+        let match_sink = sink.clone();
+        let (match_tx, match_rx) = crossbeam_channel::unbounded();
+        std::thread::Builder::new()
+            .name("aviary-matches".into())
+            .spawn(move || match_loop(match_rx, match_sink))
+            .expect("spawn the match thread");
         std::thread::Builder::new()
             .name("aviary-frames".into())
             .spawn(move || FrameWorker::new(frame_sink).run(frame_rx))
@@ -266,7 +318,7 @@ impl Worker {
             .name("aviary-jobs".into())
             .spawn(move || job_loop(job_rx, sink))
             .expect("spawn the job thread");
-        Self { frames: frame_tx, jobs: job_tx, events: event_rx }
+        Self { frames: frame_tx, jobs: job_tx, matches: match_tx, events: event_rx }
     }
 
     pub fn frames(&self, command: FrameCommand) {
@@ -275,6 +327,11 @@ impl Worker {
 
     pub fn job(&self, job: Job) {
         let _ = self.jobs.send(job);
+    }
+
+    /// Asks for a pair's matches; a newer request supersedes any still waiting.
+    pub fn matches(&self, request: MatchRequest) {
+        let _ = self.matches.send(request);
     }
 }
 
@@ -625,6 +682,71 @@ fn run_job(job: Job, sink: &EventSink) {
         }
         Job::LoadRun(dir) => sink.send(Event::RunLoaded(text(load_run(&dir)).map(Box::new))),
     }
+}
+
+fn match_loop(requests: Receiver<MatchRequest>, sink: EventSink) {
+    while let Ok(first) = requests.recv() {
+        let newest = requests.try_iter().last().unwrap_or(first);
+        let key = newest.key;
+        let result = text(compute_matches(&newest)).map(Box::new);
+        sink.send(Event::Matched { key, result });
+    }
+}
+
+/// Runs the engine's own per-frame processing limited to the request's pair and returns that
+/// pair's matches, the keypoints of both views and the frames they came from.
+pub fn compute_matches(r: &MatchRequest) -> crate::Result<MatchOutcome> {
+    let (a, b) = (r.camera_a.min(r.camera_b), r.camera_a.max(r.camera_b));
+    let n = r.project.spec.cameras.len();
+    if a == b || b >= n {
+        return Err(crate::Error::Usage(format!("cameras {a} and {b}: choose two different cameras of the {n}")));
+    }
+    let mut pipeline = Pipeline::new(&r.project, Some((a, b)))?;
+    let mut images: Vec<Option<opencv::core::Mat>> = (0..n).map(|_| None).collect();
+    for c in [a, b] {
+        let Some(index) = pipeline.camera_frame(c, r.frame) else { continue };
+        let mut source = crate::video::open_camera(&r.project, &r.project.spec.cameras[c])?;
+        if index < source.info().frame_count {
+            images[c] = Some(source.read(index)?);
+        }
+    }
+    let result = pipeline.process(r.frame, &images)?;
+    let pair = result
+        .pairs
+        .iter()
+        .find(|p| p.camera_a == a && p.camera_b == b)
+        .cloned()
+        .unwrap_or(PairMatches { camera_a: a, camera_b: b, matches: Vec::new(), correspondences: Vec::new() });
+    let frame = r.frame;
+    let stats = pair_stats(&pair, &|c, i| pipeline.truth_of(frame, c, i));
+    // The same extractor settings on the same crops give the pipeline's keypoints.
+    let mut keypoints = [Vec::new(), Vec::new()];
+    let mut rgba = [None, None];
+    for (k, c) in [a, b].into_iter().enumerate() {
+        let Some(image) = &images[c] else { continue };
+        if pipeline.needs_images() {
+            let mut extractor = FeatureExtractor::new(&pipeline.config.features)?;
+            let features = extractor.extract(image, &result.boxes[c])?;
+            keypoints[k] = features.keypoints.iter().map(|p| [p.x_px, p.y_px]).collect();
+        }
+        let (w, h, pixels) = to_rgba(image)?;
+        rgba[k] = Some(Arc::new(ColorImage::from_rgba_unmultiplied([w as usize, h as usize], &pixels)));
+    }
+    let [keypoints_a, keypoints_b] = keypoints;
+    let [image_a, image_b] = rgba;
+    Ok(MatchOutcome {
+        key: r.key,
+        frame,
+        camera_a: a,
+        camera_b: b,
+        image_a,
+        image_b,
+        keypoints_a,
+        keypoints_b,
+        pair,
+        stats,
+        warnings: pipeline.warnings.clone(),
+    })
 }
 
 /// Progress events are sent at most this often (a fast run does thousands of frames a second).

@@ -5,6 +5,7 @@
 pub mod calibration;
 pub mod camera;
 pub mod landmarks;
+pub mod matches;
 pub mod params;
 pub mod project;
 pub mod report;
