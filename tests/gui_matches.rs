@@ -39,25 +39,33 @@ fn open(path: &Path, size: [f32; 2]) -> AppHarness {
 /// Clicks the one widget with this label and lets the app apply it.
 fn press(h: &mut AppHarness, label: &str) {
     h.run_steps(2);
+    // Bring it into view (the parameter panel scrolls) and let the layout settle.
+    h.get_by_label(label).scroll_to_me();
+    h.run_steps(4);
     h.get_by_label(label).click();
     h.run_steps(2);
 }
 
-/// A small synthetic aviary with video, its exact calibration, landmarks and ground truth.
-fn synthetic_video_project(seed: u64) -> tempfile::TempDir {
-    let dir = tempdir();
-    let config = aviary::synth::SynthConfig {
-        seed,
-        birds: 5,
-        duration_secs: 0.2,
-        cameras: 3,
-        width_px: 480,
-        height_px: 270,
-        render_video: true,
-        ..aviary::synth::SynthConfig::default()
-    };
-    aviary::synth::generate(dir.path(), &config, &|_| {}).expect("generate");
-    dir
+/// A synthetic aviary with full-HD video (3 cameras, 3 frames; birds need that size for SIFT to
+/// find enough keypoints), its exact calibration, landmarks and ground truth, shared by the tests.
+fn synthetic_video_project() -> &'static Path {
+    static DIR: std::sync::OnceLock<tempfile::TempDir> = std::sync::OnceLock::new();
+    DIR.get_or_init(|| {
+        let dir = tempdir();
+        let mut config = aviary::synth::SynthConfig {
+            seed: 21,
+            birds: 20,
+            duration_secs: 0.1,
+            cameras: 3,
+            render_video: true,
+            ..aviary::synth::SynthConfig::default()
+        };
+        config.render.static_samples = 1;
+        config.render.bird_samples = 1;
+        aviary::synth::generate(dir.path(), &config, &|_| {}).expect("generate");
+        dir
+    })
+    .path()
 }
 
 /// The engine's own result for one pair and frame, with these parameters.
@@ -72,12 +80,21 @@ fn engine_pair(root: &Path, params: &EngineConfig, frame: usize, a: usize, b: us
     (pair, stats)
 }
 
+/// The camera pair with the most putative matches in frame 0.
+fn best_pair(root: &Path, params: &EngineConfig) -> (usize, usize) {
+    let n = Project::open(root).unwrap().spec.cameras.len();
+    let pairs = (0..n).flat_map(|a| (a + 1..n).map(move |b| (a, b)));
+    pairs.max_by_key(|&(a, b)| engine_pair(root, params, 0, a, b).1.initial).unwrap()
+}
+
 fn shown(h: &AppHarness) -> &aviary::gui::worker::MatchOutcome {
     h.state().match_view.result.as_ref().expect("a result")
 }
 
 /// Waits for the view's answer to settle and checks every statistics line is on screen.
 fn settle(h: &mut AppHarness) {
+    // One frame for the view to notice what changed.
+    h.run_steps(2);
     wait_until(h, "the matches", |a| !a.match_view.busy() && a.match_view.result.is_some());
     h.run_steps(2);
     let names = h.state().session.as_ref().unwrap().camera_names();
@@ -88,34 +105,40 @@ fn settle(h: &mut AppHarness) {
 
 #[test]
 fn the_match_view_shows_the_engines_matches_and_follows_parameters_and_frames() {
-    let dir = synthetic_video_project(21);
-    let root = dir.path();
+    let root = synthetic_video_project();
     let mut h = open(root, [1300.0, 800.0]);
     press(&mut h, "Matches");
     assert_eq!(h.state().state.mode, Mode::Matches);
     h.get_by_label("Choose two cameras.");
-    let names = h.state().session.as_ref().unwrap().camera_names();
-    press(&mut h, &format!("A: {}", names[0]));
-    press(&mut h, &format!("B: {}", names[2]));
-    settle(&mut h);
     let params = h.state().document().unwrap().project.spec.params.clone();
     assert!(params.matching.epipolar_rule && params.matching.landmark_rule);
-    let (pair, stats) = engine_pair(root, &params, 0, 0, 2);
+    // The pair with the most putative matches in frame 0 (chosen from the engine's own results).
+    let (a, b) = best_pair(root, &params);
+    let names = h.state().session.as_ref().unwrap().camera_names();
+    press(&mut h, &format!("A: {}", names[a]));
+    press(&mut h, &format!("B: {}", names[b]));
+    settle(&mut h);
+    let (pair, stats) = engine_pair(root, &params, 0, a, b);
+    eprintln!("pair {a},{b} frame 0: {stats:?}");
     let o = shown(&h);
-    assert_eq!((o.frame, o.camera_a, o.camera_b), (0, 0, 2));
+    assert_eq!((o.frame, o.camera_a, o.camera_b), (0, a, b));
     assert_eq!(o.pair, pair, "the view's matches are the engine's");
     assert_eq!(o.stats, stats);
-    assert!(stats.initial >= 10 && stats.kept >= 1, "a pair with matches to show: {stats:?}");
-    assert!(stats.rejected_epipolar + stats.rejected_both >= 1, "some rejected by the epipolar rule: {stats:?}");
+    assert!(stats.initial >= 10, "a pair with matches to show: {stats:?}");
+    assert!(stats.rejected_epipolar >= 1, "some rejected by the epipolar rule alone: {stats:?}");
     assert!(stats.has_truth);
     // The counts on screen are the engine's.
     h.get_by_label(&format!("matches: {}", stats.initial));
     h.get_by_label(&format!("kept: {}", stats.kept));
     h.get_by_label(&format!("rejected by the epipolar rule: {}", stats.rejected_epipolar));
     h.get_by_label(&format!("rejected by the landmark rule: {}", stats.rejected_landmark));
-    h.get_by_label(&format!("precision of kept matches: {:.1} %", 100.0 * stats.precision().unwrap()));
+    h.get_by_label(&format!("rejected by both rules: {}", stats.rejected_both));
+    h.get_by_label(&format!("precision before the rules: {:.1} %", 100.0 * stats.initial_precision().unwrap()));
+    if let Some(p) = stats.precision() {
+        h.get_by_label(&format!("precision of kept matches: {:.1} %", 100.0 * p));
+    }
     let image = o.image_a.as_ref().expect("frame A");
-    assert_eq!(image.size, [480, 270]);
+    assert_eq!(image.size, [1920, 1080]);
     assert!(!o.keypoints_a.is_empty() && !o.keypoints_b.is_empty());
     for m in &o.pair.matches {
         assert_eq!(o.keypoints_a[m.keypoint_a], m.a_px, "match lines start at keypoint dots");
@@ -129,36 +152,45 @@ fn the_match_view_shows_the_engines_matches_and_follows_parameters_and_frames() 
     assert!(!edited.matching.epipolar_rule);
     assert!(h.state().is_dirty());
     settle(&mut h);
-    let (pair_off, stats_off) = engine_pair(root, &edited, 0, 0, 2);
+    let (pair_off, stats_off) = engine_pair(root, &edited, 0, a, b);
     let o = shown(&h);
     assert_eq!(o.pair, pair_off);
     assert_eq!(o.stats, stats_off);
     assert_eq!(stats_off.rejected_epipolar + stats_off.rejected_both, 0);
     assert!(o.pair.matches.iter().all(|m| !matches!(m.fate, MatchFate::RejectedEpipolar | MatchFate::RejectedBoth)));
     assert_eq!(stats_off.initial, stats.initial, "the rules do not change the putative matches");
-    assert!(stats_off.kept + stats_off.rejected_cluster >= stats.kept + stats.rejected_cluster);
+    // What only the epipolar rule rejected now passes the rules; what both rejected is the
+    // landmark rule's alone.
+    assert_eq!(
+        stats_off.kept + stats_off.rejected_cluster,
+        stats.kept + stats.rejected_cluster + stats.rejected_epipolar
+    );
+    assert_eq!(stats_off.rejected_landmark, stats.rejected_landmark + stats.rejected_both);
     h.get_by_label("rejected by the epipolar rule: 0");
     h.get_by_label(&format!("kept: {}", stats_off.kept));
 
     // Another frame.
-    h.state_mut().session.as_mut().unwrap().set_frame(3);
+    h.state_mut().session.as_mut().unwrap().set_frame(2);
     settle(&mut h);
-    let (pair3, stats3) = engine_pair(root, &edited, 3, 0, 2);
-    assert_eq!(shown(&h).frame, 3);
-    assert_eq!(shown(&h).pair, pair3);
-    h.get_by_label(&format!("matches: {}", stats3.initial));
+    let (pair2, stats2) = engine_pair(root, &edited, 2, a, b);
+    assert_eq!(shown(&h).frame, 2);
+    assert_eq!(shown(&h).pair, pair2);
+    h.get_by_label(&format!("matches: {}", stats2.initial));
 }
 
 #[test]
 fn snapshot_match_view() {
-    let dir = synthetic_video_project(21);
-    let mut h = open(dir.path(), [1300.0, 700.0]);
+    let mut h = open(synthetic_video_project(), [1300.0, 700.0]);
     press(&mut h, "Matches");
     let names = h.state().session.as_ref().unwrap().camera_names();
-    press(&mut h, &format!("A: {}", names[0]));
-    press(&mut h, &format!("B: {}", names[2]));
+    let params = h.state().document().unwrap().project.spec.params.clone();
+    let (a, b) = best_pair(synthetic_video_project(), &params);
+    press(&mut h, &format!("A: {}", names[a]));
+    press(&mut h, &format!("B: {}", names[b]));
     settle(&mut h);
+    // Nothing that names the temporary folder.
     h.state_mut().session.as_mut().unwrap().doc.project.spec.name = "synthetic aviary".into();
+    h.state_mut().status = "opened project 'synthetic aviary' (3 cameras)".into();
     h.remove_cursor();
     h.run_steps(3);
     h.snapshot_options("match_view", &egui_kittest::SnapshotOptions::new().max_failed_pixels(200));

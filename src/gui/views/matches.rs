@@ -22,10 +22,10 @@ const KEYPOINT_COLOR: Color32 = Color32::from_rgb(255, 255, 120);
 /// Every fate in legend order, with its colour and label.
 pub const FATES: [(MatchFate, Color32, &str); 5] = [
     (MatchFate::Kept, KEPT_COLOR, "kept"),
-    (MatchFate::RejectedLandmark, LANDMARK_COLOR, "landmark rule"),
-    (MatchFate::RejectedEpipolar, EPIPOLAR_COLOR, "epipolar rule"),
-    (MatchFate::RejectedBoth, BOTH_COLOR, "both rules"),
-    (MatchFate::RejectedCluster, CLUSTER_COLOR, "box clustering"),
+    (MatchFate::RejectedLandmark, LANDMARK_COLOR, "rejected (landmark)"),
+    (MatchFate::RejectedEpipolar, EPIPOLAR_COLOR, "rejected (epipolar)"),
+    (MatchFate::RejectedBoth, BOTH_COLOR, "rejected (both rules)"),
+    (MatchFate::RejectedCluster, CLUSTER_COLOR, "rejected (clustering)"),
 ];
 
 /// What was last asked of the worker, to know when to ask again.
