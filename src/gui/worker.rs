@@ -20,12 +20,12 @@ use crate::calib::intrinsics::{calibrate, corners_from_images, corners_from_vide
 use crate::calib::CalibrationSet;
 use crate::config::CalibrationConfig;
 use crate::detect::DetectionTable;
-use crate::geometry::Camera;
 use crate::features::FeatureExtractor;
+use crate::geometry::Camera;
 use crate::matching::stats::{pair_stats, MatchStats};
 use crate::matching::PairMatches;
-use crate::pipeline::Pipeline;
 use crate::pipeline::run::{is_cancelled, run_engine, RunProgress};
+use crate::pipeline::Pipeline;
 use crate::project::{CameraSpec, Project};
 use crate::video::{open_source, to_rgba, FrameSource, SourceInfo};
 use crossbeam_channel::{Receiver, Sender, TryRecvError};
@@ -711,12 +711,12 @@ pub fn compute_matches(r: &MatchRequest) -> crate::Result<MatchOutcome> {
         }
     }
     let result = pipeline.process(r.frame, &images)?;
-    let pair = result
-        .pairs
-        .iter()
-        .find(|p| p.camera_a == a && p.camera_b == b)
-        .cloned()
-        .unwrap_or(PairMatches { camera_a: a, camera_b: b, matches: Vec::new(), correspondences: Vec::new() });
+    let pair = result.pairs.iter().find(|p| p.camera_a == a && p.camera_b == b).cloned().unwrap_or(PairMatches {
+        camera_a: a,
+        camera_b: b,
+        matches: Vec::new(),
+        correspondences: Vec::new(),
+    });
     let frame = r.frame;
     let stats = pair_stats(&pair, &|c, i| pipeline.truth_of(frame, c, i));
     // The same extractor settings on the same crops give the pipeline's keypoints.

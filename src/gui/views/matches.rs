@@ -163,7 +163,7 @@ pub fn stat_lines(o: &MatchOutcome, names: &[String]) -> Vec<String> {
 
 /// The side panel: camera choice, legend with a toggle per fate, statistics.
 pub fn match_panel_ui(ui: &mut Ui, state: &mut MatchViewState, names: &[String], frame: usize) {
-    ui.heading("Matches");
+    ui.heading("Live matches");
     ui.label("The engine's matching of two cameras in the current frame, with the current parameters.");
     for (label, prefix, slot) in [("First camera", "A", 0), ("Second camera", "B", 1)] {
         ui.label(label);
