@@ -18,6 +18,7 @@ mod gui;
 mod landmarks;
 mod matching;
 mod project;
+mod reliability;
 mod run;
 mod synth;
 mod track;

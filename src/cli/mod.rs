@@ -4,6 +4,7 @@
 pub mod batch;
 mod bench;
 mod calibrate;
+pub mod debug;
 pub mod detect;
 pub mod eval;
 mod match_cmd;
@@ -105,6 +106,12 @@ pub enum Command {
     Bench(bench::BenchArgs),
     /// Tracking metrics (CLEAR-MOT, IDF1, HOTA, the paper's table) against ground truth.
     Eval(eval::EvalArgs),
+    /// Tools for testing aviary itself (crash-safety loops); not for users' data.
+    #[command(hide = true)]
+    Debug {
+        #[command(subcommand)]
+        command: debug::DebugCommand,
+    },
 }
 
 /// Runs a parsed command line.
@@ -132,6 +139,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Some(Command::Synth(args)) => synth::run(args),
         Some(Command::Detect(args)) => detect::run(args),
         Some(Command::Bench(args)) => bench::run(args),
+        Some(Command::Debug { command }) => debug::run(command),
     }
 }
 

@@ -6,6 +6,10 @@ use std::path::Path;
 
 /// Writes `bytes` to `path` atomically: a temporary file in the same folder, fsync, rename, fsync of
 /// the folder. A reader (or a crash) sees either the old content or the new one, never a mix.
+///
+/// The temporary file is locked (`flock`) while it is written. A process killed mid-write leaves
+/// its temporary behind unlocked; the next write of the same target deletes such leftovers, so
+/// crashes never pile up `.NAME.*.tmp` files (a temporary still locked by a live writer is kept).
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
     let err = |source| Error::Write { path: path.to_path_buf(), source };
     let dir = match path.parent() {
@@ -13,18 +17,69 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
         _ => Path::new("."),
     };
     std::fs::create_dir_all(dir).map_err(err)?;
-    let mut tmp = tempfile::Builder::new()
-        .prefix(&format!(".{}.", path.file_name().and_then(|n| n.to_str()).unwrap_or("file")))
-        .suffix(".tmp")
-        .tempfile_in(dir)
-        .map_err(err)?;
-    tmp.write_all(bytes).map_err(err)?;
-    tmp.as_file().sync_all().map_err(err)?;
-    tmp.persist(path).map_err(|e| err(e.error))?;
+    let prefix = format!(".{}.", path.file_name().and_then(|n| n.to_str()).unwrap_or("file"));
+    remove_stale_temps(dir, &prefix);
+    // A concurrent cleaner may delete our temporary in the instant before we lock it; the rename
+    // then fails with NotFound and we simply write again.
+    let mut attempt = 0;
+    loop {
+        attempt += 1;
+        let mut tmp = tempfile::Builder::new().prefix(&prefix).suffix(".tmp").tempfile_in(dir).map_err(err)?;
+        lock_exclusive(tmp.as_file(), true).map_err(err)?;
+        tmp.write_all(bytes).map_err(err)?;
+        tmp.as_file().sync_all().map_err(err)?;
+        match tmp.persist(path) {
+            Ok(_) => break,
+            Err(e) if e.error.kind() == std::io::ErrorKind::NotFound && attempt < 3 => continue,
+            Err(e) => return Err(err(e.error)),
+        }
+    }
     if let Ok(d) = std::fs::File::open(dir) {
         let _ = d.sync_all();
     }
     Ok(())
+}
+
+/// `flock(LOCK_EX)` on a file (`wait`: block until free, else fail at once when held). The lock
+/// belongs to the open file and ends with it or with the process.
+#[cfg(unix)]
+fn lock_exclusive(file: &std::fs::File, wait: bool) -> std::io::Result<()> {
+    use std::os::fd::AsRawFd;
+    let op = if wait { libc::LOCK_EX } else { libc::LOCK_EX | libc::LOCK_NB };
+    // SAFETY: flock on a descriptor we own for the duration of the call.
+    if unsafe { libc::flock(file.as_raw_fd(), op) } == 0 {
+        Ok(())
+    } else {
+        Err(std::io::Error::last_os_error())
+    }
+}
+
+/// Elsewhere no lock is taken and no leftover is ever judged stale.
+#[cfg(not(unix))]
+fn lock_exclusive(_file: &std::fs::File, wait: bool) -> std::io::Result<()> {
+    if wait {
+        Ok(())
+    } else {
+        Err(std::io::Error::other("locking not supported"))
+    }
+}
+
+/// Deletes `dir/PREFIX*.tmp` files that no live writer holds locked (leftovers of a killed write).
+fn remove_stale_temps(dir: &Path, prefix: &str) {
+    let Ok(entries) = std::fs::read_dir(dir) else { return };
+    for entry in entries.flatten() {
+        let name = entry.file_name();
+        let Some(name) = name.to_str() else { continue };
+        if !(name.starts_with(prefix) && name.ends_with(".tmp")) {
+            continue;
+        }
+        let candidate = entry.path();
+        let Ok(file) = std::fs::File::open(&candidate) else { continue };
+        // Only an unlocked temporary is stale; the lock is released with the file (or the process).
+        if lock_exclusive(&file, false).is_ok() {
+            let _ = std::fs::remove_file(&candidate);
+        }
+    }
 }
 
 /// Reads a whole text file, naming it in the error.
