@@ -116,3 +116,154 @@ fn sigkill_during_saves_never_loses_a_project() {
     assert_eq!(kills_while_saving, 100);
     assert!(seen_a > 0 && seen_b > 0);
 }
+
+/// A small synthetic project with videos (3 cameras, 320×180, 2 s = 60 frames).
+fn synth_project(dir: &Path) {
+    let out = Command::new(AVIARY)
+        .arg("synth")
+        .arg(dir)
+        .args(["--size", "320x180", "--seconds", "2", "--birds", "6", "--cameras", "3"])
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "synth: {}", String::from_utf8_lossy(&out.stderr));
+}
+
+struct RunResult {
+    code: Option<i32>,
+    stdout: String,
+    stderr: String,
+    summary: Option<serde_json::Value>,
+}
+
+/// `aviary run` (the SIFT path, which decodes every frame) with a watchdog: a hang fails the test.
+/// Its output goes to files (FFmpeg's messages about a damaged stream would fill a pipe).
+fn run_aviary(project: &Path, out: &Path) -> RunResult {
+    let log = |name: &str| project.join(format!("run-{name}.log"));
+    let mut child = Command::new(AVIARY)
+        .arg("run")
+        .arg(project)
+        .arg("--out")
+        .arg(out)
+        .stdout(std::fs::File::create(log("stdout")).unwrap())
+        .stderr(std::fs::File::create(log("stderr")).unwrap())
+        .spawn()
+        .unwrap();
+    let started = std::time::Instant::now();
+    while child.try_wait().unwrap().is_none() {
+        if started.elapsed() > Duration::from_secs(120) {
+            child.kill().unwrap();
+            panic!("aviary run hung on {}", project.display());
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let status = child.wait().unwrap();
+    let summary = std::fs::read(out.join("summary.json")).ok().map(|b| serde_json::from_slice(&b).unwrap());
+    RunResult {
+        code: status.code(),
+        stdout: std::fs::read_to_string(log("stdout")).unwrap(),
+        stderr: std::fs::read_to_string(log("stderr")).unwrap(),
+        summary,
+    }
+}
+
+/// Either a clean stop (exit 1, a message naming the camera, nothing written) or a finished run
+/// whose summary lists the camera's damaged frames, also printed.
+fn assert_stopped_or_reported(r: &RunResult, camera: &str) -> &'static str {
+    assert_ne!(r.code, Some(101), "panic: {}", r.stderr);
+    match r.code {
+        Some(0) => {
+            let summary = r.summary.as_ref().expect("a finished run writes summary.json");
+            let problems = summary["video_problems"].as_array().cloned().unwrap_or_default();
+            let mine = problems.iter().find(|p| p["camera"] == camera);
+            match mine {
+                Some(p) => {
+                    assert!(r.stderr.contains(&format!("camera '{camera}'")), "not printed: {}", r.stderr);
+                    assert!(
+                        p["damaged_frames"].as_array().is_some_and(|f| !f.is_empty())
+                            || !p["clip_ends_at_frame"].is_null()
+                    );
+                    "continued, reported"
+                }
+                // The decoder concealed the damage: every frame decoded, nothing to report.
+                None => "continued, nothing undecodable",
+            }
+        }
+        Some(1) => {
+            assert!(r.stderr.contains(&format!("camera '{camera}'")), "the error names no camera: {}", r.stderr);
+            assert!(r.summary.is_none(), "a stopped run wrote a summary");
+            "stopped with a message"
+        }
+        other => panic!("exit status {other:?}: {}{}", r.stdout, r.stderr),
+    }
+}
+
+#[test]
+fn truncated_video_stops_with_a_message_naming_the_camera() {
+    let dir = tempdir();
+    synth_project(dir.path());
+    let video = dir.path().join("video/cam2.mp4");
+    let bytes = std::fs::read(&video).unwrap();
+    std::fs::write(&video, &bytes[..bytes.len() * 6 / 10]).unwrap();
+    let r = run_aviary(dir.path(), &dir.path().join("run"));
+    let outcome = assert_stopped_or_reported(&r, "cam2");
+    eprintln!("truncated MP4: {outcome}: {}", r.stderr.trim());
+}
+
+#[test]
+fn corrupt_bytes_mid_stream_are_run_around_or_stop_the_run() {
+    let dir = tempdir();
+    synth_project(dir.path());
+    let video = dir.path().join("video/cam1.mp4");
+    let mut bytes = std::fs::read(&video).unwrap();
+    let mut rng = Rng::new(3);
+    let n = bytes.len();
+    for b in &mut bytes[n * 3 / 10..n * 6 / 10] {
+        *b = rng.next_u64() as u8;
+    }
+    std::fs::write(&video, &bytes).unwrap();
+    let r = run_aviary(dir.path(), &dir.path().join("run"));
+    let outcome = assert_stopped_or_reported(&r, "cam1");
+    let last = r.stderr.lines().filter(|l| l.contains("camera 'cam1'")).collect::<Vec<_>>().join("\n");
+    eprintln!("corrupt MP4: {outcome}: {last}");
+}
+
+#[test]
+fn a_shorter_clip_is_reported_with_the_frame_where_the_run_stops() {
+    use opencv::prelude::*;
+    let dir = tempdir();
+    synth_project(dir.path());
+    // Re-encode the first 40 of cam3's 60 frames.
+    let video = dir.path().join("video/cam3.mp4");
+    let short = dir.path().join("video/cam3-short.mp4");
+    let mut reader = aviary::video::open_source(&video).unwrap();
+    let fourcc = opencv::videoio::VideoWriter::fourcc('m', 'p', '4', 'v').unwrap();
+    let mut writer =
+        opencv::videoio::VideoWriter::new(&short, fourcc, 30.0, opencv::core::Size::new(320, 180), true).unwrap();
+    assert!(writer.is_opened().unwrap());
+    for i in 0..40 {
+        writer.write(&reader.read(i).unwrap()).unwrap();
+    }
+    writer.release().unwrap();
+    std::fs::rename(&short, &video).unwrap();
+
+    let r = run_aviary(dir.path(), &dir.path().join("run"));
+    assert_eq!(r.code, Some(0), "{}", r.stderr);
+    let summary = r.summary.unwrap();
+    assert_eq!(summary["frames"], serde_json::json!([0, 40]));
+    let problems = summary["video_problems"].as_array().unwrap();
+    assert_eq!(problems.len(), 1, "{problems:?}");
+    assert_eq!(problems[0]["camera"], "cam3");
+    assert_eq!(problems[0]["clip_ends_at_frame"], 40);
+    assert!(r.stderr.contains("camera 'cam3': its clip ends at frame 40"), "{}", r.stderr);
+}
+
+/// An undamaged project reports no video problems (the field is absent).
+#[test]
+fn an_intact_project_reports_no_video_problems() {
+    let dir = tempdir();
+    synth_project(dir.path());
+    let r = run_aviary(dir.path(), &dir.path().join("run"));
+    assert_eq!(r.code, Some(0), "{}", r.stderr);
+    assert!(r.summary.unwrap().get("video_problems").is_none());
+    assert!(!r.stderr.contains("camera '"), "{}", r.stderr);
+}

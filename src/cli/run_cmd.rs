@@ -49,6 +49,9 @@ pub fn run_opened(
         for w in &matching.warnings {
             eprintln!("warning: {w}");
         }
+        for p in &outcome.video_problems {
+            eprintln!("warning: {p}");
+        }
         println!("run written to {}", outcome.dir.display());
         println!(
             "  {} frames, {} tracks, {} ID-switch candidates",

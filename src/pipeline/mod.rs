@@ -22,7 +22,7 @@ use serde::Serialize;
 use std::collections::BTreeMap;
 
 mod prefetch;
-pub use prefetch::{PrefetchReader, DEFAULT_DEPTH as PREFETCH_DEPTH};
+pub use prefetch::{DamagedFrame, PrefetchReader, DEFAULT_DEPTH as PREFETCH_DEPTH};
 
 /// Thread-CPU seconds spent in each stage, summed over frames and cameras (filled by
 /// [`Pipeline::process_timed`]; decoding and tracking happen outside the pipeline and are added by
@@ -413,6 +413,11 @@ impl FrameReader {
             .map(|(s, o)| (s.info().frame_count as i64 - o).max(0) as usize)
             .min()
             .unwrap_or(0)
+    }
+
+    /// Each camera's frame count in project frames (its container's count less its offset).
+    pub fn camera_frame_counts(&self) -> Vec<usize> {
+        self.sources.iter().zip(&self.offsets).map(|(s, o)| (s.info().frame_count as i64 - o).max(0) as usize).collect()
     }
 
     /// Hands the sources to one read-ahead decoding thread per camera for the frames of `range`

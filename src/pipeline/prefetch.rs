@@ -14,6 +14,16 @@ use std::thread::JoinHandle;
 /// 6 MB; with 4 the demo's peak RSS rose from 359 to 528 MiB over inline decoding).
 pub const DEFAULT_DEPTH: usize = 2;
 
+/// A camera frame that could not be decoded.
+#[derive(Debug, Clone, PartialEq)]
+pub struct DamagedFrame {
+    pub camera_index: usize,
+    /// Project frame index.
+    pub frame: usize,
+    /// The decoder's error (names the file and the camera's own frame index).
+    pub message: String,
+}
+
 /// Frames of a fixed range, decoded ahead on one thread per camera.
 pub struct PrefetchReader {
     receivers: Vec<Receiver<Result<Option<Mat>>>>,
@@ -46,9 +56,10 @@ impl PrefetchReader {
                         let mut image = back_rx.try_recv().unwrap_or_default();
                         source.read_into(own as usize, &mut image).map(|()| Some(image))
                     };
-                    let failed = item.is_err();
-                    // The receiver is gone when the run stopped early: stop decoding.
-                    if tx.send(item).is_err() || failed {
+                    // A frame that fails to decode is reported and decoding goes on with the next
+                    // one ([`PrefetchReader::read_lenient`] runs around it). The receiver is gone
+                    // when the run stopped early: stop decoding.
+                    if tx.send(item).is_err() {
                         return;
                     }
                 }
@@ -87,6 +98,33 @@ impl PrefetchReader {
             .collect::<Result<Vec<_>>>()?;
         self.next_frame += 1;
         Ok(images)
+    }
+
+    /// As [`Self::read`], but a camera frame that cannot be decoded (a damaged or truncated video)
+    /// is `None` and listed in the returned [`DamagedFrame`]s instead of ending the read; other
+    /// failures still do.
+    pub fn read_lenient(&mut self, frame: usize) -> Result<(Vec<Option<Mat>>, Vec<DamagedFrame>)> {
+        if frame != self.next_frame || frame >= self.end_frame {
+            return Err(Error::Usage(format!(
+                "read-ahead decoder: asked for frame {frame}, next is {} (range ends at {})",
+                self.next_frame, self.end_frame
+            )));
+        }
+        let mut images = Vec::with_capacity(self.receivers.len());
+        let mut damaged = Vec::new();
+        for (camera_index, rx) in self.receivers.iter().enumerate() {
+            match rx.recv() {
+                Ok(Ok(image)) => images.push(image),
+                Ok(Err(e @ Error::Video { .. })) => {
+                    images.push(None);
+                    damaged.push(DamagedFrame { camera_index, frame, message: e.to_string() });
+                }
+                Ok(Err(e)) => return Err(e),
+                Err(_) => return Err(Error::Usage(format!("the decoding thread stopped before frame {frame}"))),
+            }
+        }
+        self.next_frame += 1;
+        Ok((images, damaged))
     }
 
     /// Hands frames from [`Self::read`] back so that their buffers are decoded into again instead

@@ -34,6 +34,62 @@ pub struct RunOutcome {
     pub id_switch_candidates: usize,
     pub matching: crate::matching::RunMatchStats,
     pub evaluation: Option<crate::eval::EvalReport>,
+    /// Damaged or missing video, per camera (also in summary.json as `video_problems`); empty
+    /// when every frame of every camera decoded.
+    pub video_problems: Vec<VideoProblem>,
+}
+
+/// A camera whose video could not give every frame of the run: frames that failed to decode (the
+/// run went on without that camera's image there) or a clip shorter than the others' (the run
+/// stopped at its end).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct VideoProblem {
+    pub camera: String,
+    /// Project frames that could not be decoded (the run continued around them).
+    pub damaged_frames: Vec<usize>,
+    /// The first decoder error, naming the file and frame.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub first_error: Option<String>,
+    /// When the clip is shorter than another camera's: its last project frame + 1, where the run
+    /// (which needs every camera) ends.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub clip_ends_at_frame: Option<usize>,
+}
+
+impl std::fmt::Display for VideoProblem {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "camera '{}':", self.camera)?;
+        if let Some(end) = self.clip_ends_at_frame {
+            write!(f, " its clip ends at frame {end}, before the other cameras' (the run stops there);")?;
+        }
+        if !self.damaged_frames.is_empty() {
+            write!(
+                f,
+                " {} frame(s) could not be decoded and were run without this camera: {}",
+                self.damaged_frames.len(),
+                frame_ranges(&self.damaged_frames)
+            )?;
+            if let Some(e) = &self.first_error {
+                write!(f, " (first error: {e})")?;
+            }
+        }
+        Ok(())
+    }
+}
+
+/// `[1, 2, 3, 7]` → `1..4, 7` (ranges end-exclusive, as `--frames` takes them).
+fn frame_ranges(frames: &[usize]) -> String {
+    let mut parts = Vec::new();
+    let mut i = 0;
+    while i < frames.len() {
+        let mut j = i;
+        while j + 1 < frames.len() && frames[j + 1] == frames[j] + 1 {
+            j += 1;
+        }
+        parts.push(if j == i { frames[i].to_string() } else { format!("{}..{}", frames[i], frames[j] + 1) });
+        i = j + 1;
+    }
+    parts.join(", ")
 }
 
 /// The message of the error a cancelled run returns.
@@ -97,6 +153,8 @@ struct RunSummary<'a> {
     tracking: &'a crate::track::TrackingSummary,
     #[serde(skip_serializing_if = "Option::is_none")]
     evaluation: Option<crate::eval::EvalReport>,
+    #[serde(skip_serializing_if = "<[_]>::is_empty")]
+    video_problems: &'a [VideoProblem],
 }
 
 #[derive(Serialize)]
@@ -166,7 +224,30 @@ pub fn run_engine(
     let cameras: Vec<_> =
         project.spec.cameras.iter().map(|c| calibration.camera(&c.name).cloned().expect("checked")).collect();
     let mut pipeline = Pipeline::new(project, None)?;
+    let requested_end = frames.as_ref().map(|f| f.end);
     let (reader, range, available) = open_frames(project, &pipeline, frames)?;
+    // A clip shorter than another camera's limits the run: say so rather than stop silently.
+    let mut problems: Vec<VideoProblem> = project
+        .spec
+        .cameras
+        .iter()
+        .map(|c| VideoProblem {
+            camera: c.name.clone(),
+            damaged_frames: Vec::new(),
+            first_error: None,
+            clip_ends_at_frame: None,
+        })
+        .collect();
+    if let Some(r) = &reader {
+        let counts = r.camera_frame_counts();
+        let longest = counts.iter().copied().max().unwrap_or(0);
+        let wanted_end = requested_end.unwrap_or(longest);
+        for (c, &n) in counts.iter().enumerate() {
+            if n < longest && n < wanted_end {
+                problems[c].clip_ends_at_frame = Some(n);
+            }
+        }
+    }
     if range.is_empty() {
         return Err(Error::Usage(format!("no frames to run: the project has {available} synchronized frames")));
     }
@@ -184,7 +265,15 @@ pub fn run_engine(
             return Err(Error::Usage(CANCELLED.into()));
         }
         let images = match &mut reader {
-            Some(r) => r.read(frame)?,
+            Some(r) => {
+                let (images, damaged) = r.read_lenient(frame)?;
+                for d in damaged {
+                    let p = &mut problems[d.camera_index];
+                    p.damaged_frames.push(d.frame);
+                    p.first_error.get_or_insert(d.message);
+                }
+                images
+            }
             None => Vec::new(),
         };
         let result = pipeline.process(frame, &images)?;
@@ -215,12 +304,14 @@ pub fn run_engine(
     } else {
         None
     };
+    problems.retain(|p| !p.damaged_frames.is_empty() || p.clip_ends_at_frame.is_some());
     let summary = RunSummary {
         project: &project.spec.name,
         frames: [range.start, range.end],
         matching: &matching,
         tracking: &tracking.summary,
         evaluation,
+        video_problems: &problems,
     };
     let json = serde_json::to_vec_pretty(&summary)
         .map_err(|e| Error::Write { path: run.summary.clone(), source: std::io::Error::other(e.to_string()) })?;
@@ -233,6 +324,7 @@ pub fn run_engine(
         id_switch_candidates: tracking.id_switch_candidates.len(),
         matching,
         evaluation,
+        video_problems: problems,
     })
 }
 

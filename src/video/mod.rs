@@ -33,7 +33,12 @@ pub trait FrameSource: Send {
 
 /// Opens a camera's source as the project describes it.
 pub fn open_camera(project: &Project, camera: &CameraSpec) -> Result<Box<dyn FrameSource>> {
-    open_source(&project.resolve(&camera.source))
+    open_source(&project.resolve(&camera.source)).map_err(|e| match e {
+        Error::Video { path, message } => {
+            Error::Video { path, message: format!("camera '{}': {message}", camera.name) }
+        }
+        other => other,
+    })
 }
 
 /// Opens a video file, a frame folder, or a printf-style frame pattern (`dir/%06d.jpg`).
