@@ -210,7 +210,7 @@ fn truncated_video_stops_with_a_message_naming_the_camera() {
 }
 
 #[test]
-fn corrupt_bytes_mid_stream_are_run_around_or_stop_the_run() {
+fn corrupt_bytes_mid_stream_are_run_around_and_reported() {
     let dir = tempdir();
     synth_project(dir.path());
     let video = dir.path().join("video/cam1.mp4");
@@ -223,6 +223,13 @@ fn corrupt_bytes_mid_stream_are_run_around_or_stop_the_run() {
     std::fs::write(&video, &bytes).unwrap();
     let r = run_aviary(dir.path(), &dir.path().join("run"));
     let outcome = assert_stopped_or_reported(&r, "cam1");
+    // With this damage (seeded) FFmpeg fails on some frames and recovers after them: the run goes on
+    // around exactly those frames and lists them.
+    assert_eq!(outcome, "continued, reported");
+    let summary = r.summary.as_ref().unwrap();
+    let damaged = summary["video_problems"][0]["damaged_frames"].as_array().unwrap().len();
+    assert!(damaged > 0 && damaged < 60, "{damaged} of 60 frames damaged: the decoder did not recover");
+    assert_eq!(summary["frames"], serde_json::json!([0, 60]));
     let last = r.stderr.lines().filter(|l| l.contains("camera 'cam1'")).collect::<Vec<_>>().join("\n");
     eprintln!("corrupt MP4: {outcome}: {last}");
 }

@@ -139,7 +139,18 @@ impl FrameSource for VideoFile {
         }
         let ok = self.capture.read(frame)?;
         if !ok || frame.empty() {
-            self.next_index = usize::MAX;
+            // After a failed read FFmpeg's capture often stays failed (even for good frames after a
+            // damaged stretch): start a fresh one so the next frame gets its own chance.
+            if let Ok(fresh) = videoio::VideoCapture::from_file(&self.info.path, videoio::CAP_FFMPEG) {
+                if fresh.is_opened().unwrap_or(false) {
+                    self.capture = fresh;
+                    self.next_index = 0;
+                } else {
+                    self.next_index = usize::MAX;
+                }
+            } else {
+                self.next_index = usize::MAX;
+            }
             return Err(Error::video(
                 &self.info.path,
                 format!("cannot decode frame {index} (damaged or truncated stream)"),
