@@ -274,3 +274,154 @@ fn an_intact_project_reports_no_video_problems() {
     assert!(r.summary.unwrap().get("video_problems").is_none());
     assert!(!r.stderr.contains("camera '"), "{}", r.stderr);
 }
+
+/// One seeded random mutation of a file's bytes: flips, deletions, duplications, insertions of
+/// bytes or of tricky tokens, truncation, line swaps.
+fn mutate(rng: &mut Rng, seed: &[u8]) -> Vec<u8> {
+    const TOKENS: [&str; 12] =
+        ["nan", "inf", "-1", "1e309", "", ",", "\n", "\"", "999999999999999999999", "0", "[", "="];
+    let mut data = seed.to_vec();
+    for _ in 0..1 + rng.next_u64() % 4 {
+        let n = data.len().max(1);
+        let at = (rng.next_u64() as usize) % n;
+        match rng.next_u64() % 7 {
+            0 if !data.is_empty() => {
+                let i = at.min(data.len() - 1);
+                data[i] ^= 1 << (rng.next_u64() % 8);
+            }
+            1 => {
+                let end = (at + 1 + (rng.next_u64() as usize) % 16).min(data.len());
+                data.drain(at.min(end)..end);
+            }
+            2 => {
+                let end = (at + (rng.next_u64() as usize) % 64).min(data.len());
+                let piece = data[at.min(end)..end].to_vec();
+                data.splice(at.min(data.len())..at.min(data.len()), piece);
+            }
+            3 => {
+                let token = TOKENS[(rng.next_u64() as usize) % TOKENS.len()].as_bytes().to_vec();
+                data.splice(at.min(data.len())..at.min(data.len()), token);
+            }
+            4 => data.truncate(at),
+            5 => {
+                let byte = rng.next_u64() as u8;
+                data.insert(at.min(data.len()), byte);
+            }
+            _ => {
+                let mut lines: Vec<Vec<u8>> = data.split(|&b| b == b'\n').map(<[u8]>::to_vec).collect();
+                if lines.len() > 2 {
+                    let (i, j) = ((rng.next_u64() as usize) % lines.len(), (rng.next_u64() as usize) % lines.len());
+                    lines.swap(i, j);
+                }
+                data = lines.join(&b'\n');
+            }
+        }
+    }
+    data
+}
+
+/// Seeded mutation test (in place of cargo-fuzz, which is not installed here): 400 mutations of
+/// a valid file for each parser — project.toml, calibration JSON, Anipose TOML, landmark and
+/// world-point CSVs, detection CSVs (ours, YOLOv5, MOT det), MOTChallenge boxes, trajectory
+/// tables. Every parse returns Ok or Err; none panics.
+#[test]
+fn mutated_inputs_never_panic_a_parser() {
+    use aviary::calib::CalibrationSet;
+    use aviary::detect::import::{import, ImportFormat, ImportOptions};
+    let dir = tempdir();
+    let project = dir.path().join("p");
+    let out = Command::new(AVIARY)
+        .arg("synth")
+        .arg(&project)
+        .args(["--no-video", "--seconds", "1", "--birds", "4", "--cameras", "3"])
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let shared = crate::common::shared().join("reference");
+    let yolo = b"Frame,Path,Extra,Label,Confidence,xmin,ymin,xmax,ymax\n1,a.jpg,,bird,0.9,10,20,30,40\n2,a.jpg,,bird,0.8,11,21,31,41\n";
+    type Parser = Box<dyn Fn(&Path) -> bool>;
+    let parsers: Vec<(&str, Vec<u8>, &str, Parser)> = vec![
+        (
+            "project.toml",
+            std::fs::read(project.join("project.toml")).unwrap(),
+            "toml",
+            Box::new(|p| Project::parse(p, &String::from_utf8_lossy(&std::fs::read(p).unwrap())).is_ok()),
+        ),
+        (
+            "calibration JSON",
+            std::fs::read(project.join("calibration.json")).unwrap(),
+            "json",
+            Box::new(|p| CalibrationSet::load(p).is_ok()),
+        ),
+        (
+            "Anipose TOML",
+            std::fs::read(shared.join("anipose/calibration_7cam.toml")).unwrap(),
+            "toml",
+            Box::new(|p| CalibrationSet::load(p).is_ok()),
+        ),
+        (
+            "landmarks CSV",
+            std::fs::read(project.join("landmarks.csv")).unwrap(),
+            "csv",
+            Box::new(|p| ImagePoints::load(p).is_ok()),
+        ),
+        (
+            "world points CSV",
+            std::fs::read(project.join("calibration_points.csv")).unwrap(),
+            "csv",
+            Box::new(|p| aviary::project::points::load_world_points(p).is_ok()),
+        ),
+        (
+            "detections CSV",
+            std::fs::read(project.join("detections/cam1.csv")).unwrap(),
+            "csv",
+            Box::new(|p| import(p, ImportFormat::Aviary, &ImportOptions::default()).is_ok()),
+        ),
+        (
+            "YOLOv5 CSV",
+            yolo.to_vec(),
+            "csv",
+            Box::new(|p| import(p, ImportFormat::Yolov5Csv, &ImportOptions::default()).is_ok()),
+        ),
+        (
+            "MOT det / boxes",
+            {
+                let text = std::fs::read(shared.join("mot/data/TUD-Campus/gt.txt")).unwrap();
+                let end = text[..4000.min(text.len())].iter().rposition(|&b| b == b'\n').map_or(text.len(), |i| i + 1);
+                text[..end].to_vec()
+            },
+            "txt",
+            Box::new(|p| {
+                let a = import(p, ImportFormat::Mot, &ImportOptions::default()).is_ok();
+                let b = aviary::eval::input::read_mot_boxes(p, true).is_ok();
+                a || b
+            }),
+        ),
+        (
+            "trajectory table",
+            std::fs::read(project.join("gt_3d.csv")).unwrap(),
+            "csv",
+            Box::new(|p| aviary::track::output::read_point_table(p, "bird_id").is_ok()),
+        ),
+    ];
+    let mut rng = Rng::new(2026);
+    for (name, seed, ext, parse) in &parsers {
+        let path = dir.path().join(format!("input.{ext}"));
+        std::fs::write(&path, seed).unwrap();
+        assert!(parse(&path), "{name}: the unmutated seed must parse");
+        let mut accepted = 0;
+        for i in 0..400 {
+            let data = mutate(&mut rng, seed);
+            std::fs::write(&path, &data).unwrap();
+            match std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| parse(&path))) {
+                Ok(ok) => accepted += usize::from(ok),
+                Err(_) => {
+                    let keep = dir.path().join(format!("crash-{i}.{ext}"));
+                    std::fs::write(&keep, &data).unwrap();
+                    panic!("{name}: mutation {i} panicked the parser (input: {})", String::from_utf8_lossy(&data));
+                }
+            }
+        }
+        eprintln!("mutation test: {name}: 400 mutations, {accepted} still parse, no panic");
+    }
+}
