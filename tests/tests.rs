@@ -20,6 +20,7 @@ mod gui_matches;
 mod landmarks;
 mod matching;
 mod project;
+mod reliability;
 mod run;
 mod synth;
 mod track;

@@ -33,7 +33,12 @@ pub trait FrameSource: Send {
 
 /// Opens a camera's source as the project describes it.
 pub fn open_camera(project: &Project, camera: &CameraSpec) -> Result<Box<dyn FrameSource>> {
-    open_source(&project.resolve(&camera.source))
+    open_source(&project.resolve(&camera.source)).map_err(|e| match e {
+        Error::Video { path, message } => {
+            Error::Video { path, message: format!("camera '{}': {message}", camera.name) }
+        }
+        other => other,
+    })
 }
 
 /// Opens a video file, a frame folder, or a printf-style frame pattern (`dir/%06d.jpg`).
@@ -134,7 +139,18 @@ impl FrameSource for VideoFile {
         }
         let ok = self.capture.read(frame)?;
         if !ok || frame.empty() {
-            self.next_index = usize::MAX;
+            // After a failed read FFmpeg's capture often stays failed (even for good frames after a
+            // damaged stretch): start a fresh one so the next frame gets its own chance.
+            if let Ok(fresh) = videoio::VideoCapture::from_file(&self.info.path, videoio::CAP_FFMPEG) {
+                if fresh.is_opened().unwrap_or(false) {
+                    self.capture = fresh;
+                    self.next_index = 0;
+                } else {
+                    self.next_index = usize::MAX;
+                }
+            } else {
+                self.next_index = usize::MAX;
+            }
             return Err(Error::video(
                 &self.info.path,
                 format!("cannot decode frame {index} (damaged or truncated stream)"),
