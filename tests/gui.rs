@@ -1562,9 +1562,10 @@ fn snapshot_tracks_3d_view_lanes_and_review() {
     h.state_mut().status = "opened run run-snapshot".into();
     h.remove_cursor();
     h.run_steps(3);
-    // A few dozen pixels in one camera view were seen to differ between runs (24 of 1.26 M);
-    // the layout, the 3D view and the lanes must not.
-    h.snapshot_options("tracks_3d_lanes_review", &egui_kittest::SnapshotOptions::new().max_failed_pixels(200));
+    // Some pixels in the camera views were seen to differ between runs (24 of 1.26 M alone, 633
+    // with the whole suite loading both cores: decoded video frames, not the layout); a change of
+    // the layout, the 3D view or the lanes moves tens of thousands.
+    h.snapshot_options("tracks_3d_lanes_review", &egui_kittest::SnapshotOptions::new().max_failed_pixels(3000));
 }
 
 #[test]
