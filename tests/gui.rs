@@ -1270,6 +1270,13 @@ fn a_local_batch_from_the_run_panel_opens_its_stitched_run_for_review() {
     let manifest: serde_json::Value =
         serde_json::from_slice(&std::fs::read(batch_dir.join("manifest.json")).unwrap()).unwrap();
     assert_eq!(manifest["chunks"].as_array().unwrap().len(), 3);
+    // The stitched run is listed among the project's runs (to reopen it later).
+    let stitched = run.layout.dir.clone();
+    wait_until(&mut h, "the run list", |a| {
+        a.session.as_ref().is_some_and(|s| s.runs.iter().any(|r| r.dir == stitched && r.complete))
+    });
+    let s = h.state().session.as_ref().unwrap();
+    let run = s.run.as_ref().unwrap();
     // What the app shows is what the stitch wrote, over every frame of the project.
     let on_disk = aviary::track::read_trajectories(&run.layout.trajectories).unwrap();
     assert_eq!(run.rows.len(), on_disk.len());

@@ -35,9 +35,18 @@ pub fn list_runs(runs_dir: &Path) -> Result<Vec<RunEntry>> {
         std::fs::read_dir(runs_dir).map_err(|source| crate::Error::Read { path: runs_dir.to_path_buf(), source })?;
     let mut runs = Vec::new();
     for entry in entries.flatten() {
-        let dir = entry.path();
+        let mut dir = entry.path();
         if !dir.is_dir() {
             continue;
+        }
+        let mut id = entry.file_name().to_string_lossy().to_string();
+        // A batch folder (`aviary batch` or the app's local batch): its stitched run.
+        if dir.join("manifest.json").is_file() {
+            dir = dir.join("stitched");
+            id.push_str(" (stitched)");
+            if !dir.is_dir() {
+                continue;
+            }
         }
         let layout = RunLayout::new(&dir);
         let summary: Option<serde_json::Value> =
@@ -47,13 +56,7 @@ pub fn list_runs(runs_dir: &Path) -> Result<Vec<RunEntry>> {
             Some([f.first()?.as_u64()? as usize, f.get(1)?.as_u64()? as usize])
         });
         let tracks = summary.as_ref().and_then(|s| s.get("tracking")?.get("tracks")?.as_u64());
-        runs.push(RunEntry {
-            id: entry.file_name().to_string_lossy().to_string(),
-            dir,
-            frames,
-            tracks,
-            complete: layout.trajectories.exists(),
-        });
+        runs.push(RunEntry { id, dir, frames, tracks, complete: layout.trajectories.exists() });
     }
     runs.sort_by(|a, b| b.id.cmp(&a.id));
     Ok(runs)
