@@ -26,7 +26,7 @@ use crate::io::{write_atomic, write_csv};
 use crate::project::layout::RunLayout;
 use crate::track::output::{read_switch_candidates, write_switch_candidates, PointRecord};
 use crate::track::switches::{find_candidates, sort_worst_first};
-use crate::track::{IdSwitchCandidate, PointSource, SwitchKind, TrackPoint, Trajectory, TrajectoryRow};
+use crate::track::{IdSwitchCandidate, PointSource, SwitchKind, TrackPoint, Trajectory};
 use crate::{Error, Result};
 use nalgebra::Vector3;
 use serde::Serialize;
@@ -391,24 +391,7 @@ pub fn stitch(dir: &Path, options: StitchOptions) -> anyhow::Result<StitchReport
         .tempdir_in(&layout.dir)
         .map_err(|source| Error::Write { path: layout.dir.clone(), source })?;
     let run = RunLayout::new(temp.path());
-    let mut rows: Vec<TrajectoryRow> = trajectories
-        .iter()
-        .flat_map(|t| {
-            t.points.iter().map(move |p| TrajectoryRow {
-                frame: p.frame,
-                track_id: t.track_id,
-                x: p.position_m.x,
-                y: p.position_m.y,
-                z: p.position_m.z,
-                vx: p.velocity_m_per_s.x,
-                vy: p.velocity_m_per_s.y,
-                vz: p.velocity_m_per_s.z,
-                n_views: p.n_views,
-                reproj_px: p.reproj_px,
-            })
-        })
-        .collect();
-    rows.sort_by_key(|r| (r.frame, r.track_id));
+    let rows = crate::track::output::trajectory_rows(&trajectories);
     if rows.is_empty() {
         write_atomic(&run.trajectories, b"frame,track_id,x,y,z,vx,vy,vz,n_views,reproj_px\n")?;
     } else {
@@ -492,14 +475,6 @@ pub fn stitch(dir: &Path, options: StitchOptions) -> anyhow::Result<StitchReport
     Ok(report)
 }
 
-#[derive(Serialize)]
-struct Tracks2dRow {
-    frame: i64,
-    track_id: u64,
-    x_px: f64,
-    y_px: f64,
-}
-
 /// Per-camera 2D tracks: the stitched 3D rows projected into each calibrated camera.
 fn write_tracks_2d(project: &crate::project::Project, run: &RunLayout, trajectories: &[Trajectory]) -> Result<()> {
     let layout = project.layout();
@@ -508,22 +483,6 @@ fn write_tracks_2d(project: &crate::project::Project, run: &RunLayout, trajector
     } else {
         CalibrationSet::default()
     };
-    for spec in &project.spec.cameras {
-        let Some(cam) = calibration.camera(&spec.name) else { continue };
-        let mut rows = Vec::new();
-        for t in trajectories {
-            for p in &t.points {
-                if let Some(q) = cam.project(&p.position_m).filter(|q| cam.contains(q)) {
-                    rows.push(Tracks2dRow { frame: p.frame, track_id: t.track_id, x_px: q.x, y_px: q.y });
-                }
-            }
-        }
-        rows.sort_by(|a, b| a.frame.cmp(&b.frame).then(a.track_id.cmp(&b.track_id)));
-        if rows.is_empty() {
-            write_atomic(&run.tracks_2d(&spec.name), b"frame,track_id,x_px,y_px\n")?;
-        } else {
-            write_csv(&run.tracks_2d(&spec.name), &rows)?;
-        }
-    }
-    Ok(())
+    let cameras = project.spec.cameras.iter().filter_map(|spec| calibration.camera(&spec.name));
+    crate::track::output::write_tracks_2d(run, trajectories, cameras)
 }

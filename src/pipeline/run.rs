@@ -157,14 +157,6 @@ struct RunSummary<'a> {
     video_problems: &'a [VideoProblem],
 }
 
-#[derive(Serialize)]
-struct Tracks2dRow {
-    frame: i64,
-    track_id: u64,
-    x_px: f64,
-    y_px: f64,
-}
-
 /// The frame reader a run needs (none on the SIFT-free path), the requested range clipped to the
 /// frames every camera has, and that number of frames.
 fn open_frames(
@@ -294,7 +286,7 @@ pub fn run_engine(
             .as_bytes(),
     )?;
     tracking.write(&run)?;
-    write_tracks_2d(&run, &tracking, &cameras)?;
+    crate::track::output::write_tracks_2d(&run, &tracking.trajectories, &cameras)?;
     let gt_path = project.root.join("gt_3d.csv");
     let evaluation = if gt_path.exists() {
         let gt = crate::track::output::read_point_table(&gt_path, "bird_id")?;
@@ -326,30 +318,6 @@ pub fn run_engine(
         evaluation,
         video_problems: problems,
     })
-}
-
-fn write_tracks_2d(
-    run: &RunLayout,
-    result: &crate::track::TrackingResult,
-    cameras: &[crate::geometry::Camera],
-) -> Result<()> {
-    for cam in cameras {
-        let mut rows = Vec::new();
-        for t in &result.trajectories {
-            for p in &t.points {
-                if let Some(q) = cam.project(&p.position_m).filter(|q| cam.contains(q)) {
-                    rows.push(Tracks2dRow { frame: p.frame, track_id: t.track_id, x_px: q.x, y_px: q.y });
-                }
-            }
-        }
-        rows.sort_by(|a, b| a.frame.cmp(&b.frame).then(a.track_id.cmp(&b.track_id)));
-        if rows.is_empty() {
-            crate::io::write_atomic(&run.tracks_2d(&cam.name), b"frame,track_id,x_px,y_px\n")?;
-        } else {
-            crate::io::write_csv(&run.tracks_2d(&cam.name), &rows)?;
-        }
-    }
-    Ok(())
 }
 
 /// A run id from the wall clock: `run-YYYYMMDD-HHMMSS` (UTC).

@@ -6,7 +6,7 @@
 //! whose errors name the file, line and column.
 
 use super::tracker::TrackingResult;
-use super::IdSwitchCandidate;
+use super::{IdSwitchCandidate, Trajectory};
 use crate::io::{read_text, write_atomic, write_csv};
 use crate::project::layout::RunLayout;
 use crate::{Error, Result};
@@ -14,6 +14,63 @@ use nalgebra::{Point3, Vector3};
 use serde::{Deserialize, Serialize};
 use std::collections::HashMap;
 use std::path::Path;
+
+/// Rows of `trajectories.csv` for `trajectories`, sorted by frame then track.
+pub fn trajectory_rows(trajectories: &[Trajectory]) -> Vec<TrajectoryRow> {
+    let mut rows: Vec<TrajectoryRow> = trajectories
+        .iter()
+        .flat_map(|t| {
+            t.points.iter().map(move |p| TrajectoryRow {
+                frame: p.frame,
+                track_id: t.track_id,
+                x: p.position_m.x,
+                y: p.position_m.y,
+                z: p.position_m.z,
+                vx: p.velocity_m_per_s.x,
+                vy: p.velocity_m_per_s.y,
+                vz: p.velocity_m_per_s.z,
+                n_views: p.n_views,
+                reproj_px: p.reproj_px,
+            })
+        })
+        .collect();
+    rows.sort_by_key(|r| (r.frame, r.track_id));
+    rows
+}
+
+#[derive(Serialize)]
+struct Tracks2dRow {
+    frame: i64,
+    track_id: u64,
+    x_px: f64,
+    y_px: f64,
+}
+
+/// Writes `tracks_2d/<camera>.csv` (`frame,track_id,x_px,y_px`) for each camera: the 3D track
+/// points projected into it, those inside the image.
+pub fn write_tracks_2d<'a>(
+    run: &RunLayout,
+    trajectories: &[Trajectory],
+    cameras: impl IntoIterator<Item = &'a crate::geometry::Camera>,
+) -> Result<()> {
+    for cam in cameras {
+        let mut rows = Vec::new();
+        for t in trajectories {
+            for p in &t.points {
+                if let Some(q) = cam.project(&p.position_m).filter(|q| cam.contains(q)) {
+                    rows.push(Tracks2dRow { frame: p.frame, track_id: t.track_id, x_px: q.x, y_px: q.y });
+                }
+            }
+        }
+        rows.sort_by(|a, b| a.frame.cmp(&b.frame).then(a.track_id.cmp(&b.track_id)));
+        if rows.is_empty() {
+            write_atomic(&run.tracks_2d(&cam.name), b"frame,track_id,x_px,y_px\n")?;
+        } else {
+            write_csv(&run.tracks_2d(&cam.name), &rows)?;
+        }
+    }
+    Ok(())
+}
 
 /// One row of `trajectories.csv`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -33,26 +90,7 @@ pub struct TrajectoryRow {
 impl TrackingResult {
     /// Rows of `trajectories.csv`, sorted by frame then track.
     pub fn rows(&self) -> Vec<TrajectoryRow> {
-        let mut rows: Vec<TrajectoryRow> = self
-            .trajectories
-            .iter()
-            .flat_map(|t| {
-                t.points.iter().map(move |p| TrajectoryRow {
-                    frame: p.frame,
-                    track_id: t.track_id,
-                    x: p.position_m.x,
-                    y: p.position_m.y,
-                    z: p.position_m.z,
-                    vx: p.velocity_m_per_s.x,
-                    vy: p.velocity_m_per_s.y,
-                    vz: p.velocity_m_per_s.z,
-                    n_views: p.n_views,
-                    reproj_px: p.reproj_px,
-                })
-            })
-            .collect();
-        rows.sort_by_key(|r| (r.frame, r.track_id));
-        rows
+        trajectory_rows(&self.trajectories)
     }
 
     /// Writes trajectories, ID-switch candidates and the summary into a run folder (atomically).
