@@ -36,6 +36,7 @@ pub mod texture;
 
 pub use config::SynthConfig;
 
+use crate::bench::{process_cpu_secs, thread_cpu_secs};
 use crate::calib::CalibrationSet;
 use crate::io::{write_atomic, write_csv};
 use crate::project::points::save_world_points;
@@ -466,26 +467,6 @@ pub fn generate(out_dir: &Path, config: &SynthConfig, progress: &(dyn Fn(&Progre
         gt_boxes: n_gt,
         total_secs: started.elapsed().as_secs_f64(),
     })
-}
-
-/// CPU time consumed by the calling thread, seconds.
-fn thread_cpu_secs() -> f64 {
-    cpu_clock(libc::CLOCK_THREAD_CPUTIME_ID)
-}
-
-/// CPU time consumed by the whole process, seconds.
-fn process_cpu_secs() -> f64 {
-    cpu_clock(libc::CLOCK_PROCESS_CPUTIME_ID)
-}
-
-fn cpu_clock(clock: libc::clockid_t) -> f64 {
-    let mut ts = libc::timespec { tv_sec: 0, tv_nsec: 0 };
-    // SAFETY: clock_gettime only writes the timespec we pass; both clocks exist on Linux.
-    let rc = unsafe { libc::clock_gettime(clock, &mut ts) };
-    if rc != 0 {
-        return 0.0;
-    }
-    ts.tv_sec as f64 + ts.tv_nsec as f64 * 1e-9
 }
 
 fn fourcc_of(code: &str) -> i32 {
