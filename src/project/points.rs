@@ -47,7 +47,11 @@ impl ImagePoints {
         if !path.exists() {
             return Ok(Self::default());
         }
-        let rows: Vec<ImagePointRow> = read_csv(path)?;
+        Self::from_rows(path, read_csv(path)?)
+    }
+
+    /// Builds the set from a file's rows (`path` names it in errors).
+    fn from_rows(path: &Path, rows: Vec<ImagePointRow>) -> Result<Self> {
         let mut out = Self::default();
         for (i, row) in rows.into_iter().enumerate() {
             let line = format!("line {}", i + 2);
@@ -73,28 +77,28 @@ impl ImagePoints {
     /// As [`ImagePoints::load`], also refusing a row whose camera is not one of `cameras` or,
     /// when `names` is not empty, whose name is not one of `names` (with its line).
     pub fn load_for(path: &Path, cameras: &[String], names: &[String]) -> Result<Self> {
-        let points = Self::load(path)?;
-        if path.exists() {
-            let rows: Vec<ImagePointRow> = read_csv(path)?;
-            for (i, row) in rows.iter().enumerate() {
-                let line = format!("line {}", i + 2);
-                if !cameras.contains(&row.camera) {
-                    return Err(Error::parse(
-                        path,
-                        line,
-                        format!("camera '{}' is not in the project (cameras: {})", row.camera, cameras.join(", ")),
-                    ));
-                }
-                if !names.is_empty() && !names.contains(&row.name) {
-                    return Err(Error::parse(
-                        path,
-                        line,
-                        format!("'{}' is not one of the project's names; add it to the project's list first", row.name),
-                    ));
-                }
+        if !path.exists() {
+            return Ok(Self::default());
+        }
+        let rows: Vec<ImagePointRow> = read_csv(path)?;
+        for (i, row) in rows.iter().enumerate() {
+            let line = format!("line {}", i + 2);
+            if !cameras.contains(&row.camera) {
+                return Err(Error::parse(
+                    path,
+                    line,
+                    format!("camera '{}' is not in the project (cameras: {})", row.camera, cameras.join(", ")),
+                ));
+            }
+            if !names.is_empty() && !names.contains(&row.name) {
+                return Err(Error::parse(
+                    path,
+                    line,
+                    format!("'{}' is not one of the project's names; add it to the project's list first", row.name),
+                ));
             }
         }
-        Ok(points)
+        Self::from_rows(path, rows)
     }
 
     /// Writes the points atomically, sorted by camera then name.
