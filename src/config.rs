@@ -272,6 +272,25 @@ pub struct TrackingConfig {
     /// Default 2000 (σ ≈ 250 m/s³ of jerk per frame at 30 fps): a bird leaving a perch reaches
     /// 20–30 m/s² within a few frames; 400 loses such take-offs, 8000 only adds noise.
     pub jerk_psd_m2_per_s5: f64,
+    /// A second motion mode for perched birds (an interacting-multiple-model filter): the
+    /// position holds still up to a small drift, and the mode probabilities move to the
+    /// constant-acceleration model within a few frames of a take-off. Off: the
+    /// constant-acceleration model alone, as the paper. Default on.
+    pub perched_mode: bool,
+    /// Perched mode: drift of a perched bird's position per frame, per axis, metres. Default
+    /// 0.002.
+    pub perched_drift_std_m: f64,
+    /// Perched mode: mean time a bird stays perched, seconds (the probability per frame of a
+    /// take-off is frame time ÷ this). Default 2.5.
+    pub perched_mean_secs: f64,
+    /// Perched mode: mean time a bird keeps moving before it settles, seconds. Default 1.
+    pub moving_mean_secs: f64,
+    /// A confirmed track whose perched probability was at least `perched_coast_probability` at
+    /// its last update coasts through up to this many missed frames (a perched bird stays where
+    /// it is while a neighbour hides it or their boxes merge). Default 90 (3 s at 30 fps).
+    pub perched_max_coast_frames: u32,
+    /// See `perched_max_coast_frames`. Default 0.8.
+    pub perched_coast_probability: f64,
     /// Standard deviation of a triangulated position, per axis, metres. Default 0.015 (1–2 cm
     /// with a 5-camera rig at 2–4 m).
     pub position_std_m: f64,
@@ -288,12 +307,15 @@ pub struct TrackingConfig {
     /// 13.82, the 99.9 % quantile.
     pub gate_chi2_2d: f64,
     /// Hard cap on the distance between a prediction and a 3D observation, metres, whatever the
-    /// covariance says. Default 0.5.
+    /// covariance says. Default 1 (with the perched mode the mixture likelihood does the work; on
+    /// the 60 s synthetic aviary 0.5 gave IDF1 0.69 against 0.75 with 1).
     pub max_gate_distance_m: f64,
     /// Hard cap on the distance between a prediction and a single-view observation's ray,
     /// metres. A track seen by one camera is uncertain along that camera's ray, which another
     /// camera sees as a long streak; without a cap any stray box on the streak could pull it.
-    /// Default 0.15.
+    /// Default 0.5: with the perched mode a perched track's gate is tight anyway, and a tighter
+    /// cap loses birds at take-off (60 s synthetic aviary: IDF1 0.58 with 0.15, 0.64 with 0.25,
+    /// 0.75 with 0.5 together with `max_gate_distance_m` 1).
     pub max_single_view_ray_distance_m: f64,
     /// A tentative track is confirmed after this many updates. Default 3.
     pub confirm_hits: u32,
@@ -344,14 +366,20 @@ impl Default for TrackingConfig {
             claim_boxes: true,
             shared_box_tracks: 2,
             jerk_psd_m2_per_s5: 2000.0,
+            perched_mode: true,
+            perched_drift_std_m: 0.002,
+            perched_mean_secs: 2.5,
+            moving_mean_secs: 1.0,
+            perched_max_coast_frames: 90,
+            perched_coast_probability: 0.8,
             position_std_m: 0.015,
             pixel_std_px: 4.0,
             initial_velocity_std_m_per_s: 3.0,
             initial_acceleration_std_m_per_s2: 10.0,
             gate_chi2_3d: 16.27,
             gate_chi2_2d: 13.82,
-            max_gate_distance_m: 0.5,
-            max_single_view_ray_distance_m: 0.15,
+            max_gate_distance_m: 1.0,
+            max_single_view_ray_distance_m: 0.5,
             confirm_hits: 3,
             tentative_max_misses: 1,
             confirm_min_views: 2,

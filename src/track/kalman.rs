@@ -49,6 +49,21 @@ impl MotionModel {
         }
         Self { dt_secs, transition: f, process_noise: q }
     }
+
+    /// A perched bird: the position stays, up to a drift of `drift_std_m` per step; velocity and
+    /// acceleration are reset to (near) zero every step (σ 0.05 m/s and 0.5 m/s²: a bird shifting
+    /// its weight on a perch).
+    pub fn stationary(dt_secs: f64, drift_std_m: f64) -> Self {
+        let mut f = Covariance::zeros();
+        let mut q = Covariance::zeros();
+        for axis in 0..3 {
+            f[(axis, axis)] = 1.0;
+            q[(axis, axis)] = drift_std_m * drift_std_m;
+            q[(3 + axis, 3 + axis)] = 0.05f64.powi(2);
+            q[(6 + axis, 6 + axis)] = 0.5f64.powi(2);
+        }
+        Self { dt_secs, transition: f, process_noise: q }
+    }
 }
 
 /// The gating quantities of one observation against a prediction.

@@ -21,6 +21,7 @@
 pub mod assignment;
 pub mod corrections;
 pub mod gap_closing;
+pub mod imm;
 pub mod kalman;
 pub mod output;
 pub mod switches;

@@ -9,7 +9,8 @@
 
 use super::assignment::{greedy_assignment, min_cost_assignment, CostMatrix};
 use super::gap_closing::{close_gaps, Fragment, GapLink};
-use super::kalman::{Kalman3d, MotionModel};
+use super::imm::{ImmFilter, ModeModels};
+use super::kalman::Kalman3d;
 use super::switches::{find_candidates, IdSwitchCandidate};
 use super::{BoxObservation, BoxRef, FrameObservations, PointSource, TrackPoint, Trajectory};
 use crate::config::TriangulationConfig;
@@ -26,7 +27,9 @@ use std::collections::HashSet;
 #[derive(Debug, Clone)]
 struct LiveTrack {
     fragment_id: u64,
-    filter: Kalman3d,
+    filter: ImmFilter,
+    /// Probability that the bird was perched after the last update (how long it may coast).
+    perched_at_last_update: f64,
     confirmed: bool,
     hits: u32,
     misses: u32,
@@ -117,7 +120,7 @@ pub struct TrackingResult {
 pub struct Tracker {
     config: TrackingConfig,
     fps: f64,
-    model: MotionModel,
+    model: ModeModels,
     cameras: Vec<Camera>,
     /// How tracks are triangulated from the boxes they claim.
     triangulation: TriangulationConfig,
@@ -146,6 +149,9 @@ fn check_config(c: &TrackingConfig, fps: f64) -> Result<()> {
         ("tracking.gap_close_gate_chi2", c.gap_close_gate_chi2),
         ("tracking.switch_close_distance_m", c.switch_close_distance_m),
         ("tracking.max_plausible_speed_m_per_s", c.max_plausible_speed_m_per_s),
+        ("tracking.perched_drift_std_m", c.perched_drift_std_m),
+        ("tracking.perched_mean_secs", c.perched_mean_secs),
+        ("tracking.moving_mean_secs", c.moving_mean_secs),
     ];
     for (name, v) in positive {
         if !(v.is_finite() && v > 0.0) {
@@ -162,6 +168,12 @@ fn check_config(c: &TrackingConfig, fps: f64) -> Result<()> {
             return Err(Error::Usage(format!("{name} must be a number ≥ 0, not {v}")));
         }
     }
+    if !(0.0..=1.0).contains(&c.perched_coast_probability) {
+        return Err(Error::Usage(format!(
+            "tracking.perched_coast_probability must be between 0 and 1, not {}",
+            c.perched_coast_probability
+        )));
+    }
     if c.confirm_hits == 0 {
         return Err(Error::Usage("tracking.confirm_hits must be at least 1".into()));
     }
@@ -176,7 +188,15 @@ impl Tracker {
         Ok(Self {
             config: config.clone(),
             fps,
-            model: MotionModel::new(1.0 / fps, config.jerk_psd_m2_per_s5),
+            model: ModeModels::new(
+                1.0 / fps,
+                config.jerk_psd_m2_per_s5,
+                config.perched_mode.then_some((
+                    config.perched_drift_std_m,
+                    config.perched_mean_secs,
+                    config.moving_mean_secs,
+                )),
+            ),
             cameras,
             triangulation: TriangulationConfig::default(),
             live: Vec::new(),
@@ -511,10 +531,11 @@ impl Tracker {
             if updated[t] {
                 track.hits += 1;
                 track.misses = 0;
-                track.last_update = track.filter.clone();
+                track.last_update = track.filter.combined().clone();
+                track.perched_at_last_update = track.filter.perched_probability();
                 if !track.confirmed && track.hits >= cfg.confirm_hits && track.well_seen {
                     track.confirmed = true;
-                    track.at_confirmation = Some((obs.frame, track.filter.clone()));
+                    track.at_confirmation = Some((obs.frame, track.filter.combined().clone()));
                     just_confirmed.push(t);
                 }
             }
@@ -548,11 +569,12 @@ impl Tracker {
         let updated_now = updated;
         self.finish_frame(&updated_now);
         for bird in births {
-            let filter = Kalman3d::new(
+            let filter = ImmFilter::new(
                 &bird.position_m,
                 self.config.position_std_m,
                 self.config.initial_velocity_std_m_per_s,
                 self.config.initial_acceleration_std_m_per_s2,
+                &self.model,
             );
             let id = self.next_fragment_id;
             self.next_fragment_id += 1;
@@ -569,8 +591,9 @@ impl Tracker {
                     reproj_px: bird.mean_reprojection_px(),
                     source: PointSource::Triangulated,
                 }],
-                last_update: filter.clone(),
-                at_confirmation: confirmed.then(|| (obs.frame, filter.clone())),
+                last_update: filter.combined().clone(),
+                at_confirmation: confirmed.then(|| (obs.frame, filter.combined().clone())),
+                perched_at_last_update: filter.perched_probability(),
                 filter,
                 confirmed,
                 hits: 1,
@@ -612,7 +635,8 @@ impl Tracker {
             older.points.retain(|p| p.frame < first_frame);
             older.points.extend(newer.points);
             older.filter = newer.filter.clone();
-            older.last_update = newer.filter;
+            older.last_update = newer.filter.combined().clone();
+            older.perched_at_last_update = newer.perched_at_last_update;
             older.hits += newer.hits;
             older.misses = 0;
             older.last_update_3d = true;
@@ -624,7 +648,7 @@ impl Tracker {
 
     /// Predicts every live track one frame on; a coasting track's acceleration decays first.
     fn advance(&mut self, _frame: i64) {
-        let decay = (-self.model.dt_secs / self.config.coast_acceleration_decay_secs).exp();
+        let decay = (-self.model.dt_secs() / self.config.coast_acceleration_decay_secs).exp();
         for track in &mut self.live {
             if !track.last_update_3d {
                 track.filter.damp_acceleration(decay);
@@ -649,7 +673,7 @@ impl Tracker {
                     self.counts.tentative_tracks_dropped += 1;
                     continue;
                 }
-            } else if track.misses > cfg.max_coast_frames {
+            } else if track.misses > coast_limit(cfg, track.perched_at_last_update) {
                 self.counts.fragments += 1;
                 self.finished.push(track.into_fragment());
                 continue;
@@ -725,6 +749,16 @@ impl Tracker {
             reprojection: ReprojectionStats::from_values(&reproj),
         };
         TrackingResult { trajectories, links, id_switch_candidates: candidates, summary }
+    }
+}
+
+/// How many missed frames in a row a confirmed track may coast: longer for a perched bird (it
+/// stays where it is while a neighbour hides it or their boxes merge).
+fn coast_limit(cfg: &TrackingConfig, perched_probability: f64) -> u32 {
+    if cfg.perched_mode && perched_probability >= cfg.perched_coast_probability {
+        cfg.perched_max_coast_frames.max(cfg.max_coast_frames)
+    } else {
+        cfg.max_coast_frames
     }
 }
 
