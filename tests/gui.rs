@@ -904,6 +904,7 @@ fn empty_doc(root: &Path) -> Document {
         world_points: Vec::new(),
         calibration: CalibrationSet::default(),
         corrections: Default::default(),
+        annotations: Default::default(),
     }
 }
 

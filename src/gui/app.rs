@@ -7,6 +7,7 @@ use super::document::{discard_recovery, Document, Edit, History, PointSet, Recov
 use super::runs::RunStatus;
 use super::session::Session;
 use super::state::{default_config_dir, Mode, State};
+use super::views::annotate::{self, AnnotateAction};
 use super::views::calibration::{
     calibration_panel_ui, is_posed, project_in_view, wireframe_px, CalibrationAction, CalibrationPanelInput,
     CalibrationPanelState, IntrinsicsStatus, RefineStatus, ViewRow,
@@ -511,6 +512,20 @@ impl AviaryApp {
                 }
             }
             Event::Matched { key, result } => self.match_view.answered(ctx, key, result),
+            Event::DatasetExported(result) => {
+                let Some(s) = &mut self.session else { return };
+                match result {
+                    Ok(summary) => {
+                        let message = annotate::export_message(&summary);
+                        s.annotate.export = annotate::ExportStatus::Done(summary);
+                        self.say(message);
+                    }
+                    Err(e) => {
+                        s.annotate.export = annotate::ExportStatus::Failed(e.clone());
+                        self.say(format!("the export failed: {e}"));
+                    }
+                }
+            }
             Event::Info(m) => self.status = m,
             Event::Error(e) => self.say(e),
         }
@@ -1020,6 +1035,23 @@ impl AviaryApp {
             }
             return;
         }
+        if mode == Mode::Annotate {
+            let keys = [
+                (Key::Delete, AnnotateAction::DeleteSelected),
+                (Key::Backspace, AnnotateAction::DeleteSelected),
+                (Key::C, AnnotateAction::CopyPrevious),
+                (Key::E, AnnotateAction::MarkEmpty),
+                (Key::A, AnnotateAction::AcceptDetections),
+                (Key::N, AnnotateAction::NextTodo),
+                (Key::P, AnnotateAction::PreviousTodo),
+                (Key::H, AnnotateAction::ToggleHelp),
+            ];
+            let chosen: Vec<AnnotateAction> = keys.into_iter().filter(|(k, _)| pressed(*k)).map(|(_, a)| a).collect();
+            for action in chosen {
+                self.annotate_action(action);
+            }
+            return;
+        }
         let Some(set) = point_set(mode) else { return };
         if pressed(Key::ArrowDown) || pressed(Key::ArrowUp) {
             let names = s.names(set);
@@ -1038,6 +1070,19 @@ impl AviaryApp {
         }
         if pressed(Key::Delete) || pressed(Key::Backspace) {
             self.point_in_active(set, None);
+        }
+    }
+
+    /// Does one command of the box-annotation mode (panel button or key).
+    pub fn annotate_action(&mut self, action: AnnotateAction) {
+        if action == AnnotateAction::ToggleHelp {
+            self.show_help = !self.show_help;
+            return;
+        }
+        let now = self.now_secs;
+        let Some(s) = &mut self.session else { return };
+        if let Some(message) = annotate::annotate_action(s, &self.state, &self.worker, action, now) {
+            self.status = message;
         }
     }
 
@@ -1126,7 +1171,11 @@ impl AviaryApp {
         });
         if self.show_help {
             let mut open = true;
-            egui::Window::new("Keyboard shortcuts: ID-switch review").open(&mut open).show(&ctx, help_ui);
+            if self.state.mode == Mode::Annotate {
+                egui::Window::new("Keyboard shortcuts: box annotation").open(&mut open).show(&ctx, annotate::help_ui);
+            } else {
+                egui::Window::new("Keyboard shortcuts: ID-switch review").open(&mut open).show(&ctx, help_ui);
+            }
             self.show_help = open;
         }
         self.dialogs_ui(&ctx);
@@ -1300,6 +1349,8 @@ impl AviaryApp {
                     .on_hover_text("the engine's matches of two cameras in this frame, live with the parameters");
                 ui.selectable_value(&mut self.state.mode, Mode::Tracks, "Runs & tracks")
                     .on_hover_text("run the engine, view trajectories in 3D, review ID switches");
+                ui.selectable_value(&mut self.state.mode, Mode::Annotate, "Annotate")
+                    .on_hover_text("draw bird boxes on sampled frames and export a YOLO training set");
                 ui.toggle_value(&mut self.state.show_params, "Parameters");
             });
             ui.separator();
@@ -1379,6 +1430,20 @@ impl AviaryApp {
             Mode::Landmarks => self.landmark_panel(ui),
             Mode::Calibration => self.calibration_panel(ui),
             Mode::Tracks => self.tracks_panel(ui),
+            Mode::Annotate => {
+                let actions = match &mut self.session {
+                    Some(s) => {
+                        egui::ScrollArea::vertical()
+                            .id_salt("annotate-panel")
+                            .show(ui, |ui| annotate::annotate_panel_ui(ui, s, &mut self.state))
+                            .inner
+                    }
+                    None => Vec::new(),
+                };
+                for action in actions {
+                    self.annotate_action(action);
+                }
+            }
             Mode::Matches => {
                 if let Some(s) = &self.session {
                     let names = s.camera_names();
@@ -1705,6 +1770,7 @@ impl AviaryApp {
 
     fn cameras_ui(&mut self, ui: &mut egui::Ui) {
         let mode = self.state.mode;
+        let now = self.now_secs;
         let Some(s) = &mut self.session else { return };
         if s.cameras.is_empty() {
             ui.centered_and_justified(|ui| {
@@ -1726,6 +1792,8 @@ impl AviaryApp {
         let mut hovered = None;
         let mut view_buttons: Vec<(usize, bool, bool)> = Vec::new();
         let names = s.camera_names();
+        let annotating = mode == Mode::Annotate;
+        let mut box_actions: Vec<(usize, annotate::BoxAction)> = Vec::new();
         for (k, &i) in indices.iter().enumerate() {
             let rect =
                 Rect::from_min_size(area.min + Vec2::new((k % cols) as f32 * cell.x, (k / cols) as f32 * cell.y), cell)
@@ -1746,7 +1814,7 @@ impl AviaryApp {
             };
             let calibration = s.doc.calibration.camera(&name).filter(|c| is_posed(c));
             let wireframe = match calibration {
-                Some(c) if self.state.show_wireframe => wireframe_px(c, &s.doc.world_points),
+                Some(c) if self.state.show_wireframe && !annotating => wireframe_px(c, &s.doc.world_points),
                 _ => Vec::new(),
             };
             let projected = match (calibration, mode) {
@@ -1782,10 +1850,13 @@ impl AviaryApp {
             } else {
                 Vec::new()
             };
+            // Box annotation draws the detector's boxes faintly itself.
+            let (detections, model_boxes) =
+                if annotating { (Vec::new(), detections) } else { (detections, Vec::new()) };
             let corners = s.board_corners(i);
             // The tracks view shows tracks, not landmarks.
             let landmarks_readonly =
-                (set != Some(PointSet::Landmarks) && self.state.show_landmarks && mode != Mode::Tracks)
+                (set != Some(PointSet::Landmarks) && self.state.show_landmarks && mode != Mode::Tracks && !annotating)
                     .then(|| s.doc.landmarks.by_camera.get(&name))
                     .flatten();
             let editing = set.map(|set| EditablePoints {
@@ -1834,9 +1905,26 @@ impl AviaryApp {
                 },
                 loupe: (self.state.loupe && set.is_some()).then_some(self.state.loupe_points_per_px),
                 labels: s.focused.is_some(),
+                external_primary: annotating,
             };
             let out =
                 camera_view_ui(ui, rect, ui.scope_id().with(("camera-view", i)), &mut transform, &mut drag, &input);
+            if let (true, Ok(frame)) = (annotating, usize::try_from(camera_frame)) {
+                let mut box_drag = s.annotate.drag.clone().filter(|(c, _)| *c == i).map(|(_, d)| d);
+                let layer = annotate::BoxLayerInput {
+                    boxes: annotate::frame_boxes(&s.doc, &name, frame).map(Vec::as_slice),
+                    model_boxes: &model_boxes,
+                    selected: annotate::selected_in(s, i, frame),
+                    size_px: size,
+                };
+                let done = annotate::box_layer_ui(ui, rect, &out.response, &out.ui_from_image, &mut box_drag, &layer);
+                match box_drag {
+                    Some(d) => s.annotate.drag = Some((i, d)),
+                    None if s.annotate.drag.as_ref().is_some_and(|(c, _)| *c == i) => s.annotate.drag = None,
+                    None => {}
+                }
+                box_actions.extend(done.into_iter().map(|a| (i, a)));
+            }
             let rt = &mut s.cameras[i];
             rt.transform = Some(transform);
             rt.drag = drag;
@@ -1878,6 +1966,9 @@ impl AviaryApp {
             if focus {
                 s.focused = if s.focused.is_some() { None } else { Some(i) };
             }
+        }
+        for (i, action) in box_actions {
+            annotate::box_action(s, i, action, now);
         }
         for (i, action) in actions {
             self.view_action(i, action);
@@ -2108,7 +2199,7 @@ fn point_set(mode: Mode) -> Option<PointSet> {
         Mode::Project => None,
         Mode::Landmarks => Some(PointSet::Landmarks),
         Mode::Calibration => Some(PointSet::CalibrationClicks),
-        Mode::Tracks | Mode::Matches => None,
+        Mode::Tracks | Mode::Matches | Mode::Annotate => None,
     }
 }
 

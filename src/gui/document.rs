@@ -1,5 +1,5 @@
-//! The project as the app edits it: `project.toml`, landmarks, calibration points and clicks, and
-//! the calibration, changed only through [`Edit`]s kept in a [`History`] (undo/redo). Saving writes
+//! The project as the app edits it: `project.toml`, landmarks, calibration points and clicks, the
+//! calibration and the box annotations (`annotations/<camera>.json`), changed only through [`Edit`]s kept in a [`History`] (undo/redo). Saving writes
 //! the project's own files atomically; autosave writes a recovery copy to
 //! `PROJECT/.aviary-autosave/` that is offered when the project is reopened after a crash and
 //! removed when the project is saved or its changes are discarded.
@@ -7,7 +7,8 @@
 //! This file does file IO; the app calls those functions on its worker thread only.
 
 use crate::calib::CalibrationSet;
-use crate::config::EngineConfig;
+use crate::config::{DetectorConfig, EngineConfig};
+use crate::detect::dataset::Annotations;
 use crate::geometry::Camera;
 use crate::io::{parse_json, read_text, write_atomic};
 use crate::project::points::{load_world_points, save_world_points};
@@ -32,6 +33,9 @@ pub struct Document {
     /// Identity corrections per run folder (of the runs opened in this session); saved as each
     /// run's `corrections.json`.
     pub corrections: BTreeMap<PathBuf, Vec<Correction>>,
+    /// Box annotations for fine-tuning a detector, per camera name; saved as
+    /// `annotations/<camera>.json`.
+    pub annotations: BTreeMap<String, Annotations>,
 }
 
 /// Which clicked-point set an edit concerns.
@@ -81,6 +85,19 @@ pub enum Edit {
         before: Vec<Correction>,
         after: Vec<Correction>,
     },
+    /// One camera frame's annotation boxes `[xmin, ymin, xmax, ymax]` px (`None`: the frame is
+    /// not annotated; `Some(empty)`: annotated, no birds).
+    SetAnnotation {
+        camera: String,
+        frame: usize,
+        before: Option<Vec<[f64; 4]>>,
+        after: Option<Vec<[f64; 4]>>,
+    },
+    /// The project's detector settings (`[detector]`).
+    SetDetector {
+        before: Box<DetectorConfig>,
+        after: Box<DetectorConfig>,
+    },
     /// Several edits that undo as one.
     Batch {
         label: String,
@@ -96,6 +113,7 @@ pub enum MergeKey {
     WorldPoints,
     Cameras,
     Params,
+    Annotation { camera: String, frame: usize },
 }
 
 fn set_name(set: PointSet) -> &'static str {
@@ -132,6 +150,22 @@ impl Edit {
             Edit::SetCorrections { run, after, .. } => {
                 doc.corrections.insert(run.clone(), after.clone());
             }
+            Edit::SetAnnotation { camera, frame, after, .. } => {
+                let frames = &mut doc.annotations.entry(camera.clone()).or_default().frames;
+                match after {
+                    Some(boxes) => {
+                        frames.insert(*frame, boxes.clone());
+                    }
+                    None => {
+                        frames.remove(frame);
+                    }
+                }
+                // No annotated frame left is the same as none (as a file without frames reads).
+                if frames.is_empty() {
+                    doc.annotations.remove(camera);
+                }
+            }
+            Edit::SetDetector { after, .. } => doc.project.spec.detector = (**after).clone(),
             Edit::Batch { edits, .. } => edits.iter().for_each(|e| e.apply(doc)),
         }
     }
@@ -150,6 +184,10 @@ impl Edit {
             }
             Edit::SetParams { before, after } => Edit::SetParams { before: after, after: before },
             Edit::SetCorrections { run, before, after } => Edit::SetCorrections { run, before: after, after: before },
+            Edit::SetAnnotation { camera, frame, before, after } => {
+                Edit::SetAnnotation { camera, frame, before: after, after: before }
+            }
+            Edit::SetDetector { before, after } => Edit::SetDetector { before: after, after: before },
             Edit::Batch { label, edits } => {
                 Edit::Batch { label, edits: edits.iter().rev().map(Edit::inverse).collect() }
             }
@@ -166,6 +204,8 @@ impl Edit {
             Edit::SetCalibration { before, after, .. } => before == after,
             Edit::SetParams { before, after } => before == after,
             Edit::SetCorrections { before, after, .. } => before == after,
+            Edit::SetAnnotation { before, after, .. } => before == after,
+            Edit::SetDetector { before, after } => before == after,
             Edit::Batch { edits, .. } => edits.iter().all(Edit::is_noop),
         }
     }
@@ -191,6 +231,19 @@ impl Edit {
                 Some(c) if after.len() > before.len() => c.label(),
                 _ => "change identity corrections".into(),
             },
+            Edit::SetAnnotation { camera, frame, before, after } => {
+                let count = |b: &Option<Vec<[f64; 4]>>| b.as_ref().map(Vec::len);
+                let what = match (count(before), count(after)) {
+                    (_, None) => "clear the annotation of".to_string(),
+                    (_, Some(0)) => "mark as empty (no birds)".to_string(),
+                    (Some(b), Some(a)) if a > b => "add a box to".to_string(),
+                    (Some(b), Some(a)) if a < b => "delete a box of".to_string(),
+                    (None, Some(a)) => format!("annotate {a} box(es) in"),
+                    _ => "edit a box of".to_string(),
+                };
+                format!("{what} {camera} frame {frame}")
+            }
+            Edit::SetDetector { .. } => "change the detector".into(),
             Edit::Batch { label, .. } => label.clone(),
         }
     }
@@ -203,6 +256,9 @@ impl Edit {
             Edit::SetWorldPoints { .. } => Some(MergeKey::WorldPoints),
             Edit::SetCameras { .. } => Some(MergeKey::Cameras),
             Edit::SetParams { .. } => Some(MergeKey::Params),
+            Edit::SetAnnotation { camera, frame, .. } => {
+                Some(MergeKey::Annotation { camera: camera.clone(), frame: *frame })
+            }
             _ => None,
         }
     }
@@ -218,6 +274,9 @@ impl Edit {
             }
             (Edit::SetCameras { before, .. }, Edit::SetCameras { after, .. }) => Edit::SetCameras { before, after },
             (Edit::SetParams { before, .. }, Edit::SetParams { after, .. }) => Edit::SetParams { before, after },
+            (Edit::SetAnnotation { camera, frame, before, .. }, Edit::SetAnnotation { after, .. }) => {
+                Edit::SetAnnotation { camera, frame, before, after }
+            }
             (_, next) => next,
         }
     }
@@ -489,6 +548,7 @@ impl Document {
         let layout = project.layout();
         let calibration =
             if layout.calibration.exists() { CalibrationSet::load(&layout.calibration)? } else { Default::default() };
+        let annotations = load_annotations(&project, &project.root.join(ANNOTATIONS_DIR))?;
         Ok(Document {
             landmarks: ImagePoints::load(&layout.landmarks)?,
             calibration_clicks: ImagePoints::load(&layout.calibration_clicks)?,
@@ -496,6 +556,7 @@ impl Document {
             calibration,
             project,
             corrections: BTreeMap::new(),
+            annotations,
         })
     }
 
@@ -515,6 +576,19 @@ impl Document {
             let path = corrections_path(&crate::project::layout::RunLayout::new(run));
             if !list.is_empty() || path.exists() {
                 save_corrections(&path, list)?;
+            }
+        }
+        self.write_annotations(&self.project.root.join(ANNOTATIONS_DIR), false)
+    }
+
+    /// Writes each camera's annotations as `dir/<camera>.json` (a camera without any only when
+    /// its file exists, so clearing them all empties it, or `always`).
+    fn write_annotations(&self, dir: &Path, always: bool) -> Result<()> {
+        for cam in &self.project.spec.cameras {
+            let path = dir.join(format!("{}.json", cam.name));
+            let annotations = self.annotations.get(&cam.name);
+            if always || annotations.is_some() || path.exists() {
+                annotations.cloned().unwrap_or_default().save(&path)?;
             }
         }
         Ok(())
@@ -561,6 +635,13 @@ impl Document {
             &dir.join("calibration.json"),
             true,
         )?;
+        let annotations = dir.join(ANNOTATIONS_DIR);
+        // Files of cameras no longer in the project must not come back from an older copy.
+        if annotations.exists() {
+            std::fs::remove_dir_all(&annotations)
+                .map_err(|source| Error::Write { path: annotations.clone(), source })?;
+        }
+        self.write_annotations(&annotations, true)?;
         let info = RecoveryInfo {
             saved_at_unix_secs: std::time::SystemTime::now()
                 .duration_since(std::time::UNIX_EPOCH)
@@ -583,6 +664,24 @@ pub struct RecoveryInfo {
 pub struct Recovery {
     pub doc: Document,
     pub info: RecoveryInfo,
+}
+
+/// Folder of the box annotations, in a project folder (and in its recovery copy).
+pub const ANNOTATIONS_DIR: &str = "annotations";
+
+/// Reads `dir/<camera>.json` of every camera of the project that has one.
+fn load_annotations(project: &Project, dir: &Path) -> Result<BTreeMap<String, Annotations>> {
+    let mut out = BTreeMap::new();
+    for cam in &project.spec.cameras {
+        let path = dir.join(format!("{}.json", cam.name));
+        if path.exists() {
+            let a = Annotations::load(&path)?;
+            if !a.frames.is_empty() {
+                out.insert(cam.name.clone(), a);
+            }
+        }
+    }
+    Ok(out)
 }
 
 pub fn recovery_dir(root: &Path) -> PathBuf {
@@ -611,7 +710,10 @@ pub fn load_recovery(root: &Path) -> Result<Option<Recovery>> {
             Default::default()
         },
         corrections: BTreeMap::new(),
+        annotations: BTreeMap::new(),
     };
+    let annotations = load_annotations(&doc.project, &dir.join(ANNOTATIONS_DIR))?;
+    let doc = Document { annotations, ..doc };
     Ok(Some(Recovery { doc, info }))
 }
 

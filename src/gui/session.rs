@@ -121,6 +121,8 @@ pub struct Session {
     pub segment_start: Option<i64>,
     /// Where the swimlanes were last drawn.
     pub lanes_rect: Option<egui::Rect>,
+    /// Box annotation: the selected box, a box drag, the export form.
+    pub annotate: super::views::annotate::AnnotateState,
 }
 
 impl Session {
@@ -162,6 +164,7 @@ impl Session {
             review_candidate: None,
             segment_start: None,
             lanes_rect: None,
+            annotate: Default::default(),
         }
     }
 
@@ -481,6 +484,7 @@ impl Session {
             || matches!(self.refine, RefineStatus::Running)
             || self.run_status.is_running()
             || self.run_loading.is_some()
+            || self.annotate.export == super::views::annotate::ExportStatus::Running
     }
 
     /// The point set edited in a mode.

@@ -22,6 +22,8 @@ pub enum Mode {
     Matches,
     /// Run the engine, open past runs, view trajectories in 3D, review ID switches.
     Tracks,
+    /// Draw bird boxes on sampled frames and export them as a YOLO training set.
+    Annotate,
 }
 
 /// How many recent projects are remembered.
@@ -63,6 +65,8 @@ pub struct State {
     pub voronoi_fill: bool,
     /// Frames of trajectory trail drawn behind the current frame (3D view and camera views).
     pub trail_frames: usize,
+    /// Frames per camera the annotation sampler spreads over the video.
+    pub annotate_sample_per_camera: usize,
 }
 
 impl Default for State {
@@ -86,6 +90,7 @@ impl Default for State {
             voronoi: BTreeMap::new(),
             voronoi_fill: false,
             trail_frames: 60,
+            annotate_sample_per_camera: 40,
         }
     }
 }

@@ -157,6 +157,12 @@ pub enum Job {
         rows: Vec<crate::track::output::TrajectoryRow>,
         corrections: Vec<crate::track::corrections::Correction>,
     },
+    /// Writes the project's saved box annotations as a YOLO training set.
+    ExportDataset {
+        project: Box<Project>,
+        out_dir: PathBuf,
+        options: crate::detect::dataset::ExportOptions,
+    },
 }
 
 /// A run of the engine started from the app.
@@ -292,6 +298,8 @@ pub enum Event {
         key: u64,
         result: Result<Box<MatchOutcome>, String>,
     },
+    /// A training-set export finished.
+    DatasetExported(Result<crate::detect::dataset::ExportSummary, String>),
     /// Something finished that the user should hear about.
     Info(String),
     Error(String),
@@ -691,6 +699,10 @@ fn run_job(job: Job, sink: &EventSink) {
             }
         }
         Job::LoadRun(dir) => sink.send(Event::RunLoaded(text(load_run(&dir)).map(Box::new))),
+        Job::ExportDataset { project, out_dir, options } => {
+            let result = text(crate::detect::dataset::export_dataset(&project, &out_dir, &options));
+            sink.send(Event::DatasetExported(result));
+        }
     }
 }
 

@@ -138,13 +138,21 @@ pub struct CameraViewInput<'a> {
     /// Draw point names (the focused view); they are drawn only once the view is zoomed in
     /// enough for them not to pile up (the selected point's name is always drawn).
     pub labels: bool,
+    /// A layer drawn over the view (box annotation) handles primary-button drags and clicks
+    /// through [`CameraViewOutput::response`]; the view then pans with the other buttons only.
+    pub external_primary: bool,
 }
 
 /// A point drag or a pan in progress.
 #[derive(Debug, Clone, PartialEq)]
 pub enum DragState {
-    Point { name: String, grab_offset_px: Vec2 },
+    Point {
+        name: String,
+        grab_offset_px: Vec2,
+    },
     Pan,
+    /// A primary drag handled by the layer over the view (`external_primary`).
+    External,
 }
 
 /// What the user did in the view.
@@ -162,6 +170,8 @@ pub struct CameraViewOutput {
     pub ui_from_image: RectTransform,
     /// A drag (of a point or a pan) ended this frame.
     pub drag_ended: bool,
+    /// The view's pointer response (for a layer drawn over it).
+    pub response: egui::Response,
 }
 
 const LANDMARK_READONLY: Color32 = Color32::from_rgb(230, 200, 60);
@@ -242,6 +252,7 @@ pub fn camera_view_ui(
         let origin = ui.input(|i| i.pointer.press_origin()).or(response.interact_pointer_pos());
         let primary = response.dragged_by(egui::PointerButton::Primary);
         *drag = match (primary, origin, editable) {
+            (true, _, _) if input.external_primary => Some(DragState::External),
             (true, Some(origin), Some(points)) => match hit_point(points, &t, origin) {
                 Some((name, image)) => {
                     actions.push(CameraViewAction::Select(name.clone()));
@@ -261,6 +272,7 @@ pub fn camera_view_ui(
                     actions.push(CameraViewAction::Move { name, x_px: p.x as f64, y_px: p.y as f64 });
                 }
             }
+            Some(DragState::External) => {}
             Some(DragState::Pan) | None => {
                 transform.pan(rect, size, response.drag_delta());
                 t = transform.ui_from_image(rect, size);
@@ -285,7 +297,7 @@ pub fn camera_view_ui(
             }
         }
     }
-    if response.double_clicked() && input.editing.is_none() {
+    if response.double_clicked() && input.editing.is_none() && !input.external_primary {
         actions.push(CameraViewAction::ToggleFocus);
     }
 
@@ -297,7 +309,7 @@ pub fn camera_view_ui(
             loupe_ui(ui, rect, &t, tex, cursor, loupe, input);
         }
     }
-    CameraViewOutput { actions, hovered: response.hovered(), ui_from_image: t, drag_ended }
+    CameraViewOutput { actions, hovered: response.hovered(), ui_from_image: t, drag_ended, response }
 }
 
 fn paint(ui: &Ui, rect: Rect, t: &RectTransform, input: &CameraViewInput<'_>) {

@@ -2,6 +2,7 @@
 //! document, its own widget state) and returns the actions the user took; the app turns actions
 //! into undoable edits or worker jobs.
 
+pub mod annotate;
 pub mod calibration;
 pub mod camera;
 pub mod landmarks;
