@@ -16,6 +16,8 @@ mod geometry;
 #[cfg(feature = "gui")]
 mod gui;
 #[cfg(feature = "gui")]
+mod gui_annotate;
+#[cfg(feature = "gui")]
 mod gui_matches;
 mod landmarks;
 mod matching;

@@ -374,14 +374,12 @@ pub fn box_layer_ui(
                     actions.push(BoxAction::SetBoxes { select: Some(after.len() - 1), boxes: after });
                 }
             }
-            Some(BoxDrag::Reshape { index, original, preview, .. }) => {
-                if preview != original && index < boxes.len() {
-                    let mut after = boxes.to_vec();
-                    after[index] = preview;
-                    actions.push(BoxAction::SetBoxes { boxes: after, select: Some(index) });
-                }
+            Some(BoxDrag::Reshape { index, original, preview, .. }) if preview != original && index < boxes.len() => {
+                let mut after = boxes.to_vec();
+                after[index] = preview;
+                actions.push(BoxAction::SetBoxes { boxes: after, select: Some(index) });
             }
-            None => {}
+            Some(BoxDrag::Reshape { .. }) | None => {}
         }
     }
     if response.clicked_by(egui::PointerButton::Primary) {
@@ -475,6 +473,8 @@ pub enum AnnotateAction {
     ToggleHelp,
 }
 
+const NO_VIEW: &str = "point at a camera view first (or focus one)";
+
 /// Applies one edit as its own history entry.
 fn apply_alone(s: &mut Session, edit: Edit, now_secs: f64) -> bool {
     s.history.seal();
@@ -508,7 +508,7 @@ pub fn annotate_action(
     let current = target_camera(s).and_then(|c| usize::try_from(s.camera_frame(c)).ok().map(|f| (c, f)));
     let frame_edit = |s: &mut Session, after: Option<Vec<BoxPx>>, done: &str| -> Option<String> {
         let Some((camera, frame)) = current else {
-            return Some("point at a camera view first (or focus one)".into());
+            return Some(NO_VIEW.into());
         };
         let name = s.camera_names()[camera].clone();
         let edit = set_boxes(&s.doc, &name, frame, after);
@@ -520,7 +520,7 @@ pub fn annotate_action(
     };
     match action {
         AnnotateAction::DeleteSelected => {
-            let Some((camera, frame)) = current else { return None };
+            let Some((camera, frame)) = current else { return Some(NO_VIEW.into()) };
             let Some(index) = selected_in(s, camera, frame) else {
                 return Some("click a box to select it first".into());
             };
@@ -531,7 +531,7 @@ pub fn annotate_action(
             frame_edit(s, Some(boxes), "delete")
         }
         AnnotateAction::CopyPrevious => {
-            let (camera, frame) = current?;
+            let Some((camera, frame)) = current else { return Some(NO_VIEW.into()) };
             let name = s.camera_names()[camera].clone();
             let previous = s
                 .doc
@@ -553,7 +553,7 @@ pub fn annotate_action(
             frame_edit(s, None, "clear")
         }
         AnnotateAction::AcceptDetections => {
-            let (camera, frame) = current?;
+            let Some((camera, frame)) = current else { return Some(NO_VIEW.into()) };
             let name = s.camera_names()[camera].clone();
             let Some(table) = s.detections.get(&name) else {
                 return Some(format!("{name} has no detections (run `aviary detect` or import them first)"));
@@ -697,8 +697,9 @@ pub fn annotate_panel_ui(ui: &mut Ui, s: &mut Session, state: &mut State) -> Vec
     ui.heading("Box annotation");
     ui.label(
         RichText::new(
-            "Draw a box around every bird in the frames of the to-do list, or mark a frame as having none; \
-             export them to fine-tune YOLO on your birds.",
+            "Draw a box around every bird in the frames of the to-do list (drag on the image; drag a box or \
+             its handles to move or resize it; right-drag pans, the wheel zooms), or mark a frame as having \
+             none; then export them to fine-tune YOLO on your birds.",
         )
         .weak(),
     );
@@ -795,7 +796,7 @@ pub fn annotate_panel_ui(ui: &mut Ui, s: &mut Session, state: &mut State) -> Vec
     });
     ui.horizontal(|ui| {
         ui.add(egui::DragValue::new(&mut state.annotate_sample_per_camera).range(1..=2000).suffix(" per camera"))
-            .on_hover_text("frames spread evenly over each camera's video (the paper annotated 120–600 in all)");
+            .on_hover_text("frames spread evenly over each camera's video (the paper annotated 120 to 600 in all)");
         if ui.button("< Previous").on_hover_text("previous frame not yet annotated (P)").clicked() {
             actions.push(AnnotateAction::PreviousTodo);
         }
@@ -807,7 +808,7 @@ pub fn annotate_panel_ui(ui: &mut Ui, s: &mut Session, state: &mut State) -> Vec
         for item in &list {
             let name = &names[item.camera];
             let here = current == Some((item.camera, item.camera_frame));
-            let mark = if item.done { "✔" } else { "○" };
+            let mark = if item.done { "[x]" } else { "[  ]" };
             let detail = match frame_boxes(&s.doc, name, item.camera_frame) {
                 None => String::new(),
                 Some(b) if b.is_empty() => "  no birds".into(),
