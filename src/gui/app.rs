@@ -1968,7 +1968,9 @@ impl AviaryApp {
             }
         }
         for (i, action) in box_actions {
-            annotate::box_action(s, i, action, now);
+            if let Some(done) = annotate::box_action(s, i, action, now) {
+                self.status = done;
+            }
         }
         for (i, action) in actions {
             self.view_action(i, action);

@@ -10,7 +10,8 @@
 //! - `runs.rs`: the project's run folders, a loaded run (with its identity corrections applied),
 //!   a run in progress.
 //! - `views/`: camera view, landmark list, calibration, parameters, project, scrubber, runs,
-//!   3D trajectories (`tracks3d.rs`), ID-switch review and swimlanes (`review.rs`), run report.
+//!   3D trajectories (`tracks3d.rs`), ID-switch review and swimlanes (`review.rs`), run report,
+//!   box annotation for fine-tuning a detector (`annotate.rs`).
 
 pub mod app;
 pub mod document;

@@ -483,16 +483,21 @@ fn apply_alone(s: &mut Session, edit: Edit, now_secs: f64) -> bool {
     applied
 }
 
-/// A box-layer action of camera `camera` in its current frame.
-pub fn box_action(s: &mut Session, camera: usize, action: BoxAction, now_secs: f64) {
-    let Ok(frame) = usize::try_from(s.camera_frame(camera)) else { return };
+/// A box-layer action of camera `camera` in its current frame; returns what an edit did.
+pub fn box_action(s: &mut Session, camera: usize, action: BoxAction, now_secs: f64) -> Option<String> {
+    let frame = usize::try_from(s.camera_frame(camera)).ok()?;
     match action {
-        BoxAction::Select(index) => s.annotate.selected = index.map(|i| (camera, frame, i)),
+        BoxAction::Select(index) => {
+            s.annotate.selected = index.map(|i| (camera, frame, i));
+            None
+        }
         BoxAction::SetBoxes { boxes, select } => {
             let name = s.camera_names()[camera].clone();
             let edit = set_boxes(&s.doc, &name, frame, Some(boxes));
+            let label = edit.label();
             apply_alone(s, edit, now_secs);
             s.annotate.selected = select.map(|i| (camera, frame, i));
+            Some(label)
         }
     }
 }
