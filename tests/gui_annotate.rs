@@ -179,6 +179,26 @@ fn boxes_are_drawn_moved_resized_selected_deleted_and_undone_with_the_pointer() 
     assert_eq!(h.state().frame(), 0);
     assert!(!h.state().is_dirty());
 
+    // A right-button drag pans (the image follows the pointer by 10 px) and draws nothing.
+    let before = h.state().view_transform(0).unwrap().center_px;
+    let (a, b) = (ui(&h, 120.0, 100.0), ui(&h, 130.0, 100.0));
+    let button = |pos, pressed| egui::Event::PointerButton {
+        pos,
+        button: egui::PointerButton::Secondary,
+        pressed,
+        modifiers: egui::Modifiers::NONE,
+    };
+    h.hover_at(a);
+    h.event(button(a, true));
+    h.hover_at(a + (b - a) * 0.5);
+    h.hover_at(b);
+    h.event(button(b, false));
+    h.run_steps(2);
+    let after = h.state().view_transform(0).unwrap().center_px;
+    assert_abs_diff_eq!(after.x, before.x - 10.0, epsilon = 0.01);
+    assert_abs_diff_eq!(after.y, before.y, epsilon = 0.01);
+    assert!(h.state().document().unwrap().annotations.is_empty());
+
     // Draw: a drag on empty image makes a box from the press to the release, in image pixels.
     drag_px(&mut h, [100.0, 80.0], [140.0, 120.0]);
     assert_boxes(boxes(h.state(), "A", 0), &[[100.0, 80.0, 140.0, 120.0]]);
