@@ -357,10 +357,12 @@ fn frame_commands_to_do_list_save_recovery_export_and_the_trained_model() {
     // The recovery copy holds the annotations.
     let want: BTreeMap<String, Annotations> = h.state().document().unwrap().annotations.clone();
     assert_eq!(want.len(), 2);
+    // (An earlier autosave may have written an older copy: wait for this one.)
     h.state_mut().autosave_now();
-    wait_until(&mut h, "the recovery copy", |_| load_recovery(root).ok().flatten().is_some());
-    let recovered = load_recovery(root).unwrap().unwrap();
-    assert_eq!(recovered.doc.annotations, want);
+    let holds = |want: &BTreeMap<String, Annotations>| {
+        load_recovery(root).ok().flatten().is_some_and(|r| &r.doc.annotations == want)
+    };
+    wait_until(&mut h, "the recovery copy of the annotations", |_| holds(&want));
 
     // Save writes annotations/<camera>.json; reopening reads them back.
     h.state_mut().save();
@@ -436,6 +438,22 @@ fn frame_commands_to_do_list_save_recovery_export_and_the_trained_model() {
     assert_eq!(detector.onnx.classes, vec![0]);
     h.state_mut().undo();
     assert_eq!(h.state().project().unwrap().spec.detector.kind, DetectorKind::Bgsub);
+
+    // After a crash, reopening offers the autosaved annotations and "Restore" brings them back.
+    h.state_mut().session.as_mut().unwrap().set_frame(9);
+    h.run_steps(2);
+    drag_px(&mut h, [100.0, 80.0], [120.0, 96.0]);
+    h.state_mut().autosave_now();
+    let unsaved = h.state().document().unwrap().annotations.clone();
+    wait_until(&mut h, "the recovery copy of the new box", |_| holds(&unsaved));
+    drop(h);
+    let mut h = open(root, [1200.0, 760.0]);
+    assert!(h.state().recovery.is_some(), "the recovery copy is offered");
+    assert_eq!(h.state().document().unwrap().annotations, want, "the saved state until restored");
+    press(&mut h, "Restore");
+    assert_eq!(h.state().document().unwrap().annotations, unsaved);
+    assert_boxes(boxes(h.state(), "A", 9), &[[100.0, 80.0, 120.0, 96.0]]);
+    assert!(h.state().is_dirty());
 }
 
 #[test]
