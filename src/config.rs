@@ -269,8 +269,9 @@ pub struct TrackingConfig {
     /// them) and updates none of them; 0 turns the check off. Default 2.
     pub shared_box_tracks: u32,
     /// Power spectral density of the white jerk driving the constant-acceleration model, m²/s⁵.
-    /// Default 2000 (σ ≈ 250 m/s³ of jerk per frame at 30 fps): a bird leaving a perch reaches
-    /// 20–30 m/s² within a few frames; 400 loses such take-offs, 8000 only adds noise.
+    /// Default 3000 (σ ≈ 300 m/s³ of jerk per frame at 30 fps): a bird leaving a perch reaches
+    /// 20–30 m/s² within a few frames; 400 loses such take-offs, 8000 only adds noise (with the
+    /// perched mode, 1000 / 2000 / 3000 / 5000 gave IDF1 0.56 / 0.58 / 0.86 / 0.58 at 60 s).
     pub jerk_psd_m2_per_s5: f64,
     /// A second motion mode for perched birds (an interacting-multiple-model filter): the
     /// position holds still up to a small drift, and the mode probabilities move to the
@@ -278,10 +279,11 @@ pub struct TrackingConfig {
     /// constant-acceleration model alone, as the paper. Default on.
     pub perched_mode: bool,
     /// Perched mode: drift of a perched bird's position per frame, per axis, metres. Default
-    /// 0.002.
+    /// 0.003 (60 s synthetic aviary: IDF1 0.86 with 0.002, 0.92 with 0.003).
     pub perched_drift_std_m: f64,
     /// Perched mode: mean time a bird stays perched, seconds (the probability per frame of a
-    /// take-off is frame time ÷ this). Default 2.5.
+    /// take-off is frame time ÷ this). Default 5 (on the synthetic aviary, whose birds perch
+    /// 2.5 s on average, 5 kept more identities than 2.5 or 10: IDF1 0.87 / 0.80 / 0.85 at 60 s).
     pub perched_mean_secs: f64,
     /// Perched mode: mean time a bird keeps moving before it settles, seconds. Default 1.
     pub moving_mean_secs: f64,
@@ -291,10 +293,12 @@ pub struct TrackingConfig {
     pub perched_max_coast_frames: u32,
     /// See `perched_max_coast_frames`. Default 0.8.
     pub perched_coast_probability: f64,
-    /// Standard deviation of a triangulated position, per axis, metres. Default 0.015 (1–2 cm
-    /// with a 5-camera rig at 2–4 m).
+    /// Standard deviation of a triangulated position, per axis, metres. Default 0.025: box centres
+    /// of partly hidden or flapping birds stray 1–3 cm from the body (60 s synthetic aviary, with
+    /// `pixel_std_px` 6: IDF1 0.80 against 0.76 with 0.015).
     pub position_std_m: f64,
-    /// Standard deviation of a single-view observation's pixel, per axis, pixels. Default 4.
+    /// Standard deviation of a single-view observation's pixel, per axis, pixels. Default 6 (a box
+    /// centre's jitter; 3 gave IDF1 0.54, 4 0.75, 6 0.76, 8 0.75 on the 60 s synthetic aviary).
     pub pixel_std_px: f64,
     /// Initial velocity uncertainty of a new track, per axis, m/s. Default 3 (birds fly 2–6 m/s).
     pub initial_velocity_std_m_per_s: f64,
@@ -365,15 +369,15 @@ impl Default for TrackingConfig {
             assignment: AssignmentMethod::Hungarian,
             claim_boxes: true,
             shared_box_tracks: 2,
-            jerk_psd_m2_per_s5: 2000.0,
+            jerk_psd_m2_per_s5: 3000.0,
             perched_mode: true,
-            perched_drift_std_m: 0.002,
-            perched_mean_secs: 2.5,
+            perched_drift_std_m: 0.003,
+            perched_mean_secs: 5.0,
             moving_mean_secs: 1.0,
             perched_max_coast_frames: 90,
             perched_coast_probability: 0.8,
-            position_std_m: 0.015,
-            pixel_std_px: 4.0,
+            position_std_m: 0.025,
+            pixel_std_px: 6.0,
             initial_velocity_std_m_per_s: 3.0,
             initial_acceleration_std_m_per_s2: 10.0,
             gate_chi2_3d: 16.27,

@@ -55,9 +55,10 @@ fn a_run_without_calibration_names_the_cameras() {
 
 /// Track-driven association (tracks claim the boxes their predictions project onto, and only
 /// unexplained boxes start tracks) against the paper's order (tracks take the per-frame
-/// triangulated birds): on the same 20 s scene it must keep identities far better.
+/// triangulated birds), and the perched mode of the filter against the constant-acceleration
+/// model alone: on the same 20 s scene each must keep identities far better.
 #[test]
-fn tracks_claiming_their_boxes_keep_identities_better_than_per_frame_association() {
+fn claiming_boxes_and_the_perched_mode_each_keep_identities_better() {
     let dir = tempdir();
     let project = dir.path().join("scene");
     let cfg = aviary::synth::SynthConfig {
@@ -68,25 +69,30 @@ fn tracks_claiming_their_boxes_keep_identities_better_than_per_frame_association
         ..Default::default()
     };
     aviary::synth::generate(&project, &cfg, &|_| {}).unwrap();
-    let metrics = |claim: bool| {
+    let metrics = |claim: bool, perched: bool| {
         let mut p = aviary::project::Project::open(&project).unwrap();
         p.spec.params.matching.box_centre_association = true;
         p.spec.params.tracking.claim_boxes = claim;
-        let out = dir.path().join(format!("run-{claim}"));
+        p.spec.params.tracking.perched_mode = perched;
+        let out = dir.path().join(format!("run-{claim}-{perched}"));
         aviary::cli::run_cmd::run_opened(p, None, Some(out.clone()), true).unwrap();
         let summary: serde_json::Value =
             serde_json::from_slice(&std::fs::read(RunLayout::new(&out).summary).unwrap()).unwrap();
         let e = &summary["evaluation"];
         (e["identity"]["idf1"].as_f64().unwrap(), e["motmetrics"]["num_switches"].as_f64().unwrap())
     };
-    let (idf1_on, switches_on) = metrics(true);
-    let (idf1_off, switches_off) = metrics(false);
+    let (idf1, switches) = metrics(true, true);
+    let (idf1_no_claim, switches_no_claim) = metrics(false, true);
+    let (idf1_no_perch, switches_no_perch) = metrics(true, false);
     eprintln!(
-        "claiming boxes: IDF1 {idf1_on:.3}, {switches_on} switches; per-frame: IDF1 {idf1_off:.3}, {switches_off}"
+        "default: IDF1 {idf1:.3}, {switches} switches; per-frame association: IDF1 {idf1_no_claim:.3}, \
+         {switches_no_claim}; constant acceleration only: IDF1 {idf1_no_perch:.3}, {switches_no_perch}"
     );
-    // Measured: 0.78 / 29 against 0.41 / 166.
-    assert!(idf1_on > idf1_off + 0.25, "IDF1 {idf1_on} vs {idf1_off}");
-    assert!(switches_on * 3.0 < switches_off, "switches {switches_on} vs {switches_off}");
+    // Measured (release, same scene): 0.92 / 10, against 0.59 / 65 and 0.83 / 30.
+    assert!(idf1 > idf1_no_claim + 0.25, "IDF1 {idf1} vs {idf1_no_claim}");
+    assert!(switches * 3.0 < switches_no_claim, "switches {switches} vs {switches_no_claim}");
+    assert!(idf1 > idf1_no_perch + 0.04, "IDF1 {idf1} vs {idf1_no_perch}");
+    assert!(switches * 2.0 <= switches_no_perch, "switches {switches} vs {switches_no_perch}");
 }
 
 #[test]

@@ -583,7 +583,10 @@ fn live_tracks_stay_bounded_and_single_views_carry_a_track_through_a_long_gap() 
 #[test]
 fn id_switch_candidates_are_written_worst_first_and_cover_real_switches() {
     let scene = make_scene(7, 90.0, 20, DEFAULT_DEGRADATION);
-    let (result, _) = track_and_evaluate(&scene, &TrackingConfig::default());
+    // The constant-acceleration filter alone: with the default perched mode this scene has no
+    // real switch left to look for (the candidates do not depend on the filter).
+    let config = TrackingConfig { perched_mode: false, ..TrackingConfig::default() };
+    let (result, _) = track_and_evaluate(&scene, &config);
     let c = &result.id_switch_candidates;
     assert!(!c.is_empty());
     assert!(c.windows(2).all(|w| w[0].score >= w[1].score), "not sorted worst first");
