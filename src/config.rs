@@ -481,6 +481,10 @@ pub struct OnnxDetectorConfig {
     pub max_detections: usize,
     /// ONNX Runtime intra-op threads; 0 lets the runtime choose (one per core). Default 0.
     pub threads: usize,
+    /// Frames of a camera run through the model as one batch when its batch dimension is
+    /// dynamic (an export with `dynamic=True`); a model with a fixed batch of 1 runs frame by
+    /// frame. The boxes do not depend on it. Default 4.
+    pub batch_frames: usize,
 }
 
 impl Default for OnnxDetectorConfig {
@@ -494,6 +498,7 @@ impl Default for OnnxDetectorConfig {
             classes: vec![14],
             max_detections: 300,
             threads: 0,
+            batch_frames: 4,
         }
     }
 }

@@ -376,6 +376,45 @@ fn bgsub_precision_and_recall_on_the_synthetic_aviary() {
 // ---------------------------------------------------------------------------------------------
 // The per-frame cache and the command
 
+/// A model with a dynamic batch dimension runs several frames at once and gives each frame the
+/// boxes it gets alone; `detect_camera` hands a camera's frames over in batches (the last one
+/// partial), after the frames the cache already holds.
+#[test]
+fn onnx_batches_of_frames_give_each_frame_its_own_boxes() {
+    let config = OnnxDetectorConfig { batch_frames: 4, ..bird_config() };
+    let mut batched = OnnxDetector::new(&onnx_model("yolov5_batch.onnx"), &config).unwrap();
+    let mut single = OnnxDetector::new(&onnx_model("yolov5_like.onnx"), &config).unwrap();
+    assert!(batched.batches() && !single.batches());
+    assert_eq!((batched.batch_size(), single.batch_size()), (4, 1));
+    let frames: Vec<Mat> = [255.0, 0.0, 128.0, 200.0, 30.0].iter().map(|&v| filled(128, 64, v)).collect();
+    let together = batched.detect_batch(&frames).unwrap();
+    assert_eq!(together.len(), 5);
+    for (frame, boxes) in frames.iter().zip(&together) {
+        assert_eq!(boxes_of(boxes), boxes_of(&single.detect(frame).unwrap()));
+    }
+    // Each frame got its own output: the white frame's mean-scored box is kept, the black's not.
+    assert_eq!(together[0].len(), together[1].len() + 1);
+    assert_eq!(single.detect_batch(&frames).unwrap(), together);
+
+    let project = aviary::project::Project::open(synth_video_project()).unwrap();
+    let mut source = aviary::video::open_camera(&project, &project.spec.cameras[0]).unwrap();
+    let dir = crate::common::tempdir();
+    let opts = DetectOptions::default();
+    let mut one_by_one =
+        OnnxDetector::new(&onnx_model("yolov5_batch.onnx"), &OnnxDetectorConfig { batch_frames: 1, ..config.clone() })
+            .unwrap();
+    let (a, b) = (dir.path().join("a.csv"), dir.path().join("b.csv"));
+    let alone = detect_camera("c", &a, &mut one_by_one, source.as_mut(), 0..6, opts, &mut |_, _| {}).unwrap();
+    detect_camera("c", &b, &mut batched, source.as_mut(), 0..3, opts, &mut |_, _| {}).unwrap();
+    let mut progress = Vec::new();
+    let in_batches =
+        detect_camera("c", &b, &mut batched, source.as_mut(), 0..6, opts, &mut |done, _| progress.push(done)).unwrap();
+    assert_eq!((in_batches.summary.frames_detected, in_batches.summary.frames_cached), (3, 3));
+    assert_eq!(progress, vec![1, 2, 3, 4, 5, 6]);
+    assert_eq!(in_batches.table, alone.table);
+    assert_eq!(DetectionTable::load(&b).unwrap(), alone.table);
+}
+
 #[test]
 fn detection_runs_are_cached_per_frame_and_another_detector_starts_afresh() {
     let root = synth_video_project();

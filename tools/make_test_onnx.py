@@ -8,6 +8,8 @@ check decoding, thresholds, NMS, the letterbox padding (114) and the 1/255 scali
 - yolov5_like.onnx  `output0` [1, 10, 8]: rows cx, cy, w, h, objectness, 3 class scores
 - yolov8_like.onnx  `output0` [1, 7, 10]: the same boxes as columns, 4 + 3 class scores, no objectness
 - bad_output.onnx   `output0` [1, 10]: not a detection layout (the loader must refuse it)
+- yolov5_batch.onnx `images` [batch, 3, 64, 64] → `output0` [batch, 10, 8]: yolov5_like with a
+  dynamic batch, each image's row-4 score the mean of that image (tests batched inference)
 
 Boxes are in the 64×64 network input. Row 4's class-1 score (YOLOv5: its objectness, class 1
 being 1) is mean(images). Usage: python3 tools/make_test_onnx.py [OUT_DIR]; needs the `onnx`
@@ -51,6 +53,27 @@ def model(output_shape, constant, mask, name):
     return m
 
 
+def batch_model(constant, mask):
+    images = helper.make_tensor_value_info("images", TensorProto.FLOAT, ["batch", 3, 64, 64])
+    out = helper.make_tensor_value_info("output0", TensorProto.FLOAT, ["batch", 10, 8])
+    nodes = [
+        helper.make_node("ReduceMean", ["images"], ["mean4"], axes=[1, 2, 3], keepdims=1),
+        helper.make_node("Reshape", ["mean4", "shape"], ["mean"]),
+        helper.make_node("Mul", ["mask", "mean"], ["scaled"]),
+        helper.make_node("Add", ["constant", "scaled"], ["output0"]),
+    ]
+    inits = [
+        numpy_helper.from_array(constant.astype(np.float32), "constant"),
+        numpy_helper.from_array(mask.astype(np.float32), "mask"),
+        numpy_helper.from_array(np.array([-1, 1, 1], dtype=np.int64), "shape"),
+    ]
+    graph = helper.make_graph(nodes, "yolov5_batch", [images], [out], inits)
+    m = helper.make_model(graph, opset_imports=[helper.make_opsetid("", 13)], producer_name="aviary-tools")
+    m.ir_version = 8
+    onnx.checker.check_model(m)
+    return m
+
+
 def main():
     out_dir = sys.argv[1] if len(sys.argv) > 1 else os.path.join(os.path.dirname(__file__), "..", "tests", "data", "onnx")
     os.makedirs(out_dir, exist_ok=True)
@@ -66,6 +89,8 @@ def main():
     v8_mask = np.zeros_like(v8)
     v8_mask[0, 4 + 1, MEAN_ROW] = 1.0  # class-1 score = mean
     onnx.save(model([1, 7, 10], v8, v8_mask, "yolov8_like"), os.path.join(out_dir, "yolov8_like.onnx"))
+
+    onnx.save(batch_model(v5, v5_mask), os.path.join(out_dir, "yolov5_batch.onnx"))
 
     bad = np.zeros((1, 10), dtype=np.float32)
     onnx.save(model([1, 10], bad, bad.copy(), "bad_output"), os.path.join(out_dir, "bad_output.onnx"))

@@ -78,7 +78,7 @@ pub fn resolve_layout(dims: &[i64], wanted: OnnxLayout) -> std::result::Result<O
             "output shape {dims:?} is not a supported detection layout (YOLOv5 [1, N, 5+C] or YOLOv8/YOLO11 [1, 4+C, N])"
         )
     };
-    if dims.len() != 3 || !(dims[0] == 1 || dims[0] == -1) {
+    if dims.len() != 3 || !(dims[0] >= 1 || dims[0] == -1) {
         return Err(unsupported());
     }
     let (a, b) = (dims[1], dims[2]);
@@ -186,6 +186,8 @@ pub struct OnnxDetector {
     net_height_px: i32,
     /// Known from the model's declared shape, or found on the first run.
     layout: Option<ResolvedLayout>,
+    /// The model's batch dimension is dynamic: several frames run as one batch.
+    dynamic_batch: bool,
     fingerprint: String,
 }
 
@@ -214,9 +216,12 @@ impl OnnxDetector {
         if input.dtype().tensor_type() != Some(TensorElementType::Float32) {
             return Err(bad(format!("input '{}' must be float32 (export without --half)", input.name())));
         }
-        if in_dims.len() != 4 || !(in_dims[1] == 3 || in_dims[1] == -1) {
-            return Err(bad(format!("input shape {in_dims:?} is not an image batch [1, 3, H, W]")));
+        if in_dims.len() != 4 || !(in_dims[0] == 1 || in_dims[0] == -1) || !(in_dims[1] == 3 || in_dims[1] == -1) {
+            return Err(bad(format!(
+                "input shape {in_dims:?} is not an image batch [1, 3, H, W] or [batch, 3, H, W] (dynamic batch)"
+            )));
         }
+        let dynamic_batch = in_dims[0] == -1;
         let side = |d: i64| if d > 0 { d as i32 } else { config.input_size_px.max(32) as i32 };
         let (net_h, net_w) = (side(in_dims[2]), side(in_dims[3]));
         let out = &session.outputs()[0];
@@ -229,8 +234,13 @@ impl OnnxDetector {
             model.display(),
             bytes.len(),
             meta.and_then(|m| m.modified().ok()),
-            serde_json::to_string(&OnnxDetectorConfig { model: String::new(), threads: 0, ..config.clone() })
-                .unwrap_or_default()
+            serde_json::to_string(&OnnxDetectorConfig {
+                model: String::new(),
+                threads: 0,
+                batch_frames: 0,
+                ..config.clone()
+            })
+            .unwrap_or_default()
         );
         Ok(Self {
             input_name: input.name().to_string(),
@@ -240,8 +250,14 @@ impl OnnxDetector {
             net_width_px: net_w,
             net_height_px: net_h,
             layout,
+            dynamic_batch,
             fingerprint,
         })
+    }
+
+    /// Whether the model takes several frames in one run (a dynamic batch dimension).
+    pub fn batches(&self) -> bool {
+        self.dynamic_batch
     }
 
     /// The network input size, pixels (width, height).
@@ -292,6 +308,69 @@ impl OnnxDetector {
         }
         Ok(data)
     }
+    /// Runs `images` (8-bit BGR) as one batch; the boxes of each, in its own pixels.
+    fn run_batch(&mut self, images: &[Mat]) -> Result<Vec<Vec<Detection>>> {
+        if images.is_empty() {
+            return Ok(Vec::new());
+        }
+        let mut boxes = Vec::with_capacity(images.len());
+        let mut data = Vec::new();
+        for image in images {
+            if image.typ() != opencv::core::CV_8UC3 || image.cols() < 1 || image.rows() < 1 {
+                return Err(Error::Usage("the ONNX detector needs a non-empty 8-bit BGR frame".into()));
+            }
+            let lb = Letterbox::new(image.cols(), image.rows(), self.net_width_px, self.net_height_px);
+            data.extend(self.preprocess(image, &lb)?);
+            boxes.push((lb, image.cols(), image.rows()));
+        }
+        let batch = images.len();
+        let bad = |m: String| Error::invalid(&self.model, "ONNX model", m);
+        let tensor = Tensor::from_array(([batch, 3, self.net_height_px as usize, self.net_width_px as usize], data))
+            .map_err(|e| bad(format!("cannot build the input tensor: {e}")))?;
+        let name = self.input_name.clone();
+        let outputs =
+            self.session.run(ort::inputs![name => tensor]).map_err(|e| bad(format!("inference failed: {e}")))?;
+        let (shape, raw) =
+            outputs[0].try_extract_tensor::<f32>().map_err(|e| bad(format!("output is not a float32 tensor: {e}")))?;
+        let dims: Vec<i64> = shape.to_vec();
+        let layout = match resolve_layout(&dims, self.config.layout).map_err(bad)? {
+            Some(l) => l,
+            None => return Err(bad(format!("output shape {dims:?} has a dynamic size after running"))),
+        };
+        if dims[0] != batch as i64 {
+            return Err(bad(format!("output shape {dims:?} does not hold a batch of {batch}")));
+        }
+        if let Some(expected) = self.layout {
+            if expected != layout {
+                return Err(bad(format!("output shape {dims:?} differs from the declared layout {expected:?}")));
+            }
+        }
+        let n = match layout {
+            ResolvedLayout::Yolov5 { .. } => dims[1] as usize,
+            ResolvedLayout::Yolov8 { .. } => dims[2] as usize,
+        };
+        let per_image = (dims[1] * dims[2]) as usize;
+        Ok(boxes
+            .into_iter()
+            .enumerate()
+            .map(|(i, (lb, w, h))| {
+                let kept = decode(&raw[i * per_image..(i + 1) * per_image], layout, n, &self.config);
+                let (fw, fh) = (w as f64, h as f64);
+                let unmap_x = |x: f64| ((x - lb.pad_left_px) / lb.scale).clamp(0.0, fw);
+                let unmap_y = |y: f64| ((y - lb.pad_top_px) / lb.scale).clamp(0.0, fh);
+                kept.into_iter()
+                    .map(|c| Detection {
+                        xmin: unmap_x(c.b[0]),
+                        ymin: unmap_y(c.b[1]),
+                        xmax: unmap_x(c.b[2]),
+                        ymax: unmap_y(c.b[3]),
+                        confidence: c.score,
+                    })
+                    .filter(|d| d.xmax > d.xmin && d.ymax > d.ymin)
+                    .collect()
+            })
+            .collect())
+    }
 }
 
 impl Detector for OnnxDetector {
@@ -304,48 +383,24 @@ impl Detector for OnnxDetector {
     }
 
     fn detect(&mut self, image: &Mat) -> Result<Vec<Detection>> {
-        if image.typ() != opencv::core::CV_8UC3 || image.cols() < 1 || image.rows() < 1 {
-            return Err(Error::Usage("the ONNX detector needs a non-empty 8-bit BGR frame".into()));
+        Ok(self.run_batch(std::slice::from_ref(image))?.pop().unwrap_or_default())
+    }
+
+    fn batch_size(&self) -> usize {
+        if self.dynamic_batch {
+            self.config.batch_frames.max(1)
+        } else {
+            1
         }
-        let (w, h) = (image.cols(), image.rows());
-        let lb = Letterbox::new(w, h, self.net_width_px, self.net_height_px);
-        let data = self.preprocess(image, &lb)?;
-        let bad = |m: String| Error::invalid(&self.model, "ONNX model", m);
-        let tensor = Tensor::from_array(([1usize, 3, self.net_height_px as usize, self.net_width_px as usize], data))
-            .map_err(|e| bad(format!("cannot build the input tensor: {e}")))?;
-        let name = self.input_name.clone();
-        let outputs =
-            self.session.run(ort::inputs![name => tensor]).map_err(|e| bad(format!("inference failed: {e}")))?;
-        let (shape, raw) =
-            outputs[0].try_extract_tensor::<f32>().map_err(|e| bad(format!("output is not a float32 tensor: {e}")))?;
-        let dims: Vec<i64> = shape.to_vec();
-        let layout = match resolve_layout(&dims, self.config.layout).map_err(bad)? {
-            Some(l) => l,
-            None => return Err(bad(format!("output shape {dims:?} has a dynamic size after running"))),
-        };
-        if let Some(expected) = self.layout {
-            if expected != layout {
-                return Err(bad(format!("output shape {dims:?} differs from the declared layout {expected:?}")));
-            }
+    }
+
+    /// With a dynamic batch dimension the frames run as one batch `[B, 3, H, W]`; otherwise
+    /// one by one.
+    fn detect_batch(&mut self, images: &[Mat]) -> Result<Vec<Vec<Detection>>> {
+        if self.dynamic_batch {
+            self.run_batch(images)
+        } else {
+            images.iter().map(|image| self.run_batch(std::slice::from_ref(image)).map(|mut v| v.remove(0))).collect()
         }
-        let n = match layout {
-            ResolvedLayout::Yolov5 { .. } => dims[1] as usize,
-            ResolvedLayout::Yolov8 { .. } => dims[2] as usize,
-        };
-        let kept = decode(raw, layout, n, &self.config);
-        let (fw, fh) = (w as f64, h as f64);
-        let unmap_x = |x: f64| ((x - lb.pad_left_px) / lb.scale).clamp(0.0, fw);
-        let unmap_y = |y: f64| ((y - lb.pad_top_px) / lb.scale).clamp(0.0, fh);
-        Ok(kept
-            .into_iter()
-            .map(|c| Detection {
-                xmin: unmap_x(c.b[0]),
-                ymin: unmap_y(c.b[1]),
-                xmax: unmap_x(c.b[2]),
-                ymax: unmap_y(c.b[3]),
-                confidence: c.score,
-            })
-            .filter(|d| d.xmax > d.xmin && d.ymax > d.ymin)
-            .collect())
     }
 }

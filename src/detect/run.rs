@@ -22,6 +22,15 @@ pub trait Detector: Send {
     fn fingerprint(&self) -> String;
     /// The boxes of one frame, pixels of that frame.
     fn detect(&mut self, image: &Mat) -> Result<Vec<Detection>>;
+    /// The boxes of several frames of one camera, in order (a model with a dynamic batch runs
+    /// them at once; by default one by one).
+    fn detect_batch(&mut self, images: &[Mat]) -> Result<Vec<Vec<Detection>>> {
+        images.iter().map(|image| self.detect(image)).collect()
+    }
+    /// How many frames [`detect_camera`] hands to [`Detector::detect_batch`] at once. Default 1.
+    fn batch_size(&self) -> usize {
+        1
+    }
 }
 
 /// Which frames of a detection CSV a detector produced.
@@ -144,16 +153,40 @@ pub fn detect_camera(
     let total = frames.len();
     let (mut detected, mut cached) = (0usize, 0usize);
     let (mut decode_secs, mut detect_secs) = (0.0, 0.0);
-    for (done, f) in frames.clone().enumerate() {
+    // Frames to detect wait here until a batch is full (or the range ends).
+    let batch = detector.batch_size().max(1);
+    let mut pending: Vec<(usize, Mat)> = Vec::with_capacity(batch);
+    let mut done = 0usize;
+    let last = frames.end.saturating_sub(1);
+    for f in frames.clone() {
         if !force && cache.contains(f) {
             cached += 1;
+            done += 1;
+            progress(done, total);
         } else {
             let t0 = Instant::now();
-            let image = source.read(f)?;
-            let t1 = Instant::now();
-            let boxes = detector.detect(&image)?;
-            decode_secs += (t1 - t0).as_secs_f64();
-            detect_secs += t1.elapsed().as_secs_f64();
+            pending.push((f, source.read(f)?));
+            decode_secs += t0.elapsed().as_secs_f64();
+        }
+        if pending.len() < batch && f != last {
+            continue;
+        }
+        if pending.is_empty() {
+            continue;
+        }
+        let t1 = Instant::now();
+        let (batch_frames, images): (Vec<usize>, Vec<Mat>) = pending.drain(..).unzip();
+        let results = detector.detect_batch(&images)?;
+        detect_secs += t1.elapsed().as_secs_f64();
+        if results.len() != batch_frames.len() {
+            return Err(Error::Usage(format!(
+                "detector {} returned {} results for {} frames",
+                detector.name(),
+                results.len(),
+                batch_frames.len()
+            )));
+        }
+        for (f, boxes) in batch_frames.into_iter().zip(results) {
             if boxes.is_empty() {
                 table.frames.remove(&f);
             } else {
@@ -165,8 +198,9 @@ pub fn detect_camera(
                 table.save(csv)?;
                 cache.save(csv)?;
             }
+            done += 1;
+            progress(done, total);
         }
-        progress(done + 1, total);
     }
     if write && (detected > 0 || replaced_previous || !csv.exists()) {
         table.save(csv)?;
