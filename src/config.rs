@@ -24,7 +24,7 @@ impl EngineConfig {
         let m = &self.matching;
         let t = &self.triangulation;
         let c = &self.calibration;
-        let ranges: [(&str, f64, f64, f64); 14] = [
+        let ranges: [(&str, f64, f64, f64); 15] = [
             ("features.canny_low", f.canny_low, 0.0, f64::MAX),
             ("features.canny_high", f.canny_high, 0.0, f64::MAX),
             ("features.crop_padding_px", f.crop_padding_px as f64, 0.0, 10_000.0),
@@ -32,6 +32,7 @@ impl EngineConfig {
             ("features.sift_edge_threshold", f.sift_edge_threshold, 0.0, f64::MAX),
             ("features.sift_octave_layers", f.sift_octave_layers as f64, 1.0, 100.0),
             ("features.sift_sigma", f.sift_sigma, 1e-6, f64::MAX),
+            ("features.sift_full_resolution_max_px", f.sift_full_resolution_max_px as f64, 0.0, 100_000.0),
             ("matching.ratio", m.ratio, 1e-9, 1.0),
             ("matching.max_sampson_px", m.max_sampson_px, 1e-9, f64::MAX),
             ("matching.centre_max_sampson_px", m.centre_max_sampson_px, 1e-9, f64::MAX),
@@ -155,6 +156,14 @@ pub struct FeatureConfig {
     pub sift_octave_layers: i32,
     /// SIFT Gaussian sigma of octave 0 (OpenCV default 1.6).
     pub sift_sigma: f64,
+    /// Crops (box + padding) whose shorter side is longer than this, pixels, go to SIFT at half
+    /// resolution. OpenCV's SIFT always doubles its input (first octave −1) to find keypoints
+    /// smaller than a pixel's scale; on a large box that costs 4× the pixels for the finest
+    /// keypoints (size ≲ 4 px) only, while birds of 10–80 px give crops up to ≈ 112 px and stay at
+    /// full resolution. 0 = every crop at full resolution (the paper's way; default: on encl4's
+    /// large GoPro3 box, 160 cuts SIFT from 22 to 8 ms per camera-frame but also the pair's
+    /// putative matches from 26 to 10 over 30 frames, see README "Benchmarks").
+    pub sift_full_resolution_max_px: i32,
 }
 
 impl Default for FeatureConfig {
@@ -169,6 +178,7 @@ impl Default for FeatureConfig {
             sift_edge_threshold: 10.0,
             sift_octave_layers: 3,
             sift_sigma: 1.6,
+            sift_full_resolution_max_px: 0,
         }
     }
 }

@@ -196,3 +196,128 @@ fn the_benchmark_report_adds_up() {
     let err = aviary::bench::run(project, &bad).unwrap_err().to_string();
     assert!(err.contains("GoPro9") && err.contains("GoPro3"), "{err}");
 }
+
+/// The matcher's result from one distance matrix equals OpenCV's `BFMatcher` run both ways (the
+/// earlier implementation), ties included: view B repeats some of view A's descriptors exactly.
+#[test]
+fn one_distance_matrix_matches_exactly_as_bfmatcher_both_ways() {
+    use aviary::matching::knn::{match_descriptors, RawMatch};
+    use opencv::core::{DMatch, NORM_L2};
+    use opencv::features2d::BFMatcher;
+    let img = real_frame();
+    let mut ex = FeatureExtractor::new(&FeatureConfig::default()).unwrap();
+    let a = ex.extract(&img, &boxes(3, 20)).unwrap().descriptors;
+    let other = ex.extract(&img, &boxes(4, 20)).unwrap().descriptors;
+    let mut rows = Vector::<Mat>::new();
+    rows.push(other);
+    rows.push(a.row_range(&opencv::core::Range::new(0, 25).unwrap()).unwrap().try_clone().unwrap());
+    rows.push(a.row_range(&opencv::core::Range::new(0, 5).unwrap()).unwrap().try_clone().unwrap());
+    let mut b = Mat::default();
+    opencv::core::vconcat(&rows, &mut b).unwrap();
+    assert!(a.rows() > 200 && b.rows() > 200, "{} {}", a.rows(), b.rows());
+    let best_two = |q: &Mat, t: &Mat| -> Vec<Option<(usize, f64, f64)>> {
+        let m = BFMatcher::new(NORM_L2, false).unwrap();
+        let mut knn = Vector::<Vector<DMatch>>::new();
+        m.knn_train_match_def(q, t, &mut knn, 2).unwrap();
+        let mut out = vec![None; q.rows() as usize];
+        for k in knn.iter().filter(|k| !k.is_empty()) {
+            let f = k.get(0).unwrap();
+            let s = if k.len() > 1 { k.get(1).unwrap().distance as f64 } else { f64::INFINITY };
+            out[f.query_idx as usize] = Some((f.train_idx as usize, f.distance as f64, s));
+        }
+        out
+    };
+    for (ratio, cross) in [(0.8, true), (0.8, false), (0.95, true)] {
+        let fwd = best_two(&a, &b);
+        let back = best_two(&b, &a);
+        let mut reference = Vec::new();
+        for (ia, m) in fwd.iter().enumerate() {
+            let Some((ib, d1, d2)) = *m else { continue };
+            let r = if d2.is_finite() && d2 > 0.0 { d1 / d2 } else { 1.0 };
+            if !(if d2.is_finite() { r < ratio } else { cross }) {
+                continue;
+            }
+            if cross && back[ib].map(|x| x.0) != Some(ia) {
+                continue;
+            }
+            reference.push(RawMatch { a: ia, b: ib, distance: d1, ratio: r });
+        }
+        let ours = match_descriptors(&a, &b, ratio, cross).unwrap();
+        assert!(reference.len() > 20, "{} reference matches", reference.len());
+        assert_eq!(ours, reference, "ratio {ratio} cross-check {cross}");
+    }
+    // A single candidate: no ratio, kept only under cross-check.
+    let one = b.row(0).unwrap().try_clone().unwrap();
+    assert_eq!(match_descriptors(&one, &one, 0.8, true).unwrap().len(), 1);
+    assert!(match_descriptors(&one, &one, 0.8, false).unwrap().is_empty());
+}
+
+/// Large crops given to SIFT at half resolution (`sift_full_resolution_max_px`): keypoints map
+/// back onto full-resolution keypoints of the same scale, stay inside their boxes, and a warped
+/// copy of the frame is still matched box to box by the known homography.
+#[test]
+fn large_crops_at_half_resolution_keep_coarse_keypoints_and_matches() {
+    use aviary::matching::{MatchFate, PairContext};
+    let img = real_frame();
+    let h = [[0.97, 0.04, 25.0], [-0.03, 1.01, 12.0], [1.5e-5, -1.0e-5, 1.0]];
+    let hm = Mat::from_slice_2d(&h).unwrap();
+    let mut warped = Mat::default();
+    opencv::imgproc::warp_perspective_def(&img, &mut warped, &hm, img.size().unwrap()).unwrap();
+    let map = |x: f64, y: f64| {
+        let w = h[2][0] * x + h[2][1] * y + h[2][2];
+        ((h[0][0] * x + h[0][1] * y + h[0][2]) / w, (h[1][0] * x + h[1][1] * y + h[1][2]) / w)
+    };
+    // Six 200 × 200 boxes (crops 232 px: over the 160 px limit) and their images.
+    let boxes_a: Vec<Detection> = (0..6)
+        .map(|i| {
+            let (x, y) = (120.0 + 280.0 * i as f64, 200.0 + 300.0 * (i % 2) as f64);
+            Detection { xmin: x, ymin: y, xmax: x + 200.0, ymax: y + 200.0, confidence: 0.9 }
+        })
+        .collect();
+    let boxes_b: Vec<Detection> = boxes_a
+        .iter()
+        .map(|a| {
+            let c = [map(a.xmin, a.ymin), map(a.xmax, a.ymin), map(a.xmin, a.ymax), map(a.xmax, a.ymax)];
+            Detection {
+                xmin: c.iter().map(|p| p.0).fold(f64::INFINITY, f64::min),
+                ymin: c.iter().map(|p| p.1).fold(f64::INFINITY, f64::min),
+                xmax: c.iter().map(|p| p.0).fold(f64::NEG_INFINITY, f64::max),
+                ymax: c.iter().map(|p| p.1).fold(f64::NEG_INFINITY, f64::max),
+                confidence: 0.9,
+            }
+        })
+        .collect();
+    let full_cfg = FeatureConfig::default();
+    assert_eq!(full_cfg.sift_full_resolution_max_px, 0, "full resolution is the default");
+    let half_cfg = FeatureConfig { sift_full_resolution_max_px: 160, ..FeatureConfig::default() };
+    let full = FeatureExtractor::new(&full_cfg).unwrap().extract(&img, &boxes_a).unwrap();
+    let mut half_ex = FeatureExtractor::new(&half_cfg).unwrap();
+    let half = half_ex.extract(&img, &boxes_a).unwrap();
+    assert!(half.keypoints.len() > 50, "{} half-resolution keypoints", half.keypoints.len());
+    assert!(half.keypoints.len() < full.keypoints.len(), "the finest scales are not sought");
+    let mut mapped = 0;
+    for k in &half.keypoints {
+        let b = boxes_a[k.box_index];
+        assert!(k.x_px >= b.xmin - 2.0 && k.x_px <= b.xmax + 2.0 && k.y_px >= b.ymin - 2.0 && k.y_px <= b.ymax + 2.0);
+        let near = full.keypoints.iter().any(|f| {
+            (f.x_px - k.x_px).hypot(f.y_px - k.y_px) <= 0.1 * k.size_px.max(10.0)
+                && (f.size_px / k.size_px - 1.0).abs() < 0.25
+        });
+        mapped += usize::from(near);
+    }
+    let mapped_share = mapped as f64 / half.keypoints.len() as f64;
+    eprintln!("full {} half {} mapped {mapped_share:.3}", full.keypoints.len(), half.keypoints.len());
+    assert!(mapped_share >= 0.6, "only {mapped_share:.3} of half-resolution keypoints have a full-resolution twin");
+    // Matching the warped copy: correct box pairs by the homography.
+    let half_b = half_ex.extract(&warped, &boxes_b).unwrap();
+    let config = aviary::config::MatchingConfig { landmark_rule: false, epipolar_rule: false, ..Default::default() };
+    let ctx = PairContext::new(0, 1, &[], &[], (1920, 1080), (1920, 1080), None, &config).unwrap();
+    let pm = ctx.match_frame(&half, &half_b, &boxes_a, &boxes_b, &config).unwrap();
+    let kept: Vec<_> = pm.matches.iter().filter(|m| m.fate == MatchFate::Kept).collect();
+    let correct = kept.iter().filter(|m| m.box_a == m.box_b).count();
+    eprintln!("kept {} correct {correct} correspondences {:?}", kept.len(), pm.correspondences);
+    assert!(kept.len() >= 30, "{} kept matches", kept.len());
+    assert!(correct as f64 >= 0.95 * kept.len() as f64, "{correct} of {} kept matches correct", kept.len());
+    assert!(pm.correspondences.iter().filter(|c| c.box_a == c.box_b).count() >= 5, "{:?}", pm.correspondences);
+    assert!(pm.correspondences.iter().all(|c| c.box_a == c.box_b), "{:?}", pm.correspondences);
+}

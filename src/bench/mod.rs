@@ -221,6 +221,9 @@ pub struct BenchReport {
     pub full_over_decode_cpu: f64,
     pub peak_rss_mib: Option<f64>,
     pub rss_curve: Vec<RssSample>,
+    /// The full run's matching statistics (keypoints, matches, rejections and — with ground truth
+    /// — precision and recall): what a speed-up must leave unchanged.
+    pub matching: crate::matching::RunMatchStats,
     pub warnings: Vec<String>,
 }
 
@@ -321,6 +324,7 @@ pub fn run(mut project: Project, options: &BenchOptions) -> Result<BenchReport> 
 
     // (c) the full pipeline as `aviary run` drives it.
     let mut rss_curve = Vec::new();
+    let matching;
     let full = {
         let mut reader = Frames::open(&project, options.reader, range.clone())?;
         let mut tracker = match &cameras {
@@ -346,7 +350,7 @@ pub fn run(mut project: Project, options: &BenchOptions) -> Result<BenchReport> 
         if let Some(t) = tracker {
             std::hint::black_box(t.finish());
         }
-        std::hint::black_box(stats.finish(&pipeline));
+        matching = stats.finish(&pipeline);
         PhaseTiming::new(t0.elapsed().as_secs_f64(), process_cpu_secs() - c0, range.len(), n_cams)
     };
 
@@ -386,6 +390,7 @@ pub fn run(mut project: Project, options: &BenchOptions) -> Result<BenchReport> 
         full_over_decode_cpu: ratio(full.cpu_secs, decode_only.cpu_secs),
         peak_rss_mib: peak_rss_mib(),
         rss_curve,
+        matching,
         warnings,
     })
 }

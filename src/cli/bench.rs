@@ -165,6 +165,22 @@ fn print_pipeline(r: &BenchReport) {
         r.full.cpu_ms_per_frame,
         r.peak_rss_mib.map(|m| format!("{m:.0} MiB")).unwrap_or_else(|| "n/a".into())
     );
+    let m = &r.matching;
+    let kps: Vec<String> = m.keypoints.iter().map(|(c, k)| format!("{c} {:.1}", k.mean)).collect();
+    let a = &m.all_pairs;
+    let opt = |v: Option<f64>| v.map(|x| format!("{x:.4}")).unwrap_or_else(|| "n/a".into());
+    println!("keypoints per camera-frame: {}", kps.join(" · "));
+    println!(
+        "matches (all pairs): {} putative, {} kept, {} box correspondences · initial precision {} · precision {} · recall {} · box precision {} · bird precision {}",
+        a.counts.initial,
+        a.counts.kept,
+        a.counts.box_correspondences,
+        opt(a.initial_precision),
+        opt(a.precision),
+        opt(a.recall),
+        opt(a.box_precision),
+        opt(m.birds.precision())
+    );
     if !r.rss_curve.is_empty() {
         let curve: Vec<String> = r.rss_curve.iter().map(|p| format!("{}:{:.0}", p.frame, p.rss_mib)).collect();
         println!("RSS MiB by frame: {}", curve.join(" "));

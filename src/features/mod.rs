@@ -131,9 +131,27 @@ impl FeatureExtractor {
                 SiftInput::GreyUnderMask => crop,
                 SiftInput::MaskImage => crop_mask.clone(),
             };
+            // OpenCV's SIFT doubles its input first; a large crop is given at half resolution,
+            // so that SIFT's first octave is the crop's own resolution (see the config field).
+            let limit = self.config.sift_full_resolution_max_px;
+            let halve = limit > 0 && image.rows().min(image.cols()) > limit;
+            let (image, sift_mask, sx, sy) = if halve {
+                let size = core::Size::new(image.cols() / 2, image.rows() / 2);
+                let mut small = Mat::default();
+                imgproc::resize(&image, &mut small, size, 0.0, 0.0, imgproc::INTER_AREA)?;
+                let mut small_mask = Mat::default();
+                imgproc::resize(&crop_mask, &mut small_mask, size, 0.0, 0.0, imgproc::INTER_AREA)?;
+                let mut bin = Mat::default();
+                imgproc::threshold(&small_mask, &mut bin, 127.0, 255.0, imgproc::THRESH_BINARY)?;
+                let sx = crop_mask.cols() as f64 / size.width as f64;
+                let sy = crop_mask.rows() as f64 / size.height as f64;
+                (small, bin, sx, sy)
+            } else {
+                (image, crop_mask, 1.0, 1.0)
+            };
             let mut kps = Vector::<KeyPoint>::new();
             let mut desc = Mat::default();
-            self.sift.detect_and_compute(&image, &crop_mask, &mut kps, &mut desc, false)?;
+            self.sift.detect_and_compute(&image, &sift_mask, &mut kps, &mut desc, false)?;
             if kps.is_empty() {
                 if let Some(t) = times.as_deref_mut() {
                     t.sift_secs += lap.take();
@@ -148,10 +166,11 @@ impl FeatureExtractor {
             }
             for i in order {
                 let kp = &kps[i];
+                // Pixel centres: half-resolution pixel i covers crop pixels sx·i … sx·(i+1).
                 keypoints.push(Keypoint {
-                    x_px: kp.pt().x as f64 + crop_rect.x as f64,
-                    y_px: kp.pt().y as f64 + crop_rect.y as f64,
-                    size_px: kp.size() as f64,
+                    x_px: (kp.pt().x as f64 + 0.5) * sx - 0.5 + crop_rect.x as f64,
+                    y_px: (kp.pt().y as f64 + 0.5) * sy - 0.5 + crop_rect.y as f64,
+                    size_px: kp.size() as f64 * 0.5 * (sx + sy),
                     angle_deg: kp.angle() as f64,
                     response: kp.response() as f64,
                     box_index,

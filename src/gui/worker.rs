@@ -516,7 +516,8 @@ impl FrameWorker {
                 self.sink.send(Event::Frame(FrameImage { generation, camera, frame, image }));
                 let count = self.sources[camera].as_ref().map(|s| s.source.info().frame_count).unwrap_or(0);
                 let forward = (index + 1..count).take(self.read_ahead);
-                let behind = (index.saturating_sub(READ_BEHIND_FRAMES)..index).rev();
+                // Oldest first: one seek, then sequential reads (newest first would seek for each).
+                let behind = index.saturating_sub(READ_BEHIND_FRAMES)..index;
                 self.ahead[camera] = forward.chain(behind).collect();
             }
             Err(message) => {

@@ -1,10 +1,9 @@
 //! Brute-force L2 k-NN matching of SIFT descriptors with Lowe's ratio test and optional
-//! cross-check (mutual best match).
+//! cross-check (mutual best match): the results of OpenCV's `BFMatcher` (`knnMatch`, k = 2, both
+//! ways), from one distance matrix instead of two.
 
 use crate::Result;
-use opencv::core::{DMatch, Mat, MatTraitConst, Vector, NORM_L2};
-use opencv::features2d::BFMatcher;
-use opencv::prelude::*;
+use opencv::core::{self, Mat, MatTraitConst, MatTraitConstManual, CV_32F};
 
 /// A putative match between keypoint `a` of the first view and `b` of the second.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -17,22 +16,21 @@ pub struct RawMatch {
     pub ratio: f64,
 }
 
-fn best_two(matcher: &BFMatcher, query: &Mat, train: &Mat) -> Result<Vec<Option<(usize, f64, f64)>>> {
-    let mut knn = Vector::<Vector<DMatch>>::new();
-    matcher.knn_train_match_def(query, train, &mut knn, 2)?;
-    let mut out = vec![None; query.rows() as usize];
-    for m in knn.iter() {
-        if m.is_empty() {
-            continue;
-        }
-        let first = m.get(0)?;
-        let second = if m.len() > 1 { m.get(1)?.distance as f64 } else { f64::INFINITY };
-        let q = first.query_idx as usize;
-        if q < out.len() {
-            out[q] = Some((first.train_idx as usize, first.distance as f64, second));
+/// The nearest and second-nearest entry of a sequence of distances: `(index, d1, d2)`, with
+/// OpenCV's tie rule (an equal distance never displaces an earlier index); `d2` is infinite when
+/// there is one entry only.
+fn best_two(distances: impl Iterator<Item = f32>) -> Option<(usize, f64, f64)> {
+    let (mut best, mut d1, mut d2) = (None, f32::INFINITY, f32::INFINITY);
+    for (j, d) in distances.enumerate() {
+        if d < d1 {
+            d2 = d1;
+            d1 = d;
+            best = Some(j);
+        } else if d < d2 {
+            d2 = d;
         }
     }
-    Ok(out)
+    best.map(|j| (j, d1 as f64, d2 as f64))
 }
 
 /// Matches descriptors of view A against view B.
@@ -40,9 +38,17 @@ pub fn match_descriptors(a: &Mat, b: &Mat, ratio: f64, cross_check: bool) -> Res
     if a.rows() == 0 || b.rows() == 0 {
         return Ok(Vec::new());
     }
-    let matcher = BFMatcher::new(NORM_L2, false)?;
-    let forward = best_two(&matcher, a, b)?;
-    let backward = if cross_check { Some(best_two(&matcher, b, a)?) } else { None };
+    // One distance matrix serves both directions (the cross-check's backward matching is its
+    // columns): the same L2 values OpenCV's brute-force matcher computes, half the work.
+    let mut dist = Mat::default();
+    // K = 0: the full matrix, no index output.
+    core::batch_distance_def(a, b, &mut dist, CV_32F, &mut core::no_array())?;
+    let (rows, cols) = (a.rows() as usize, b.rows() as usize);
+    let d = dist.data_typed::<f32>()?;
+    let forward: Vec<Option<(usize, f64, f64)>> =
+        (0..rows).map(|i| best_two(d[i * cols..(i + 1) * cols].iter().copied())).collect();
+    let backward: Option<Vec<Option<(usize, f64, f64)>>> =
+        cross_check.then(|| (0..cols).map(|j| best_two((0..rows).map(|i| d[i * cols + j]))).collect());
     let mut out = Vec::new();
     for (ia, m) in forward.iter().enumerate() {
         let Some((ib, d1, d2)) = *m else { continue };

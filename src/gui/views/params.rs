@@ -224,6 +224,14 @@ fn features_ui(ui: &mut Ui, config: &mut EngineConfig) -> bool {
     changed |= number(ui, "SIFT octave layers", &mut f.sift_octave_layers, 1..=10, "", "OpenCV default 3");
     changed |=
         number(ui, "SIFT sigma", &mut f.sift_sigma, 0.1..=10.0, "", "Gaussian sigma of octave 0 (OpenCV default 1.6)");
+    changed |= number(
+        ui,
+        "SIFT full resolution up to",
+        &mut f.sift_full_resolution_max_px,
+        0..=10_000,
+        "px",
+        "crops with a longer shorter side go to SIFT at half resolution (0 = never)",
+    );
     changed
 }
 
