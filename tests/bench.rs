@@ -1,6 +1,8 @@
 //! The performance means keep results: SIFT on padded crops agrees with SIFT on the whole masked
 //! frame, BGR crops converted one by one equal a converted frame, the read-ahead decoder yields
-//! the very frames of the inline reader, and the benchmark's report adds up (no timings asserted).
+//! the very frames of the inline reader, matching from one distance matrix equals OpenCV's
+//! `BFMatcher` both ways, half-resolution SIFT of large crops keeps coarse keypoints and correct
+//! matches, and the benchmark's report adds up (no timings asserted).
 
 use crate::common::{repo, shared, Rng};
 use aviary::bench::{BenchOptions, ReaderMode};
