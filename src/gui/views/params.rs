@@ -343,6 +343,52 @@ fn tracking_ui(ui: &mut Ui, config: &mut EngineConfig) -> bool {
         "m2/s5",
         "white jerk driving the constant-acceleration Kalman model",
     );
+    changed |= flag(
+        ui,
+        "perched mode",
+        &mut t.perched_mode,
+        "a second motion mode for perched birds (IMM filter): the position holds still while a bird sits, and the filter switches to constant acceleration at take-off",
+    );
+    changed |= number(
+        ui,
+        "perched drift",
+        &mut t.perched_drift_std_m,
+        0.0..=1.0,
+        "m/frame",
+        "how far a perched bird's position may drift per frame, per axis",
+    );
+    changed |= number(
+        ui,
+        "mean perched time",
+        &mut t.perched_mean_secs,
+        0.01..=3600.0,
+        "s",
+        "how long a bird stays perched on average (sets the take-off probability per frame)",
+    );
+    changed |= number(
+        ui,
+        "mean moving time",
+        &mut t.moving_mean_secs,
+        0.01..=3600.0,
+        "s",
+        "how long a bird keeps moving on average before it settles",
+    );
+    changed |= number(
+        ui,
+        "perched coast frames",
+        &mut t.perched_max_coast_frames,
+        0..=10000,
+        "frames",
+        "a perched track (probability at least the value below) coasts through this many missed frames",
+    );
+    changed |= number(
+        ui,
+        "perched coast probability",
+        &mut t.perched_coast_probability,
+        0.0..=1.0,
+        "",
+        "perched probability at the last update above which the perched coast limit applies",
+    );
     changed |= number(
         ui,
         "3D position std",
