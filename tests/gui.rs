@@ -24,15 +24,15 @@ use nalgebra::{Point3, Vector3};
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
-type AppHarness = Harness<'static, AviaryApp>;
+pub(crate) type AppHarness = Harness<'static, AviaryApp>;
 
-fn harness(size: [f32; 2]) -> AppHarness {
+pub(crate) fn harness(size: [f32; 2]) -> AppHarness {
     Harness::builder()
         .with_size(size)
         .build_ui_state(|ui, app: &mut AviaryApp| app.show(ui), AviaryApp::new(egui::Context::default(), None))
 }
 
-fn open(path: &Path, size: [f32; 2]) -> AppHarness {
+pub(crate) fn open(path: &Path, size: [f32; 2]) -> AppHarness {
     let mut h = harness(size);
     h.state_mut().open_project(path.to_path_buf());
     wait_until(&mut h, "the project and its sources", |a| {
@@ -41,7 +41,7 @@ fn open(path: &Path, size: [f32; 2]) -> AppHarness {
     h
 }
 
-fn wait_until(h: &mut AppHarness, what: &str, cond: impl Fn(&AviaryApp) -> bool) {
+pub(crate) fn wait_until(h: &mut AppHarness, what: &str, cond: impl Fn(&AviaryApp) -> bool) {
     let start = std::time::Instant::now();
     while !cond(h.state()) {
         assert!(start.elapsed().as_secs() < 120, "timed out waiting for {what}; messages: {:?}", h.state().messages);
@@ -50,14 +50,14 @@ fn wait_until(h: &mut AppHarness, what: &str, cond: impl Fn(&AviaryApp) -> bool)
     }
 }
 
-fn wait_idle(h: &mut AppHarness) {
+pub(crate) fn wait_idle(h: &mut AppHarness) {
     wait_until(h, "background work", |a| !a.busy());
     h.step();
 }
 
 /// A copy of `projects/encl4` (its landmarks, calibration points and clicks, detections) in a
 /// temporary folder whose cameras read the repository's clips.
-fn encl4_copy() -> (tempfile::TempDir, PathBuf) {
+pub(crate) fn encl4_copy() -> (tempfile::TempDir, PathBuf) {
     let dir = tempdir();
     let src = repo().join("projects/encl4");
     let mut project = Project::open(&src).expect("encl4 opens");
@@ -81,14 +81,14 @@ fn encl4_copy() -> (tempfile::TempDir, PathBuf) {
     (dir, root)
 }
 
-fn click_at(h: &mut AppHarness, pos: Pos2) {
+pub(crate) fn click_at(h: &mut AppHarness, pos: Pos2) {
     h.hover_at(pos);
     h.drag_at(pos);
     h.drop_at(pos);
     h.step();
 }
 
-fn drag(h: &mut AppHarness, from: Pos2, to: Pos2) {
+pub(crate) fn drag(h: &mut AppHarness, from: Pos2, to: Pos2) {
     h.hover_at(from);
     h.drag_at(from);
     h.hover_at(from + (to - from) * 0.5);
@@ -119,7 +119,7 @@ fn widget<'a>(h: &'a AppHarness, label: &'a str) -> Node<'a> {
 
 /// Clicks the widget with this label (or plain text) once the tree is fresh, and lets the
 /// app apply what the click did.
-fn press(h: &mut AppHarness, label: &str) {
+pub(crate) fn press(h: &mut AppHarness, label: &str) {
     let rect = |h: &AppHarness| match h.query_all_by_label(label).count() {
         1 => h.get_by_label(label).rect(),
         _ => widget(h, label).rect(),
@@ -1195,7 +1195,7 @@ fn smoke_test_the_binary_in_a_real_window_under_xvfb() {
 // Runs, trajectories, ID-switch review
 
 /// A small synthetic aviary of detections only (no video), with its exact calibration.
-fn synthetic_detections_project(seed: u64, birds: usize, secs: f64) -> tempfile::TempDir {
+pub(crate) fn synthetic_detections_project(seed: u64, birds: usize, secs: f64) -> tempfile::TempDir {
     let dir = tempdir();
     let config = aviary::synth::SynthConfig {
         seed,
@@ -1323,7 +1323,7 @@ fn a_failed_run_shows_its_error_in_the_panel() {
 
 /// Opens the project, runs the engine's fast path over all frames from the app and waits for
 /// its results, in the Runs & tracks mode.
-fn open_and_run(dir: &Path) -> AppHarness {
+pub(crate) fn open_and_run(dir: &Path) -> AppHarness {
     let mut h = open(dir, [1400.0, 900.0]);
     press(&mut h, "Runs & tracks");
     h.state_mut().run_form.fast = true;
@@ -1424,17 +1424,17 @@ fn the_3d_view_orbits_zooms_picks_a_track_and_reprojects_it_onto_every_camera() 
     assert!(h.state().session.as_ref().unwrap().selected_tracks.is_empty());
 }
 
-fn press_key(h: &mut AppHarness, key: egui::Key) {
+pub(crate) fn press_key(h: &mut AppHarness, key: egui::Key) {
     h.key_press(key);
     h.step();
     h.step();
 }
 
-fn run_state(h: &AppHarness) -> &aviary::gui::runs::LoadedRun {
+pub(crate) fn run_state(h: &AppHarness) -> &aviary::gui::runs::LoadedRun {
     h.state().session.as_ref().unwrap().run.as_ref().unwrap()
 }
 
-fn corrections_of(h: &AppHarness) -> Vec<aviary::track::corrections::Correction> {
+pub(crate) fn corrections_of(h: &AppHarness) -> Vec<aviary::track::corrections::Correction> {
     let s = h.state().session.as_ref().unwrap();
     s.doc.corrections.get(&s.run.as_ref().unwrap().layout.dir).cloned().unwrap_or_default()
 }

@@ -48,7 +48,7 @@ fn press(h: &mut AppHarness, label: &str) {
 
 /// A synthetic aviary with full-HD video (3 cameras, 3 frames; birds need that size for SIFT to
 /// find enough keypoints), its exact calibration, landmarks and ground truth, shared by the tests.
-fn synthetic_video_project() -> &'static Path {
+pub(crate) fn synthetic_video_project() -> &'static Path {
     static DIR: std::sync::OnceLock<tempfile::TempDir> = std::sync::OnceLock::new();
     DIR.get_or_init(|| {
         let dir = tempdir();

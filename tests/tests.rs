@@ -17,6 +17,8 @@ mod geometry;
 mod gui;
 #[cfg(feature = "gui")]
 mod gui_matches;
+#[cfg(feature = "gui")]
+mod gui_report;
 mod landmarks;
 mod matching;
 mod project;

@@ -510,6 +510,12 @@ impl AviaryApp {
                     Err(e) => self.say(format!("cannot open the run: {e}")),
                 }
             }
+            Event::CorrectedEvaluated { run_dir, evaluation } => {
+                let run = self.session.as_mut().and_then(|s| s.run.as_mut());
+                if let Some(run) = run.filter(|r| r.layout.dir == run_dir) {
+                    run.corrected_evaluated(*evaluation);
+                }
+            }
             Event::Matched { key, result } => self.match_view.answered(ctx, key, result),
             Event::Info(m) => self.status = m,
             Event::Error(e) => self.say(e),
@@ -644,8 +650,20 @@ impl AviaryApp {
             }
         });
         if self.timeline_tab == TimelineTab::Report {
-            if let Some(run) = self.session.as_ref().and_then(|s| s.run.as_ref()) {
-                super::views::report::report_ui(ui, &run.summary, &run.rows);
+            let Some(s) = &mut self.session else { return };
+            let Some(run) = &s.run else { return };
+            let corrections = s.doc.corrections.get(&run.layout.dir).map(Vec::as_slice).unwrap_or(&[]);
+            let input = super::views::report::ReportInput {
+                summary: &run.summary,
+                rows: &run.rows,
+                frame_stats: &run.frame_stats,
+                corrections,
+                corrected: run.corrected_for(corrections),
+                has_ground_truth: run.ground_truth.is_some(),
+                frame: s.frame as i64,
+            };
+            if let Some(frame) = super::views::report::report_ui(ui, &input) {
+                s.set_frame(frame);
             }
             return;
         }
@@ -1076,6 +1094,9 @@ impl AviaryApp {
             if let Some(run) = &mut s.run {
                 let list = s.doc.corrections.get(&run.layout.dir).cloned().unwrap_or_default();
                 run.apply(&list);
+                if let Some(request) = run.corrected_evaluation_request(&list) {
+                    self.worker.job(Job::EvaluateCorrected(Box::new(request)));
+                }
             }
         }
 

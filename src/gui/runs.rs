@@ -1,11 +1,16 @@
 //! Runs of the engine as the app sees them: the project's past run folders ([`RunEntry`]), one
-//! run loaded for viewing ([`LoadedRun`]: trajectories, ID-switch candidates, summary), and the
-//! state of a run in progress ([`RunStatus`]). Reading run folders is file IO: the app calls
-//! [`list_runs`] and [`load_run`] on its worker thread only.
+//! run loaded for viewing ([`LoadedRun`]: trajectories, ID-switch candidates, summary, per-frame
+//! statistics, the project's ground truth and the metrics of the corrected trajectories), and
+//! the state of a run in progress ([`RunStatus`]). Reading run folders and evaluating are file
+//! IO and computation: the app calls [`list_runs`], [`load_run`] and
+//! [`CorrectedEvaluationRequest::evaluate`] on its worker thread only.
 
+use crate::pipeline::FrameStatsRow;
 use crate::project::layout::RunLayout;
-use crate::track::corrections::{apply_corrections, corrections_path, load_corrections, Correction};
-use crate::track::output::{read_switch_candidates, TrajectoryRow};
+use crate::track::corrections::{
+    apply_corrections, corrections_path, evaluate_corrected, load_corrections, Correction,
+};
+use crate::track::output::{read_switch_candidates, PointRecord, TrajectoryRow};
 use crate::track::IdSwitchCandidate;
 use crate::Result;
 use std::collections::BTreeMap;
@@ -115,7 +120,50 @@ pub struct LoadedRun {
     pub applied: Vec<Correction>,
     /// The trajectories by track, corrections applied.
     pub tracks: Vec<TrackSeries>,
+    /// Keypoints and match fates per frame (`frame_stats.csv`; empty for a run without it,
+    /// e.g. a stitched batch or a run of an older version).
+    pub frame_stats: Vec<FrameStatsRow>,
+    /// The project's ground truth (`gt_3d.csv`) over the run's frames, when it has one.
+    pub ground_truth: Option<Arc<Vec<PointRecord>>>,
+    /// The metrics of the trajectories with the corrections last evaluated.
+    pub corrected_evaluation: Option<CorrectedEvaluation>,
+    /// The corrections an evaluation was last asked for.
+    corrected_asked: Option<Vec<Correction>>,
 }
+
+/// The metrics of a run's corrected trajectories against ground truth.
+#[derive(Debug, Clone)]
+pub struct CorrectedEvaluation {
+    pub corrections: Vec<Correction>,
+    /// The evaluation report as JSON (the paths of `summary.json`'s `evaluation`), or why it
+    /// could not be computed.
+    pub report: Result<serde_json::Value, String>,
+}
+
+/// What evaluating a run's corrected trajectories needs.
+#[derive(Debug, Clone)]
+pub struct CorrectedEvaluationRequest {
+    pub run_dir: PathBuf,
+    pub ground_truth: Arc<Vec<PointRecord>>,
+    pub rows: Vec<TrajectoryRow>,
+    pub corrections: Vec<Correction>,
+    pub threshold_m: f64,
+    pub fps: f64,
+}
+
+impl CorrectedEvaluationRequest {
+    /// Scores the corrected trajectories (as the run scored its own).
+    pub fn evaluate(&self) -> CorrectedEvaluation {
+        let report = evaluate_corrected(&self.ground_truth, &self.rows, &self.corrections, self.threshold_m, self.fps);
+        CorrectedEvaluation {
+            corrections: self.corrections.clone(),
+            report: serde_json::to_value(&report).map_err(|e| e.to_string()),
+        }
+    }
+}
+
+/// Matching distance of the run's own evaluation when its summary does not say, metres.
+const DEFAULT_EVAL_THRESHOLD_M: f64 = 0.1;
 
 impl LoadedRun {
     /// Shows the trajectories with these corrections (recomputed only when they changed).
@@ -128,6 +176,37 @@ impl LoadedRun {
 
     pub fn track(&self, track_id: u64) -> Option<&TrackSeries> {
         self.tracks.iter().find(|t| t.track_id == track_id)
+    }
+
+    /// The evaluation to ask for when the run has ground truth and these corrections were not
+    /// evaluated yet (`None`: nothing new to evaluate).
+    pub fn corrected_evaluation_request(&mut self, corrections: &[Correction]) -> Option<CorrectedEvaluationRequest> {
+        let gt = self.ground_truth.clone()?;
+        if corrections.is_empty() || self.corrected_asked.as_deref() == Some(corrections) {
+            return None;
+        }
+        self.corrected_asked = Some(corrections.to_vec());
+        let number = |path: &str| self.summary.pointer(path).and_then(serde_json::Value::as_f64);
+        Some(CorrectedEvaluationRequest {
+            run_dir: self.layout.dir.clone(),
+            ground_truth: gt,
+            rows: self.rows.clone(),
+            corrections: corrections.to_vec(),
+            threshold_m: number("/evaluation/threshold").unwrap_or(DEFAULT_EVAL_THRESHOLD_M),
+            fps: number("/evaluation/fps").unwrap_or(30.0),
+        })
+    }
+
+    /// Keeps an evaluation's answer when it is for the corrections last asked about.
+    pub fn corrected_evaluated(&mut self, evaluation: CorrectedEvaluation) {
+        if self.corrected_asked.as_ref() == Some(&evaluation.corrections) {
+            self.corrected_evaluation = Some(evaluation);
+        }
+    }
+
+    /// The corrected metrics, when they are for exactly these corrections.
+    pub fn corrected_for(&self, corrections: &[Correction]) -> Option<&CorrectedEvaluation> {
+        self.corrected_evaluation.as_ref().filter(|e| e.corrections == corrections)
     }
 
     pub fn id(&self) -> String {
@@ -152,7 +231,42 @@ pub fn load_run(dir: &Path) -> Result<LoadedRun> {
     };
     let saved_corrections = load_corrections(&corrections_path(&layout))?;
     let tracks = group_tracks(&apply_corrections(&rows, &saved_corrections));
-    Ok(LoadedRun { layout, rows, candidates, summary, applied: saved_corrections.clone(), saved_corrections, tracks })
+    let frame_stats = if layout.frame_stats.exists() { crate::io::read_csv(&layout.frame_stats)? } else { Vec::new() };
+    let ground_truth = ground_truth_of(dir, &summary)?.map(Arc::new);
+    Ok(LoadedRun {
+        layout,
+        rows,
+        candidates,
+        summary,
+        applied: saved_corrections.clone(),
+        saved_corrections,
+        tracks,
+        frame_stats,
+        ground_truth,
+        corrected_evaluation: None,
+        corrected_asked: None,
+    })
+}
+
+/// The ground truth of the project holding the run folder `dir` (`PROJECT/gt_3d.csv`, as
+/// `aviary synth` writes it), limited to the run's frames; `None` when the project has none.
+fn ground_truth_of(dir: &Path, summary: &serde_json::Value) -> Result<Option<Vec<PointRecord>>> {
+    let Some(root) = dir.ancestors().skip(1).find(|d| d.join(crate::project::PROJECT_FILE).is_file()) else {
+        return Ok(None);
+    };
+    let path = root.join("gt_3d.csv");
+    if !path.is_file() {
+        return Ok(None);
+    }
+    let gt = crate::track::output::read_point_table(&path, "bird_id")?;
+    let frames = summary
+        .get("frames")
+        .and_then(serde_json::Value::as_array)
+        .and_then(|f| Some(f.first()?.as_i64()?..f.get(1)?.as_i64()?));
+    Ok(Some(match frames {
+        Some(range) => gt.into_iter().filter(|r| range.contains(&r.frame)).collect(),
+        None => gt,
+    }))
 }
 
 /// A run started from the app.

@@ -157,6 +157,8 @@ pub enum Job {
         rows: Vec<crate::track::output::TrajectoryRow>,
         corrections: Vec<crate::track::corrections::Correction>,
     },
+    /// Scores a run's corrected trajectories against the project's ground truth.
+    EvaluateCorrected(Box<super::runs::CorrectedEvaluationRequest>),
 }
 
 /// A run of the engine started from the app.
@@ -287,6 +289,11 @@ pub enum Event {
         result: Result<Vec<RunEntry>, String>,
     },
     RunLoaded(Result<Box<LoadedRun>, String>),
+    /// The metrics of a run's corrected trajectories.
+    CorrectedEvaluated {
+        run_dir: PathBuf,
+        evaluation: Box<super::runs::CorrectedEvaluation>,
+    },
     /// The match view's answer (`key` of the request it answers).
     Matched {
         key: u64,
@@ -691,6 +698,14 @@ fn run_job(job: Job, sink: &EventSink) {
             }
         }
         Job::LoadRun(dir) => sink.send(Event::RunLoaded(text(load_run(&dir)).map(Box::new))),
+        // HOTA over a long run takes a while: not in the way of saves and loads.
+        Job::EvaluateCorrected(r) => {
+            let sink = sink.clone();
+            std::thread::spawn(move || {
+                let evaluation = Box::new(r.evaluate());
+                sink.send(Event::CorrectedEvaluated { run_dir: r.run_dir.clone(), evaluation });
+            });
+        }
     }
 }
 

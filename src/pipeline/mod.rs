@@ -443,10 +443,43 @@ impl FrameReader {
     }
 }
 
+/// One frame's keypoints and matches summed over every camera pair: a row of a run's
+/// `frame_stats.csv`, for plotting the share of matches each rule rejected frame by frame.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+pub struct FrameStatsRow {
+    /// Synchronized project frame.
+    pub frame: usize,
+    /// Keypoints found in the cameras the run matches.
+    pub keypoints: usize,
+    /// Putative matches (after the ratio test / cross-check).
+    pub matches: usize,
+    pub kept: usize,
+    pub rejected_landmark: usize,
+    pub rejected_epipolar: usize,
+    /// Rejected by both the landmark and the epipolar rule.
+    pub rejected_both: usize,
+    /// Passed the rules but voted for a box pair the clustering did not keep.
+    pub rejected_cluster: usize,
+}
+
+impl FrameStatsRow {
+    /// The share of the frame's matches that `count` is (`None` for a frame without matches).
+    pub fn fraction(&self, count: usize) -> Option<f64> {
+        (self.matches > 0).then(|| count as f64 / self.matches as f64)
+    }
+
+    /// Matches rejected by the outlier rules (landmark, epipolar or both).
+    pub fn rejected_by_rules(&self) -> usize {
+        self.rejected_landmark + self.rejected_epipolar + self.rejected_both
+    }
+}
+
 /// Accumulates the statistics of many frames.
 #[derive(Default)]
 pub struct StatsAccumulator {
     pub stats: crate::matching::RunMatchStats,
+    /// One row per frame added, in order.
+    pub frames: Vec<FrameStatsRow>,
     pair_counts: BTreeMap<String, MatchStats>,
     all: MatchStats,
     observations: ObservationStats,
@@ -461,12 +494,30 @@ impl StatsAccumulator {
         }
         let frame = result.frame;
         let bird = |c: usize, b: usize| pipeline.truth_of(frame, c, b);
+        let mut in_frame = MatchStats::default();
         for p in &result.pairs {
             let s = pair_stats(p, &bird);
             let key = format!("{},{}", pipeline.camera_names[p.camera_a], pipeline.camera_names[p.camera_b]);
             self.pair_counts.entry(key).or_default().add(&s);
             self.all.add(&s);
+            in_frame.add(&s);
         }
+        self.frames.push(FrameStatsRow {
+            frame,
+            keypoints: result
+                .keypoints
+                .iter()
+                .enumerate()
+                .filter(|(c, _)| pipeline.involved[*c])
+                .map(|(_, k)| *k)
+                .sum(),
+            matches: in_frame.initial,
+            kept: in_frame.kept,
+            rejected_landmark: in_frame.rejected_landmark,
+            rejected_epipolar: in_frame.rejected_epipolar,
+            rejected_both: in_frame.rejected_both,
+            rejected_cluster: in_frame.rejected_cluster,
+        });
         self.observations.add(&observation_stats(&result.observations, &bird));
         let birds: Vec<BirdObservation> =
             result.birds.iter().map(|b| BirdObservation { views: b.views.clone() }).collect();

@@ -277,6 +277,7 @@ pub fn run_engine(
         progress(RunProgress { frames_done: done + 1, frames_total: total });
     }
     let tracking = tracker.finish();
+    let frame_stats = std::mem::take(&mut stats.frames);
     let matching = stats.finish(&pipeline);
     std::fs::create_dir_all(&run.dir).map_err(|source| Error::Write { path: run.dir.clone(), source })?;
     let run_toml = toml::to_string_pretty(&project.spec.params).map_err(|e| Error::Usage(e.to_string()))?;
@@ -286,12 +287,14 @@ pub fn run_engine(
             .as_bytes(),
     )?;
     tracking.write(&run)?;
+    crate::io::write_csv(&run.frame_stats, &frame_stats)?;
     crate::track::output::write_tracks_2d(&run, &tracking.trajectories, &cameras)?;
     let gt_path = project.root.join("gt_3d.csv");
     let evaluation = if gt_path.exists() {
         let gt = crate::track::output::read_point_table(&gt_path, "bird_id")?;
         let gt: Vec<_> = gt.into_iter().filter(|r| range.contains(&(r.frame.max(0) as usize))).collect();
-        let pred = crate::track::read_trajectories(&run.trajectories)?;
+        // The rows just written (a run too short for any track has none to read back).
+        let pred = crate::track::corrections::point_records(&tracking.rows());
         Some(crate::eval::evaluate_points(&gt, &pred, 0.1, fps))
     } else {
         None

@@ -14,6 +14,7 @@
 //!     tracks_2d/<camera>.csv   per-camera 2D tracks
 //!     id_switch_candidates.csv frame,track_a,track_b,kind,score
 //!     summary.json             statistics of the run
+//!     frame_stats.csv          keypoints and match fates per frame
 //! ```
 
 use super::ProjectFiles;
@@ -63,6 +64,8 @@ pub struct RunLayout {
     pub tracks_2d_dir: PathBuf,
     pub id_switch_candidates: PathBuf,
     pub summary: PathBuf,
+    /// Keypoints and match fates per frame (`pipeline::FrameStatsRow`).
+    pub frame_stats: PathBuf,
 }
 
 impl RunLayout {
@@ -74,6 +77,7 @@ impl RunLayout {
             tracks_2d_dir: dir.join("tracks_2d"),
             id_switch_candidates: dir.join("id_switch_candidates.csv"),
             summary: dir.join("summary.json"),
+            frame_stats: dir.join("frame_stats.csv"),
         }
     }
 

@@ -2,11 +2,12 @@
 //! swap two identities from a frame on, merge two tracks, split a track at a frame, delete a
 //! segment. They are kept as an ordered list (`RUN/corrections.json`, written atomically) and
 //! applied to the engine's trajectories, never editing `trajectories.csv` itself; exporting
-//! writes the corrected trajectories to `RUN/trajectories_corrected.csv`.
+//! writes the corrected trajectories to `RUN/trajectories_corrected.csv`. With ground truth,
+//! [`evaluate_corrected`] scores the corrected trajectories as the run scored its own.
 //!
 //! Each correction names track ids as they are after the corrections before it.
 
-use super::output::TrajectoryRow;
+use super::output::{PointRecord, TrajectoryRow};
 use crate::io::{parse_json, read_text, write_atomic, write_csv};
 use crate::project::layout::RunLayout;
 use crate::{Error, Result};
@@ -147,4 +148,37 @@ pub fn export_corrected(run: &RunLayout, rows: &[TrajectoryRow], corrections: &[
         write_csv(&path, &corrected)?;
     }
     Ok(path)
+}
+
+/// Trajectory rows as the evaluation reads them (what `read_trajectories` gives for the same
+/// rows written to a file; `line` counts from the header's line 1).
+pub fn point_records(rows: &[TrajectoryRow]) -> Vec<PointRecord> {
+    rows.iter()
+        .enumerate()
+        .map(|(i, r)| PointRecord {
+            frame: r.frame,
+            id: r.track_id,
+            position_m: nalgebra::Point3::new(r.x, r.y, r.z),
+            velocity_m_per_s: Some(nalgebra::Vector3::new(r.vx, r.vy, r.vz)),
+            n_views: Some(r.n_views),
+            reproj_px: r.reproj_px,
+            state: None,
+            line: i as u64 + 2,
+        })
+        .collect()
+}
+
+/// The tracking metrics (MOTA, IDF1, HOTA, ...) of the trajectories after the corrections,
+/// against ground truth `gt` (limited to the run's frames), with the matching distance
+/// `threshold_m` and frame rate the run's own evaluation used; with no corrections this is the
+/// run's evaluation.
+pub fn evaluate_corrected(
+    gt: &[PointRecord],
+    rows: &[TrajectoryRow],
+    corrections: &[Correction],
+    threshold_m: f64,
+    fps: f64,
+) -> crate::eval::EvalReport {
+    let corrected = point_records(&apply_corrections(rows, corrections));
+    crate::eval::evaluate_points(gt, &corrected, threshold_m, fps)
 }

@@ -93,9 +93,15 @@ impl TrackingResult {
         trajectory_rows(&self.trajectories)
     }
 
-    /// Writes trajectories, ID-switch candidates and the summary into a run folder (atomically).
+    /// Writes trajectories, ID-switch candidates and the summary into a run folder (atomically);
+    /// a run without tracks (too few frames) still gets the trajectories' header.
     pub fn write(&self, run: &RunLayout) -> Result<()> {
-        write_csv(&run.trajectories, &self.rows())?;
+        let rows = self.rows();
+        if rows.is_empty() {
+            write_atomic(&run.trajectories, b"frame,track_id,x,y,z,vx,vy,vz,n_views,reproj_px\n")?;
+        } else {
+            write_csv(&run.trajectories, &rows)?;
+        }
         write_switch_candidates(&run.id_switch_candidates, &self.id_switch_candidates)?;
         let json = serde_json::to_vec_pretty(&self.summary)
             .map_err(|e| Error::Write { path: run.summary.clone(), source: std::io::Error::other(e.to_string()) })?;
