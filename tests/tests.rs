@@ -19,6 +19,8 @@ mod gui;
 mod gui_matches;
 #[cfg(feature = "gui")]
 mod gui_report;
+#[cfg(feature = "gui")]
+mod gui_runs;
 mod landmarks;
 mod matching;
 mod project;

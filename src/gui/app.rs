@@ -245,11 +245,17 @@ impl AviaryApp {
         if let (Some(r), Some(s)) = (self.recovery.take(), &mut self.session) {
             let mut restored = Session::new(r.doc, History::unsaved());
             restored.detections = std::mem::take(&mut s.detections);
+            restored.runs = std::mem::take(&mut s.runs);
             // The restored state is what the recovery copy holds: no need to write it again.
             restored.change = 1;
             restored.autosaved = 1;
+            // Show the run whose identity corrections were restored.
+            let corrected = restored.doc.corrections.iter().find(|(_, list)| !list.is_empty()).map(|(d, _)| d.clone());
             *s = restored;
             self.status = "restored the autosaved changes (not saved yet)".into();
+            if let Some(dir) = corrected {
+                self.open_run(dir);
+            }
         }
     }
 
@@ -504,7 +510,12 @@ impl AviaryApp {
                         s.orbit = None;
                         s.review_candidate = None;
                         s.segment_start = None;
-                        s.doc.corrections.insert(run.layout.dir.clone(), run.saved_corrections.clone());
+                        // Corrections already in the document (unsaved, or restored from the
+                        // autosave) stay; otherwise the run's saved ones.
+                        s.doc
+                            .corrections
+                            .entry(run.layout.dir.clone())
+                            .or_insert_with(|| run.saved_corrections.clone());
                         s.run = Some(*run);
                     }
                     Err(e) => self.say(format!("cannot open the run: {e}")),

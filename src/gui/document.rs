@@ -1,8 +1,9 @@
 //! The project as the app edits it: `project.toml`, landmarks, calibration points and clicks, and
 //! the calibration, changed only through [`Edit`]s kept in a [`History`] (undo/redo). Saving writes
 //! the project's own files atomically; autosave writes a recovery copy to
-//! `PROJECT/.aviary-autosave/` that is offered when the project is reopened after a crash and
-//! removed when the project is saved or its changes are discarded.
+//! `PROJECT/.aviary-autosave/` (the project's files and the runs' identity corrections) that is
+//! offered when the project is reopened after a crash and removed when the project is saved or
+//! its changes are discarded.
 //!
 //! This file does file IO; the app calls those functions on its worker thread only.
 
@@ -561,6 +562,7 @@ impl Document {
             &dir.join("calibration.json"),
             true,
         )?;
+        write_recovered_corrections(&dir.join(RECOVERY_CORRECTIONS), &self.project.root, &self.corrections)?;
         let info = RecoveryInfo {
             saved_at_unix_secs: std::time::SystemTime::now()
                 .duration_since(std::time::UNIX_EPOCH)
@@ -610,9 +612,43 @@ pub fn load_recovery(root: &Path) -> Result<Option<Recovery>> {
         } else {
             Default::default()
         },
-        corrections: BTreeMap::new(),
+        corrections: read_recovered_corrections(&dir.join(RECOVERY_CORRECTIONS), root)?,
     };
     Ok(Some(Recovery { doc, info }))
+}
+
+/// The recovery copy's file of identity corrections.
+const RECOVERY_CORRECTIONS: &str = "corrections.json";
+
+/// The identity corrections of a recovery copy: per run folder (relative to the project when
+/// inside it), the corrections as `RUN/corrections.json` holds them.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+struct RecoveredCorrections {
+    runs: BTreeMap<PathBuf, Vec<Correction>>,
+}
+
+fn write_recovered_corrections(
+    path: &Path,
+    root: &Path,
+    corrections: &BTreeMap<PathBuf, Vec<Correction>>,
+) -> Result<()> {
+    let runs = corrections
+        .iter()
+        .map(|(run, list)| {
+            (run.strip_prefix(root).map(Path::to_path_buf).unwrap_or_else(|_| run.clone()), list.clone())
+        })
+        .collect();
+    let text = serde_json::to_string_pretty(&RecoveredCorrections { runs })
+        .map_err(|e| Error::Write { path: path.to_path_buf(), source: std::io::Error::other(e.to_string()) })?;
+    write_atomic(path, text.as_bytes())
+}
+
+fn read_recovered_corrections(path: &Path, root: &Path) -> Result<BTreeMap<PathBuf, Vec<Correction>>> {
+    if !path.exists() {
+        return Ok(BTreeMap::new());
+    }
+    let file: RecoveredCorrections = parse_json(path, &read_text(path)?)?;
+    Ok(file.runs.into_iter().map(|(run, list)| (root.join(run), list)).collect())
 }
 
 /// Deletes the recovery copy (after a save, or when the user discards it).

@@ -585,8 +585,18 @@ fn open_project(path: &Path, sink: &EventSink) {
         Err(e) => return sink.send(Event::Error(format!("cannot open the project: {e:#}"))),
     };
     let mut problems = Vec::new();
+    // The saved state to compare with: the project's files and its runs' saved corrections.
+    let saved_corrections = |r: &Recovery| {
+        let mut saved = doc.clone();
+        for run in r.doc.corrections.keys() {
+            let path = crate::track::corrections::corrections_path(&crate::project::layout::RunLayout::new(run));
+            let list = crate::track::corrections::load_corrections(&path).unwrap_or_default();
+            saved.corrections.insert(run.clone(), list);
+        }
+        saved
+    };
     let recovery = match load_recovery(&doc.project.root) {
-        Ok(Some(r)) if r.doc != doc => Some(Box::new(r)),
+        Ok(Some(r)) if r.doc != saved_corrections(&r) => Some(Box::new(r)),
         Ok(_) => None,
         Err(e) => {
             problems.push(format!("the autosaved copy could not be read and is ignored: {e:#}"));
