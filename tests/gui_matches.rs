@@ -5,6 +5,7 @@
 use crate::common::tempdir;
 use aviary::config::EngineConfig;
 use aviary::gui::state::Mode;
+use aviary::gui::views::camera::ViewTransform;
 use aviary::gui::views::matches::stat_lines;
 use aviary::gui::AviaryApp;
 use aviary::matching::pair::MatchFate;
@@ -28,8 +29,14 @@ fn wait_until(h: &mut AppHarness, what: &str, cond: impl Fn(&AviaryApp) -> bool)
 }
 
 fn open(path: &Path, size: [f32; 2]) -> AppHarness {
+    open_with_step(path, size, 0.25)
+}
+
+/// As [`open`], each step advancing the harness's clock by `step_secs`.
+fn open_with_step(path: &Path, size: [f32; 2], step_secs: f32) -> AppHarness {
     let mut h = Harness::builder()
         .with_size(size)
+        .with_step_dt(step_secs)
         .build_ui_state(|ui, app: &mut AviaryApp| app.show(ui), AviaryApp::new(egui::Context::default(), None));
     h.state_mut().open_project(path.to_path_buf());
     wait_until(&mut h, "the project's frames", |a| a.session.is_some() && a.frames_ready());
@@ -194,4 +201,98 @@ fn snapshot_match_view() {
     h.remove_cursor();
     h.run_steps(3);
     h.snapshot_options("match_view", &egui_kittest::SnapshotOptions::new().max_failed_pixels(200));
+}
+
+/// The UI position of image pixel `p` on side `k` of the match view, as last drawn.
+fn side_pos(h: &AppHarness, k: usize, p: [f64; 2]) -> egui::Pos2 {
+    let map = h.state().match_view.ui_from_image[k].expect("side drawn");
+    map.transform_pos(egui::Pos2::new(p[0] as f32, p[1] as f32))
+}
+
+fn wheel(h: &mut AppHarness, at: egui::Pos2, notches: f32) {
+    h.hover_at(at);
+    h.step();
+    h.event(egui::Event::MouseWheel {
+        unit: egui::MouseWheelUnit::Line,
+        delta: egui::Vec2::new(0.0, notches),
+        phase: egui::TouchPhase::Move,
+        source: egui::MouseWheelSource::Wheel,
+        modifiers: egui::Modifiers::NONE,
+    });
+    h.run_steps(2);
+}
+
+#[test]
+fn the_match_view_zooms_and_pans_each_side_and_details_the_hovered_match() {
+    use aviary::gui::views::matches::{distance_to_segment, match_details, HOVER_RADIUS};
+    let root = synthetic_video_project();
+    let mut h = open_with_step(root, [1300.0, 800.0], 0.02);
+    press(&mut h, "Matches");
+    let params = h.state().document().unwrap().project.spec.params.clone();
+    let (a, b) = best_pair(root, &params);
+    let names = h.state().session.as_ref().unwrap().camera_names();
+    press(&mut h, &format!("A: {}", names[a]));
+    press(&mut h, &format!("B: {}", names[b]));
+    settle(&mut h);
+    h.run_steps(2);
+    let o = shown(&h).clone();
+    assert!(!o.pair.matches.is_empty());
+    // Point at the middle of the first kept match's line: that match (or one as close) is
+    // hovered and its details are shown, its numbers the engine's.
+    let pick = o.pair.matches.iter().position(|m| m.fate == MatchFate::Kept).unwrap_or(0);
+    let hover_check = |h: &mut AppHarness, i: usize| {
+        let (pa, pb) = (side_pos(h, 0, o.pair.matches[i].a_px), side_pos(h, 1, o.pair.matches[i].b_px));
+        let at = pa + (pb - pa) * 0.5;
+        h.hover_at(at);
+        h.run_steps(2);
+        let hovered = h.state().match_view.hovered.expect("a match under the pointer");
+        let m = &o.pair.matches[hovered];
+        let d = distance_to_segment(at, side_pos(h, 0, m.a_px), side_pos(h, 1, m.b_px));
+        assert!(d <= HOVER_RADIUS && d <= 0.01 + distance_to_segment(at, pa, pb), "hovered {hovered} at {d}");
+        let details = match_details(&o, hovered, &names);
+        assert!(details.contains(&format!("descriptor distance: {:.1}", m.descriptor_distance)), "{details:?}");
+        assert!(details.contains(&format!("ratio: {:.3} (test: below {:.2})", m.ratio, params.matching.ratio)));
+        assert!(m.descriptor_distance > 0.0 && m.ratio < params.matching.ratio);
+        for line in &details {
+            h.get_by_label(line);
+        }
+    };
+    hover_check(&mut h, pick);
+    // The wheel zooms the left side at the cursor: the pixel under it stays there.
+    let kp = o.pair.matches[pick].a_px;
+    let cursor = side_pos(&h, 0, kp);
+    let before = h.state().match_view.transforms[0].unwrap();
+    wheel(&mut h, cursor, 3.0);
+    let zoomed = h.state().match_view.transforms[0].unwrap();
+    assert!(zoomed.zoom > before.zoom * 1.5, "zoom {} from {}", zoomed.zoom, before.zoom);
+    let after = side_pos(&h, 0, kp);
+    assert!((after - cursor).length() < 0.1, "{after:?} vs {cursor:?}");
+    assert_eq!(h.state().match_view.transforms[1].unwrap(), ViewTransform::fit(egui::Vec2::new(1920.0, 1080.0)));
+    // Dragging pans it: the grabbed pixel follows the pointer.
+    let to = cursor + egui::Vec2::new(-40.0, 30.0);
+    h.hover_at(cursor);
+    h.drag_at(cursor);
+    h.hover_at(cursor + (to - cursor) * 0.5);
+    h.hover_at(to);
+    h.drop_at(to);
+    h.run_steps(2);
+    assert!((side_pos(&h, 0, kp) - to).length() < 0.5, "{:?} vs {to:?}", side_pos(&h, 0, kp));
+    // Lines follow the zoom: hovering works at the new scale.
+    hover_check(&mut h, pick);
+    // Double-click fits the side again.
+    let inside = h.state().match_view.ui_from_image[0].unwrap().to().center();
+    h.hover_at(inside);
+    h.run_steps(1);
+    // Two clicks in quick succession (this harness's steps are 20 ms).
+    for pressed in [true, false, true, false] {
+        h.event(egui::Event::PointerButton {
+            pos: inside,
+            button: egui::PointerButton::Primary,
+            pressed,
+            modifiers: egui::Modifiers::NONE,
+        });
+        h.step();
+    }
+    h.run_steps(2);
+    assert_eq!(h.state().match_view.transforms[0].unwrap(), ViewTransform::fit(egui::Vec2::new(1920.0, 1080.0)));
 }

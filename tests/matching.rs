@@ -36,6 +36,7 @@ fn vm(box_a: usize, box_b: usize, fate: MatchFate) -> ViewMatch {
         box_b,
         a_px: [0.0; 2],
         b_px: [0.0; 2],
+        descriptor_distance: 100.0,
         ratio: 0.5,
         sampson_px: None,
         fate,

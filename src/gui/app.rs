@@ -1148,8 +1148,8 @@ impl AviaryApp {
                 let (left, right) = area.split_left_right_at_fraction(0.5);
                 ui.scope_builder(egui::UiBuilder::new().max_rect(left), |ui| self.cameras_ui(ui));
                 ui.scope_builder(egui::UiBuilder::new().max_rect(right), |ui| self.view3d_ui(ui));
-            } else if self.session.is_some() && self.state.mode == Mode::Matches {
-                match_view_ui(ui, &self.match_view);
+            } else if let (Some(s), Mode::Matches) = (&self.session, self.state.mode) {
+                match_view_ui(ui, &mut self.match_view, &s.camera_names());
             } else if self.session.is_some() {
                 self.cameras_ui(ui);
             } else if let Some(action) = welcome_ui(ui, &self.state.recent_projects) {

@@ -220,6 +220,8 @@ pub struct MatchOutcome {
     pub stats: MatchStats,
     /// Why a rule was skipped for this pair, and similar notices.
     pub warnings: Vec<String>,
+    /// The matching parameters it ran with (the thresholds the fates came from).
+    pub matching: crate::config::MatchingConfig,
 }
 
 /// A decoded frame for a camera view.
@@ -781,6 +783,7 @@ pub fn compute_matches(r: &MatchRequest) -> crate::Result<MatchOutcome> {
         pair,
         stats,
         warnings: pipeline.warnings.clone(),
+        matching: r.project.spec.params.matching.clone(),
     })
 }
 

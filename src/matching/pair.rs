@@ -35,6 +35,9 @@ pub struct ViewMatch {
     pub box_b: usize,
     pub a_px: [f64; 2],
     pub b_px: [f64; 2],
+    /// L2 distance of the two SIFT descriptors.
+    pub descriptor_distance: f64,
+    /// Lowe's ratio: this distance over the second-best candidate's.
     pub ratio: f64,
     /// Sampson distance, pixels (when the pair is calibrated).
     pub sampson_px: Option<f64>,
@@ -248,6 +251,7 @@ impl PairContext {
             box_b: kb.box_index,
             a_px,
             b_px,
+            descriptor_distance: m.distance,
             ratio: m.ratio,
             sampson_px: sampson,
             fate,

@@ -191,7 +191,7 @@ fn hit_point(points: &BTreeMap<String, ImagePoint>, t: &RectTransform, ui_pos: P
 }
 
 /// Wheel zoom factor of this frame (raw wheel events, so one notch gives the same zoom each time).
-fn wheel_zoom_factor(ui: &Ui, view_height: f32) -> f32 {
+pub fn wheel_zoom_factor(ui: &Ui, view_height: f32) -> f32 {
     ui.input(|i| {
         let pinch = i.zoom_delta();
         if pinch != 1.0 {

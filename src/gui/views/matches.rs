@@ -1,11 +1,16 @@
 //! The live match view: two cameras' frames side by side with the engine's putative matches of
 //! that pair drawn as lines coloured by fate (kept, rejected by the landmark rule, by the
 //! epipolar rule, by both, by the box clustering), keypoints as dots, and the frame's counts.
-//! The matching itself runs on the worker's match thread (`worker::compute_matches`); this file
-//! only holds the view's state, decides when to ask again, and draws the answer.
+//! Each side zooms (wheel, at the cursor) and pans (drag) on its own, double-click fits it;
+//! hovering a match line shows that match's details (descriptor distance, ratio, Sampson
+//! distance, fate and why). The matching itself runs on the worker's match thread
+//! (`worker::compute_matches`); this file only holds the view's state, decides when to ask
+//! again, and draws the answer.
 
+use crate::gui::views::camera::{wheel_zoom_factor, ViewTransform};
 use crate::gui::worker::MatchOutcome;
-use crate::matching::pair::MatchFate;
+use crate::matching::pair::{MatchFate, ViewMatch};
+use egui::emath::RectTransform;
 use egui::{Color32, Pos2, Rect, RichText, Stroke, TextureHandle, Ui, Vec2};
 use std::time::{Duration, Instant};
 
@@ -54,6 +59,12 @@ pub struct MatchViewState {
     pub result: Option<Box<MatchOutcome>>,
     pub error: Option<String>,
     textures: [Option<TextureHandle>; 2],
+    /// Zoom and pan of each side (`None`: fit to its half of the view).
+    pub transforms: [Option<ViewTransform>; 2],
+    /// Each side's image-to-UI mapping as last drawn.
+    pub ui_from_image: [Option<RectTransform>; 2],
+    /// The match under the pointer (index in the pair's matches).
+    pub hovered: Option<usize>,
 }
 
 impl Default for MatchViewState {
@@ -70,6 +81,9 @@ impl Default for MatchViewState {
             result: None,
             error: None,
             textures: [None, None],
+            transforms: [None, None],
+            ui_from_image: [None, None],
+            hovered: None,
         }
     }
 }
@@ -170,8 +184,9 @@ pub fn match_panel_ui(ui: &mut Ui, state: &mut MatchViewState, names: &[String],
         ui.horizontal_wrapped(|ui| {
             for (i, n) in names.iter().enumerate() {
                 let chosen = if slot == 0 { &mut state.camera_a } else { &mut state.camera_b };
-                if ui.selectable_label(*chosen == Some(i), format!("{prefix}: {n}")).clicked() {
+                if ui.selectable_label(*chosen == Some(i), format!("{prefix}: {n}")).clicked() && *chosen != Some(i) {
                     *chosen = Some(i);
+                    state.transforms[slot] = None;
                 }
             }
         });
@@ -185,6 +200,12 @@ pub fn match_panel_ui(ui: &mut Ui, state: &mut MatchViewState, names: &[String],
         });
     }
     ui.checkbox(&mut state.show_keypoints, "keypoints");
+    ui.label(
+        RichText::new(
+            "Wheel zooms a side at the cursor, drag pans it, double-click fits it; point at a line for its details.",
+        )
+        .weak(),
+    );
     ui.separator();
     match (state.camera_a, state.camera_b) {
         (Some(a), Some(b)) if a != b => {}
@@ -218,36 +239,67 @@ pub fn match_panel_ui(ui: &mut Ui, state: &mut MatchViewState, names: &[String],
     }
 }
 
-/// Where an image of `size` pixels fits in `area`, keeping its aspect.
-fn fit(area: Rect, size: Vec2) -> Rect {
-    if size.x <= 0.0 || size.y <= 0.0 {
-        return area;
-    }
-    let scale = (area.width() / size.x).min(area.height() / size.y);
-    Rect::from_center_size(area.center(), size * scale)
+/// A pointer within this many points of a match line picks it.
+pub const HOVER_RADIUS: f32 = 6.0;
+
+/// Distance from `p` to the segment `a`–`b`, points.
+pub fn distance_to_segment(p: Pos2, a: Pos2, b: Pos2) -> f32 {
+    let ab = b - a;
+    let t = if ab.length_sq() > 0.0 { ((p - a).dot(ab) / ab.length_sq()).clamp(0.0, 1.0) } else { 0.0 };
+    (p - (a + ab * t)).length()
 }
 
-/// The central view: both frames side by side, matches and keypoints drawn on top.
-pub fn match_view_ui(ui: &mut Ui, state: &MatchViewState) {
+/// Why a match has its fate, in words.
+fn fate_reason(m: &ViewMatch) -> &'static str {
+    match m.fate {
+        MatchFate::Kept => "kept: both rules passed and its boxes were paired",
+        MatchFate::RejectedLandmark => "rejected: its points lie in different landmarks' Voronoi cells",
+        MatchFate::RejectedEpipolar => "rejected: too far from the epipolar line",
+        MatchFate::RejectedBoth => "rejected by both the landmark and the epipolar rule",
+        MatchFate::RejectedCluster => "rejected: its boxes were not paired by the box clustering",
+    }
+}
+
+/// The details of match `i` as shown when it is hovered.
+pub fn match_details(o: &MatchOutcome, i: usize, names: &[String]) -> Vec<String> {
+    let Some(m) = o.pair.matches.get(i) else { return Vec::new() };
+    let name = |c: usize| names.get(c).cloned().unwrap_or_else(|| format!("camera {}", c + 1));
+    let c = &o.matching;
+    let sampson = match (m.sampson_px, c.epipolar_rule) {
+        (Some(s), true) => format!("Sampson distance: {s:.2} px (limit {:.2} px)", c.max_sampson_px),
+        (Some(s), false) => format!("Sampson distance: {s:.2} px (epipolar rule off)"),
+        (None, _) => "Sampson distance: - (the pair is not calibrated)".to_string(),
+    };
+    vec![
+        format!("match {} of {}", i + 1, o.pair.matches.len()),
+        fate_reason(m).to_string(),
+        format!("descriptor distance: {:.1}", m.descriptor_distance),
+        format!("ratio: {:.3} (test: below {:.2})", m.ratio, c.ratio),
+        sampson,
+        format!("{}: ({:.1}, {:.1}) px in box {}", name(o.camera_a), m.a_px[0], m.a_px[1], m.box_a + 1),
+        format!("{}: ({:.1}, {:.1}) px in box {}", name(o.camera_b), m.b_px[0], m.b_px[1], m.box_b + 1),
+    ]
+}
+
+/// The central view: both frames side by side, matches and keypoints drawn on top; each side
+/// zooms and pans; the hovered match shows its details.
+pub fn match_view_ui(ui: &mut Ui, state: &mut MatchViewState, names: &[String]) {
     let area = ui.available_rect_before_wrap();
     ui.allocate_rect(area, egui::Sense::hover());
     let painter = ui.painter_at(area);
     painter.rect_filled(area, 0.0, Color32::from_gray(20));
+    state.ui_from_image = [None, None];
     let Some(o) = &state.result else {
-        painter.text(
-            area.center(),
-            egui::Align2::CENTER_CENTER,
-            "choose two cameras in the side panel",
-            egui::FontId::proportional(16.0),
-            Color32::GRAY,
-        );
+        state.hovered = None;
+        let hint = if state.busy() { "matching ..." } else { "choose two cameras in the side panel (A and B)" };
+        painter.text(area.center(), egui::Align2::CENTER_CENTER, hint, egui::FontId::proportional(16.0), Color32::GRAY);
         return;
     };
     let (left, right) = area.shrink(4.0).split_left_right_at_fraction(0.5);
     let sizes = [&o.image_a, &o.image_b].map(|i| i.as_ref().map(|i| Vec2::new(i.size[0] as f32, i.size[1] as f32)));
     let rects = [left.shrink(2.0), right.shrink(2.0)];
-    let mut placed = [None, None];
     for k in 0..2 {
+        let response = ui.interact(rects[k], ui.scope_id().with(("match-side", k)), egui::Sense::click_and_drag());
         let Some(size) = sizes[k] else {
             painter.text(
                 rects[k].center(),
@@ -258,15 +310,34 @@ pub fn match_view_ui(ui: &mut Ui, state: &MatchViewState) {
             );
             continue;
         };
-        let r = fit(rects[k], size);
-        if let Some(t) = &state.textures[k] {
-            painter.image(t.id(), r, Rect::from_min_max(Pos2::ZERO, Pos2::new(1.0, 1.0)), Color32::WHITE);
+        let transform = state.transforms[k].get_or_insert_with(|| ViewTransform::fit(size));
+        if response.hovered() {
+            let factor = wheel_zoom_factor(ui, rects[k].height());
+            if let Some(cursor) = response.hover_pos().filter(|_| (factor - 1.0).abs() > 1e-4) {
+                transform.zoom_at(rects[k], size, cursor, factor);
+            }
         }
-        placed[k] = Some((r, r.width() / size.x));
+        if response.dragged() {
+            transform.pan(rects[k], size, response.drag_delta());
+        }
+        if response.double_clicked() {
+            *transform = ViewTransform::fit(size);
+        }
+        let map = transform.ui_from_image(rects[k], size);
+        if let Some(t) = &state.textures[k] {
+            ui.painter_at(rects[k]).image(
+                t.id(),
+                *map.to(),
+                Rect::from_min_max(Pos2::ZERO, Pos2::new(1.0, 1.0)),
+                Color32::WHITE,
+            );
+        }
+        state.ui_from_image[k] = Some(map);
     }
+    let maps = state.ui_from_image;
     let to_ui = |k: usize, p: [f64; 2]| -> Option<Pos2> {
-        let (r, scale) = placed[k]?;
-        Some(r.min + Vec2::new(p[0] as f32, p[1] as f32) * scale)
+        let q = maps[k]?.transform_pos(Pos2::new(p[0] as f32, p[1] as f32));
+        rects[k].contains(q).then_some(q)
     };
     if state.show_keypoints {
         for (k, kps) in [&o.keypoints_a, &o.keypoints_b].into_iter().enumerate() {
@@ -275,15 +346,47 @@ pub fn match_view_ui(ui: &mut Ui, state: &MatchViewState) {
             }
         }
     }
-    // Rejected lines first, kept on top.
+    // The lines drawn (both ends in view, fate shown): rejected first, kept on top.
+    let mut drawn: Vec<(usize, Pos2, Pos2, Color32)> = Vec::new();
     for (k, (fate, color, _)) in FATES.iter().enumerate().rev() {
         if !state.show[k] {
             continue;
         }
-        for m in o.pair.matches.iter().filter(|m| m.fate == *fate) {
+        for (i, m) in o.pair.matches.iter().enumerate().filter(|(_, m)| m.fate == *fate) {
             if let (Some(a), Some(b)) = (to_ui(0, m.a_px), to_ui(1, m.b_px)) {
                 painter.line_segment([a, b], Stroke::new(1.0, *color));
+                drawn.push((i, a, b, *color));
             }
         }
     }
+    let pointer = ui.input(|i| i.pointer.hover_pos()).filter(|p| area.contains(*p));
+    let dragging = ui.input(|i| i.pointer.any_down());
+    state.hovered = pointer.filter(|_| !dragging).and_then(|p| {
+        drawn
+            .iter()
+            .map(|(i, a, b, _)| (*i, distance_to_segment(p, *a, *b)))
+            .filter(|(_, d)| *d <= HOVER_RADIUS)
+            .min_by(|x, y| x.1.total_cmp(&y.1))
+            .map(|(i, _)| i)
+    });
+    let (Some(i), Some(p)) = (state.hovered, pointer) else { return };
+    if let Some((_, a, b, color)) = drawn.iter().find(|d| d.0 == i) {
+        painter.line_segment([*a, *b], Stroke::new(4.0, Color32::WHITE));
+        painter.line_segment([*a, *b], Stroke::new(2.0, *color));
+        painter.circle_stroke(*a, 5.0, Stroke::new(2.0, Color32::WHITE));
+        painter.circle_stroke(*b, 5.0, Stroke::new(2.0, Color32::WHITE));
+    }
+    let lines = match_details(o, i, names);
+    egui::Area::new(ui.scope_id().with("match-details"))
+        .order(egui::Order::Tooltip)
+        .fixed_pos(p + Vec2::new(16.0, 16.0))
+        .constrain_to(area)
+        .interactable(false)
+        .show(ui.ctx(), |ui| {
+            egui::Frame::popup(ui.style()).show(ui, |ui| {
+                for line in lines {
+                    ui.label(line);
+                }
+            });
+        });
 }
