@@ -1590,7 +1590,10 @@ fn the_run_report_shows_the_summary_metrics_and_a_reprojection_histogram() {
     assert!(h.query_all_by_label(&format!("{mota:.3}")).count() >= 1, "MOTA {mota:.3} shown");
     let tracks = number(&run.summary, "tracking/tracks").unwrap();
     assert_eq!(tracks as usize, run.tracks.len());
-    h.get_by_label("all pairs");
+    // A box-centre run has no SIFT matches: the report says so instead of a table of zeros.
+    assert_eq!(number(&run.summary, "matching/all_pairs/counts/initial"), Some(0.0));
+    h.get_by_label_contains("no SIFT matches in this run (box centres only)");
+    assert_eq!(h.query_all_by_label("all pairs").count(), 0);
     // The histogram counts every point with a reprojection error, each in its bin.
     let bins = reprojection_histogram(&run.rows, HISTOGRAM_BIN_PX);
     let with_error: Vec<f64> = run.rows.iter().filter_map(|r| r.reproj_px).collect();

@@ -18,6 +18,8 @@ mod gui;
 #[cfg(feature = "gui")]
 mod gui_matches;
 #[cfg(feature = "gui")]
+mod gui_projects;
+#[cfg(feature = "gui")]
 mod gui_report;
 #[cfg(feature = "gui")]
 mod gui_runs;

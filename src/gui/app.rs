@@ -681,6 +681,16 @@ impl AviaryApp {
         if self.timeline_tab == TimelineTab::Lanes {
             let Some(s) = &mut self.session else { return };
             let Some(run) = &s.run else { return };
+            if run.tracks.is_empty() {
+                ui.label(
+                    RichText::new(
+                        "This run found no tracks: too few frames or detections. Run more frames, or check the \
+                         detections (Project mode) and the calibration.",
+                    )
+                    .weak(),
+                );
+                return;
+            }
             let count = s.frame_count() as i64;
             let (click, rect) =
                 swimlanes_ui(ui, &run.tracks, &run.candidates, s.frame as i64, count, &s.selected_tracks);
@@ -825,6 +835,11 @@ impl AviaryApp {
             frame_count: s.frame_count(),
             current_frame: s.frame,
             dirty: s.is_dirty(),
+            uncalibrated: s
+                .camera_names()
+                .into_iter()
+                .filter(|c| s.doc.calibration.camera(c).filter(|cam| is_posed(cam)).is_none())
+                .collect(),
         };
         let actions = run_panel_ui(ui, &input, &mut self.run_form);
         if s.run_status.is_running() {
@@ -1840,15 +1855,21 @@ impl AviaryApp {
             if let (Mode::Calibration, Some(Ok(sol))) = (mode, solve) {
                 caption.push_str(&format!("RMS {:.2} px", sol.rms_px));
             }
-            if let Some(e) = &voronoi_problem {
-                caption.push_str(&format!("Voronoi: {e}"));
-            }
+            let notice = voronoi_problem.map(|e| {
+                let e = e.strip_prefix("geometry: ").unwrap_or(&e).to_string();
+                if e.starts_with("no landmarks placed") {
+                    format!("Voronoi: {e} yet (Landmarks mode: pick a name, click its position here)")
+                } else {
+                    format!("Voronoi: {e}")
+                }
+            });
             let input = CameraViewInput {
                 name: &name,
                 size_px: size,
                 texture: rt.texture.as_ref(),
                 status,
                 caption,
+                notice,
                 editing,
                 overlays: Overlays {
                     landmarks: landmarks_readonly,
@@ -1878,7 +1899,9 @@ impl AviaryApp {
             }
             actions.extend(out.actions.into_iter().map(|a| (i, a)));
             // Per-view buttons, top right.
-            let button_rect = Rect::from_min_size(rect.right_top() + Vec2::new(-196.0, 2.0), Vec2::new(194.0, 20.0));
+            // Below the camera's name when the view is too narrow for both on one line.
+            let below = if rect.width() < 400.0 { 24.0 } else { 2.0 };
+            let button_rect = Rect::from_min_size(rect.right_top() + Vec2::new(-196.0, below), Vec2::new(194.0, 20.0));
             let mut fit = false;
             let mut focus = false;
             let mut voronoi_on = self.state.voronoi.get(&name).copied().unwrap_or(false);

@@ -373,8 +373,20 @@ fn views_ui(
     });
     ui.horizontal(|ui| {
         ui.label("Guess with field of view");
-        ui.add(egui::DragValue::new(&mut panel.guess_hfov_deg).range(20.0..=170.0).suffix(" deg"));
+        ui.add(egui::DragValue::new(&mut panel.guess_hfov_deg).range(20.0..=170.0).suffix(" deg"))
+            .on_hover_text("horizontal field of view the Guess buttons assume (GoPro wide: about 120 deg)");
     });
+    let lacking: Vec<&str> = input.views.iter().filter(|r| !r.has_intrinsics).map(|r| r.camera).collect();
+    if !lacking.is_empty() {
+        ui.label(
+            RichText::new(format!(
+                "{} need(s) intrinsics before a pose can be solved: Guess from the field of view, calibrate \
+                 with a chessboard (below) or import a calibration.",
+                lacking.join(", ")
+            ))
+            .color(Color32::from_rgb(230, 160, 60)),
+        );
+    }
     if let Some(cam) = input.active_camera {
         if let Some(Some(Ok(sol))) =
             input.views.iter().find(|r| r.camera == cam).map(|r| r.status.and_then(|s| s.result.as_ref()))

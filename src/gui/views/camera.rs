@@ -131,6 +131,8 @@ pub struct CameraViewInput<'a> {
     pub status: Option<String>,
     /// Shown in the view's corner after the camera name (RMS, frame…).
     pub caption: String,
+    /// A line along the view's bottom edge, wrapped to its width (why an overlay is missing).
+    pub notice: Option<String>,
     pub editing: Option<EditablePoints<'a>>,
     pub overlays: Overlays<'a>,
     /// Loupe magnification (screen points per image pixel) while editing; `None`: no loupe.
@@ -408,6 +410,21 @@ fn paint(ui: &Ui, rect: Rect, t: &RectTransform, input: &CameraViewInput<'_>) {
     painter.galley(rect.left_top() + Vec2::new(6.0, 3.0), galley, Color32::WHITE);
     if let Some(status) = &input.status {
         painter.text(rect.center(), Align2::CENTER_CENTER, status, FontId::proportional(14.0), Color32::LIGHT_GRAY);
+    }
+    if let Some(notice) = &input.notice {
+        let galley = painter.layout(
+            notice.clone(),
+            FontId::proportional(13.0),
+            Color32::from_rgb(255, 200, 120),
+            (rect.width() - 12.0).max(40.0),
+        );
+        let min = rect.left_bottom() - Vec2::new(0.0, galley.size().y + 6.0);
+        painter.rect_filled(
+            Rect::from_min_size(min, Vec2::new(rect.width(), galley.size().y + 6.0)),
+            0.0,
+            Color32::from_black_alpha(170),
+        );
+        painter.galley(min + Vec2::new(6.0, 3.0), galley, Color32::WHITE);
     }
 }
 

@@ -224,6 +224,12 @@ pub fn match_panel_ui(ui: &mut Ui, state: &mut MatchViewState, names: &[String],
     }
     if let Some(e) = &state.error {
         ui.label(RichText::new(format!("Matching failed: {e}")).color(Color32::from_rgb(255, 110, 110)));
+        if e.contains("has no detections") {
+            ui.label(
+                "Only cameras with detections can be matched: the Project mode lists each camera's boxes \
+                 (import a detections CSV into the project's detections folder for the others).",
+            );
+        }
     }
     if let Some(o) = &state.result {
         ui.label(RichText::new(format!("frame {}", o.frame)).strong());
@@ -291,7 +297,11 @@ pub fn match_view_ui(ui: &mut Ui, state: &mut MatchViewState, names: &[String]) 
     state.ui_from_image = [None, None];
     let Some(o) = &state.result else {
         state.hovered = None;
-        let hint = if state.busy() { "matching ..." } else { "choose two cameras in the side panel (A and B)" };
+        let hint = match (&state.error, state.busy()) {
+            (_, true) => "matching ...",
+            (Some(_), false) => "matching failed: see the side panel",
+            (None, false) => "choose two cameras in the side panel (A and B)",
+        };
         painter.text(area.center(), egui::Align2::CENTER_CENTER, hint, egui::FontId::proportional(16.0), Color32::GRAY);
         return;
     };

@@ -96,13 +96,17 @@ pub const EVAL_ROWS: [(&str, &str, usize); 5] = [
 /// Draws the report; returns a frame clicked in the per-frame plot.
 pub fn report_ui(ui: &mut egui::Ui, input: &ReportInput<'_>) -> Option<i64> {
     let mut clicked = None;
-    egui::ScrollArea::vertical().id_salt("report").auto_shrink([false, false]).show(ui, |ui| {
+    egui::ScrollArea::both().id_salt("report").auto_shrink([false, false]).show(ui, |ui| {
+        // Columns keep their width; the area scrolls sideways instead of squeezing them.
+        ui.style_mut().wrap_mode = Some(egui::TextWrapMode::Extend);
         ui.horizontal_top(|ui| {
-            ui.vertical(|ui| pairs_ui(ui, input.summary));
+            ui.vertical(|ui| tracking_ui(ui, input.summary));
             ui.separator();
-            ui.vertical(|ui| tracking_ui(ui, input));
+            ui.vertical(|ui| ground_truth_ui(ui, input));
             ui.separator();
             ui.vertical(|ui| reprojection_ui(ui, input.rows));
+            ui.separator();
+            ui.vertical(|ui| pairs_ui(ui, input.summary));
         });
         ui.separator();
         ui.horizontal_top(|ui| {
@@ -127,6 +131,16 @@ fn pairs_ui(ui: &mut egui::Ui, summary: &Value) {
         return;
     }
     let all = summary.pointer("/matching/all_pairs").cloned().unwrap_or(Value::Null);
+    if number(&all, "counts/initial") == Some(0.0) {
+        ui.label(
+            RichText::new(
+                "no SIFT matches in this run (box centres only): uncheck 'Box centres only' in the Run panel \
+                 to measure matching and rejection",
+            )
+            .weak(),
+        );
+        return;
+    }
     egui::Grid::new("pairs-table").striped(true).num_columns(8).show(ui, |ui| {
         let headers = [
             ("pair", "the two cameras"),
@@ -186,8 +200,7 @@ fn pairs_ui(ui: &mut egui::Ui, summary: &Value) {
         });
 }
 
-fn tracking_ui(ui: &mut egui::Ui, input: &ReportInput<'_>) {
-    let summary = input.summary;
+fn tracking_ui(ui: &mut egui::Ui, summary: &Value) {
     ui.strong("Tracking");
     egui::Grid::new("tracking-table").striped(true).num_columns(2).show(ui, |ui| {
         let rows_t = [
@@ -206,8 +219,10 @@ fn tracking_ui(ui: &mut egui::Ui, input: &ReportInput<'_>) {
             ui.end_row();
         }
     });
-    ui.add_space(6.0);
-    let Some(raw) = summary.get("evaluation") else {
+}
+
+fn ground_truth_ui(ui: &mut egui::Ui, input: &ReportInput<'_>) {
+    let Some(raw) = input.summary.get("evaluation") else {
         ui.label(RichText::new("no ground truth in this project (gt_3d.csv): no MOTA / IDF1 / HOTA").weak());
         return;
     };

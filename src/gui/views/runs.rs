@@ -46,6 +46,8 @@ pub struct RunPanelInput<'a> {
     pub frame_count: usize,
     pub current_frame: usize,
     pub dirty: bool,
+    /// Cameras without a solved pose (a run needs every camera calibrated).
+    pub uncalibrated: Vec<String>,
 }
 
 #[derive(Debug, Clone, PartialEq)]
@@ -134,6 +136,16 @@ pub fn run_panel_ui(ui: &mut egui::Ui, input: &RunPanelInput<'_>, form: &mut Run
             actions.push(RunAction::Cancel);
         }
     });
+    if !input.uncalibrated.is_empty() && !running {
+        ui.colored_label(
+            Color32::from_rgb(255, 170, 60),
+            format!(
+                "Not calibrated yet: {}. A run needs every camera's pose: solve them in Calibration mode \
+                 (or Project > Import calibration...).",
+                input.uncalibrated.join(", ")
+            ),
+        );
+    }
     match input.status {
         RunStatus::Idle => {}
         RunStatus::Running { frames_done, frames_total, .. } => {
