@@ -73,10 +73,11 @@ fn a_run_writes_per_frame_match_fates_that_add_up_to_its_summary() {
     let loaded = aviary::gui::runs::load_run(&run.dir).unwrap();
     assert_eq!(loaded.frame_stats, rows);
     let mut h = crate::gui::open(synthetic_video_project(), [1400.0, 900.0]);
-    press(&mut h, "Runs & tracks");
+    h.state_mut().state.mode = aviary::gui::state::Mode::Tracks;
     h.state_mut().open_run(run.dir.clone());
     wait_until(&mut h, "the run", |a| a.session.as_ref().is_some_and(|s| s.run.is_some()));
-    press(&mut h, "Report");
+    h.state_mut().timeline_tab = aviary::gui::app::TimelineTab::Report;
+    h.run_steps(3);
     h.get_by_label("Rejected matches per frame");
     assert_eq!(h.query_all_by_label_contains("no SIFT matches in this run").count(), 0);
     h.get_by_label("Keypoints per frame, by camera");
