@@ -246,11 +246,17 @@ impl AviaryApp {
         if let (Some(r), Some(s)) = (self.recovery.take(), &mut self.session) {
             let mut restored = Session::new(r.doc, History::unsaved());
             restored.detections = std::mem::take(&mut s.detections);
+            restored.runs = std::mem::take(&mut s.runs);
             // The restored state is what the recovery copy holds: no need to write it again.
             restored.change = 1;
             restored.autosaved = 1;
+            // Show the run whose identity corrections were restored.
+            let corrected = restored.doc.corrections.iter().find(|(_, list)| !list.is_empty()).map(|(d, _)| d.clone());
             *s = restored;
             self.status = "restored the autosaved changes (not saved yet)".into();
+            if let Some(dir) = corrected {
+                self.open_run(dir);
+            }
         }
     }
 
@@ -505,10 +511,21 @@ impl AviaryApp {
                         s.orbit = None;
                         s.review_candidate = None;
                         s.segment_start = None;
-                        s.doc.corrections.insert(run.layout.dir.clone(), run.saved_corrections.clone());
+                        // Corrections already in the document (unsaved, or restored from the
+                        // autosave) stay; otherwise the run's saved ones.
+                        s.doc
+                            .corrections
+                            .entry(run.layout.dir.clone())
+                            .or_insert_with(|| run.saved_corrections.clone());
                         s.run = Some(*run);
                     }
                     Err(e) => self.say(format!("cannot open the run: {e}")),
+                }
+            }
+            Event::CorrectedEvaluated { run_dir, evaluation } => {
+                let run = self.session.as_mut().and_then(|s| s.run.as_mut());
+                if let Some(run) = run.filter(|r| r.layout.dir == run_dir) {
+                    run.corrected_evaluated(*evaluation);
                 }
             }
             Event::Matched { key, result } => self.match_view.answered(ctx, key, result),
@@ -659,14 +676,36 @@ impl AviaryApp {
             }
         });
         if self.timeline_tab == TimelineTab::Report {
-            if let Some(run) = self.session.as_ref().and_then(|s| s.run.as_ref()) {
-                super::views::report::report_ui(ui, &run.summary, &run.rows);
+            let Some(s) = &mut self.session else { return };
+            let Some(run) = &s.run else { return };
+            let corrections = s.doc.corrections.get(&run.layout.dir).map(Vec::as_slice).unwrap_or(&[]);
+            let input = super::views::report::ReportInput {
+                summary: &run.summary,
+                rows: &run.rows,
+                frame_stats: &run.frame_stats,
+                corrections,
+                corrected: run.corrected_for(corrections),
+                has_ground_truth: run.ground_truth.is_some(),
+                frame: s.frame as i64,
+            };
+            if let Some(frame) = super::views::report::report_ui(ui, &input) {
+                s.set_frame(frame);
             }
             return;
         }
         if self.timeline_tab == TimelineTab::Lanes {
             let Some(s) = &mut self.session else { return };
             let Some(run) = &s.run else { return };
+            if run.tracks.is_empty() {
+                ui.label(
+                    RichText::new(
+                        "This run found no tracks: too few frames or detections. Run more frames, or check the \
+                         detections (Project mode) and the calibration.",
+                    )
+                    .weak(),
+                );
+                return;
+            }
             let count = s.frame_count() as i64;
             let (click, rect) =
                 swimlanes_ui(ui, &run.tracks, &run.candidates, s.frame as i64, count, &s.selected_tracks);
@@ -811,6 +850,11 @@ impl AviaryApp {
             frame_count: s.frame_count(),
             current_frame: s.frame,
             dirty: s.is_dirty(),
+            uncalibrated: s
+                .camera_names()
+                .into_iter()
+                .filter(|c| s.doc.calibration.camera(c).filter(|cam| is_posed(cam)).is_none())
+                .collect(),
         };
         let actions = run_panel_ui(ui, &input, &mut self.run_form);
         if s.run_status.is_running() {
@@ -1121,6 +1165,9 @@ impl AviaryApp {
             if let Some(run) = &mut s.run {
                 let list = s.doc.corrections.get(&run.layout.dir).cloned().unwrap_or_default();
                 run.apply(&list);
+                if let Some(request) = run.corrected_evaluation_request(&list) {
+                    self.worker.job(Job::EvaluateCorrected(Box::new(request)));
+                }
             }
         }
 
@@ -1161,8 +1208,8 @@ impl AviaryApp {
                 let (left, right) = area.split_left_right_at_fraction(0.5);
                 ui.scope_builder(egui::UiBuilder::new().max_rect(left), |ui| self.cameras_ui(ui));
                 ui.scope_builder(egui::UiBuilder::new().max_rect(right), |ui| self.view3d_ui(ui));
-            } else if self.session.is_some() && self.state.mode == Mode::Matches {
-                match_view_ui(ui, &self.match_view);
+            } else if let (Some(s), Mode::Matches) = (&self.session, self.state.mode) {
+                match_view_ui(ui, &mut self.match_view, &s.camera_names());
             } else if self.session.is_some() {
                 self.cameras_ui(ui);
             } else if let Some(action) = welcome_ui(ui, &self.state.recent_projects) {
@@ -1879,15 +1926,21 @@ impl AviaryApp {
             if let (Mode::Calibration, Some(Ok(sol))) = (mode, solve) {
                 caption.push_str(&format!("RMS {:.2} px", sol.rms_px));
             }
-            if let Some(e) = &voronoi_problem {
-                caption.push_str(&format!("Voronoi: {e}"));
-            }
+            let notice = voronoi_problem.map(|e| {
+                let e = e.strip_prefix("geometry: ").unwrap_or(&e).to_string();
+                if e.starts_with("no landmarks placed") {
+                    format!("Voronoi: {e} yet (Landmarks mode: pick a name, click its position here)")
+                } else {
+                    format!("Voronoi: {e}")
+                }
+            });
             let input = CameraViewInput {
                 name: &name,
                 size_px: size,
                 texture: rt.texture.as_ref(),
                 status,
                 caption,
+                notice,
                 editing,
                 overlays: Overlays {
                     landmarks: landmarks_readonly,
@@ -1934,7 +1987,9 @@ impl AviaryApp {
             }
             actions.extend(out.actions.into_iter().map(|a| (i, a)));
             // Per-view buttons, top right.
-            let button_rect = Rect::from_min_size(rect.right_top() + Vec2::new(-196.0, 2.0), Vec2::new(194.0, 20.0));
+            // Below the camera's name when the view is too narrow for both on one line.
+            let below = if rect.width() < 400.0 { 24.0 } else { 2.0 };
+            let button_rect = Rect::from_min_size(rect.right_top() + Vec2::new(-196.0, below), Vec2::new(194.0, 20.0));
             let mut fit = false;
             let mut focus = false;
             let mut voronoi_on = self.state.voronoi.get(&name).copied().unwrap_or(false);

@@ -163,6 +163,8 @@ pub enum Job {
         out_dir: PathBuf,
         options: crate::detect::dataset::ExportOptions,
     },
+    /// Scores a run's corrected trajectories against the project's ground truth.
+    EvaluateCorrected(Box<super::runs::CorrectedEvaluationRequest>),
 }
 
 /// A run of the engine started from the app.
@@ -224,6 +226,8 @@ pub struct MatchOutcome {
     pub stats: MatchStats,
     /// Why a rule was skipped for this pair, and similar notices.
     pub warnings: Vec<String>,
+    /// The matching parameters it ran with (the thresholds the fates came from).
+    pub matching: crate::config::MatchingConfig,
 }
 
 /// A decoded frame for a camera view.
@@ -293,6 +297,11 @@ pub enum Event {
         result: Result<Vec<RunEntry>, String>,
     },
     RunLoaded(Result<Box<LoadedRun>, String>),
+    /// The metrics of a run's corrected trajectories.
+    CorrectedEvaluated {
+        run_dir: PathBuf,
+        evaluation: Box<super::runs::CorrectedEvaluation>,
+    },
     /// The match view's answer (`key` of the request it answers).
     Matched {
         key: u64,
@@ -587,8 +596,18 @@ fn open_project(path: &Path, sink: &EventSink) {
         Err(e) => return sink.send(Event::Error(format!("cannot open the project: {e:#}"))),
     };
     let mut problems = Vec::new();
+    // The saved state to compare with: the project's files and its runs' saved corrections.
+    let saved_corrections = |r: &Recovery| {
+        let mut saved = doc.clone();
+        for run in r.doc.corrections.keys() {
+            let path = crate::track::corrections::corrections_path(&crate::project::layout::RunLayout::new(run));
+            let list = crate::track::corrections::load_corrections(&path).unwrap_or_default();
+            saved.corrections.insert(run.clone(), list);
+        }
+        saved
+    };
     let recovery = match load_recovery(&doc.project.root) {
-        Ok(Some(r)) if r.doc != doc => Some(Box::new(r)),
+        Ok(Some(r)) if r.doc != saved_corrections(&r) => Some(Box::new(r)),
         Ok(_) => None,
         Err(e) => {
             problems.push(format!("the autosaved copy could not be read and is ignored: {e:#}"));
@@ -704,6 +723,14 @@ fn run_job(job: Job, sink: &EventSink) {
             let result = text(crate::detect::dataset::export_dataset(&project, &out_dir, &options));
             sink.send(Event::DatasetExported(result));
         }
+        // HOTA over a long run takes a while: not in the way of saves and loads.
+        Job::EvaluateCorrected(r) => {
+            let sink = sink.clone();
+            std::thread::spawn(move || {
+                let evaluation = Box::new(r.evaluate());
+                sink.send(Event::CorrectedEvaluated { run_dir: r.run_dir.clone(), evaluation });
+            });
+        }
     }
 }
 
@@ -769,6 +796,7 @@ pub fn compute_matches(r: &MatchRequest) -> crate::Result<MatchOutcome> {
         pair,
         stats,
         warnings: pipeline.warnings.clone(),
+        matching: r.project.spec.params.matching.clone(),
     })
 }
 
