@@ -207,6 +207,27 @@ pub struct Manifest {
     pub chunks: Vec<ChunkSpec>,
 }
 
+impl Manifest {
+    /// Parses and checks the text of a `manifest.json` (`path` names it in errors): a version
+    /// this build reads, chunks numbered in order with consistent frame ranges.
+    pub fn parse(path: &Path, text: &str) -> Result<Self> {
+        let manifest: Manifest = parse_json(path, text)?;
+        if manifest.manifest_version > MANIFEST_VERSION {
+            return Err(Error::invalid(
+                path,
+                "manifest_version",
+                format!("{} is newer than this aviary reads ({MANIFEST_VERSION})", manifest.manifest_version),
+            ));
+        }
+        for (i, c) in manifest.chunks.iter().enumerate() {
+            if c.index != i || c.run[0] > c.core[0] || c.core[1] > c.run[1] || c.core[0] >= c.core[1] {
+                return Err(Error::invalid(path, format!("chunks[{i}]"), "inconsistent frame ranges"));
+            }
+        }
+        Ok(manifest)
+    }
+}
+
 /// What `aviary batch plan` is asked for.
 #[derive(Debug, Clone, PartialEq)]
 pub struct PlanOptions {
@@ -332,19 +353,7 @@ impl Batch {
                 dir.display()
             )));
         }
-        let manifest: Manifest = parse_json(&layout.manifest, &read_text(&layout.manifest)?)?;
-        if manifest.manifest_version > MANIFEST_VERSION {
-            return Err(Error::invalid(
-                &layout.manifest,
-                "manifest_version",
-                format!("{} is newer than this aviary reads ({MANIFEST_VERSION})", manifest.manifest_version),
-            ));
-        }
-        for (i, c) in manifest.chunks.iter().enumerate() {
-            if c.index != i || c.run[0] > c.core[0] || c.core[1] > c.run[1] || c.core[0] >= c.core[1] {
-                return Err(Error::invalid(&layout.manifest, format!("chunks[{i}]"), "inconsistent frame ranges"));
-            }
-        }
+        let manifest = Manifest::parse(&layout.manifest, &read_text(&layout.manifest)?)?;
         Ok(Self { layout, manifest })
     }
 

@@ -98,10 +98,16 @@ impl CalibrationSet {
     /// Loads by extension (`.json`, `.toml` = Anipose, `.yml`/`.yaml` = OpenCV).
     pub fn load(path: &Path) -> Result<Self> {
         let text = read_text(path)?;
+        Self::parse(path, &text)
+    }
+
+    /// As [`CalibrationSet::load`] on text already read: the format from `path`'s extension,
+    /// then every camera validated (`path` names the file in errors).
+    pub fn parse(path: &Path, text: &str) -> Result<Self> {
         let set = match extension(path).as_str() {
-            "json" => Self::from_json(path, &text)?,
-            "toml" => Self::from_anipose(path, &text)?,
-            "yml" | "yaml" | "xml" => Self::from_opencv_yaml(path, &text)?,
+            "json" => Self::from_json(path, text)?,
+            "toml" => Self::from_anipose(path, text)?,
+            "yml" | "yaml" | "xml" => Self::from_opencv_yaml(path, text)?,
             other => return Err(unknown_format(path, other)),
         };
         set.validate(path)?;

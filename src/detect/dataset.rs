@@ -37,8 +37,12 @@ impl Annotations {
         if !path.exists() {
             return Ok(Self::default());
         }
-        let text = read_text(path)?;
-        let a: Self = parse_json(path, &text)?;
+        Self::parse(path, &read_text(path)?)
+    }
+
+    /// As [`Annotations::load`] on text already read (`path` names it in errors).
+    pub fn parse(path: &Path, text: &str) -> Result<Self> {
+        let a: Self = parse_json(path, text)?;
         for (f, boxes) in &a.frames {
             for (i, b) in boxes.iter().enumerate() {
                 if !b.iter().all(|v| v.is_finite()) || b[2] <= b[0] || b[3] <= b[1] {

@@ -5,7 +5,7 @@
 //! except what an option asks to filter (labels, classes).
 
 use super::{Detection, DetectionTable};
-use crate::io::{read_csv, read_text};
+use crate::io::{read_csv_str, read_text};
 use crate::{Error, Result};
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
@@ -32,7 +32,11 @@ impl ImportFormat {
         if path.is_dir() {
             return Ok(Self::YoloTxt);
         }
-        let text = read_text(path)?;
+        Self::guess_text(path, &read_text(path)?)
+    }
+
+    /// As [`ImportFormat::guess`] for a file's text (`path` names it in errors).
+    pub fn guess_text(path: &Path, text: &str) -> Result<Self> {
         let first = text.lines().map(str::trim).find(|l| !l.is_empty() && !l.starts_with('#')).unwrap_or("");
         let lower = first.to_ascii_lowercase();
         if lower.starts_with("frame,path") {
@@ -98,6 +102,11 @@ fn check_box(path: &Path, line: &str, d: &Detection) -> Result<()> {
 /// frames counted from 1). `labels` keeps only those labels (empty: keep all — the base COCO model
 /// labels small birds with many wrong classes).
 pub fn import_yolov5_csv(path: &Path, labels: &[String]) -> Result<DetectionTable> {
+    parse_yolov5_csv(path, &read_text(path)?, labels)
+}
+
+/// As [`import_yolov5_csv`] on text already read (`path` names it in errors).
+pub fn parse_yolov5_csv(path: &Path, text: &str, labels: &[String]) -> Result<DetectionTable> {
     #[derive(Deserialize)]
     #[serde(rename_all = "PascalCase")]
     struct YoloRow {
@@ -117,7 +126,7 @@ pub fn import_yolov5_csv(path: &Path, labels: &[String]) -> Result<DetectionTabl
         #[serde(rename = "ymax")]
         ymax: f64,
     }
-    let rows: Vec<YoloRow> = read_csv(path)?;
+    let rows: Vec<YoloRow> = read_csv_str(path, text)?;
     let mut frames: BTreeMap<usize, Vec<Detection>> = BTreeMap::new();
     for (i, r) in rows.into_iter().enumerate() {
         let line = format!("line {}", i + 2);

@@ -14,7 +14,7 @@ pub use import::{import, import_yolov5_csv, ImportFormat, ImportOptions};
 pub use onnx::OnnxDetector;
 pub use run::{detect_camera, CameraDetection, CameraDetectionSummary, DetectOptions, DetectionCache, Detector};
 
-use crate::io::{read_csv, write_csv};
+use crate::io::{read_csv_str, read_text, write_csv};
 use crate::{Error, Result};
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
@@ -61,7 +61,12 @@ pub struct DetectionTable {
 impl DetectionTable {
     /// Reads the project's detection CSV; a missing file is an error naming it.
     pub fn load(path: &Path) -> Result<Self> {
-        let rows: Vec<Row> = read_csv(path)?;
+        Self::parse(path, &read_text(path)?)
+    }
+
+    /// As [`DetectionTable::load`] on text already read (`path` names it in errors).
+    pub fn parse(path: &Path, text: &str) -> Result<Self> {
+        let rows: Vec<Row> = read_csv_str(path, text)?;
         let mut frames: BTreeMap<usize, Vec<Detection>> = BTreeMap::new();
         for (i, r) in rows.into_iter().enumerate() {
             let line = format!("line {}", i + 2);
@@ -127,7 +132,12 @@ struct TruthRow {
 
 impl DetectionTruth {
     pub fn load(path: &Path) -> Result<Self> {
-        let rows: Vec<TruthRow> = read_csv(path)?;
+        Self::parse(path, &read_text(path)?)
+    }
+
+    /// As [`DetectionTruth::load`] on text already read (`path` names it in errors).
+    pub fn parse(path: &Path, text: &str) -> Result<Self> {
+        let rows: Vec<TruthRow> = read_csv_str(path, text)?;
         let mut frames: BTreeMap<usize, Vec<Vec<u32>>> = BTreeMap::new();
         for (i, r) in rows.into_iter().enumerate() {
             let ids = frames.entry(r.frame).or_default();

@@ -5,7 +5,7 @@
 //!   marked the point as not visible in this view; `x_px`/`y_px` are then empty).
 //! - world points: `name,x_m,y_m,z_m`.
 
-use crate::io::{read_csv, write_csv};
+use crate::io::{read_csv, read_csv_str, read_text, write_csv};
 use crate::{Error, Result};
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
@@ -50,6 +50,11 @@ impl ImagePoints {
         Self::from_rows(path, read_csv(path)?)
     }
 
+    /// Parses the text of a points file (`path` names it in errors).
+    pub fn parse(path: &Path, text: &str) -> Result<Self> {
+        Self::from_rows(path, read_csv_str(path, text)?)
+    }
+
     /// Builds the set from a file's rows (`path` names it in errors).
     fn from_rows(path: &Path, rows: Vec<ImagePointRow>) -> Result<Self> {
         let mut out = Self::default();
@@ -80,7 +85,12 @@ impl ImagePoints {
         if !path.exists() {
             return Ok(Self::default());
         }
-        let rows: Vec<ImagePointRow> = read_csv(path)?;
+        Self::parse_for(path, &read_text(path)?, cameras, names)
+    }
+
+    /// As [`ImagePoints::load_for`] on text already read (`path` names it in errors).
+    pub fn parse_for(path: &Path, text: &str, cameras: &[String], names: &[String]) -> Result<Self> {
+        let rows: Vec<ImagePointRow> = read_csv_str(path, text)?;
         for (i, row) in rows.iter().enumerate() {
             let line = format!("line {}", i + 2);
             if !cameras.contains(&row.camera) {
@@ -164,7 +174,12 @@ pub fn load_world_points(path: &Path) -> Result<Vec<WorldPoint>> {
     if !path.exists() {
         return Ok(Vec::new());
     }
-    let rows: Vec<WorldPoint> = read_csv(path)?;
+    parse_world_points(path, &read_text(path)?)
+}
+
+/// As [`load_world_points`] on text already read (`path` names it in errors).
+pub fn parse_world_points(path: &Path, text: &str) -> Result<Vec<WorldPoint>> {
+    let rows: Vec<WorldPoint> = read_csv_str(path, text)?;
     let mut seen = std::collections::HashSet::new();
     for (i, p) in rows.iter().enumerate() {
         let line = format!("line {}", i + 2);

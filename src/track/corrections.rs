@@ -72,7 +72,12 @@ pub fn load_corrections(path: &Path) -> Result<Vec<Correction>> {
     if !path.exists() {
         return Ok(Vec::new());
     }
-    let file: Corrections = parse_json(path, &read_text(path)?)?;
+    parse_corrections(path, &read_text(path)?)
+}
+
+/// As [`load_corrections`] on text already read (`path` names it in errors).
+pub fn parse_corrections(path: &Path, text: &str) -> Result<Vec<Correction>> {
+    let file: Corrections = parse_json(path, text)?;
     if file.version > CORRECTIONS_VERSION {
         return Err(Error::NewerSchema {
             path: path.to_path_buf(),
