@@ -320,7 +320,8 @@ fn mutate(rng: &mut Rng, seed: &[u8]) -> Vec<u8> {
     data
 }
 
-/// Seeded mutation test (in place of cargo-fuzz, which is not installed here): 400 mutations of
+/// Seeded mutation test (a quick stand-in in the suite for the cargo-fuzz targets of fuzz/, which
+/// CI does not run; see docs/fuzzing.md): 400 mutations of
 /// a valid file for each parser — project.toml, calibration JSON, Anipose TOML, landmark and
 /// world-point CSVs, detection CSVs (ours, YOLOv5, MOT det), MOTChallenge boxes, trajectory
 /// tables. Every parse returns Ok or Err; none panics.
@@ -424,4 +425,155 @@ fn mutated_inputs_never_panic_a_parser() {
         }
         eprintln!("mutation test: {name}: 400 mutations, {accepted} still parse, no panic");
     }
+}
+
+/// The memory sampler of `aviary memory` on a short run (a 1-second synthetic scene without
+/// video, the box-centre path): one sample every 5 frames and one at the end, in frame order,
+/// each a positive resident size, written as `frame,rss_mib`. No threshold on the sizes.
+#[test]
+fn the_memory_sampler_records_a_sample_every_n_frames() {
+    use aviary::cli::memory::memory_curve;
+    let dir = tempdir();
+    let project = dir.path().join("p");
+    let cfg = aviary::synth::SynthConfig {
+        seed: 5,
+        birds: 4,
+        cameras: 3,
+        duration_secs: 1.0,
+        render_video: false,
+        ..Default::default()
+    };
+    aviary::synth::generate(&project, &cfg, &|_| {}).expect("synthetic project");
+    let mut opened = Project::open(&project).unwrap();
+    opened.spec.params.matching.box_centre_association = true;
+    let curve = memory_curve(&opened, Some(3..26), Some(dir.path().join("run")), 5).unwrap();
+    assert_eq!(curve.frames, [3, 26]);
+    let frames: Vec<usize> = curve.samples.iter().map(|s| s.frame).collect();
+    assert_eq!(frames, vec![8, 13, 18, 23, 26]);
+    assert!(curve.samples.iter().all(|s| s.rss_mib > 1.0 && s.rss_mib.is_finite()), "{:?}", curve.samples);
+    let rows = aviary::track::read_trajectories(&curve.run_dir.join("trajectories.csv")).unwrap();
+    assert!(!rows.is_empty());
+    assert_eq!(curve.trajectory_points, rows.len());
+    let csv = dir.path().join("memory.csv");
+    curve.write_csv(&csv).unwrap();
+    let text = std::fs::read_to_string(&csv).unwrap();
+    let lines: Vec<&str> = text.lines().collect();
+    assert_eq!(lines[0], "frame,rss_mib");
+    assert_eq!(lines.len(), 6);
+    assert!(lines[1].starts_with("8,"));
+    let growth = curve.growth(10).expect("three samples after warm-up");
+    assert_eq!((growth.warmup_frame, growth.end_frame), (13, 26));
+    assert!(memory_curve(&opened, Some(3..26), Some(dir.path().join("run2")), 0).is_err());
+}
+
+/// The growth report on a known curve: flat at 100 MiB during warm-up noise, then 2 MiB per
+/// 1000 frames exactly.
+#[test]
+fn memory_growth_is_measured_from_the_end_of_warm_up() {
+    use aviary::bench::RssSample;
+    use aviary::cli::memory::MemoryCurve;
+    let mut samples = vec![RssSample { frame: 100, rss_mib: 40.0 }, RssSample { frame: 500, rss_mib: 95.0 }];
+    for k in 0..=10 {
+        let frame = 1000 + 500 * k;
+        samples.push(RssSample { frame, rss_mib: 100.0 + 2.0 * (frame - 1000) as f64 / 1000.0 });
+    }
+    let curve = MemoryCurve { run_dir: "run".into(), frames: [0, 6000], samples, peak_rss_mib: None, trajectory_points: 0 };
+    let g = curve.growth(900).unwrap();
+    assert_eq!((g.warmup_frame, g.end_frame), (1000, 6000));
+    assert!((g.warmup_rss_mib - 100.0).abs() < 1e-12 && (g.end_rss_mib - 110.0).abs() < 1e-12);
+    assert!((g.growth_mib - 10.0).abs() < 1e-9);
+    assert!((g.slope_mib_per_1000_frames - 2.0).abs() < 1e-9, "{g:?}");
+    assert!((g.max_after_warmup_mib - 110.0).abs() < 1e-12);
+    assert!(curve.growth(5600).is_none(), "one sample after warm-up is no curve");
+}
+
+/// A crash input the fuzzers (fuzz/, docs/fuzzing.md) found, kept in tests/data/fuzz-regressions/.
+fn fuzz_regression(name: &str) -> (std::path::PathBuf, String) {
+    let path = crate::common::repo().join("tests/data/fuzz-regressions").join(name);
+    let text = String::from_utf8(std::fs::read(&path).unwrap()).unwrap();
+    (path, text)
+}
+
+/// Fuzzer crash (detection_truth): a `det_index` of 25 555 555 555 sized the frame's table by
+/// it and aborted the process asking for 600 GB. Now an error naming the file and line.
+#[test]
+fn fuzz_regression_a_huge_detection_index_is_an_error_not_an_allocation() {
+    let (path, text) = fuzz_regression("detection_truth-huge-index.csv");
+    let err = aviary::detect::DetectionTruth::parse(&path, &text).unwrap_err().to_string();
+    assert!(err.contains("detection_truth-huge-index.csv") && err.contains("line 23"), "{err}");
+    assert!(err.contains("det_index counts from 0"), "{err}");
+    // The valid rows before it still describe a well-formed file.
+    let valid: String = text.lines().take(22).map(|l| format!("{l}\n")).collect();
+    let truth = aviary::detect::DetectionTruth::parse(&path, &valid).unwrap();
+    assert_eq!(truth.birds(0, 1), &[2]);
+}
+
+/// Fuzzer crash (calib_opencv_yaml): `cols:I1` in an `!!opencv-matrix` reads as 2³¹ − 1 in
+/// OpenCV, which then allocated 3 × 2³¹ doubles before comparing with the data. The header is
+/// now checked first: an error naming the file and the matrix.
+#[test]
+fn fuzz_regression_an_opencv_matrix_header_is_checked_before_opencv_allocates() {
+    use aviary::calib::CalibrationSet;
+    let (path, text) = fuzz_regression("opencv-yaml-cols-not-a-number.yml");
+    let err = CalibrationSet::parse(&path, &text).unwrap_err().to_string();
+    assert!(err.contains("opencv-yaml-cols-not-a-number.yml") && err.contains("tvec"), "{err}");
+    assert!(err.contains("is not an OpenCV matrix"), "{err}");
+    // The same file with the header repaired reads (the header check refuses nothing valid).
+    let repaired = text.replace("cols:I1", "cols: 1");
+    let set = CalibrationSet::parse(&path, &repaired).unwrap();
+    assert_eq!(set.cameras[0].name, "cam1");
+    // Declared sizes that disagree with the data, or are absurd, are errors too.
+    let err = CalibrationSet::parse(&path, &repaired.replace("rows: 4", "rows: 5")).unwrap_err().to_string();
+    assert!(err.contains("distortion_coefficients.data") && err.contains("has 4 values"), "{err}");
+    let err = CalibrationSet::parse(&path, &repaired.replace("rows: 4", "rows: 100000")).unwrap_err().to_string();
+    assert!(err.contains("declares 100000 × 1"), "{err}");
+    // FileStorage XML and JSON matrices pass the same header check.
+    let xml = r#"<?xml version="1.0"?>
+<opencv_storage>
+<image_width>640</image_width>
+<image_height>480</image_height>
+<camera_matrix type_id="opencv-matrix"><rows>3</rows><cols>3</cols><dt>d</dt>
+  <data>532.8 0. 342.4 0. 532.9 233.8 0. 0. 1.</data></camera_matrix>
+<distortion_coefficients type_id="opencv-matrix"><rows>5</rows><cols>1</cols><dt>d</dt>
+  <data>-0.28 0.02 0.001 -0.0002 0.14</data></distortion_coefficients>
+</opencv_storage>
+"#;
+    let set = CalibrationSet::parse(Path::new("left.xml"), xml).unwrap();
+    assert_eq!((set.cameras[0].name.as_str(), set.cameras[0].dist.len()), ("left", 5));
+    let json = r#"{"image_width": 640, "image_height": 480,
+        "camera_matrix": {"type_id": "opencv-matrix", "rows": 3, "cols": 3, "dt": "d",
+            "data": [532.8, 0.0, 342.4, 0.0, 532.9, 233.8, 0.0, 0.0, 1.0]}}"#;
+    let set = CalibrationSet::parse(Path::new("left.yml"), json).unwrap();
+    assert_eq!(set.cameras[0].k[(0, 2)], 342.4);
+}
+
+/// Found while writing the corrections fuzz target: a track id of u64::MAX (a file may name any
+/// id) overflowed `unused_track_id`'s `max + 1` (a panic in debug builds, id 0 in release).
+#[test]
+fn an_unused_track_id_exists_when_a_file_names_track_u64_max() {
+    use aviary::track::corrections::{apply_corrections, parse_corrections, unused_track_id};
+    let text = r#"{"version": 1, "corrections": [
+        {"action": "split", "track": 1, "frame": 2, "new_track": 18446744073709551615}]}"#;
+    let corrections = parse_corrections(Path::new("corrections.json"), text).unwrap();
+    let rows: Vec<aviary::track::TrajectoryRow> = (0..4)
+        .flat_map(|frame| {
+            (1..=2).map(move |track_id| aviary::track::TrajectoryRow {
+                frame,
+                track_id,
+                x: 0.0,
+                y: 0.0,
+                z: 0.0,
+                vx: 0.0,
+                vy: 0.0,
+                vz: 0.0,
+                n_views: 2,
+                reproj_px: None,
+            })
+        })
+        .collect();
+    let corrected = apply_corrections(&rows, &corrections);
+    assert!(corrected.iter().any(|r| r.track_id == u64::MAX));
+    let id = unused_track_id(&corrected, &corrections);
+    assert!(id != u64::MAX && corrected.iter().all(|r| r.track_id != id), "{id}");
+    assert_eq!(id, 3, "tracks 1 (frames 0–1), 2 and u64::MAX are in use: the smallest free id");
 }

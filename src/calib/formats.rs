@@ -227,6 +227,7 @@ impl CalibrationSet {
             if node.empty().map_err(fs_err)? {
                 return Ok(None);
             }
+            check_matrix_header(path, key, &node)?;
             Ok(Some(node.mat().map_err(|e| Error::invalid(path, key, format!("is not a matrix: {}", e.message)))?))
         };
         let read_int = |key: &str| -> Result<Option<i32>> {
@@ -316,6 +317,61 @@ impl CalibrationSet {
     pub fn by_name(&self) -> BTreeMap<&str, &Camera> {
         self.cameras.iter().map(|c| (c.name.as_str(), c)).collect()
     }
+}
+
+/// The most rows or columns a calibration matrix of a FileStorage file may declare (K is 3 × 3,
+/// distortion at most 14 coefficients).
+const MAX_MATRIX_DIM: i32 = 64;
+
+/// Checks an `!!opencv-matrix` node's `rows`, `cols` and `dt` against its `data` before OpenCV
+/// reads it: OpenCV allocates `rows × cols` first (a damaged `cols: x1` reads as 2³¹ − 1 and asks
+/// for tens of gigabytes) and only then compares with the data.
+fn check_matrix_header(path: &Path, key: &str, node: &opencv::core::FileNode) -> Result<()> {
+    use opencv::core::FileNodeTraitConst;
+    let fs_err = |e: opencv::Error| Error::invalid(path, key, e.message);
+    let not_matrix = || {
+        Error::invalid(path, key, "is not an OpenCV matrix (a map with whole-number rows and cols, dt and a data list)")
+    };
+    if !node.is_map().map_err(fs_err)? {
+        return Err(not_matrix());
+    }
+    let int = |name: &str| -> Result<i32> {
+        let n = node.get(name).map_err(fs_err)?;
+        if !n.is_int().map_err(fs_err)? {
+            return Err(not_matrix());
+        }
+        n.to_i32().map_err(fs_err)
+    };
+    let (rows, cols) = (int("rows")?, int("cols")?);
+    if !(0..=MAX_MATRIX_DIM).contains(&rows) || !(0..=MAX_MATRIX_DIM).contains(&cols) {
+        return Err(Error::invalid(
+            path,
+            key,
+            format!("declares {rows} × {cols}; a calibration matrix has at most {MAX_MATRIX_DIM} rows and columns"),
+        ));
+    }
+    let dt = node.get("dt").map_err(fs_err)?;
+    if !dt.is_string().map_err(fs_err)? {
+        return Err(not_matrix());
+    }
+    // `dt` is an element type such as `d`, `f` or `3d` (leading digits: channels).
+    let dt = dt.to_string().map_err(fs_err)?;
+    let digits: String = dt.chars().take_while(|c| c.is_ascii_digit()).collect();
+    let channels: usize = if digits.is_empty() { 1 } else { digits.parse().unwrap_or(usize::MAX) };
+    if !(1..=4).contains(&channels) || dt.len() != digits.len() + 1 {
+        return Err(Error::invalid(path, format!("{key}.dt"), format!("'{dt}' is not an element type such as d or f")));
+    }
+    let data = node.get("data").map_err(fs_err)?;
+    let values = if data.is_seq().map_err(fs_err)? { data.size().map_err(fs_err)? } else { 0 };
+    let expected = rows as usize * cols as usize * channels;
+    if values != expected {
+        return Err(Error::invalid(
+            path,
+            format!("{key}.data"),
+            format!("has {values} values; {rows} × {cols} × {channels} channel(s) need {expected}"),
+        ));
+    }
+    Ok(())
 }
 
 fn extension(path: &Path) -> String {

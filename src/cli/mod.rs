@@ -8,6 +8,7 @@ pub mod debug;
 pub mod detect;
 pub mod eval;
 mod match_cmd;
+pub mod memory;
 mod project_cmd;
 pub mod run_cmd;
 mod synth;
@@ -104,6 +105,8 @@ pub enum Command {
     Detect(detect::DetectArgs),
     /// Benchmark: decode-only vs each pipeline stage vs the full pipeline, memory, seeks.
     Bench(bench::BenchArgs),
+    /// Run the engine sampling resident memory every N frames (a long-run memory benchmark).
+    Memory(memory::MemoryArgs),
     /// Tracking metrics (CLEAR-MOT, IDF1, HOTA, the paper's table) against ground truth.
     Eval(eval::EvalArgs),
     /// Tools for testing aviary itself (crash-safety loops); not for users' data.
@@ -139,6 +142,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Some(Command::Synth(args)) => synth::run(args),
         Some(Command::Detect(args)) => detect::run(args),
         Some(Command::Bench(args)) => bench::run(args),
+        Some(Command::Memory(args)) => memory::run(args),
         Some(Command::Debug { command }) => debug::run(command),
     }
 }

@@ -138,8 +138,27 @@ impl DetectionTruth {
     /// As [`DetectionTruth::load`] on text already read (`path` names it in errors).
     pub fn parse(path: &Path, text: &str) -> Result<Self> {
         let rows: Vec<TruthRow> = read_csv_str(path, text)?;
+        // Every detection of a frame has at least one row (a false positive one with no bird),
+        // so a frame's detection indices are below its number of rows; a larger index is a
+        // damaged file (and would otherwise size the frame's table by it).
+        let mut rows_per_frame: BTreeMap<usize, usize> = BTreeMap::new();
+        for r in &rows {
+            *rows_per_frame.entry(r.frame).or_default() += 1;
+        }
         let mut frames: BTreeMap<usize, Vec<Vec<u32>>> = BTreeMap::new();
         for (i, r) in rows.into_iter().enumerate() {
+            let listed = rows_per_frame[&r.frame];
+            if r.det_index >= listed {
+                return Err(Error::parse(
+                    path,
+                    format!("line {}", i + 2),
+                    format!(
+                        "detection {} of frame {}, but the file lists {listed} row(s) for that frame \
+                         (every detection has a row: det_index counts from 0)",
+                        r.det_index, r.frame
+                    ),
+                ));
+            }
             let ids = frames.entry(r.frame).or_default();
             if ids.len() <= r.det_index {
                 ids.resize(r.det_index + 1, Vec::new());

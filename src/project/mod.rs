@@ -147,7 +147,11 @@ impl Project {
                 return Err(Error::invalid(path, "schema_version", "missing (this is not an aviary project.toml?)"))
             }
             Some(Some(toml::Value::Integer(v))) if v > SCHEMA_VERSION as i64 => {
-                return Err(Error::NewerSchema { path: path.to_path_buf(), found: v as u32, supported: SCHEMA_VERSION })
+                return Err(Error::NewerSchema {
+                    path: path.to_path_buf(),
+                    found: u32::try_from(v).unwrap_or(u32::MAX),
+                    supported: SCHEMA_VERSION,
+                })
             }
             Some(Some(toml::Value::Integer(v))) if v < 1 => {
                 return Err(Error::invalid(path, "schema_version", format!("{v} is not a valid version")))

@@ -138,7 +138,13 @@ pub fn unused_track_id(rows: &[TrajectoryRow], corrections: &[Correction]) -> u6
         Correction::Split { new_track, .. } => Some(*new_track),
         _ => None,
     });
-    rows.iter().map(|r| r.track_id).chain(created).max().map(|m| m + 1).unwrap_or(1)
+    let used: std::collections::BTreeSet<u64> = rows.iter().map(|r| r.track_id).chain(created).collect();
+    match used.last() {
+        None => 1,
+        // Above the largest, unless that is u64::MAX (a file may name any id): then the
+        // smallest free one (there is always one: fewer ids are used than exist).
+        Some(&max) => max.checked_add(1).unwrap_or_else(|| (1..).find(|id| !used.contains(id)).unwrap_or(0)),
+    }
 }
 
 /// Writes the corrected trajectories (same columns as `trajectories.csv`) atomically; returns
