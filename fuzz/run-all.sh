@@ -2,7 +2,7 @@
 # Builds the fuzz targets once, runs every target (or those named) for SECONDS each, one after the
 # other (one job, one core), minimises each corpus (libFuzzer -merge=1, what `cargo fuzz cmin`
 # does), and prints one line of figures per target:
-#   target  seconds  executions  cov  ft  corpus files/bytes  crash artifacts  exit status
+#   target  seconds run  executions  cov  ft  corpus files/bytes  crash artifacts  exit status
 # Usage: fuzz/run-all.sh SECONDS [TARGET...]   (from anywhere; needs cargo-fuzz and the nightly
 # toolchain, see docs/fuzzing.md). FUZZ_SANITIZER=none skips AddressSanitizer. Logs go to
 # fuzz/logs/<target>.log, crash inputs to fuzz/artifacts/<target>/ (both git-ignored).
@@ -22,8 +22,11 @@ for t in "${targets[@]}"; do
   mkdir -p "fuzz/corpus/$t" "fuzz/artifacts/$t"
   log="fuzz/logs/$t.log"
   status=0
+  start=$(date +%s)
   "$bin_dir/$t" -artifact_prefix="fuzz/artifacts/$t/" -max_total_time="$secs" -timeout=10 \
-    -rss_limit_mb=2048 -print_final_stats=1 "fuzz/corpus/$t" >"$log" 2>&1 || status=$?
+    -rss_limit_mb=2048 -max_len=4096 -dict=fuzz/dict/values.dict -print_final_stats=1 \
+    "fuzz/corpus/$t" >"$log" 2>&1 || status=$?
+  ran=$(($(date +%s) - start))
   line=$(grep -E '^#[0-9]+' "$log" | tail -1 || true)
   execs=$(sed -nE 's/^stat::number_of_executed_units: *([0-9]+).*/\1/p' "$log")
   cov=$(sed -nE 's/.*cov: ([0-9]+).*/\1/p' <<<"$line")
@@ -38,5 +41,5 @@ for t in "${targets[@]}"; do
   fi
   files=$(find "fuzz/corpus/$t" -type f | wc -l)
   bytes=$(du -sb "fuzz/corpus/$t" | cut -f1)
-  echo "$t ${secs}s execs=${execs:-?} cov=${cov:-?} ft=${ft:-?} corpus=${files}files/${bytes}B artifacts=$crashes exit=$status"
+  echo "$t ${ran}s execs=${execs:-?} cov=${cov:-?} ft=${ft:-?} corpus=${files}files/${bytes}B artifacts=$crashes exit=$status"
 done

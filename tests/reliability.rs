@@ -477,7 +477,8 @@ fn memory_growth_is_measured_from_the_end_of_warm_up() {
         let frame = 1000 + 500 * k;
         samples.push(RssSample { frame, rss_mib: 100.0 + 2.0 * (frame - 1000) as f64 / 1000.0 });
     }
-    let curve = MemoryCurve { run_dir: "run".into(), frames: [0, 6000], samples, peak_rss_mib: None, trajectory_points: 0 };
+    let curve =
+        MemoryCurve { run_dir: "run".into(), frames: [0, 6000], samples, peak_rss_mib: None, trajectory_points: 0 };
     let g = curve.growth(900).unwrap();
     assert_eq!((g.warmup_frame, g.end_frame), (1000, 6000));
     assert!((g.warmup_rss_mib - 100.0).abs() < 1e-12 && (g.end_rss_mib - 110.0).abs() < 1e-12);
