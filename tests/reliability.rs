@@ -496,7 +496,7 @@ fn fuzz_regression(name: &str) -> (std::path::PathBuf, String) {
 }
 
 /// Fuzzer crash (detection_truth): a `det_index` of 25 555 555 555 sized the frame's table by
-/// it and aborted the process asking for 600 GB. Now an error naming the file and line.
+/// it and aborted the process asking for 613 GB. Now an error naming the file and line.
 #[test]
 fn fuzz_regression_a_huge_detection_index_is_an_error_not_an_allocation() {
     let (path, text) = fuzz_regression("detection_truth-huge-index.csv");
@@ -577,4 +577,23 @@ fn an_unused_track_id_exists_when_a_file_names_track_u64_max() {
     let id = unused_track_id(&corrected, &corrections);
     assert!(id != u64::MAX && corrected.iter().all(|r| r.track_id != id), "{id}");
     assert_eq!(id, 3, "tracks 1 (frames 0–1), 2 and u64::MAX are in use: the smallest free id");
+}
+
+/// Fuzzer hang (calib_opencv_yaml): OpenCV 4.6's YAML reader never returned on `%YAML:1.0`,
+/// `----x`, then two lines without a colon (the raw find and its 19-byte minimised form). The
+/// layout OpenCV writes is now checked first: an error naming the file and line.
+#[test]
+fn fuzz_regression_malformed_filestorage_yaml_is_refused_before_opencv_reads_it() {
+    use aviary::calib::CalibrationSet;
+    for (name, line) in [("opencv-yaml-parser-hang.yml", "line 2"), ("opencv-yaml-parser-hang-min.yml", "line 2")] {
+        let (path, text) = fuzz_regression(name);
+        let err = CalibrationSet::parse(&path, &text).unwrap_err().to_string();
+        assert!(err.contains(name) && err.contains(line), "{err}");
+        assert!(err.contains("document marker"), "{err}");
+    }
+    let path = Path::new("camera.yml");
+    let err = CalibrationSet::parse(path, "%YAML:1.0\n---\nimage_width: 640\nm\nm").unwrap_err().to_string();
+    assert!(err.contains("line 4") && err.contains("key: value"), "{err}");
+    let err = CalibrationSet::parse(path, "image_width: 640\n").unwrap_err().to_string();
+    assert!(err.contains("line 1") && err.contains("%YAML"), "{err}");
 }

@@ -220,6 +220,7 @@ impl CalibrationSet {
         let fs_err = |e: opencv::Error| {
             Error::parse(path, "file", format!("not a readable OpenCV FileStorage file: {}", e.message))
         };
+        check_filestorage_yaml_layout(path, text)?;
         let fs = FileStorage::new(text, FileStorage_Mode::READ as i32 | FileStorage_Mode::MEMORY as i32, "")
             .map_err(fs_err)?;
         let read_mat = |key: &str| -> Result<Option<Mat>> {
@@ -317,6 +318,50 @@ impl CalibrationSet {
     pub fn by_name(&self) -> BTreeMap<&str, &Camera> {
         self.cameras.iter().map(|c| (c.name.as_str(), c)).collect()
     }
+}
+
+/// Checks that YAML text has the layout OpenCV's FileStorage writes (a `%YAML` first line, `---`
+/// document markers alone on their line, and every unindented line a `key:`) before OpenCV's
+/// parser sees it: OpenCV 4.6's YAML reader never returns on some malformed text (found by
+/// fuzzing: `%YAML:1.0`, `----x`, then two lines without a colon). XML and JSON FileStorage text
+/// (first character `<` or `{`) is left to OpenCV.
+fn check_filestorage_yaml_layout(path: &Path, text: &str) -> Result<()> {
+    let body = text.trim_start_matches('\u{feff}');
+    if body.trim_start().starts_with(['<', '{']) {
+        return Ok(());
+    }
+    let bad = |n: usize, message: &str| Err(Error::parse(path, format!("line {n}"), message.to_string()));
+    for (i, line) in body.lines().enumerate() {
+        let n = i + 1;
+        let line = line.trim_end();
+        if i == 0 {
+            if !line.starts_with("%YAML") {
+                return bad(n, "an OpenCV FileStorage YAML file starts with a %YAML:1.0 line");
+            }
+            continue;
+        }
+        if line.is_empty() || line.trim_start().starts_with('#') {
+            continue;
+        }
+        if line.starts_with("---") || line.starts_with("...") {
+            if line == "---" || line == "..." {
+                continue;
+            }
+            return bad(n, "a document marker (--- or ...) must stand alone on its line");
+        }
+        if line.starts_with([' ', '\t']) {
+            continue;
+        }
+        let key = line.split_once(':').map(|(k, _)| k.trim_end());
+        let is_key = key.is_some_and(|k| {
+            let k = k.trim_matches('"');
+            !k.is_empty() && k.chars().all(|c| c.is_alphanumeric() || matches!(c, '_' | '-' | '.'))
+        });
+        if !is_key {
+            return bad(n, "expected `key: value` (an OpenCV FileStorage YAML map entry)");
+        }
+    }
+    Ok(())
 }
 
 /// The most rows or columns a calibration matrix of a FileStorage file may declare (K is 3 × 3,

@@ -1,0 +1,5 @@
+%YAML:1.0
+---%YAML:1.0
+-~--
+camera_
+canamem
