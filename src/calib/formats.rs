@@ -98,10 +98,16 @@ impl CalibrationSet {
     /// Loads by extension (`.json`, `.toml` = Anipose, `.yml`/`.yaml` = OpenCV).
     pub fn load(path: &Path) -> Result<Self> {
         let text = read_text(path)?;
+        Self::parse(path, &text)
+    }
+
+    /// As [`CalibrationSet::load`] on text already read: the format from `path`'s extension,
+    /// then every camera validated (`path` names the file in errors).
+    pub fn parse(path: &Path, text: &str) -> Result<Self> {
         let set = match extension(path).as_str() {
-            "json" => Self::from_json(path, &text)?,
-            "toml" => Self::from_anipose(path, &text)?,
-            "yml" | "yaml" | "xml" => Self::from_opencv_yaml(path, &text)?,
+            "json" => Self::from_json(path, text)?,
+            "toml" => Self::from_anipose(path, text)?,
+            "yml" | "yaml" | "xml" => Self::from_opencv_yaml(path, text)?,
             other => return Err(unknown_format(path, other)),
         };
         set.validate(path)?;
@@ -214,6 +220,7 @@ impl CalibrationSet {
         let fs_err = |e: opencv::Error| {
             Error::parse(path, "file", format!("not a readable OpenCV FileStorage file: {}", e.message))
         };
+        check_filestorage_yaml_layout(path, text)?;
         let fs = FileStorage::new(text, FileStorage_Mode::READ as i32 | FileStorage_Mode::MEMORY as i32, "")
             .map_err(fs_err)?;
         let read_mat = |key: &str| -> Result<Option<Mat>> {
@@ -221,6 +228,7 @@ impl CalibrationSet {
             if node.empty().map_err(fs_err)? {
                 return Ok(None);
             }
+            check_matrix_header(path, key, &node)?;
             Ok(Some(node.mat().map_err(|e| Error::invalid(path, key, format!("is not a matrix: {}", e.message)))?))
         };
         let read_int = |key: &str| -> Result<Option<i32>> {
@@ -310,6 +318,105 @@ impl CalibrationSet {
     pub fn by_name(&self) -> BTreeMap<&str, &Camera> {
         self.cameras.iter().map(|c| (c.name.as_str(), c)).collect()
     }
+}
+
+/// Checks that YAML text has the layout OpenCV's FileStorage writes (a `%YAML` first line, `---`
+/// document markers alone on their line, and every unindented line a `key:`) before OpenCV's
+/// parser sees it: OpenCV 4.6's YAML reader never returns on some malformed text (found by
+/// fuzzing: `%YAML:1.0`, `----x`, then two lines without a colon). XML and JSON FileStorage text
+/// (first character `<` or `{`) is left to OpenCV.
+fn check_filestorage_yaml_layout(path: &Path, text: &str) -> Result<()> {
+    let body = text.trim_start_matches('\u{feff}');
+    if body.trim_start().starts_with(['<', '{']) {
+        return Ok(());
+    }
+    let bad = |n: usize, message: &str| Err(Error::parse(path, format!("line {n}"), message.to_string()));
+    for (i, line) in body.lines().enumerate() {
+        let n = i + 1;
+        let line = line.trim_end();
+        if i == 0 {
+            if !line.starts_with("%YAML") {
+                return bad(n, "an OpenCV FileStorage YAML file starts with a %YAML:1.0 line");
+            }
+            continue;
+        }
+        if line.is_empty() || line.trim_start().starts_with('#') {
+            continue;
+        }
+        if line.starts_with("---") || line.starts_with("...") {
+            if line == "---" || line == "..." {
+                continue;
+            }
+            return bad(n, "a document marker (--- or ...) must stand alone on its line");
+        }
+        if line.starts_with([' ', '\t']) {
+            continue;
+        }
+        let key = line.split_once(':').map(|(k, _)| k.trim_end());
+        let is_key = key.is_some_and(|k| {
+            let k = k.trim_matches('"');
+            !k.is_empty() && k.chars().all(|c| c.is_alphanumeric() || matches!(c, '_' | '-' | '.'))
+        });
+        if !is_key {
+            return bad(n, "expected `key: value` (an OpenCV FileStorage YAML map entry)");
+        }
+    }
+    Ok(())
+}
+
+/// The most rows or columns a calibration matrix of a FileStorage file may declare (K is 3 × 3,
+/// distortion at most 14 coefficients).
+const MAX_MATRIX_DIM: i32 = 64;
+
+/// Checks an `!!opencv-matrix` node's `rows`, `cols` and `dt` against its `data` before OpenCV
+/// reads it: OpenCV allocates `rows × cols` first (a damaged `cols: x1` reads as 2³¹ − 1 and asks
+/// for tens of gigabytes) and only then compares with the data.
+fn check_matrix_header(path: &Path, key: &str, node: &opencv::core::FileNode) -> Result<()> {
+    use opencv::core::FileNodeTraitConst;
+    let fs_err = |e: opencv::Error| Error::invalid(path, key, e.message);
+    let not_matrix = || {
+        Error::invalid(path, key, "is not an OpenCV matrix (a map with whole-number rows and cols, dt and a data list)")
+    };
+    if !node.is_map().map_err(fs_err)? {
+        return Err(not_matrix());
+    }
+    let int = |name: &str| -> Result<i32> {
+        let n = node.get(name).map_err(fs_err)?;
+        if !n.is_int().map_err(fs_err)? {
+            return Err(not_matrix());
+        }
+        n.to_i32().map_err(fs_err)
+    };
+    let (rows, cols) = (int("rows")?, int("cols")?);
+    if !(0..=MAX_MATRIX_DIM).contains(&rows) || !(0..=MAX_MATRIX_DIM).contains(&cols) {
+        return Err(Error::invalid(
+            path,
+            key,
+            format!("declares {rows} × {cols}; a calibration matrix has at most {MAX_MATRIX_DIM} rows and columns"),
+        ));
+    }
+    let dt = node.get("dt").map_err(fs_err)?;
+    if !dt.is_string().map_err(fs_err)? {
+        return Err(not_matrix());
+    }
+    // `dt` is an element type such as `d`, `f` or `3d` (leading digits: channels).
+    let dt = dt.to_string().map_err(fs_err)?;
+    let digits: String = dt.chars().take_while(|c| c.is_ascii_digit()).collect();
+    let channels: usize = if digits.is_empty() { 1 } else { digits.parse().unwrap_or(usize::MAX) };
+    if !(1..=4).contains(&channels) || dt.len() != digits.len() + 1 {
+        return Err(Error::invalid(path, format!("{key}.dt"), format!("'{dt}' is not an element type such as d or f")));
+    }
+    let data = node.get("data").map_err(fs_err)?;
+    let values = if data.is_seq().map_err(fs_err)? { data.size().map_err(fs_err)? } else { 0 };
+    let expected = rows as usize * cols as usize * channels;
+    if values != expected {
+        return Err(Error::invalid(
+            path,
+            format!("{key}.data"),
+            format!("has {values} values; {rows} × {cols} × {channels} channel(s) need {expected}"),
+        ));
+    }
+    Ok(())
 }
 
 fn extension(path: &Path) -> String {

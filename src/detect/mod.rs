@@ -14,7 +14,7 @@ pub use import::{import, import_yolov5_csv, ImportFormat, ImportOptions};
 pub use onnx::OnnxDetector;
 pub use run::{detect_camera, CameraDetection, CameraDetectionSummary, DetectOptions, DetectionCache, Detector};
 
-use crate::io::{read_csv, write_csv};
+use crate::io::{read_csv_str, read_text, write_csv};
 use crate::{Error, Result};
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
@@ -61,7 +61,12 @@ pub struct DetectionTable {
 impl DetectionTable {
     /// Reads the project's detection CSV; a missing file is an error naming it.
     pub fn load(path: &Path) -> Result<Self> {
-        let rows: Vec<Row> = read_csv(path)?;
+        Self::parse(path, &read_text(path)?)
+    }
+
+    /// As [`DetectionTable::load`] on text already read (`path` names it in errors).
+    pub fn parse(path: &Path, text: &str) -> Result<Self> {
+        let rows: Vec<Row> = read_csv_str(path, text)?;
         let mut frames: BTreeMap<usize, Vec<Detection>> = BTreeMap::new();
         for (i, r) in rows.into_iter().enumerate() {
             let line = format!("line {}", i + 2);
@@ -127,9 +132,33 @@ struct TruthRow {
 
 impl DetectionTruth {
     pub fn load(path: &Path) -> Result<Self> {
-        let rows: Vec<TruthRow> = read_csv(path)?;
+        Self::parse(path, &read_text(path)?)
+    }
+
+    /// As [`DetectionTruth::load`] on text already read (`path` names it in errors).
+    pub fn parse(path: &Path, text: &str) -> Result<Self> {
+        let rows: Vec<TruthRow> = read_csv_str(path, text)?;
+        // Every detection of a frame has at least one row (a false positive one with no bird),
+        // so a frame's detection indices are below its number of rows; a larger index is a
+        // damaged file (and would otherwise size the frame's table by it).
+        let mut rows_per_frame: BTreeMap<usize, usize> = BTreeMap::new();
+        for r in &rows {
+            *rows_per_frame.entry(r.frame).or_default() += 1;
+        }
         let mut frames: BTreeMap<usize, Vec<Vec<u32>>> = BTreeMap::new();
         for (i, r) in rows.into_iter().enumerate() {
+            let listed = rows_per_frame[&r.frame];
+            if r.det_index >= listed {
+                return Err(Error::parse(
+                    path,
+                    format!("line {}", i + 2),
+                    format!(
+                        "detection {} of frame {}, but the file lists {listed} row(s) for that frame \
+                         (every detection has a row: det_index counts from 0)",
+                        r.det_index, r.frame
+                    ),
+                ));
+            }
             let ids = frames.entry(r.frame).or_default();
             if ids.len() <= r.det_index {
                 ids.resize(r.det_index + 1, Vec::new());
