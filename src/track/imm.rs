@@ -145,13 +145,13 @@ impl ImmFilter {
             }
             let w: Vec<f64> = (0..2).map(|i| transition[i][j] * mu[i] / c[j]).collect();
             let mut state = State::zeros();
-            for i in 0..2 {
-                state += self.modes[i].state * w[i];
+            for (m, &wi) in self.modes.iter().zip(&w) {
+                state += m.state * wi;
             }
             let mut covariance = Covariance::zeros();
-            for i in 0..2 {
-                let d = self.modes[i].state - state;
-                covariance += (self.modes[i].covariance + d * d.transpose()) * w[i];
+            for (m, &wi) in self.modes.iter().zip(&w) {
+                let d = m.state - state;
+                covariance += (m.covariance + d * d.transpose()) * wi;
             }
             mixed.push(Kalman3d { state, covariance: (covariance + covariance.transpose()) * 0.5 });
         }
