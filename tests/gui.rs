@@ -1571,9 +1571,14 @@ fn snapshot_tracks_3d_view_lanes_and_review() {
     h.remove_cursor();
     h.run_steps(3);
     // Some pixels in the camera views were seen to differ between runs (24 of 1.26 M alone, 633
-    // with the whole suite loading both cores: decoded video frames, not the layout); a change of
-    // the layout, the 3D view or the lanes moves tens of thousands.
-    h.snapshot_options("tracks_3d_lanes_review", &egui_kittest::SnapshotOptions::new().max_failed_pixels(3000));
+    // and once 4 136 with the whole suite loading both cores, all inside one camera image and
+    // faint: 17 differed by more than 30 of 765 summed RGB levels); a change of the layout, the 3D
+    // view or the lanes moves tens of thousands of strong pixels. So faint differences (below
+    // threshold 5, where that run had 850 failing pixels) do not count.
+    h.snapshot_options(
+        "tracks_3d_lanes_review",
+        &egui_kittest::SnapshotOptions::new().threshold(5.0).max_failed_pixels(3000),
+    );
 }
 
 #[test]

@@ -151,6 +151,40 @@ fn the_match_view_shows_the_engines_matches_and_follows_parameters_and_frames() 
         assert_eq!(o.keypoints_a[m.keypoint_a], m.a_px, "match lines start at keypoint dots");
         assert_eq!(o.keypoints_b[m.keypoint_b], m.b_px);
     }
+    // The masks drawn are the Canny fill the features ran in: their union is the engine's frame
+    // mask of the same boxes, pixel for pixel.
+    {
+        use opencv::core::MatTraitConst;
+        let project = Project::open(root).unwrap();
+        let mut pipeline = Pipeline::new(&project, Some((a, b))).unwrap();
+        let images = FrameReader::open(&project).unwrap().read(0).unwrap();
+        let result = pipeline.process(0, &images).unwrap();
+        let grey = aviary::features::FeatureExtractor::grey(images[a].as_ref().unwrap()).unwrap();
+        let f = &params.features;
+        let mask = aviary::features::mask::frame_mask(&grey, &result.boxes[a], f.canny_low, f.canny_high).unwrap();
+        assert_eq!(o.masks_a.len(), result.boxes[a].len());
+        let (w, h_px) = (mask.cols() as usize, mask.rows() as usize);
+        let mut union = vec![false; w * h_px];
+        for patch in &o.masks_a {
+            let [pw, ph] = patch.image.size;
+            for y in 0..ph {
+                for x in 0..pw {
+                    if patch.image.pixels[y * pw + x].a() > 0 {
+                        union[(patch.origin_px[1] + y) * w + patch.origin_px[0] + x] = true;
+                    }
+                }
+            }
+        }
+        let mut on = 0;
+        for y in 0..h_px {
+            for x in 0..w {
+                let m = *mask.at_2d::<u8>(y as i32, x as i32).unwrap() > 0;
+                assert_eq!(union[y * w + x], m, "mask pixel ({x}, {y})");
+                on += m as usize;
+            }
+        }
+        assert!(on > 100, "a mask to show: {on} pixels");
+    }
 
     // Turn the epipolar rule off in the parameter panel (an unsaved edit): the view follows.
     press(&mut h, "Parameters");

@@ -220,6 +220,9 @@ pub struct MatchOutcome {
     /// Keypoint positions of each view, pixels.
     pub keypoints_a: Vec<[f64; 2]>,
     pub keypoints_b: Vec<[f64; 2]>,
+    /// The Canny masks SIFT ran in (one patch per detection box) of each view.
+    pub masks_a: Vec<MaskPatch>,
+    pub masks_b: Vec<MaskPatch>,
     /// The pair's putative matches with their fates and its box correspondences.
     pub pair: PairMatches,
     /// The pair's counts (precision when the project has ground truth).
@@ -228,6 +231,46 @@ pub struct MatchOutcome {
     pub warnings: Vec<String>,
     /// The matching parameters it ran with (the thresholds the fates came from).
     pub matching: crate::config::MatchingConfig,
+}
+
+/// The feature mask of one detection box: an overlay the size of the box (mask pixels tinted,
+/// the rest transparent) and where its top-left corner lies in the frame, pixels.
+#[derive(Debug, Clone)]
+pub struct MaskPatch {
+    pub origin_px: [usize; 2],
+    pub image: Arc<ColorImage>,
+}
+
+/// The tint of mask pixels in [`MaskPatch`] overlays (RGBA, unmultiplied).
+pub const MASK_TINT: [u8; 4] = [0, 210, 255, 110];
+
+/// The mask patches of `boxes` in a frame: the same Canny fill the feature extractor uses.
+fn mask_patches(
+    image: &opencv::core::Mat,
+    boxes: &[crate::detect::Detection],
+    features: &crate::config::FeatureConfig,
+) -> crate::Result<Vec<MaskPatch>> {
+    use opencv::core::MatTraitConst;
+    let grey = FeatureExtractor::grey(image)?;
+    let mut patches = Vec::new();
+    for det in boxes {
+        let Some(r) = crate::features::mask::box_rect(det, grey.cols(), grey.rows()) else { continue };
+        let crop = opencv::core::Mat::roi(&grey, r)?.try_clone()?;
+        let fill = crate::features::mask::lateral_fill(&crop, features.canny_low, features.canny_high)?;
+        let (w, h) = (fill.cols() as usize, fill.rows() as usize);
+        let mut pixels = Vec::with_capacity(w * h * 4);
+        for y in 0..h as i32 {
+            for x in 0..w as i32 {
+                let on = *fill.at_2d::<u8>(y, x)? > 0;
+                pixels.extend_from_slice(if on { &MASK_TINT } else { &[0, 0, 0, 0] });
+            }
+        }
+        patches.push(MaskPatch {
+            origin_px: [r.x as usize, r.y as usize],
+            image: Arc::new(ColorImage::from_rgba_unmultiplied([w, h], &pixels)),
+        });
+    }
+    Ok(patches)
 }
 
 /// A decoded frame for a camera view.
@@ -771,6 +814,7 @@ pub fn compute_matches(r: &MatchRequest) -> crate::Result<MatchOutcome> {
     let stats = pair_stats(&pair, &|c, i| pipeline.truth_of(frame, c, i));
     // The same extractor settings on the same crops give the pipeline's keypoints.
     let mut keypoints = [Vec::new(), Vec::new()];
+    let mut masks = [Vec::new(), Vec::new()];
     let mut rgba = [None, None];
     for (k, c) in [a, b].into_iter().enumerate() {
         let Some(image) = &images[c] else { continue };
@@ -778,11 +822,13 @@ pub fn compute_matches(r: &MatchRequest) -> crate::Result<MatchOutcome> {
             let mut extractor = FeatureExtractor::new(&pipeline.config.features)?;
             let features = extractor.extract(image, &result.boxes[c])?;
             keypoints[k] = features.keypoints.iter().map(|p| [p.x_px, p.y_px]).collect();
+            masks[k] = mask_patches(image, &result.boxes[c], &pipeline.config.features)?;
         }
         let (w, h, pixels) = to_rgba(image)?;
         rgba[k] = Some(Arc::new(ColorImage::from_rgba_unmultiplied([w as usize, h as usize], &pixels)));
     }
     let [keypoints_a, keypoints_b] = keypoints;
+    let [masks_a, masks_b] = masks;
     let [image_a, image_b] = rgba;
     Ok(MatchOutcome {
         key: r.key,
@@ -793,6 +839,8 @@ pub fn compute_matches(r: &MatchRequest) -> crate::Result<MatchOutcome> {
         image_b,
         keypoints_a,
         keypoints_b,
+        masks_a,
+        masks_b,
         pair,
         stats,
         warnings: pipeline.warnings.clone(),

@@ -49,6 +49,8 @@ pub struct MatchViewState {
     /// Per entry of [`FATES`]: whether its lines are drawn.
     pub show: [bool; 5],
     pub show_keypoints: bool,
+    /// Whether the feature masks (Canny fill in each box) are drawn.
+    pub show_masks: bool,
     /// Inputs of the newest request sent (`None`: nothing sent since the project opened).
     pub requested: Option<MatchInputs>,
     /// Inputs that changed and when, waiting for the debounce.
@@ -59,6 +61,8 @@ pub struct MatchViewState {
     pub result: Option<Box<MatchOutcome>>,
     pub error: Option<String>,
     textures: [Option<TextureHandle>; 2],
+    /// Each side's mask patches: (top-left in image pixels, size in pixels, texture).
+    mask_textures: [Vec<(Pos2, Vec2, TextureHandle)>; 2],
     /// Zoom and pan of each side (`None`: fit to its half of the view).
     pub transforms: [Option<ViewTransform>; 2],
     /// Each side's image-to-UI mapping as last drawn.
@@ -74,6 +78,7 @@ impl Default for MatchViewState {
             camera_b: None,
             show: [true; 5],
             show_keypoints: true,
+            show_masks: true,
             requested: None,
             pending: None,
             next_key: 1,
@@ -81,6 +86,7 @@ impl Default for MatchViewState {
             result: None,
             error: None,
             textures: [None, None],
+            mask_textures: [Vec::new(), Vec::new()],
             transforms: [None, None],
             ui_from_image: [None, None],
             hovered: None,
@@ -131,6 +137,18 @@ impl MatchViewState {
                     self.textures[k] = image
                         .as_ref()
                         .map(|i| ctx.load_texture(format!("match-view-{k}"), (**i).clone(), Default::default()));
+                }
+                for (k, patches) in [&outcome.masks_a, &outcome.masks_b].into_iter().enumerate() {
+                    self.mask_textures[k] = patches
+                        .iter()
+                        .enumerate()
+                        .map(|(i, p)| {
+                            let origin = Pos2::new(p.origin_px[0] as f32, p.origin_px[1] as f32);
+                            let size = Vec2::new(p.image.size[0] as f32, p.image.size[1] as f32);
+                            let name = format!("match-view-mask-{k}-{i}");
+                            (origin, size, ctx.load_texture(name, (*p.image).clone(), egui::TextureOptions::NEAREST))
+                        })
+                        .collect();
                 }
                 self.error = None;
                 self.result = Some(outcome);
@@ -200,6 +218,8 @@ pub fn match_panel_ui(ui: &mut Ui, state: &mut MatchViewState, names: &[String],
         });
     }
     ui.checkbox(&mut state.show_keypoints, "keypoints");
+    ui.checkbox(&mut state.show_masks, "masks (Canny fill SIFT runs in)")
+        .on_hover_text("the feature mask of each detection box, with the current Canny thresholds");
     ui.label(
         RichText::new(
             "Wheel zooms a side at the cursor, drag pans it, double-click fits it; point at a line for its details.",
@@ -341,6 +361,17 @@ pub fn match_view_ui(ui: &mut Ui, state: &mut MatchViewState, names: &[String]) 
                 Rect::from_min_max(Pos2::ZERO, Pos2::new(1.0, 1.0)),
                 Color32::WHITE,
             );
+        }
+        if state.show_masks {
+            for (origin, size, t) in &state.mask_textures[k] {
+                let screen = Rect::from_min_max(map.transform_pos(*origin), map.transform_pos(*origin + *size));
+                ui.painter_at(rects[k]).image(
+                    t.id(),
+                    screen,
+                    Rect::from_min_max(Pos2::ZERO, Pos2::new(1.0, 1.0)),
+                    Color32::WHITE,
+                );
+            }
         }
         state.ui_from_image[k] = Some(map);
     }
