@@ -5,6 +5,7 @@
 //! hand-back are checked against the boxes drawn.
 
 use crate::common::tempdir;
+use crate::gui::{harness, wait_until, AppHarness};
 use approx::assert_abs_diff_eq;
 use aviary::config::DetectorKind;
 use aviary::detect::dataset::Annotations;
@@ -17,29 +18,15 @@ use aviary::gui::AviaryApp;
 use aviary::project::{CameraSpec, Project, ProjectSpec};
 use egui::Pos2;
 use egui_kittest::kittest::Queryable;
-use egui_kittest::Harness;
 use std::collections::BTreeMap;
 use std::path::Path;
-
-type AppHarness = Harness<'static, AviaryApp>;
 
 const W_PX: f64 = 320.0;
 const H_PX: f64 = 240.0;
 const FRAMES: usize = 12;
 
-fn wait_until(h: &mut AppHarness, what: &str, cond: impl Fn(&AviaryApp) -> bool) {
-    let start = std::time::Instant::now();
-    while !cond(h.state()) {
-        assert!(start.elapsed().as_secs() < 120, "timed out waiting for {what}; messages: {:?}", h.state().messages);
-        std::thread::sleep(std::time::Duration::from_millis(10));
-        h.step();
-    }
-}
-
 fn open(path: &Path, size: [f32; 2]) -> AppHarness {
-    let mut h = Harness::builder()
-        .with_size(size)
-        .build_ui_state(|ui, app: &mut AviaryApp| app.show(ui), AviaryApp::new(egui::Context::default(), None));
+    let mut h = harness(size);
     h.state_mut().open_project(path.to_path_buf());
     wait_until(&mut h, "the project's frames", |a| a.session.is_some() && a.frames_ready());
     h

@@ -3,6 +3,7 @@
 //! `Pipeline::process` finds, and it must follow parameter and frame changes.
 
 use crate::common::tempdir;
+use crate::gui::{wait_until, AppHarness};
 use aviary::config::EngineConfig;
 use aviary::gui::state::Mode;
 use aviary::gui::views::camera::ViewTransform;
@@ -16,17 +17,6 @@ use aviary::project::Project;
 use egui_kittest::kittest::Queryable;
 use egui_kittest::Harness;
 use std::path::Path;
-
-type AppHarness = Harness<'static, AviaryApp>;
-
-fn wait_until(h: &mut AppHarness, what: &str, cond: impl Fn(&AviaryApp) -> bool) {
-    let start = std::time::Instant::now();
-    while !cond(h.state()) {
-        assert!(start.elapsed().as_secs() < 120, "timed out waiting for {what}; messages: {:?}", h.state().messages);
-        std::thread::sleep(std::time::Duration::from_millis(10));
-        h.step();
-    }
-}
 
 fn open(path: &Path, size: [f32; 2]) -> AppHarness {
     open_with_step(path, size, 0.25)

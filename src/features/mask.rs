@@ -33,15 +33,21 @@ pub fn lateral_fill(box_grey: &Mat, canny_low: f64, canny_high: f64) -> Result<M
     Ok(out)
 }
 
+/// The mask of one box of a grey frame: its clipped rectangle and the 0/255 lateral fill of
+/// that rectangle; `None` for a box with nothing left inside the frame.
+pub fn box_mask(grey: &Mat, det: &Detection, canny_low: f64, canny_high: f64) -> Result<Option<(Rect, Mat)>> {
+    let Some(r) = box_rect(det, grey.cols(), grey.rows()) else { return Ok(None) };
+    let crop = Mat::roi(grey, r)?.try_clone()?;
+    Ok(Some((r, lateral_fill(&crop, canny_low, canny_high)?)))
+}
+
 /// The full-frame binary mask of all boxes of a frame (for display and for the paper's
 /// whole-frame variant).
 pub fn frame_mask(grey: &Mat, boxes: &[Detection], canny_low: f64, canny_high: f64) -> Result<Mat> {
     let (w, h) = (grey.cols(), grey.rows());
     let mut mask = Mat::new_rows_cols_with_default(h, w, CV_8UC1, Scalar::all(0.0))?;
     for det in boxes {
-        let Some(r) = box_rect(det, w, h) else { continue };
-        let crop = Mat::roi(grey, r)?.try_clone()?;
-        let fill = lateral_fill(&crop, canny_low, canny_high)?;
+        let Some((r, fill)) = box_mask(grey, det, canny_low, canny_high)? else { continue };
         let mut dst = Mat::roi_mut(&mut mask, r)?;
         let mut merged = Mat::default();
         opencv::core::bitwise_or_def(&dst.try_clone()?, &fill, &mut merged)?;

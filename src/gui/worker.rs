@@ -250,24 +250,20 @@ fn mask_patches(
     boxes: &[crate::detect::Detection],
     features: &crate::config::FeatureConfig,
 ) -> crate::Result<Vec<MaskPatch>> {
-    use opencv::core::MatTraitConst;
+    use opencv::core::MatTraitConstManual;
     let grey = FeatureExtractor::grey(image)?;
     let mut patches = Vec::new();
     for det in boxes {
-        let Some(r) = crate::features::mask::box_rect(det, grey.cols(), grey.rows()) else { continue };
-        let crop = opencv::core::Mat::roi(&grey, r)?.try_clone()?;
-        let fill = crate::features::mask::lateral_fill(&crop, features.canny_low, features.canny_high)?;
-        let (w, h) = (fill.cols() as usize, fill.rows() as usize);
-        let mut pixels = Vec::with_capacity(w * h * 4);
-        for y in 0..h as i32 {
-            for x in 0..w as i32 {
-                let on = *fill.at_2d::<u8>(y, x)? > 0;
-                pixels.extend_from_slice(if on { &MASK_TINT } else { &[0, 0, 0, 0] });
-            }
-        }
+        let Some((r, fill)) = crate::features::mask::box_mask(&grey, det, features.canny_low, features.canny_high)?
+        else {
+            continue;
+        };
+        // The fill is a continuous 0/255 Mat of the rectangle's size.
+        let pixels: Vec<u8> =
+            fill.data_bytes()?.iter().flat_map(|&v| if v > 0 { MASK_TINT } else { [0, 0, 0, 0] }).collect();
         patches.push(MaskPatch {
             origin_px: [r.x as usize, r.y as usize],
-            image: Arc::new(ColorImage::from_rgba_unmultiplied([w, h], &pixels)),
+            image: Arc::new(ColorImage::from_rgba_unmultiplied([r.width as usize, r.height as usize], &pixels)),
         });
     }
     Ok(patches)

@@ -213,8 +213,8 @@ pub fn run_engine(
             layout.calibration.display()
         )));
     }
-    let cameras: Vec<_> =
-        project.spec.cameras.iter().map(|c| calibration.camera(&c.name).cloned().expect("checked")).collect();
+    // Every camera has one (checked above), so these are the project's cameras in order.
+    let cameras: Vec<_> = project.spec.cameras.iter().filter_map(|c| calibration.camera(&c.name).cloned()).collect();
     let mut pipeline = Pipeline::new(project, None)?;
     let requested_end = frames.as_ref().map(|f| f.end);
     let (reader, range, available) = open_frames(project, &pipeline, frames)?;

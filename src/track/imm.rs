@@ -67,6 +67,21 @@ fn log_likelihood(inn: &Innovation) -> f64 {
     -0.5 * inn.cost()
 }
 
+/// The single Gaussian with the mean and covariance of the mixture Σ wᵢ N(xᵢ, Pᵢ) (weights
+/// summing to 1): the IMM's mixing and its combined estimate.
+fn moment_match(modes: &[Kalman3d], weights: &[f64]) -> Kalman3d {
+    let mut state = State::zeros();
+    for (m, &w) in modes.iter().zip(weights) {
+        state += m.state * w;
+    }
+    let mut covariance = Covariance::zeros();
+    for (m, &w) in modes.iter().zip(weights) {
+        let d = m.state - state;
+        covariance += (m.covariance + d * d.transpose()) * w;
+    }
+    Kalman3d { state, covariance: (covariance + covariance.transpose()) * 0.5 }
+}
+
 impl ImmFilter {
     /// A filter at rest at `position`; with the perched mode on, a new bird starts perched and
     /// moving with equal probability.
@@ -109,20 +124,8 @@ impl ImmFilter {
     }
 
     fn recombine(&mut self) {
-        if self.modes.len() == 1 {
-            self.combined = self.modes[0].clone();
-            return;
-        }
-        let mut state = State::zeros();
-        for (m, &p) in self.modes.iter().zip(&self.probabilities) {
-            state += m.state * p;
-        }
-        let mut covariance = Covariance::zeros();
-        for (m, &p) in self.modes.iter().zip(&self.probabilities) {
-            let d = m.state - state;
-            covariance += (m.covariance + d * d.transpose()) * p;
-        }
-        self.combined = Kalman3d { state, covariance: (covariance + covariance.transpose()) * 0.5 };
+        self.combined =
+            if self.modes.len() == 1 { self.modes[0].clone() } else { moment_match(&self.modes, &self.probabilities) };
     }
 
     /// One prediction step: mixing of the modes, then each mode's own prediction.
@@ -144,16 +147,7 @@ impl ImmFilter {
                 continue;
             }
             let w: Vec<f64> = (0..2).map(|i| transition[i][j] * mu[i] / c[j]).collect();
-            let mut state = State::zeros();
-            for (m, &wi) in self.modes.iter().zip(&w) {
-                state += m.state * wi;
-            }
-            let mut covariance = Covariance::zeros();
-            for (m, &wi) in self.modes.iter().zip(&w) {
-                let d = m.state - state;
-                covariance += (m.covariance + d * d.transpose()) * wi;
-            }
-            mixed.push(Kalman3d { state, covariance: (covariance + covariance.transpose()) * 0.5 });
+            mixed.push(moment_match(&self.modes, &w));
         }
         mixed[0].predict(&perched.model);
         mixed[1].predict(&models.moving);
