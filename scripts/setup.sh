@@ -7,6 +7,7 @@ cd "$(dirname "$0")/.."
 
 APT_PACKAGES=(
   libopencv-dev clang libclang-dev pkg-config
+  libavformat-dev libavcodec-dev libavutil-dev libswscale-dev
   libvulkan1 mesa-vulkan-drivers libegl1 libgl1-mesa-dri
   libxkbcommon-x11-0 libxcursor1 libxi6 libx11-xcb1
   xvfb xauth ffmpeg unzip python3-pip

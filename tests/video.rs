@@ -126,3 +126,85 @@ fn fps_that_disagrees_with_the_project_is_reported() {
         reports[0].problems
     );
 }
+
+/// The FFmpeg reader the app scrubs with gives OpenCV's frames, byte for byte, in any order of
+/// access (forward and backward seeks, short skips, the same frame again, sequential runs).
+#[test]
+fn the_seeking_reader_gives_opencv_frames_in_any_order() {
+    use aviary::video::FfmpegVideo;
+    let path = encl4().join("video/GoPro5.mp4");
+    let mut seq = VideoFile::open(&path).unwrap();
+    let frames: Vec<Mat> = (0..64).map(|i| seq.read(i).unwrap()).collect();
+    for threads in [1, 2] {
+        let mut v = FfmpegVideo::open(&path, threads).unwrap();
+        assert_eq!(v.info().frame_count, seq.info().frame_count);
+        assert_eq!((v.info().width, v.info().height), (seq.info().width, seq.info().height));
+        assert!((v.info().fps - seq.info().fps).abs() < 1e-6);
+        for &i in &[0usize, 1, 2, 57, 3, 31, 31, 32, 33, 40, 0, 59, 58, 60, 61, 12, 13, 45, 29, 30, 63] {
+            let f = v.read(i).unwrap();
+            assert!(same(&f, &frames[i]), "threads {threads}: frame {i} differs from OpenCV's");
+        }
+        let err = v.read(100).unwrap_err().to_string();
+        assert!(err.contains("past the end") && err.contains("GoPro5.mp4"), "{err}");
+    }
+}
+
+/// A seek decodes from the keyframe at or before the frame and skips what nothing refers to:
+/// these clips have a keyframe every 30 frames, so no seek decodes more than half a GOP.
+#[test]
+fn a_seek_decodes_from_the_keyframe_and_skips_unreferenced_frames() {
+    use aviary::video::FfmpegVideo;
+    let mut v = FfmpegVideo::open(&encl4().join("video/GoPro3.mp4"), 1).unwrap();
+    v.read(80).unwrap();
+    v.read(60).unwrap(); // a keyframe: only it is decoded
+    assert_eq!(v.last_read_cost().decoded_frames, 1, "{:?}", v.last_read_cost());
+    assert_eq!(v.last_read_cost().seeks, 1);
+    v.read(5).unwrap();
+    let mut worst = 0;
+    for i in [29usize, 59, 89, 58, 28] {
+        v.read(i).unwrap();
+        let cost = v.last_read_cost();
+        assert_eq!(cost.seeks, 1, "frame {i}: {cost:?}");
+        worst = worst.max(cost.decoded_frames);
+    }
+    // Frames 30..59 of a GOP: I, then P and referenced B frames; about half are never referenced.
+    assert!(worst <= 18, "a seek to a GOP's last frames decoded {worst} frames");
+    // Sequential reads go on without seeking once the reader is positioned.
+    v.read(10).unwrap();
+    v.read(11).unwrap();
+    for i in 12..20 {
+        v.read(i).unwrap();
+        assert_eq!(v.last_read_cost(), aviary::video::ReadCost { decoded_frames: 1, seeks: 0 }, "frame {i}");
+    }
+}
+
+#[test]
+fn the_seeking_reader_names_the_file_of_a_missing_junk_or_truncated_video() {
+    use aviary::video::{open_source_for_seeking, FfmpegVideo};
+    let dir = tempdir();
+    let err = FfmpegVideo::open(&dir.path().join("nope.mp4"), 1).err().unwrap().to_string();
+    assert!(err.contains("file not found") && err.contains("nope.mp4"), "{err}");
+    let junk = dir.path().join("junk.mp4");
+    std::fs::write(&junk, b"this is not a video").unwrap();
+    let err = FfmpegVideo::open(&junk, 1).err().unwrap().to_string();
+    assert!(err.contains("junk.mp4"), "{err}");
+    let err = open_source_for_seeking(&junk, 1).err().unwrap().to_string();
+    assert!(err.contains("junk.mp4"), "{err}");
+    // Cut a clip in the middle of its data: frames past the cut are errors, not panics, and the
+    // frames before it still decode.
+    let bytes = std::fs::read(encl4().join("video/GoPro3.mp4")).unwrap();
+    let cut = dir.path().join("cut.mp4");
+    std::fs::write(&cut, &bytes[..bytes.len() / 2]).unwrap();
+    if let Ok(mut v) = FfmpegVideo::open(&cut, 1) {
+        let n = v.info().frame_count;
+        let last = v.read(n - 1);
+        assert!(last.is_err(), "frame {} of a half-cut clip decoded", n - 1);
+        assert!(last.unwrap_err().to_string().contains("cut.mp4"));
+        assert!(v.read(1).is_ok(), "an early frame of the cut clip does not decode");
+    }
+    // Frame folders and patterns keep their own reader.
+    write_frames(&dir.path().join("f"), &[0, 1, 2]);
+    let mut folder = open_source_for_seeking(&dir.path().join("f"), 1).unwrap();
+    assert_eq!(folder.info().frame_count, 3);
+    assert!(folder.read(2).is_ok());
+}

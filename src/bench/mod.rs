@@ -432,33 +432,64 @@ impl SplitMix64 {
     }
 }
 
+/// Which reader a seek benchmark times.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum SeekReader {
+    /// OpenCV's `VideoCapture` (what the batch pipeline reads with).
+    Opencv,
+    /// The FFmpeg shim made for random access (what the app scrubs with), on all cores.
+    Ffmpeg,
+}
+
 /// Random-access reads of a video: `count` jumps to seeded random frames, each timed from the
-/// request to the decoded frame (what the GUI's scrubbing pays on a cache miss).
-pub fn seek_benchmark(video: &Path, count: usize, seed: u64) -> Result<SeekBench> {
-    let mut source = VideoFile::open(video)?;
-    let n = source.info().frame_count;
+/// request to the decoded frame (what the GUI's scrubbing pays on a cache miss). The same seed
+/// gives both readers the same frames.
+pub fn seek_benchmark(video: &Path, count: usize, seed: u64, reader: SeekReader) -> Result<SeekBench> {
+    let (mut opencv_reader, mut ffmpeg_reader) = match reader {
+        SeekReader::Opencv => (Some(VideoFile::open(video)?), None),
+        SeekReader::Ffmpeg => (None, Some(crate::video::FfmpegVideo::open(video, 0)?)),
+    };
+    let n = match (&opencv_reader, &ffmpeg_reader) {
+        (Some(v), _) => v.info().frame_count,
+        (_, Some(v)) => v.info().frame_count,
+        _ => 0,
+    };
     let mut rng = SplitMix64(seed);
     let mut wall = Vec::with_capacity(count);
     let mut cpu = Vec::with_capacity(count);
     let mut frames = Vec::with_capacity(count);
+    let mut decoded = Vec::new();
+    let mut frame = opencv::core::Mat::default();
     for _ in 0..count {
         let index = rng.below(n);
         let (t0, c0) = (Instant::now(), process_cpu_secs());
-        std::hint::black_box(source.read(index)?);
+        if let Some(v) = ffmpeg_reader.as_mut() {
+            v.read_into(index, &mut frame)?;
+            decoded.push(v.last_read_cost().decoded_frames);
+        } else if let Some(v) = opencv_reader.as_mut() {
+            v.read_into(index, &mut frame)?;
+        }
+        std::hint::black_box(&frame);
         wall.push(1000.0 * t0.elapsed().as_secs_f64());
         cpu.push(1000.0 * (process_cpu_secs() - c0));
         frames.push(index);
     }
-    Ok(SeekBench { frames, wall: TimingSummary::of(wall), cpu: TimingSummary::of(cpu) })
+    let decoded_frames_mean = (!decoded.is_empty()).then(|| decoded.iter().sum::<u64>() as f64 / decoded.len() as f64);
+    Ok(SeekBench { reader, frames, wall: TimingSummary::of(wall), cpu: TimingSummary::of(cpu), decoded_frames_mean })
 }
 
 /// Random seeks: the frames asked for and the wall and process-CPU time of each.
 #[derive(Debug, Clone, Serialize)]
 pub struct SeekBench {
+    pub reader: SeekReader,
     pub frames: Vec<usize>,
     pub wall: TimingSummary,
     /// CPU of all threads (FFmpeg decodes on several): a load-independent measure.
     pub cpu: TimingSummary,
+    /// Frames decoded per seek (the FFmpeg reader counts them), the asked-for one included.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub decoded_frames_mean: Option<f64>,
 }
 
 /// Voronoi rebuild per camera after a simulated landmark drag: each of `count` rebuilds moves one

@@ -2,7 +2,9 @@
 //! one process (see `crate::bench`), optionally also random seeks and the Voronoi rebuild, and
 //! prints the ratios the performance targets are stated in.
 
-use crate::bench::{seek_benchmark, voronoi_benchmark, BenchOptions, BenchReport, ReaderMode, SeekBench, VoronoiBench};
+use crate::bench::{
+    seek_benchmark, voronoi_benchmark, BenchOptions, BenchReport, ReaderMode, SeekBench, SeekReader, VoronoiBench,
+};
 use crate::project::Project;
 use clap::Args;
 use serde::Serialize;
@@ -56,7 +58,10 @@ struct Output {
 #[derive(Serialize)]
 struct SeekOutput {
     video: PathBuf,
-    timing: SeekBench,
+    /// The same seeded frames read by OpenCV's reader and by the FFmpeg shim the app scrubs with.
+    readers: Vec<SeekBench>,
+    /// Mean wall time of the OpenCV reader's seeks over the FFmpeg shim's.
+    wall_ratio_opencv_over_ffmpeg: f64,
 }
 
 pub fn run(args: BenchArgs) -> anyhow::Result<()> {
@@ -83,8 +88,12 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
         let cam =
             project.spec.cameras.first().ok_or_else(|| crate::Error::Usage("the project has no cameras".into()))?;
         let video = project.resolve(&cam.source);
-        let timing = seek_benchmark(&video, args.seeks, 7)?;
-        Some(SeekOutput { video, timing })
+        let readers = vec![
+            seek_benchmark(&video, args.seeks, 7, SeekReader::Opencv)?,
+            seek_benchmark(&video, args.seeks, 7, SeekReader::Ffmpeg)?,
+        ];
+        let wall_ratio_opencv_over_ffmpeg = readers[0].wall.mean_ms / readers[1].wall.mean_ms.max(1e-9);
+        Some(SeekOutput { video, readers, wall_ratio_opencv_over_ffmpeg })
     } else {
         None
     };
@@ -97,17 +106,23 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
         print_pipeline(r);
     }
     if let Some(s) = &out.seeks {
-        let (w, c) = (&s.timing.wall, &s.timing.cpu);
-        println!(
-            "random seeks in {} ({} seeks): wall mean {:.1} ms, max {:.1} ms, min {:.1} ms · CPU mean {:.1} ms, max {:.1} ms",
-            s.video.display(),
-            w.count,
-            w.mean_ms,
-            w.max_ms,
-            w.min_ms,
-            c.mean_ms,
-            c.max_ms
-        );
+        for r in &s.readers {
+            let (w, c) = (&r.wall, &r.cpu);
+            let decoded =
+                r.decoded_frames_mean.map(|d| format!(" · {d:.1} frames decoded per seek")).unwrap_or_default();
+            println!(
+                "random seeks in {} ({} seeks, {:?} reader): wall mean {:.1} ms, max {:.1} ms, min {:.1} ms · CPU mean {:.1} ms, max {:.1} ms{decoded}",
+                s.video.display(),
+                w.count,
+                r.reader,
+                w.mean_ms,
+                w.max_ms,
+                w.min_ms,
+                c.mean_ms,
+                c.max_ms
+            );
+        }
+        println!("seek wall time, OpenCV / FFmpeg reader: {:.2}×", s.wall_ratio_opencv_over_ffmpeg);
     }
     for v in &out.voronoi {
         println!(

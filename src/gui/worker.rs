@@ -27,7 +27,7 @@ use crate::matching::PairMatches;
 use crate::pipeline::run::{is_cancelled, run_engine, RunProgress};
 use crate::pipeline::Pipeline;
 use crate::project::{CameraSpec, Project};
-use crate::video::{open_source, to_rgba, FrameSource, SourceInfo};
+use crate::video::{open_source, open_source_for_seeking, to_rgba, FrameSource, SourceInfo};
 use crossbeam_channel::{Receiver, Sender, TryRecvError};
 use egui::ColorImage;
 use nalgebra::Point3;
@@ -509,7 +509,9 @@ impl FrameWorker {
             let reused = old.iter().position(|s| s.key == key).map(|i| old.swap_remove(i));
             let opened = match reused {
                 Some(s) => Ok(s),
-                None => open_source(&path).map(|source| OpenSource { key, source }).map_err(|e| format!("{e:#}")),
+                None => open_source_for_seeking(&path, 0)
+                    .map(|source| OpenSource { key, source })
+                    .map_err(|e| format!("{e:#}")),
             };
             match opened {
                 Ok(s) => {

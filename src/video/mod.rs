@@ -8,6 +8,9 @@ use opencv::prelude::*;
 use opencv::{imgcodecs, imgproc, videoio};
 use std::path::{Path, PathBuf};
 
+pub mod ffmpeg;
+pub use ffmpeg::{FfmpegVideo, ReadCost};
+
 /// What a source says about itself.
 #[derive(Debug, Clone, PartialEq)]
 pub struct SourceInfo {
@@ -51,6 +54,21 @@ pub fn open_source(path: &Path) -> Result<Box<dyn FrameSource>> {
         return Ok(Box::new(FrameFolder::from_dir(path)?));
     }
     Ok(Box::new(VideoFile::open(path)?))
+}
+
+/// As [`open_source`], but video files open with the FFmpeg reader made for random access
+/// ([`FfmpegVideo`], decoding on `threads` threads, 0 = all cores) — for scrubbing in the app.
+/// Falls back to OpenCV's reader for a file FFmpeg's shim cannot open, so that reader's error
+/// message is the one the user sees when neither can.
+pub fn open_source_for_seeking(path: &Path, threads: usize) -> Result<Box<dyn FrameSource>> {
+    let text = path.to_string_lossy();
+    if text.contains('%') || path.is_dir() || !path.exists() {
+        return open_source(path);
+    }
+    match FfmpegVideo::open(path, threads) {
+        Ok(video) => Ok(Box::new(video)),
+        Err(_) => open_source(path),
+    }
 }
 
 /// A video file decoded by OpenCV.
