@@ -45,6 +45,7 @@ typedef struct AvfVideo {
     int64_t drain_after_pts;
     int64_t half_frame_tb;
     int drained;           /* the decoder was drained early: the next read seeks */
+    int last_was_seek;     /* the previous read seeked (the caller is scrubbing, not playing) */
     int64_t next_index;    /* index of the frame the decoder returns next (-1: unknown, after a seek) */
     int64_t current_index; /* index of the frame held in `frame` (-1: none) */
     int64_t decoded;       /* frames the decoder returned during the last read */
@@ -327,7 +328,10 @@ int avf_read(AvfVideo *v, int64_t index, uint8_t *out, int64_t stride, int fast_
     int64_t target = pts_of_index(v, index);
     int64_t half = (int64_t)(v->frame_dur_tb / 2);
     v->half_frame_tb = half;
-    v->drain_after_pts = !near && fast_seek ? target : AV_NOPTS_VALUE;
+    /* Drain early only when scrubbing (two seeks in a row): after a single jump the caller
+     * usually plays or steps on, and a drained decoder would have to seek again for that. */
+    v->drain_after_pts = !near && fast_seek && v->last_was_seek ? target : AV_NOPTS_VALUE;
+    v->last_was_seek = !near;
     for (;;) {
         int r = decode_next(v, skip ? target - half : AV_NOPTS_VALUE, &errors);
         if (r < 0) {

@@ -5,10 +5,11 @@
 //! three times as much. Frames are numbered and converted as OpenCV does (n-th decoded frame from
 //! the start; bicubic swscale to packed BGR), so both give the same pixels — a test checks it.
 //!
-//! A seek also drains the decoder right after the asked-for frame's packet instead of feeding it
-//! the packets its B-frame reordering would wait for (everything the frame refers to precedes it
-//! in decoding order); the next read then seeks again even when it is the following frame —
-//! the app's read-ahead pays that in the background, the user sees the frame sooner.
+//! While scrubbing (a seek right after a seek) the decoder is also drained right after the
+//! asked-for frame's packet instead of being fed the packets its B-frame reordering would wait for
+//! (everything the frame refers to precedes it in decoding order): the frame comes sooner, and a
+//! following sequential read seeks once more. A single jump is not drained, so playing or
+//! stepping on from it stays sequential.
 //!
 //! Used where seek latency matters: the app's frame worker and `aviary bench --seeks`. The batch
 //! pipeline reads sequentially and keeps OpenCV's reader.
