@@ -24,7 +24,7 @@ impl EngineConfig {
         let m = &self.matching;
         let t = &self.triangulation;
         let c = &self.calibration;
-        let ranges: [(&str, f64, f64, f64); 15] = [
+        let ranges: [(&str, f64, f64, f64); 17] = [
             ("features.canny_low", f.canny_low, 0.0, f64::MAX),
             ("features.canny_high", f.canny_high, 0.0, f64::MAX),
             ("features.crop_padding_px", f.crop_padding_px as f64, 0.0, 10_000.0),
@@ -33,6 +33,8 @@ impl EngineConfig {
             ("features.sift_octave_layers", f.sift_octave_layers as f64, 1.0, 100.0),
             ("features.sift_sigma", f.sift_sigma, 1e-6, f64::MAX),
             ("features.sift_full_resolution_max_px", f.sift_full_resolution_max_px as f64, 0.0, 100_000.0),
+            ("features.sift_reuse_max_mean_abs_diff", f.sift_reuse_max_mean_abs_diff, 0.0, 255.0),
+            ("features.sift_reuse_box_margin_px", f.sift_reuse_box_margin_px as f64, 0.0, 10_000.0),
             ("matching.ratio", m.ratio, 1e-9, 1.0),
             ("matching.max_sampson_px", m.max_sampson_px, 1e-9, f64::MAX),
             ("matching.centre_max_sampson_px", m.centre_max_sampson_px, 1e-9, f64::MAX),
@@ -164,6 +166,22 @@ pub struct FeatureConfig {
     /// large GoPro3 box, 160 cuts SIFT from 22 to 8 ms per camera-frame but also the pair's
     /// putative matches from 26 to 10 over 30 frames, see README "Benchmarks").
     pub sift_full_resolution_max_px: i32,
+    /// A box whose crop is unchanged since an earlier frame of the camera — its pixels differ
+    /// from that crop's by at most this mean absolute difference, grey levels — takes that
+    /// frame's keypoints and descriptors instead of running SIFT again (perched birds, static
+    /// false positives). 0 = off: SIFT on every crop of every frame (the paper's way). A
+    /// first computation is exactly SIFT under the mask (see `features`), a reuse holds the
+    /// keypoints in this frame's mask. Off by default: with it a frame's keypoints depend on the
+    /// frames before it, so a frame looked at alone (the app's match view) or a batch chunk's
+    /// first frame can differ slightly from the same frame inside a run. Measured at 2 on the
+    /// rendered demo (60 frames, 5 cameras): 65 % of crops reuse, full pipeline CPU 165 → 116 ms
+    /// per frame, match precision 0.9984 → 0.9994, recall 0.562 → 0.550, box precision
+    /// 0.996 → 0.999; on encl4's GoPro3+4 at 1.5–3: 67–84 % reuse, 63 → 46–34 ms per frame pair
+    /// (README "Benchmarks").
+    pub sift_reuse_max_mean_abs_diff: f64,
+    /// With reuse on, SIFT keeps the keypoints of the box grown by this many pixels, so that a
+    /// later box that moved by up to this much (detector jitter) still finds them, pixels.
+    pub sift_reuse_box_margin_px: i32,
 }
 
 impl Default for FeatureConfig {
@@ -179,6 +197,8 @@ impl Default for FeatureConfig {
             sift_octave_layers: 3,
             sift_sigma: 1.6,
             sift_full_resolution_max_px: 0,
+            sift_reuse_max_mean_abs_diff: 0.0,
+            sift_reuse_box_margin_px: 8,
         }
     }
 }

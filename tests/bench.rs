@@ -323,3 +323,120 @@ fn large_crops_at_half_resolution_keep_coarse_keypoints_and_matches() {
     assert!(pm.correspondences.iter().filter(|c| c.box_a == c.box_b).count() >= 5, "{:?}", pm.correspondences);
     assert!(pm.correspondences.iter().all(|c| c.box_a == c.box_b), "{:?}", pm.correspondences);
 }
+
+/// Every SIFT keypoint (frame pixels and size) of each box's padded crop of `img`, no mask.
+fn crop_keypoints(img: &Mat, boxes: &[Detection], config: &FeatureConfig) -> Vec<(f64, f64, f64)> {
+    let grey = FeatureExtractor::grey(img).unwrap();
+    let mut sift = SIFT::create(
+        0,
+        config.sift_octave_layers,
+        config.sift_contrast_threshold,
+        config.sift_edge_threshold,
+        config.sift_sigma,
+    )
+    .unwrap();
+    let mut out = Vec::new();
+    for b in boxes {
+        let Some(r) = mask::box_rect(b, grey.cols(), grey.rows()) else { continue };
+        let pad = config.crop_padding_px;
+        let (x0, y0) = ((r.x - pad).max(0), (r.y - pad).max(0));
+        let (x1, y1) = ((r.x + r.width + pad).min(grey.cols()), (r.y + r.height + pad).min(grey.rows()));
+        let crop = Mat::roi(&grey, opencv::core::Rect::new(x0, y0, x1 - x0, y1 - y0)).unwrap().try_clone().unwrap();
+        let mut kps = Vector::<KeyPoint>::new();
+        sift.detect(&crop, &mut kps, &Mat::default()).unwrap();
+        out.extend(kps.iter().map(|k| (k.pt().x as f64 + x0 as f64, k.pt().y as f64 + y0 as f64, k.size() as f64)));
+    }
+    out
+}
+
+/// Every keypoint of a reusing frame is a SIFT keypoint of the earlier frame's crops (`earlier`),
+/// inside its box now, and about as many as the first frame had are found.
+fn assert_reused_from(
+    earlier: &[(f64, f64, f64)],
+    first: &aviary::features::FrameFeatures,
+    now: &aviary::features::FrameFeatures,
+    boxes: &[Detection],
+) {
+    for k in &now.keypoints {
+        let twin = earlier
+            .iter()
+            .any(|e| (e.0 - k.x_px).abs() < 1e-3 && (e.1 - k.y_px).abs() < 1e-3 && (e.2 - k.size_px).abs() < 1e-4);
+        assert!(twin, "reused keypoint {k:?} is not a keypoint of the earlier crops");
+        // The box's pixels (floor..ceil), whose centres lie at integer coordinates.
+        let b = &boxes[k.box_index];
+        let inside = |v: f64, lo: f64, hi: f64| v >= lo.floor() - 0.5 && v <= hi.ceil() - 0.5;
+        assert!(inside(k.x_px, b.xmin, b.xmax) && inside(k.y_px, b.ymin, b.ymax), "{k:?} outside its box {b:?}");
+    }
+    let (a, b) = (now.keypoints.len(), first.keypoints.len());
+    assert!(a * 10 >= b * 7 && a * 10 <= b * 13, "{a} keypoints now, {b} in the first frame");
+    assert_eq!(now.descriptors.rows() as usize, a);
+}
+
+/// Reuse of unchanged crops (`features.sift_reuse_max_mean_abs_diff`): a first frame gives exactly
+/// SIFT under the mask; the same pixels again reuse every crop and give the same features; faint
+/// noise or boxes that jittered within the margin reuse the keypoints that lie in the new masks;
+/// brighter pixels or a box moved beyond the margin run SIFT again.
+#[test]
+fn unchanged_crops_reuse_keypoints_and_changed_ones_run_sift_again() {
+    use opencv::core::{Scalar, CV_8UC3};
+    let img = real_frame();
+    let boxes = boxes(5, 10);
+    let off = FeatureConfig { sift_reuse_max_mean_abs_diff: 0.0, ..Default::default() };
+    let on = FeatureConfig { sift_reuse_max_mean_abs_diff: 2.0, ..Default::default() };
+    let reference = FeatureExtractor::new(&off).unwrap().extract(&img, &boxes).unwrap();
+    let mut ex = FeatureExtractor::new(&on).unwrap();
+    let first = ex.extract(&img, &boxes).unwrap();
+    // Boxes whose Canny fill is empty never reach SIFT.
+    let n = first.computed_crops;
+    assert!(n >= 6 && first.reused_crops == 0, "{n} crops computed, {} reused", first.reused_crops);
+    assert!(first.keypoints.len() > 50, "{} keypoints", first.keypoints.len());
+    assert!(first.keypoints == reference.keypoints, "reuse on must not change a first computation");
+    assert_eq!(first.descriptors.data_bytes().unwrap(), reference.descriptors.data_bytes().unwrap());
+
+    // The very same pixels: every crop reused, the same features.
+    let again = ex.extract(&img, &boxes).unwrap();
+    assert_eq!((again.computed_crops, again.reused_crops), (0, n));
+    assert!(again.keypoints == first.keypoints);
+    assert_eq!(again.descriptors.data_bytes().unwrap(), first.descriptors.data_bytes().unwrap());
+
+    // Faint noise (each byte ±1 or 0, seeded): reused; the masks follow the new pixels.
+    let mut rng = Rng::new(9);
+    let mut noisy = img.clone();
+    for b in noisy.data_bytes_mut().unwrap() {
+        *b = (*b as i32 + (rng.next_u64() % 3) as i32 - 1).clamp(0, 255) as u8;
+    }
+    let second = ex.extract(&noisy, &boxes).unwrap();
+    assert_eq!((second.computed_crops, second.reused_crops), (0, n));
+    let earlier = crop_keypoints(&img, &boxes, &on);
+    assert_reused_from(&earlier, &first, &second, &boxes);
+
+    // Boxes jittered by up to 3 px: reused, the keypoints in the new boxes' masks.
+    let jittered: Vec<Detection> = boxes
+        .iter()
+        .enumerate()
+        .map(|(i, b)| {
+            let d = [(3.0, -2.0), (-3.0, 1.0), (2.0, 3.0), (-1.0, -3.0)][i % 4];
+            Detection { xmin: b.xmin + d.0, xmax: b.xmax + d.0, ymin: b.ymin + d.1, ymax: b.ymax + d.1, ..*b }
+        })
+        .collect();
+    let third = ex.extract(&img, &jittered).unwrap();
+    assert_eq!((third.computed_crops, third.reused_crops), (0, n));
+    assert_reused_from(&earlier, &first, &third, &jittered);
+
+    // Ten grey levels brighter: every crop changed, SIFT again (and exactly what SIFT finds there).
+    let lift = Mat::new_rows_cols_with_default(img.rows(), img.cols(), CV_8UC3, Scalar::all(10.0)).unwrap();
+    let mut brighter = Mat::default();
+    opencv::core::add_def(&img, &lift, &mut brighter).unwrap();
+    let fourth = ex.extract(&brighter, &boxes).unwrap();
+    assert_eq!((fourth.computed_crops, fourth.reused_crops), (n, 0));
+    let fresh = FeatureExtractor::new(&off).unwrap().extract(&brighter, &boxes).unwrap();
+    assert!(fourth.keypoints == fresh.keypoints);
+
+    // A box moved by 20 px (beyond the 8 px margin) runs SIFT again; the others are reused.
+    let mut moved = boxes.clone();
+    let k = first.keypoints[0].box_index;
+    moved[k].xmin += 20.0;
+    moved[k].xmax += 20.0;
+    let fifth = ex.extract(&brighter, &moved).unwrap();
+    assert_eq!((fifth.computed_crops, fifth.reused_crops), (1, n - 1));
+}

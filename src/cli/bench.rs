@@ -173,6 +173,13 @@ fn print_pipeline(r: &BenchReport) {
         s.triangulation,
         if r.tracking { format!("{:.3}", s.tracking) } else { "(not run)".into() }
     );
+    let (ran, reused) = (r.stage_totals.sift_crops, r.stage_totals.reused_crops);
+    if reused > 0 {
+        println!(
+            "  SIFT ran on {ran} crops; {reused} unchanged crops ({:.1} %) reused an earlier frame's keypoints",
+            100.0 * reused as f64 / (ran + reused).max(1) as f64
+        );
+    }
     println!(
         "full / decode-only: {:.2}× wall, {:.2}× CPU · CPU per frame {:.1} ms end to end · peak RSS {}",
         r.full_over_decode_wall,

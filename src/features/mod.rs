@@ -27,12 +27,67 @@ pub struct Keypoint {
 pub struct FrameFeatures {
     pub keypoints: Vec<Keypoint>,
     pub descriptors: Mat,
+    /// Boxes whose keypoints came from an earlier frame's unchanged crop (no SIFT run).
+    pub reused_crops: usize,
+    /// Boxes SIFT ran on in this frame.
+    pub computed_crops: usize,
 }
 
 impl FrameFeatures {
     pub fn empty() -> Self {
-        Self { keypoints: Vec::new(), descriptors: Mat::default() }
+        Self { keypoints: Vec::new(), descriptors: Mat::default(), reused_crops: 0, computed_crops: 0 }
     }
+}
+
+/// One crop's SIFT results kept for the following frames of the same camera (see
+/// `FeatureConfig::sift_reuse_max_mean_abs_diff`).
+struct CachedCrop {
+    /// The crop SIFT ran on, frame pixels.
+    crop_rect: Rect,
+    /// Where its keypoints were kept (the box grown by the reuse margin), frame pixels.
+    described: Rect,
+    /// The crop's grey pixels then.
+    grey: Mat,
+    /// Every keypoint found in `described`, crop coordinates, in SIFT's order.
+    keypoints: Vec<KeyPoint>,
+    descriptors: Mat,
+    /// Used or made in the current frame (kept for the next one).
+    live: bool,
+}
+
+fn contains(outer: Rect, inner: Rect) -> bool {
+    inner.x >= outer.x
+        && inner.y >= outer.y
+        && inner.x + inner.width <= outer.x + outer.width
+        && inner.y + inner.height <= outer.y + outer.height
+}
+
+/// The keypoints (and their descriptor rows) whose pixel lies inside `mask`, as OpenCV's
+/// `KeyPointsFilter::runByPixelsMask` decides it (the pixel at the rounded position), after moving
+/// them by `shift` (from the crop they were found in to the crop `mask` covers).
+fn keep_in_mask(kps: &[KeyPoint], desc: &Mat, shift: (f32, f32), mask: &Mat) -> Result<(Vec<KeyPoint>, Mat)> {
+    let mut kept = Vec::new();
+    let mut rows = Vector::<Mat>::new();
+    for (i, kp) in kps.iter().enumerate() {
+        let mut kp = kp.clone();
+        let pt = kp.pt();
+        let moved = core::Point2f::new(pt.x + shift.0, pt.y + shift.1);
+        let (col, row) = ((moved.x + 0.5) as i32, (moved.y + 0.5) as i32);
+        if moved.x + 0.5 < 0.0 || moved.y + 0.5 < 0.0 || col >= mask.cols() || row >= mask.rows() {
+            continue;
+        }
+        if *mask.at_2d::<u8>(row, col)? == 0 {
+            continue;
+        }
+        kp.set_pt(moved);
+        kept.push(kp);
+        rows.push(desc.row(i as i32)?.try_clone()?);
+    }
+    let mut out = Mat::default();
+    if !rows.is_empty() {
+        core::vconcat(&rows, &mut out)?;
+    }
+    Ok((kept, out))
 }
 
 /// A grey copy of `rect` of a grey or BGR image.
@@ -53,12 +108,17 @@ pub struct FeatureTimes {
     pub masking_secs: f64,
     /// SIFT detection and description on the crops.
     pub sift_secs: f64,
+    /// Boxes SIFT ran on, and boxes that reused an earlier frame's keypoints.
+    pub computed_crops: usize,
+    pub reused_crops: usize,
 }
 
-/// Owns a SIFT detector (create once per thread, reuse across frames).
+/// Owns a SIFT detector and, when reuse is on, the last frames' crops of one camera (create one
+/// per camera, reuse across frames).
 pub struct FeatureExtractor {
     sift: Ptr<SIFT>,
     config: FeatureConfig,
+    cache: Vec<CachedCrop>,
 }
 
 impl FeatureExtractor {
@@ -70,7 +130,36 @@ impl FeatureExtractor {
             config.sift_edge_threshold,
             config.sift_sigma,
         )?;
-        Ok(Self { sift, config: config.clone() })
+        Ok(Self { sift, config: config.clone(), cache: Vec::new() })
+    }
+
+    /// Whether unchanged crops reuse an earlier frame's keypoints (see the config field).
+    fn reuse_on(&self) -> bool {
+        self.config.sift_reuse_max_mean_abs_diff > 0.0 && self.config.sift_input == SiftInput::GreyUnderMask
+    }
+
+    /// A cached crop whose described area holds the box `bx` and whose pixels, where it overlaps
+    /// this frame's crop, differ from `crop`'s by at most the configured mean absolute difference.
+    fn find_unchanged(&self, crop_rect: Rect, bx: Rect, crop: &Mat) -> Result<Option<usize>> {
+        for (i, c) in self.cache.iter().enumerate() {
+            if !contains(c.described, bx) {
+                continue;
+            }
+            let common = c.crop_rect & crop_rect;
+            let before = Mat::roi(
+                &c.grey,
+                Rect::new(common.x - c.crop_rect.x, common.y - c.crop_rect.y, common.width, common.height),
+            )?;
+            let now =
+                Mat::roi(crop, Rect::new(common.x - crop_rect.x, common.y - crop_rect.y, common.width, common.height))?;
+            let mut diff = Mat::default();
+            core::absdiff(&before, &now, &mut diff)?;
+            let mean = core::mean_def(&diff)?;
+            if mean[0] <= self.config.sift_reuse_max_mean_abs_diff {
+                return Ok(Some(i));
+            }
+        }
+        Ok(None)
     }
 
     /// Converts a BGR frame to grey (SIFT and Canny work on grey).
@@ -102,6 +191,7 @@ impl FeatureExtractor {
         let (w, h) = (image.cols(), image.rows());
         let mut keypoints = Vec::new();
         let mut rows = Vector::<Mat>::new();
+        let (mut reused_crops, mut computed_crops) = (0, 0);
         for (box_index, det) in boxes.iter().enumerate() {
             let Some(bx) = mask::box_rect(det, w, h) else { continue };
             let pad = self.config.crop_padding_px.max(0);
@@ -135,6 +225,71 @@ impl FeatureExtractor {
             // so that SIFT's first octave is the crop's own resolution (see the config field).
             let limit = self.config.sift_full_resolution_max_px;
             let halve = limit > 0 && image.rows().min(image.cols()) > limit;
+            let reuse = self.reuse_on() && !halve;
+            if reuse {
+                if let Some(i) = self.find_unchanged(crop_rect, bx, &image)? {
+                    let cached = &mut self.cache[i];
+                    cached.live = true;
+                    let shift = ((cached.crop_rect.x - crop_rect.x) as f32, (cached.crop_rect.y - crop_rect.y) as f32);
+                    let (kps, desc) = keep_in_mask(&cached.keypoints, &cached.descriptors, shift, &crop_mask)?;
+                    reused_crops += 1;
+                    push_box_keypoints(
+                        &self.config,
+                        &kps,
+                        &desc,
+                        (1.0, 1.0),
+                        crop_rect,
+                        box_index,
+                        &mut keypoints,
+                        &mut rows,
+                    )?;
+                    if let Some(t) = times.as_deref_mut() {
+                        t.sift_secs += lap.take();
+                    }
+                    continue;
+                }
+            }
+            computed_crops += 1;
+            if reuse {
+                // SIFT over the box grown by the margin, kept for later frames, then the keypoints
+                // in this frame's mask: the same keypoints as SIFT under the mask (OpenCV applies
+                // a mask after detection, and describes each keypoint on its own).
+                let m = self.config.sift_reuse_box_margin_px.max(0);
+                let grown = Rect::new(bx.x - m, bx.y - m, bx.width + 2 * m, bx.height + 2 * m);
+                let described = grown & crop_rect;
+                let mut rect_mask =
+                    Mat::new_rows_cols_with_default(image.rows(), image.cols(), CV_8UC1, core::Scalar::all(0.0))?;
+                let in_crop =
+                    Rect::new(described.x - crop_rect.x, described.y - crop_rect.y, described.width, described.height);
+                Mat::roi_mut(&mut rect_mask, in_crop)?.set_to_def(&core::Scalar::all(255.0))?;
+                let mut found = Vector::<KeyPoint>::new();
+                let mut desc = Mat::default();
+                self.sift.detect_and_compute(&image, &rect_mask, &mut found, &mut desc, false)?;
+                let found = found.to_vec();
+                let (kps, kept_desc) = keep_in_mask(&found, &desc, (0.0, 0.0), &crop_mask)?;
+                push_box_keypoints(
+                    &self.config,
+                    &kps,
+                    &kept_desc,
+                    (1.0, 1.0),
+                    crop_rect,
+                    box_index,
+                    &mut keypoints,
+                    &mut rows,
+                )?;
+                self.cache.push(CachedCrop {
+                    crop_rect,
+                    described,
+                    grey: image,
+                    keypoints: found,
+                    descriptors: desc,
+                    live: true,
+                });
+                if let Some(t) = times.as_deref_mut() {
+                    t.sift_secs += lap.take();
+                }
+                continue;
+            }
             let (image, sift_mask, sx, sy) = if halve {
                 let size = core::Size::new(image.cols() / 2, image.rows() / 2);
                 let mut small = Mat::default();
@@ -152,34 +307,25 @@ impl FeatureExtractor {
             let mut kps = Vector::<KeyPoint>::new();
             let mut desc = Mat::default();
             self.sift.detect_and_compute(&image, &sift_mask, &mut kps, &mut desc, false)?;
-            if kps.is_empty() {
-                if let Some(t) = times.as_deref_mut() {
-                    t.sift_secs += lap.take();
-                }
-                continue;
-            }
-            let kps: Vec<KeyPoint> = kps.to_vec();
-            let mut order: Vec<usize> = (0..kps.len()).collect();
-            if self.config.max_keypoints_per_box > 0 && order.len() > self.config.max_keypoints_per_box {
-                order.sort_by(|a, b| kps[*b].response().total_cmp(&kps[*a].response()));
-                order.truncate(self.config.max_keypoints_per_box);
-            }
-            for i in order {
-                let kp = &kps[i];
-                // Pixel centres: half-resolution pixel i covers crop pixels sx·i … sx·(i+1).
-                keypoints.push(Keypoint {
-                    x_px: (kp.pt().x as f64 + 0.5) * sx - 0.5 + crop_rect.x as f64,
-                    y_px: (kp.pt().y as f64 + 0.5) * sy - 0.5 + crop_rect.y as f64,
-                    size_px: kp.size() as f64 * 0.5 * (sx + sy),
-                    angle_deg: kp.angle() as f64,
-                    response: kp.response() as f64,
-                    box_index,
-                });
-                rows.push(desc.row(i as i32)?.try_clone()?);
-            }
+            push_box_keypoints(
+                &self.config,
+                &kps.to_vec(),
+                &desc,
+                (sx, sy),
+                crop_rect,
+                box_index,
+                &mut keypoints,
+                &mut rows,
+            )?;
             if let Some(t) = times.as_deref_mut() {
                 t.sift_secs += lap.take();
             }
+        }
+        // Crops neither used nor made in this frame are dropped: the cache holds at most the
+        // crops of the last frame that had them.
+        self.cache.retain(|c| c.live);
+        for c in &mut self.cache {
+            c.live = false;
         }
         let mut descriptors = Mat::default();
         if !rows.is_empty() {
@@ -189,7 +335,44 @@ impl FeatureExtractor {
         }
         if let Some(t) = times {
             t.sift_secs += lap.take();
+            t.computed_crops += computed_crops;
+            t.reused_crops += reused_crops;
         }
-        Ok(FrameFeatures { keypoints, descriptors })
+        Ok(FrameFeatures { keypoints, descriptors, reused_crops, computed_crops })
     }
+}
+
+/// Adds one box's keypoints (crop coordinates, at `scale` crop pixels per SIFT pixel) and their
+/// descriptor rows to the frame's lists, strongest first when the per-box limit applies.
+#[allow(clippy::too_many_arguments)]
+fn push_box_keypoints(
+    config: &FeatureConfig,
+    kps: &[KeyPoint],
+    desc: &Mat,
+    scale: (f64, f64),
+    crop_rect: Rect,
+    box_index: usize,
+    keypoints: &mut Vec<Keypoint>,
+    rows: &mut Vector<Mat>,
+) -> Result<()> {
+    let (sx, sy) = scale;
+    let mut order: Vec<usize> = (0..kps.len()).collect();
+    if config.max_keypoints_per_box > 0 && order.len() > config.max_keypoints_per_box {
+        order.sort_by(|a, b| kps[*b].response().total_cmp(&kps[*a].response()));
+        order.truncate(config.max_keypoints_per_box);
+    }
+    for i in order {
+        let kp = &kps[i];
+        // Pixel centres: half-resolution pixel i covers crop pixels sx·i … sx·(i+1).
+        keypoints.push(Keypoint {
+            x_px: (kp.pt().x as f64 + 0.5) * sx - 0.5 + crop_rect.x as f64,
+            y_px: (kp.pt().y as f64 + 0.5) * sy - 0.5 + crop_rect.y as f64,
+            size_px: kp.size() as f64 * 0.5 * (sx + sy),
+            angle_deg: kp.angle() as f64,
+            response: kp.response() as f64,
+            box_index,
+        });
+        rows.push(desc.row(i as i32)?.try_clone()?);
+    }
+    Ok(())
 }

@@ -37,6 +37,10 @@ pub struct StageTimes {
     /// Grey conversion, Canny and lateral fill of the boxes.
     pub masking_secs: f64,
     pub sift_secs: f64,
+    /// Boxes SIFT ran on, and boxes that reused an earlier frame's keypoints
+    /// (`features.sift_reuse_max_mean_abs_diff`).
+    pub sift_crops: usize,
+    pub reused_crops: usize,
     /// Descriptor matching (kNN, ratio test, cross check).
     pub matching_secs: f64,
     /// The landmark and epipolar rules.
@@ -255,6 +259,8 @@ impl Pipeline {
                 if let Some(t) = times.as_deref_mut() {
                     t.masking_secs += ft.masking_secs;
                     t.sift_secs += ft.sift_secs;
+                    t.sift_crops += ft.computed_crops;
+                    t.reused_crops += ft.reused_crops;
                     t.camera_frames += usize::from(self.involved[c] && images.get(c).is_some_and(|m| m.is_some()));
                 }
                 features.push(f);

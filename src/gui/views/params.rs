@@ -232,6 +232,22 @@ fn features_ui(ui: &mut Ui, config: &mut EngineConfig) -> bool {
         "px",
         "crops with a longer shorter side go to SIFT at half resolution (0 = never)",
     );
+    changed |= number(
+        ui,
+        "reuse unchanged crops up to",
+        &mut f.sift_reuse_max_mean_abs_diff,
+        0.0..=255.0,
+        "grey levels",
+        "a crop whose pixels differ from an earlier frame's by at most this mean takes that frame's keypoints (0 = SIFT on every frame)",
+    );
+    changed |= number(
+        ui,
+        "reuse box margin",
+        &mut f.sift_reuse_box_margin_px,
+        0..=256,
+        "px",
+        "keypoints are kept this far around a box, so a box that moved this much still reuses them",
+    );
     changed
 }
 
