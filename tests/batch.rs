@@ -106,6 +106,12 @@ fn assert_matches_single(fx: &Fixture, batch_dir: &Path, label: &str) {
     for f in [&run.run_config, &run.trajectories, &run.id_switch_candidates, &run.summary, &run.tracks_2d("cam1")] {
         assert!(f.exists(), "{} missing", f.display());
     }
+    // Its per-frame statistics are the single run's, row for row (each frame once).
+    let stitched_stats: Vec<aviary::pipeline::FrameStatsRow> = aviary::io::read_csv(&run.frame_stats).unwrap();
+    let single_stats: Vec<aviary::pipeline::FrameStatsRow> =
+        aviary::io::read_csv(&RunLayout::new(&fx.single).frame_stats).unwrap();
+    assert!(!single_stats.is_empty());
+    assert_eq!(stitched_stats, single_stats, "{label}: frame_stats.csv");
 }
 
 #[test]

@@ -399,6 +399,19 @@ pub fn stitch(dir: &Path, options: StitchOptions) -> anyhow::Result<StitchReport
     }
     write_switch_candidates(&run.id_switch_candidates, &candidates)?;
     write_tracks_2d(&project, &run, &trajectories)?;
+    // Per-frame match statistics: each chunk's rows of the frames it owns (frame matching does not
+    // depend on the frames before, so these are the rows a single run writes).
+    let mut frame_stats: Vec<crate::pipeline::FrameStatsRow> = Vec::new();
+    for s in &done {
+        let path = RunLayout::new(&layout.chunk(s.index)).frame_stats;
+        if path.exists() {
+            let rows: Vec<crate::pipeline::FrameStatsRow> = crate::io::read_csv(&path)?;
+            frame_stats.extend(rows.into_iter().filter(|r| (s.core[0]..s.core[1]).contains(&r.frame)));
+        }
+    }
+    if !frame_stats.is_empty() {
+        write_csv(&run.frame_stats, &frame_stats)?;
+    }
     let frames = batch.manifest.frames;
     let params = toml::to_string_pretty(&project.spec.params).map_err(|e| Error::Usage(e.to_string()))?;
     write_atomic(
