@@ -15,6 +15,17 @@ use opencv::core::{KeyPoint, Mat, MatTraitConst, MatTraitConstManual, Vector};
 use opencv::features2d::SIFT;
 use opencv::prelude::*;
 
+fn sift_of(config: &FeatureConfig) -> opencv::core::Ptr<SIFT> {
+    SIFT::create(
+        0,
+        config.sift_octave_layers,
+        config.sift_contrast_threshold,
+        config.sift_edge_threshold,
+        config.sift_sigma,
+    )
+    .unwrap()
+}
+
 fn real_frame() -> Mat {
     let path = shared().join("data/real-encl4/first-frames/GoPro3_frame_0000.jpg");
     let img = opencv::imgcodecs::imread(&path, opencv::imgcodecs::IMREAD_COLOR).unwrap();
@@ -50,14 +61,7 @@ fn crop_sift_agrees_with_whole_frame_sift() {
     let config = FeatureConfig::default();
     // Reference: the paper's way — SIFT over the whole frame under the whole-frame mask.
     let full_mask = mask::frame_mask(&grey, &boxes, config.canny_low, config.canny_high).unwrap();
-    let mut sift = SIFT::create(
-        0,
-        config.sift_octave_layers,
-        config.sift_contrast_threshold,
-        config.sift_edge_threshold,
-        config.sift_sigma,
-    )
-    .unwrap();
+    let mut sift = sift_of(&config);
     let mut whole_kps = Vector::<KeyPoint>::new();
     let mut whole_desc = Mat::default();
     sift.detect_and_compute(&grey, &full_mask, &mut whole_kps, &mut whole_desc, false).unwrap();
@@ -327,14 +331,7 @@ fn large_crops_at_half_resolution_keep_coarse_keypoints_and_matches() {
 /// Every SIFT keypoint (frame pixels and size) of each box's padded crop of `img`, no mask.
 fn crop_keypoints(img: &Mat, boxes: &[Detection], config: &FeatureConfig) -> Vec<(f64, f64, f64)> {
     let grey = FeatureExtractor::grey(img).unwrap();
-    let mut sift = SIFT::create(
-        0,
-        config.sift_octave_layers,
-        config.sift_contrast_threshold,
-        config.sift_edge_threshold,
-        config.sift_sigma,
-    )
-    .unwrap();
+    let mut sift = sift_of(config);
     let mut out = Vec::new();
     for b in boxes {
         let Some(r) = mask::box_rect(b, grey.cols(), grey.rows()) else { continue };

@@ -226,34 +226,19 @@ impl FeatureExtractor {
             let limit = self.config.sift_full_resolution_max_px;
             let halve = limit > 0 && image.rows().min(image.cols()) > limit;
             let reuse = self.reuse_on() && !halve;
-            if reuse {
-                if let Some(i) = self.find_unchanged(crop_rect, bx, &image)? {
-                    let cached = &mut self.cache[i];
-                    cached.live = true;
-                    let shift = ((cached.crop_rect.x - crop_rect.x) as f32, (cached.crop_rect.y - crop_rect.y) as f32);
-                    let (kps, desc) = keep_in_mask(&cached.keypoints, &cached.descriptors, shift, &crop_mask)?;
-                    reused_crops += 1;
-                    push_box_keypoints(
-                        &self.config,
-                        &kps,
-                        &desc,
-                        (1.0, 1.0),
-                        crop_rect,
-                        box_index,
-                        &mut keypoints,
-                        &mut rows,
-                    )?;
-                    if let Some(t) = times.as_deref_mut() {
-                        t.sift_secs += lap.take();
-                    }
-                    continue;
-                }
-            }
-            computed_crops += 1;
-            if reuse {
+            let unchanged = if reuse { self.find_unchanged(crop_rect, bx, &image)? } else { None };
+            let (kps, desc, scale) = if let Some(i) = unchanged {
+                let cached = &mut self.cache[i];
+                cached.live = true;
+                reused_crops += 1;
+                let shift = ((cached.crop_rect.x - crop_rect.x) as f32, (cached.crop_rect.y - crop_rect.y) as f32);
+                let (kps, desc) = keep_in_mask(&cached.keypoints, &cached.descriptors, shift, &crop_mask)?;
+                (kps, desc, (1.0, 1.0))
+            } else if reuse {
                 // SIFT over the box grown by the margin, kept for later frames, then the keypoints
                 // in this frame's mask: the same keypoints as SIFT under the mask (OpenCV applies
                 // a mask after detection, and describes each keypoint on its own).
+                computed_crops += 1;
                 let m = self.config.sift_reuse_box_margin_px.max(0);
                 let grown = Rect::new(bx.x - m, bx.y - m, bx.width + 2 * m, bx.height + 2 * m);
                 let described = grown & crop_rect;
@@ -267,56 +252,33 @@ impl FeatureExtractor {
                 self.sift.detect_and_compute(&image, &rect_mask, &mut found, &mut desc, false)?;
                 let found = found.to_vec();
                 let (kps, kept_desc) = keep_in_mask(&found, &desc, (0.0, 0.0), &crop_mask)?;
-                push_box_keypoints(
-                    &self.config,
-                    &kps,
-                    &kept_desc,
-                    (1.0, 1.0),
-                    crop_rect,
-                    box_index,
-                    &mut keypoints,
-                    &mut rows,
-                )?;
-                self.cache.push(CachedCrop {
-                    crop_rect,
-                    described,
-                    grey: image,
-                    keypoints: found,
-                    descriptors: desc,
-                    live: true,
-                });
-                if let Some(t) = times.as_deref_mut() {
-                    t.sift_secs += lap.take();
-                }
-                continue;
-            }
-            let (image, sift_mask, sx, sy) = if halve {
-                let size = core::Size::new(image.cols() / 2, image.rows() / 2);
-                let mut small = Mat::default();
-                imgproc::resize(&image, &mut small, size, 0.0, 0.0, imgproc::INTER_AREA)?;
-                let mut small_mask = Mat::default();
-                imgproc::resize(&crop_mask, &mut small_mask, size, 0.0, 0.0, imgproc::INTER_AREA)?;
-                let mut bin = Mat::default();
-                imgproc::threshold(&small_mask, &mut bin, 127.0, 255.0, imgproc::THRESH_BINARY)?;
-                let sx = crop_mask.cols() as f64 / size.width as f64;
-                let sy = crop_mask.rows() as f64 / size.height as f64;
-                (small, bin, sx, sy)
+                let cached =
+                    CachedCrop { crop_rect, described, grey: image, keypoints: found, descriptors: desc, live: true };
+                self.cache.push(cached);
+                (kps, kept_desc, (1.0, 1.0))
             } else {
-                (image, crop_mask, 1.0, 1.0)
+                computed_crops += 1;
+                let (image, sift_mask, sx, sy) = if halve {
+                    let size = core::Size::new(image.cols() / 2, image.rows() / 2);
+                    let mut small = Mat::default();
+                    imgproc::resize(&image, &mut small, size, 0.0, 0.0, imgproc::INTER_AREA)?;
+                    let mut small_mask = Mat::default();
+                    imgproc::resize(&crop_mask, &mut small_mask, size, 0.0, 0.0, imgproc::INTER_AREA)?;
+                    let mut bin = Mat::default();
+                    imgproc::threshold(&small_mask, &mut bin, 127.0, 255.0, imgproc::THRESH_BINARY)?;
+                    let sx = crop_mask.cols() as f64 / size.width as f64;
+                    let sy = crop_mask.rows() as f64 / size.height as f64;
+                    (small, bin, sx, sy)
+                } else {
+                    (image, crop_mask, 1.0, 1.0)
+                };
+                let mut kps = Vector::<KeyPoint>::new();
+                let mut desc = Mat::default();
+                self.sift.detect_and_compute(&image, &sift_mask, &mut kps, &mut desc, false)?;
+                (kps.to_vec(), desc, (sx, sy))
             };
-            let mut kps = Vector::<KeyPoint>::new();
-            let mut desc = Mat::default();
-            self.sift.detect_and_compute(&image, &sift_mask, &mut kps, &mut desc, false)?;
-            push_box_keypoints(
-                &self.config,
-                &kps.to_vec(),
-                &desc,
-                (sx, sy),
-                crop_rect,
-                box_index,
-                &mut keypoints,
-                &mut rows,
-            )?;
+            let out = (&mut keypoints, &mut rows);
+            push_box_keypoints(&self.config, &kps, &desc, scale, crop_rect, box_index, out)?;
             if let Some(t) = times.as_deref_mut() {
                 t.sift_secs += lap.take();
             }
@@ -344,7 +306,6 @@ impl FeatureExtractor {
 
 /// Adds one box's keypoints (crop coordinates, at `scale` crop pixels per SIFT pixel) and their
 /// descriptor rows to the frame's lists, strongest first when the per-box limit applies.
-#[allow(clippy::too_many_arguments)]
 fn push_box_keypoints(
     config: &FeatureConfig,
     kps: &[KeyPoint],
@@ -352,8 +313,7 @@ fn push_box_keypoints(
     scale: (f64, f64),
     crop_rect: Rect,
     box_index: usize,
-    keypoints: &mut Vec<Keypoint>,
-    rows: &mut Vector<Mat>,
+    (keypoints, rows): (&mut Vec<Keypoint>, &mut Vector<Mat>),
 ) -> Result<()> {
     let (sx, sy) = scale;
     let mut order: Vec<usize> = (0..kps.len()).collect();

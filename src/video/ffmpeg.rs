@@ -117,19 +117,8 @@ impl FrameSource for FfmpegVideo {
         &self.info
     }
 
-    fn read(&mut self, index: usize) -> Result<Mat> {
-        let mut frame = Mat::default();
-        self.read_into(index, &mut frame)?;
-        Ok(frame)
-    }
-
     fn read_into(&mut self, index: usize, frame: &mut Mat) -> Result<()> {
-        if index >= self.info.frame_count {
-            return Err(Error::video(
-                &self.info.path,
-                format!("frame {index} is past the end (the video has {} frames)", self.info.frame_count),
-            ));
-        }
+        super::check_index(&self.info, index)?;
         let (rows, cols) = (self.info.height as i32, self.info.width as i32);
         let fits = frame.rows() == rows && frame.cols() == cols && frame.typ() == CV_8UC3 && frame.is_continuous();
         if !fits {

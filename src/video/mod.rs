@@ -21,17 +21,33 @@ pub struct SourceInfo {
     pub height: u32,
 }
 
-/// A source of frames addressed by index (BGR, 8-bit, as OpenCV decodes).
+/// A source of frames addressed by index (BGR, 8-bit, as OpenCV decodes). An implementation
+/// provides at least one of `read` and `read_into` (each defaults to the other).
 pub trait FrameSource: Send {
     fn info(&self) -> &SourceInfo;
     /// Decodes frame `index` (0-based). Sequential reads are cheap; a jump seeks.
-    fn read(&mut self, index: usize) -> Result<Mat>;
+    fn read(&mut self, index: usize) -> Result<Mat> {
+        let mut frame = Mat::default();
+        self.read_into(index, &mut frame)?;
+        Ok(frame)
+    }
     /// As [`Self::read`], decoding into `frame` (its buffer is reused when it has the frame's
     /// size and type and no other owner).
     fn read_into(&mut self, index: usize, frame: &mut Mat) -> Result<()> {
         *frame = self.read(index)?;
         Ok(())
     }
+}
+
+/// An error naming the video unless `index` is one of its frames.
+fn check_index(info: &SourceInfo, index: usize) -> Result<()> {
+    if index >= info.frame_count {
+        return Err(Error::video(
+            &info.path,
+            format!("frame {index} is past the end (the video has {} frames)", info.frame_count),
+        ));
+    }
+    Ok(())
 }
 
 /// Opens a camera's source as the project describes it.
@@ -128,19 +144,8 @@ impl FrameSource for VideoFile {
         &self.info
     }
 
-    fn read(&mut self, index: usize) -> Result<Mat> {
-        let mut frame = Mat::default();
-        self.read_into(index, &mut frame)?;
-        Ok(frame)
-    }
-
     fn read_into(&mut self, index: usize, frame: &mut Mat) -> Result<()> {
-        if index >= self.info.frame_count {
-            return Err(Error::video(
-                &self.info.path,
-                format!("frame {index} is past the end (the video has {} frames)", self.info.frame_count),
-            ));
-        }
+        check_index(&self.info, index)?;
         if index != self.next_index {
             // Short forward jumps are cheaper to decode through than to seek.
             if index > self.next_index && index - self.next_index <= 15 {
