@@ -249,6 +249,15 @@ pub struct MatchingConfig {
     /// view's residual under this, pixels (box centres of one bird agree to a few pixels; a wrong
     /// pairing is off by a bird's distance). Needs calibration; 0 turns the check off.
     pub association_max_residual_px: f64,
+    /// SIFT path: in each camera pair, the boxes SIFT left without a correspondence are also
+    /// paired by their centres as on the fast path (landmark cell, `centre_max_sampson_px`), and
+    /// those pairs join the cross-view association after every SIFT correspondence, under the
+    /// same triangulation check — so a bird with too few surviving matches still triangulates.
+    /// The match statistics and the match view show SIFT's correspondences only. Default on:
+    /// rendered 10 s demo (seed 1, full image pipeline) IDF1 0.827 → 0.895, HOTA 0.727 → 0.806,
+    /// MOTA 0.868 → 0.948, 8 ID switches both, 3D RMSE 2.48 → 2.36 cm; 4 s demo IDF1
+    /// 0.860 → 0.947, MOTA 0.843 → 0.974 (the box-centre fast path: 0.968 / 0.976).
+    pub centre_fill_in: bool,
 }
 
 impl Default for MatchingConfig {
@@ -265,6 +274,7 @@ impl Default for MatchingConfig {
             box_centre_association: false,
             centre_max_sampson_px: 4.0,
             association_max_residual_px: 4.0,
+            centre_fill_in: true,
         }
     }
 }

@@ -321,10 +321,35 @@ fn run_matching(project: &aviary::project::Project) -> aviary::matching::RunMatc
     acc.finish(&pipeline)
 }
 
+/// Boxes SIFT leaves without a correspondence, paired by their centres after every SIFT
+/// correspondence (`matching.centre_fill_in`), add correct cross-view birds without making the
+/// association worse; the match statistics stay SIFT's own.
+#[test]
+fn centre_fill_in_adds_correct_birds_and_leaves_the_match_statistics_alone() {
+    let mut project = aviary::project::Project::open(synthetic_project()).unwrap();
+    project.spec.params.matching = MatchingConfig { centre_fill_in: false, ..MatchingConfig::default() };
+    let sift_only = run_matching(&project);
+    project.spec.params.matching.centre_fill_in = true;
+    let filled = run_matching(&project);
+    eprintln!("SIFT only: birds {:?}\nwith fill-in: birds {:?}", sift_only.birds, filled.birds);
+    assert_eq!(filled.all_pairs.counts, sift_only.all_pairs.counts, "the match fates must not change");
+    // Measured: SIFT alone 59 of 59 birds right, with fill-in 164 of 166.
+    assert!(sift_only.birds.precision().unwrap() >= 0.99, "{:?}", sift_only.birds);
+    assert!(filled.birds.precision().unwrap() >= 0.98, "{:?}", filled.birds);
+    assert!(
+        filled.birds.correct as f64 >= 2.0 * sift_only.birds.correct as f64,
+        "fill-in found {} correct birds, SIFT alone {}",
+        filled.birds.correct,
+        sift_only.birds.correct
+    );
+    assert!(filled.birds.views > sift_only.birds.views);
+}
+
 #[test]
 fn synthetic_aviary_meets_the_precision_and_recall_targets() {
     let mut project = aviary::project::Project::open(synthetic_project()).unwrap();
-    project.spec.params.matching = MatchingConfig::default();
+    // The rules' own figures: birds from SIFT correspondences only (the fill-in is tested above).
+    project.spec.params.matching = MatchingConfig { centre_fill_in: false, ..MatchingConfig::default() };
     let both = run_matching(&project);
     let r = &both.all_pairs;
     eprintln!("both rules: {r:?}\nbirds {:?}", both.birds);
@@ -336,7 +361,8 @@ fn synthetic_aviary_meets_the_precision_and_recall_targets() {
     // far from the target on look-alike birds.
     project.spec.params.matching.epipolar_rule = false;
     let landmark_only = run_matching(&project).all_pairs;
-    project.spec.params.matching = MatchingConfig { landmark_rule: false, ..MatchingConfig::default() };
+    project.spec.params.matching =
+        MatchingConfig { landmark_rule: false, centre_fill_in: false, ..MatchingConfig::default() };
     let epipolar_only = run_matching(&project).all_pairs;
     eprintln!("landmark only: {landmark_only:?}\nepipolar only: {epipolar_only:?}");
     assert!(landmark_only.precision.unwrap() < r.precision.unwrap());

@@ -6,10 +6,10 @@ pub mod run;
 
 use crate::calib::CalibrationSet;
 use crate::config::EngineConfig;
-use crate::detect::{DetectionTable, DetectionTruth};
+use crate::detect::{Detection, DetectionTable, DetectionTruth};
 use crate::features::{FeatureExtractor, FeatureTimes, FrameFeatures};
 use crate::geometry::{triangulate, Camera, ViewObservation};
-use crate::matching::pair::PairStageTimes;
+use crate::matching::pair::{BoxCorrespondence, PairStageTimes};
 use crate::matching::stats::{observation_stats, pair_stats, MatchStats, ObservationStats};
 use crate::matching::{associate_checked, BirdObservation, PairContext, PairMatches};
 use crate::project::{ImagePoints, Project};
@@ -316,7 +316,14 @@ impl Pipeline {
             }
             triangulate(&obs, &tri_cfg).is_some_and(|t| t.residuals_px.iter().all(|r| *r <= max_res))
         };
-        let observations = associate_checked(&pairs, &counts, &consistent);
+        let filled;
+        let association_input = if self.config.matching.centre_fill_in && !self.config.matching.box_centre_association {
+            filled = self.with_centre_fill_in(&pairs, &boxes);
+            &filled
+        } else {
+            &pairs
+        };
+        let observations = associate_checked(association_input, &counts, &consistent);
         if let Some(t) = times.as_deref_mut() {
             t.clustering_secs += lap.take();
         }
@@ -388,6 +395,34 @@ impl Pipeline {
             t.frames += 1;
         }
         Ok(FrameResult { frame, keypoints, pairs, observations, birds, singles, boxes })
+    }
+
+    /// `pairs` with, in each pair, the boxes without a SIFT correspondence paired by their
+    /// centres (`MatchingConfig::centre_fill_in`); those correspondences carry no votes, so the
+    /// association takes them after every SIFT one.
+    fn with_centre_fill_in(&self, pairs: &[PairMatches], boxes: &[Vec<Detection>]) -> Vec<PairMatches> {
+        pairs
+            .iter()
+            .zip(&self.pairs)
+            .map(|(m, ctx)| {
+                let free = |camera: usize, taken: &dyn Fn(usize) -> bool| -> Vec<usize> {
+                    (0..boxes[camera].len()).filter(|&i| !taken(i)).collect()
+                };
+                let free_a = free(ctx.camera_a, &|i| m.correspondences.iter().any(|c| c.box_a == i));
+                let free_b = free(ctx.camera_b, &|i| m.correspondences.iter().any(|c| c.box_b == i));
+                let sub_a: Vec<Detection> = free_a.iter().map(|&i| boxes[ctx.camera_a][i]).collect();
+                let sub_b: Vec<Detection> = free_b.iter().map(|&i| boxes[ctx.camera_b][i]).collect();
+                let mut out = m.clone();
+                for c in ctx.associate_centres(&sub_a, &sub_b, &self.config.matching).correspondences {
+                    out.correspondences.push(BoxCorrespondence {
+                        box_a: free_a[c.box_a],
+                        box_b: free_b[c.box_b],
+                        votes: 0,
+                    });
+                }
+                out
+            })
+            .collect()
     }
 
     /// The true birds of a box, when the project has truth for that camera: `Some(empty)` is a

@@ -308,6 +308,12 @@ fn matching_ui(ui: &mut Ui, config: &mut EngineConfig) -> bool {
         &mut m.box_centre_association,
         "fast path without SIFT: associate box centres by landmark cell and epipolar distance",
     );
+    changed |= flag(
+        ui,
+        "fill in with box centres",
+        &mut m.centre_fill_in,
+        "SIFT path: boxes SIFT left unpaired are also paired by their centres, after every SIFT correspondence",
+    );
     changed |= number(
         ui,
         "box-centre max Sampson",
