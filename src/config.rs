@@ -278,6 +278,14 @@ pub struct TrackingConfig {
     /// tracks or more is taken for a merged box of birds close together (its centre lies between
     /// them) and updates none of them; 0 turns the check off. Default 2.
     pub shared_box_tracks: u32,
+    /// With `shared_box_tracks`: a track's projected prediction counts for a box only when that
+    /// box is also the nearest box (centre to prediction) in its camera. Without it, a bird's own
+    /// box that also holds a close neighbour's prediction (10–15 cm apart, 30–50 px at 3 m) was
+    /// taken for merged, both tracks lost that view exactly while close and swapped on coming
+    /// out. Default on (release, `--fast`, 0.1 m: ID switches 20 s 10 → 3, 60 s 11 → 6, 300 s
+    /// seed 11 162 → 141, 300 s seed 12 155 → 112; IDF1 0.923 → 0.965, 0.920 → 0.901,
+    /// 0.405 → 0.390, 0.397 → 0.475; MOTA up on all four).
+    pub shared_box_nearest: bool,
     /// Power spectral density of the white jerk driving the constant-acceleration model, m²/s⁵.
     /// Default 3000 (σ ≈ 300 m/s³ of jerk per frame at 30 fps): a bird leaving a perch reaches
     /// 20–30 m/s² within a few frames; 400 loses such take-offs, 8000 only adds noise (with the
@@ -366,6 +374,29 @@ pub struct TrackingConfig {
     pub gap_close_gate_chi2: f64,
     /// Tracks (after gap closing) with fewer updates than this are dropped as clutter. Default 5.
     pub min_track_hits: u32,
+    /// Offline encounter resolution (`track::encounters`): two tracks closer than this form an
+    /// encounter that is decided again with the frames on both sides (keep or swap the
+    /// identities, by the IMM likelihood of the joined point sequences), metres; 0 disables it.
+    /// Default 0 (off): on the synthetic aviary it does not pay. Its swaps there are birds
+    /// landing next to one that takes off, merged in several views, and the tracks' points carry
+    /// no motion evidence either way (of 21 encounters truth shows swapped, half score within
+    /// ±5 of keeping). 300 s scene seed 11, with 0.3: IDF1 0.374 / 0.395 / 0.405 for margins
+    /// 5 / 10 / 20, against 0.405 off.
+    pub encounter_distance_m: f64,
+    /// Encounter resolution: frames before and after an encounter whose triangulated points
+    /// enter the scored sequences (each track needs 3 on each side). Default 8.
+    pub encounter_window_frames: u32,
+    /// Encounter resolution: jerk PSD of the motion model the hypotheses are scored with,
+    /// m²/s⁵; 0 uses `jerk_psd_m2_per_s5`. Default 0 (300 m²/s⁵ separated the true swaps of the
+    /// 300 s scene no better: 11 of 21 against 28 false at margin 5, where 0 gave 8 against 9).
+    pub encounter_jerk_psd_m2_per_s5: f64,
+    /// Encounter resolution: runs of close frames separated by at most this many frames form
+    /// one encounter. Default 3.
+    pub encounter_merge_gap_frames: u32,
+    /// Encounter resolution: the identities are swapped only when keeping them costs more than
+    /// swapping (at the best cut frame) by over this, in negative log likelihood ×2 summed over
+    /// both tracks. Default 20.
+    pub encounter_swap_margin: f64,
     /// ID-switch candidates: two tracks closer than this form an encounter, metres. Default 0.12.
     pub switch_close_distance_m: f64,
     /// ID-switch candidates: a track moving faster than this between two rows jumped, m/s.
@@ -379,6 +410,7 @@ impl Default for TrackingConfig {
             assignment: AssignmentMethod::Hungarian,
             claim_boxes: true,
             shared_box_tracks: 2,
+            shared_box_nearest: true,
             jerk_psd_m2_per_s5: 3000.0,
             perched_mode: true,
             perched_drift_std_m: 0.003,
@@ -405,6 +437,11 @@ impl Default for TrackingConfig {
             gap_close_max_speed_m_per_s: 8.0,
             gap_close_gate_chi2: 16.27,
             min_track_hits: 5,
+            encounter_distance_m: 0.0,
+            encounter_window_frames: 8,
+            encounter_jerk_psd_m2_per_s5: 0.0,
+            encounter_merge_gap_frames: 3,
+            encounter_swap_margin: 20.0,
             switch_close_distance_m: 0.12,
             max_plausible_speed_m_per_s: 12.0,
         }

@@ -20,6 +20,7 @@
 
 pub mod assignment;
 pub mod corrections;
+pub mod encounters;
 pub mod gap_closing;
 pub mod imm;
 pub mod kalman;

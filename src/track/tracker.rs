@@ -162,6 +162,9 @@ fn check_config(c: &TrackingConfig, fps: f64) -> Result<()> {
         ("tracking.birth_min_separation_m", c.birth_min_separation_m),
         ("tracking.gap_close_max_secs", c.gap_close_max_secs),
         ("tracking.low_view_cost", c.low_view_cost),
+        ("tracking.encounter_distance_m", c.encounter_distance_m),
+        ("tracking.encounter_swap_margin", c.encounter_swap_margin),
+        ("tracking.encounter_jerk_psd_m2_per_s5", c.encounter_jerk_psd_m2_per_s5),
     ];
     for (name, v) in non_negative {
         if !(v.is_finite() && v >= 0.0) {
@@ -388,13 +391,28 @@ impl Tracker {
             // towards the others, so it updates no track (and starts none).
             for b in &boxes {
                 let camera = &self.cameras[b.source.camera_index];
-                let inside = self
+                let inside: Vec<_> = self
                     .live
                     .iter()
                     .filter(|t| t.confirmed)
                     .filter_map(|t| camera.project(&t.filter.position()))
                     .filter(|q| b.contains(q))
-                    .count();
+                    .collect();
+                // With `shared_box_nearest`, a prediction counts only when this box is also the
+                // nearest box to it: two birds close together but seen as two boxes are not merged.
+                let inside = if cfg.shared_box_nearest {
+                    let nearest_is_b = |q: &nalgebra::Point2<f64>| {
+                        let d = |o: &BoxObservation| (o.pixel - q).norm();
+                        boxes
+                            .iter()
+                            .filter(|o| o.source.camera_index == b.source.camera_index)
+                            .min_by(|x, y| d(x).total_cmp(&d(y)))
+                            .is_some_and(|o| o.source == b.source)
+                    };
+                    inside.iter().filter(|q| nearest_is_b(q)).count()
+                } else {
+                    inside.len()
+                };
                 if inside >= cfg.shared_box_tracks as usize {
                     claimed.insert(b.source);
                     self.counts.shared_boxes += 1;
@@ -709,6 +727,7 @@ impl Tracker {
         let before = trajectories.len();
         trajectories.retain(|t| t.hits() >= cfg.min_track_hits as usize);
         let dropped = before - trajectories.len();
+        super::encounters::resolve_encounters(&mut trajectories, cfg, self.fps);
         trajectories.sort_by_key(|t| (t.first_frame(), t.last_frame(), t.track_id));
         let mut renumber = std::collections::HashMap::new();
         for (i, t) in trajectories.iter_mut().enumerate() {
