@@ -379,9 +379,10 @@ pub struct TrackingConfig {
     /// identities, by the IMM likelihood of the joined point sequences), metres; 0 disables it.
     /// Default 0 (off): on the synthetic aviary it does not pay. Its swaps there are birds
     /// landing next to one that takes off, merged in several views, and the tracks' points carry
-    /// no motion evidence either way (of 21 encounters truth shows swapped, half score within
-    /// ±5 of keeping). 300 s scene seed 11, with 0.3: IDF1 0.374 / 0.395 / 0.405 for margins
-    /// 5 / 10 / 20, against 0.405 off.
+    /// no motion evidence either way (of 21 encounters truth shows swapped on the 300 s seed-11
+    /// scene, half score within ±5 of keeping). With 0.3 and margin 20, IDF1 20 s 0.965 → 0.965,
+    /// 60 s 0.901 → 0.941, 300 s seed 11 0.390 → 0.374, seed 12 0.475 → 0.483; margin 40:
+    /// 0.965, 0.901, 0.404, 0.475 (README, tracking figures).
     pub encounter_distance_m: f64,
     /// Encounter resolution: frames before and after an encounter whose triangulated points
     /// enter the scored sequences (each track needs 3 on each side). Default 8.

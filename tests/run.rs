@@ -88,7 +88,8 @@ fn claiming_boxes_and_the_perched_mode_each_keep_identities_better() {
         "default: IDF1 {idf1:.3}, {switches} switches; per-frame association: IDF1 {idf1_no_claim:.3}, \
          {switches_no_claim}; constant acceleration only: IDF1 {idf1_no_perch:.3}, {switches_no_perch}"
     );
-    // Measured (release, same scene): 0.92 / 10, against 0.59 / 65 and 0.83 / 30.
+    // Measured (same scene, with the nearest-box rule of merged boxes): 0.965 / 3, against 0.59 / 65
+    // and 0.77 / 30 (before that rule: 0.92 / 10, 0.59 / 65, 0.83 / 30).
     assert!(idf1 > idf1_no_claim + 0.25, "IDF1 {idf1} vs {idf1_no_claim}");
     assert!(switches * 3.0 < switches_no_claim, "switches {switches} vs {switches_no_claim}");
     assert!(idf1 > idf1_no_perch + 0.04, "IDF1 {idf1} vs {idf1_no_perch}");

@@ -335,6 +335,12 @@ fn tracking_ui(ui: &mut Ui, config: &mut EngineConfig) -> bool {
         "",
         "a box around this many confirmed tracks' predictions is taken for a merged box and updates none of them; 0 = off",
     );
+    changed |= flag(
+        ui,
+        "merged box: nearest box only",
+        &mut t.shared_box_nearest,
+        "a prediction counts for a box only when that box is also the nearest one to it (two close birds seen as two boxes keep them)",
+    );
     changed |= number(
         ui,
         "jerk noise PSD",
@@ -535,6 +541,46 @@ fn tracking_ui(ui: &mut Ui, config: &mut EngineConfig) -> bool {
     );
     changed |=
         number(ui, "min track hits", &mut t.min_track_hits, 0..=1000, "", "shorter tracks are dropped as clutter");
+    changed |= number(
+        ui,
+        "encounter resolution distance",
+        &mut t.encounter_distance_m,
+        0.0..=10.0,
+        "m",
+        "offline: two tracks closer than this are decided again (keep or swap) with the frames on both sides; 0 = off",
+    );
+    changed |= number(
+        ui,
+        "encounter window",
+        &mut t.encounter_window_frames,
+        0..=1000,
+        "frames",
+        "frames before and after an encounter whose points score keep and swap",
+    );
+    changed |= number(
+        ui,
+        "encounter jerk PSD",
+        &mut t.encounter_jerk_psd_m2_per_s5,
+        0.0..=1e6,
+        "m2/s5",
+        "motion model the encounter hypotheses are scored with; 0 = the tracker's",
+    );
+    changed |= number(
+        ui,
+        "encounter merge gap",
+        &mut t.encounter_merge_gap_frames,
+        0..=1000,
+        "frames",
+        "close runs this few frames apart form one encounter",
+    );
+    changed |= number(
+        ui,
+        "encounter swap margin",
+        &mut t.encounter_swap_margin,
+        0.0..=1e6,
+        "",
+        "swap only when keeping costs more than swapping by over this (negative log likelihood x2)",
+    );
     changed |= number(
         ui,
         "ID-switch encounter distance",
