@@ -58,7 +58,7 @@ fn a_run_without_calibration_names_the_cameras() {
 /// triangulated birds), and the perched mode of the filter against the constant-acceleration
 /// model alone: on the same 20 s scene each must keep identities far better.
 #[test]
-fn claiming_boxes_and_the_perched_mode_each_keep_identities_better() {
+fn claiming_boxes_the_perched_mode_and_the_nearest_box_rule_each_keep_identities_better() {
     let dir = tempdir();
     let project = dir.path().join("scene");
     let cfg = aviary::synth::SynthConfig {
@@ -69,24 +69,27 @@ fn claiming_boxes_and_the_perched_mode_each_keep_identities_better() {
         ..Default::default()
     };
     aviary::synth::generate(&project, &cfg, &|_| {}).unwrap();
-    let metrics = |claim: bool, perched: bool| {
+    let metrics = |claim: bool, perched: bool, nearest: bool| {
         let mut p = aviary::project::Project::open(&project).unwrap();
         p.spec.params.matching.box_centre_association = true;
         p.spec.params.tracking.claim_boxes = claim;
         p.spec.params.tracking.perched_mode = perched;
-        let out = dir.path().join(format!("run-{claim}-{perched}"));
+        p.spec.params.tracking.shared_box_nearest = nearest;
+        let out = dir.path().join(format!("run-{claim}-{perched}-{nearest}"));
         aviary::cli::run_cmd::run_opened(p, None, Some(out.clone()), true).unwrap();
         let summary: serde_json::Value =
             serde_json::from_slice(&std::fs::read(RunLayout::new(&out).summary).unwrap()).unwrap();
         let e = &summary["evaluation"];
         (e["identity"]["idf1"].as_f64().unwrap(), e["motmetrics"]["num_switches"].as_f64().unwrap())
     };
-    let (idf1, switches) = metrics(true, true);
-    let (idf1_no_claim, switches_no_claim) = metrics(false, true);
-    let (idf1_no_perch, switches_no_perch) = metrics(true, false);
+    let (idf1, switches) = metrics(true, true, true);
+    let (idf1_no_claim, switches_no_claim) = metrics(false, true, true);
+    let (idf1_no_perch, switches_no_perch) = metrics(true, false, true);
+    let (idf1_no_nearest, switches_no_nearest) = metrics(true, true, false);
     eprintln!(
         "default: IDF1 {idf1:.3}, {switches} switches; per-frame association: IDF1 {idf1_no_claim:.3}, \
-         {switches_no_claim}; constant acceleration only: IDF1 {idf1_no_perch:.3}, {switches_no_perch}"
+         {switches_no_claim}; constant acceleration only: IDF1 {idf1_no_perch:.3}, {switches_no_perch}; \
+         every box near two predictions merged: IDF1 {idf1_no_nearest:.3}, {switches_no_nearest}"
     );
     // Measured (same scene, with the nearest-box rule of merged boxes): 0.965 / 3, against 0.59 / 65
     // and 0.77 / 30 (before that rule: 0.92 / 10, 0.59 / 65, 0.83 / 30).
@@ -94,6 +97,9 @@ fn claiming_boxes_and_the_perched_mode_each_keep_identities_better() {
     assert!(switches * 3.0 < switches_no_claim, "switches {switches} vs {switches_no_claim}");
     assert!(idf1 > idf1_no_perch + 0.04, "IDF1 {idf1} vs {idf1_no_perch}");
     assert!(switches * 2.0 <= switches_no_perch, "switches {switches} vs {switches_no_perch}");
+    // The nearest-box rule (session 4): measured 0.965 / 3 against 0.923 / 10 without it.
+    assert!(idf1 > idf1_no_nearest + 0.02, "IDF1 {idf1} vs {idf1_no_nearest}");
+    assert!(switches * 2.0 < switches_no_nearest, "switches {switches} vs {switches_no_nearest}");
 }
 
 #[test]
