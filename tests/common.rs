@@ -25,6 +25,14 @@ pub fn tempdir() -> tempfile::TempDir {
     tempfile::tempdir().expect("temp dir")
 }
 
+/// Generates the synthetic aviary `config` describes into `dir`, rendering with one sample per
+/// pixel (fast; the tests do not need anti-aliased frames).
+pub fn generate_quick(dir: &std::path::Path, mut config: aviary::synth::SynthConfig) {
+    config.render.static_samples = 1;
+    config.render.bird_samples = 1;
+    aviary::synth::generate(dir, &config, &|_| {}).expect("generate");
+}
+
 /// A camera looking at `target` from `eye` (z up in the world), GoPro-like intrinsics.
 pub fn look_at(name: &str, eye: Point3<f64>, target: Point3<f64>, model: LensModel) -> Camera {
     let forward = (target - eye).normalize();

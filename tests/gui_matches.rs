@@ -49,7 +49,7 @@ pub(crate) fn synthetic_video_project() -> &'static Path {
     static DIR: std::sync::OnceLock<tempfile::TempDir> = std::sync::OnceLock::new();
     DIR.get_or_init(|| {
         let dir = tempdir();
-        let mut config = aviary::synth::SynthConfig {
+        let config = aviary::synth::SynthConfig {
             seed: 21,
             birds: 20,
             duration_secs: 0.1,
@@ -57,9 +57,7 @@ pub(crate) fn synthetic_video_project() -> &'static Path {
             render_video: true,
             ..aviary::synth::SynthConfig::default()
         };
-        config.render.static_samples = 1;
-        config.render.bird_samples = 1;
-        aviary::synth::generate(dir.path(), &config, &|_| {}).expect("generate");
+        crate::common::generate_quick(dir.path(), config);
         dir
     })
     .path()

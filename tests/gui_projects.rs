@@ -14,7 +14,7 @@ use std::path::{Path, PathBuf};
 /// A small synthetic aviary with video (as `aviary synth`, for `projects/demo`), 4 frames.
 fn demo_copy() -> tempfile::TempDir {
     let dir = tempdir();
-    let mut config = aviary::synth::SynthConfig {
+    let config = aviary::synth::SynthConfig {
         seed: 1,
         birds: 8,
         duration_secs: 4.0 / 30.0,
@@ -24,9 +24,7 @@ fn demo_copy() -> tempfile::TempDir {
         render_video: true,
         ..aviary::synth::SynthConfig::default()
     };
-    config.render.static_samples = 1;
-    config.render.bird_samples = 1;
-    aviary::synth::generate(dir.path(), &config, &|_| {}).expect("generate");
+    crate::common::generate_quick(dir.path(), config);
     dir
 }
 

@@ -300,10 +300,8 @@ fn synthetic_project() -> &'static std::path::PathBuf {
     DIR.get_or_init(|| {
         let dir = std::env::temp_dir().join(format!("aviary-matching-synth-{}", std::process::id()));
         let _ = std::fs::remove_dir_all(&dir);
-        let mut cfg = aviary::synth::SynthConfig { seed: 7, birds: 20, duration_secs: 0.3, ..Default::default() };
-        cfg.render.static_samples = 1;
-        cfg.render.bird_samples = 1;
-        aviary::synth::generate(&dir, &cfg, &|_| {}).unwrap();
+        let cfg = aviary::synth::SynthConfig { seed: 7, birds: 20, duration_secs: 0.3, ..Default::default() };
+        crate::common::generate_quick(&dir, cfg);
         dir
     })
 }
