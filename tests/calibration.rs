@@ -2,7 +2,7 @@
 
 use crate::common::{calib_ref, enclosure_rig, tempdir, Rng};
 use aviary::calib::bundle::{adjust, Observation};
-use aviary::calib::extrinsics::{solve_pose, PointCorrespondence};
+use aviary::calib::extrinsics::{estimate_focal_and_pose, solve_pose, PointCorrespondence};
 use aviary::calib::intrinsics::{calibrate, corners_from_images, read_corner_csv, Chessboard};
 use aviary::config::CalibrationConfig;
 use aviary::geometry::LensModel;
@@ -261,4 +261,183 @@ fn chessboard_intrinsics_from_frames_of_a_video() {
     assert!(result.rms_px < 0.6, "RMS {}", result.rms_px);
     assert!((result.k[0][0] - 536.07).abs() < 5.0, "fx {}", result.k[0][0]);
     assert!((result.k[0][2] - 342.37).abs() < 5.0, "cx {}", result.k[0][2]);
+}
+
+/// Pinhole cameras (square pixels, principal point at the image centre, no distortion) for the
+/// focal-length estimate: the rig's five wide views of all eight corners, and a GoPro-like view
+/// from above the back wall that sees only six floor points (the encl4 case: coplanar clicks).
+fn pinhole_views() -> Vec<(aviary::geometry::Camera, Vec<aviary::project::WorldPoint>)> {
+    let pinhole = |mut cam: aviary::geometry::Camera, f: f64| {
+        let (w, h) = (cam.width as f64, cam.height as f64);
+        cam.k = nalgebra::Matrix3::new(f, 0.0, (w - 1.0) / 2.0, 0.0, f, (h - 1.0) / 2.0, 0.0, 0.0, 1.0);
+        cam.dist = vec![0.0; 5];
+        cam
+    };
+    let (w, l, h) = aviary::project::points::ENCLOSURE_DIMENSIONS_M;
+    // The eight corners and the long walls' posts at a third and two thirds, floor and top.
+    let mut frame = enclosure_corners(w, l, h);
+    for (i, y) in [l / 3.0, 2.0 * l / 3.0].into_iter().enumerate() {
+        for (side, x) in [("left", 0.0), ("right", w)] {
+            for (level, z) in [("floor", 0.0), ("ceiling", h)] {
+                frame.push(aviary::project::WorldPoint {
+                    name: format!("{level}-{side}-post{}", i + 1),
+                    x_m: x,
+                    y_m: y,
+                    z_m: z,
+                });
+            }
+        }
+    }
+    let mut views: Vec<_> =
+        enclosure_rig(LensModel::Standard).into_iter().map(|c| (pinhole(c, 700.0), frame.clone())).collect();
+    let floor: Vec<_> =
+        frame.iter().filter(|p| p.z_m == 0.0 && (p.y_m == 0.0 || p.name.contains("post"))).cloned().collect();
+    assert_eq!(floor.len(), 6);
+    let back =
+        crate::common::look_at("back", Point3::new(1.28, 5.4, 2.58), Point3::new(1.22, 2.0, 0.0), LensModel::Standard);
+    views.push((pinhole(back, 1290.0), floor));
+    views
+}
+
+fn clicks_of(
+    cam: &aviary::geometry::Camera,
+    points: &[aviary::project::WorldPoint],
+    noise_px: f64,
+    rng: &mut Rng,
+) -> Vec<PointCorrespondence> {
+    points
+        .iter()
+        .filter_map(|wp| {
+            let q = cam.project(&wp.position())?;
+            cam.contains(&q).then(|| PointCorrespondence {
+                name: wp.name.clone(),
+                point_in_world: wp.position(),
+                pixel: Point2::new(q.x + noise_px * rng.normal(), q.y + noise_px * rng.normal()),
+            })
+        })
+        .collect()
+}
+
+#[test]
+fn the_focal_length_and_pose_come_back_from_clicked_known_points() {
+    let mut rng = Rng::new(11);
+    for (truth, points) in pinhole_views() {
+        let f_true = truth.k[(0, 0)];
+        let clicks = clicks_of(&truth, &points, 0.0, &mut rng);
+        assert!(clicks.len() >= 6, "{} sees {} points", truth.name, clicks.len());
+        eprintln!("{}: {} clicks", truth.name, clicks.len());
+        let (cam, est) = estimate_focal_and_pose(&truth.name, truth.width, truth.height, &clicks).unwrap();
+        assert!((est.focal_px - f_true).abs() < 1e-4 * f_true, "{}: focal {} vs {f_true}", truth.name, est.focal_px);
+        assert!((cam.centre_in_world() - truth.centre_in_world()).norm() < 1e-4, "{}", truth.name);
+        assert!(est.pose.rms_px < 1e-3, "{} rms {}", truth.name, est.pose.rms_px);
+        let hfov = 2.0 * (truth.width as f64 / 2.0 / f_true).atan().to_degrees();
+        assert!((est.hfov_deg - hfov).abs() < 1e-3);
+        // With one pixel of click noise the estimate stays within its own stated uncertainty.
+        for seed in 0..3 {
+            let mut rng = Rng::new(100 + seed);
+            let noisy = clicks_of(&truth, &points, 1.0, &mut rng);
+            let (cam, est) = estimate_focal_and_pose(&truth.name, truth.width, truth.height, &noisy).unwrap();
+            let err = (est.focal_px - f_true).abs();
+            assert!(
+                est.focal_std_px.is_finite() && est.focal_std_px < 0.05 * f_true,
+                "{}: std {}",
+                truth.name,
+                est.focal_std_px
+            );
+            assert!(
+                err < 4.0 * est.focal_std_px + 1e-9,
+                "{}: focal off by {err} px, std {}",
+                truth.name,
+                est.focal_std_px
+            );
+            assert!((cam.centre_in_world() - truth.centre_in_world()).norm() < 0.1, "{} centre", truth.name);
+            assert!(est.pose.rms_px < 2.0, "{} rms {}", truth.name, est.pose.rms_px);
+        }
+        // Too few clicks: a clear error naming the camera.
+        let err =
+            estimate_focal_and_pose(&truth.name, truth.width, truth.height, &clicks[..4]).unwrap_err().to_string();
+        assert!(err.contains("at least 5") && err.contains(&truth.name), "{err}");
+    }
+}
+
+/// The same estimate as OpenCV's calibrateCamera with everything but the focal length fixed
+/// (principal point at the centre, aspect 1, no distortion), on the real clicks of encl4's GoPro3.
+#[test]
+fn the_focal_length_estimate_matches_opencv_calibrate_camera_on_real_clicks() {
+    use opencv::core::{Mat, Point2f, Point3f, Size, TermCriteria, TermCriteria_Type, Vector};
+    use opencv::prelude::*;
+    let project = aviary::project::Project::open(&crate::common::repo().join("projects/encl4")).unwrap();
+    for camera in ["GoPro3", "GoPro5"] {
+        let clicks = aviary::cli::calibrate::correspondences(&project, camera).unwrap();
+        assert_eq!(clicks.len(), 6);
+        let (_, est) = estimate_focal_and_pose(camera, 1920, 1080, &clicks).unwrap();
+        let obj: Vector<Vector<Point3f>> = std::iter::once(
+            clicks
+                .iter()
+                .map(|c| Point3f::new(c.point_in_world.x as f32, c.point_in_world.y as f32, c.point_in_world.z as f32))
+                .collect(),
+        )
+        .collect();
+        let img: Vector<Vector<Point2f>> =
+            std::iter::once(clicks.iter().map(|c| Point2f::new(c.pixel.x as f32, c.pixel.y as f32)).collect())
+                .collect();
+        let mut k = Mat::from_slice_2d(&[[1000.0f64, 0.0, 959.5], [0.0, 1000.0, 539.5], [0.0, 0.0, 1.0]]).unwrap();
+        let mut dist = Mat::zeros(5, 1, opencv::core::CV_64F).unwrap().to_mat().unwrap();
+        let mut rvecs = Vector::<Mat>::new();
+        let mut tvecs = Vector::<Mat>::new();
+        use opencv::calib3d::*;
+        let flags = CALIB_USE_INTRINSIC_GUESS
+            | CALIB_FIX_PRINCIPAL_POINT
+            | CALIB_FIX_ASPECT_RATIO
+            | CALIB_ZERO_TANGENT_DIST
+            | CALIB_FIX_K1
+            | CALIB_FIX_K2
+            | CALIB_FIX_K3;
+        let criteria =
+            TermCriteria::new(TermCriteria_Type::COUNT as i32 + TermCriteria_Type::EPS as i32, 200, 1e-12).unwrap();
+        let rms = calibrate_camera(
+            &obj,
+            &img,
+            Size::new(1920, 1080),
+            &mut k,
+            &mut dist,
+            &mut rvecs,
+            &mut tvecs,
+            flags,
+            criteria,
+        )
+        .unwrap();
+        let f_cv = *k.at_2d::<f64>(0, 0).unwrap();
+        eprintln!(
+            "{camera}: focal {:.3} ± {:.1} px (OpenCV {f_cv:.3}), rms {:.4} (OpenCV {rms:.4})",
+            est.focal_px, est.focal_std_px, est.pose.rms_px
+        );
+        assert!((est.focal_px - f_cv).abs() < 0.5, "{camera}: {} vs OpenCV {f_cv}", est.focal_px);
+        assert!((est.pose.rms_px - rms).abs() < 0.01, "{camera}: rms {} vs OpenCV {rms}", est.pose.rms_px);
+    }
+}
+
+/// encl4 ships the calibration of its two views with six placed floor points (GoPro3, GoPro5),
+/// made by this estimate from the project's own clicks; both cameras come out where they hang —
+/// above the top of the short walls, near their middle, outside the frame.
+#[test]
+fn the_shipped_encl4_calibration_is_the_estimate_from_its_clicks() {
+    let root = crate::common::repo().join("projects/encl4");
+    let project = aviary::project::Project::open(&root).unwrap();
+    let set = aviary::calib::CalibrationSet::load(&root.join("calibration.json")).unwrap();
+    let names: Vec<&str> = set.cameras.iter().map(|c| c.name.as_str()).collect();
+    assert_eq!(names, ["GoPro3", "GoPro5"]);
+    for shipped in &set.cameras {
+        let clicks = aviary::cli::calibrate::correspondences(&project, &shipped.name).unwrap();
+        let (cam, _) = estimate_focal_and_pose(&shipped.name, 1920, 1080, &clicks).unwrap();
+        assert!((cam.k - shipped.k).abs().max() < 1e-3, "{}: K differs from the estimate", shipped.name);
+        assert!((cam.centre_in_world() - shipped.centre_in_world()).norm() < 1e-4);
+        let c = shipped.centre_in_world();
+        assert!(c.z > 2.3 && c.z < 3.0 && c.x > 0.9 && c.x < 1.6, "{} at {c:?}", shipped.name);
+        let (_, l, _) = aviary::project::points::ENCLOSURE_DIMENSIONS_M;
+        match shipped.name.as_str() {
+            "GoPro3" => assert!(c.y > l && c.y < l + 1.5, "GoPro3 behind the back wall: {c:?}"),
+            _ => assert!(c.y < 0.0 && c.y > -1.5, "GoPro5 before the front wall: {c:?}"),
+        }
+    }
 }

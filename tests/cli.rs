@@ -50,6 +50,7 @@ fn extrinsics_and_refine_solve_a_project_from_clicked_corners() {
             fps: 30.0,
             width: 1920,
             height: 1080,
+            in_runs: true,
         })
         .collect();
     p.save().unwrap();

@@ -527,6 +527,7 @@ fn rig_project(root: &Path) -> Vec<Camera> {
             fps: 30.0,
             width: 1920,
             height: 1080,
+            in_runs: true,
         });
         for c in &corners {
             if let Some([x_px, y_px]) = visible(cam, &c.position()) {
@@ -695,6 +696,7 @@ fn chessboard_project(root: &Path) -> PathBuf {
         fps: 30.0,
         width: 640,
         height: 480,
+        in_runs: true,
     });
     Project { root: root.to_path_buf(), spec }.save().unwrap();
     images
@@ -1608,4 +1610,82 @@ fn the_run_report_shows_the_summary_metrics_and_a_reprojection_histogram() {
     let first = with_error[0];
     let bin = bins.iter().find(|(x, _)| first >= *x && first < x + HISTOGRAM_BIN_PX).expect("its bin");
     assert!(bin.1 >= 1);
+}
+
+/// encl4 without a chessboard: the Focal button estimates a view's focal length with its pose
+/// from its six clicked floor points (as `aviary calibrate extrinsics --estimate-focal`); the
+/// Run panel's camera boxes leave the uncalibrated cameras out of runs (an undoable project
+/// edit), and a run that cannot start says why in the panel.
+#[test]
+fn encl4_focal_from_clicks_and_cameras_left_out_of_runs() {
+    let (_dir, root) = encl4_copy();
+    std::fs::remove_file(root.join("calibration.json")).unwrap();
+    let mut h = open(&root, [1400.0, 1000.0]);
+    wait_until(&mut h, "first frames", |a| a.frames_ready());
+    press(&mut h, "Calibration");
+    assert!(h.state().document().unwrap().calibration.camera("GoPro3").is_none());
+    // One Focal button per view, in camera order; GoPro1 (4 clicks) and GoPro2 (2) have too few.
+    let buttons: Vec<bool> = h.query_all_by_label("Focal").map(|n| !n.accesskit_node().is_disabled()).collect();
+    assert_eq!(buttons, [false, false, true, false, true]);
+    for index in [2, 4] {
+        h.query_all_by_label("Focal").nth(index).unwrap().click();
+        h.step();
+        h.step();
+        wait_idle(&mut h);
+    }
+    let project = Project::open(&root).unwrap();
+    for (camera, rms) in [("GoPro3", 15.20), ("GoPro5", 14.17)] {
+        let clicks = aviary::cli::calibrate::correspondences(&project, camera).unwrap();
+        let (expected, _) = aviary::calib::extrinsics::estimate_focal_and_pose(camera, 1920, 1080, &clicks).unwrap();
+        let cam = h.state().document().unwrap().calibration.camera(camera).unwrap().clone();
+        assert!((cam.k - expected.k).abs().max() < 1e-6, "{camera} K");
+        assert!((cam.centre_in_world() - expected.centre_in_world()).norm() < 1e-4, "{camera} pose");
+        // Its pose now follows its clicks (the live PnP with the estimated focal length).
+        assert_abs_diff_eq!(solution_rms(h.state(), camera), rms, epsilon = 0.01);
+    }
+    h.key_press_modifiers(Modifiers::COMMAND, egui::Key::Z);
+    h.step();
+    assert!(h.state().document().unwrap().calibration.camera("GoPro5").is_none(), "undo takes the estimate back");
+    h.key_press_modifiers(Modifiers::COMMAND | Modifiers::SHIFT, egui::Key::Z);
+    h.step();
+    assert!(h.state().document().unwrap().calibration.camera("GoPro5").is_some());
+
+    press(&mut h, "Runs & tracks");
+    h.get_by_label_contains("Not calibrated yet: GoPro1, GoPro2, GoPro4");
+    let in_runs = |h: &AppHarness| -> Vec<bool> {
+        h.state().document().unwrap().project.spec.cameras.iter().map(|c| c.in_runs).collect()
+    };
+    assert_eq!(in_runs(&h), [true; 5]);
+    for camera in ["GoPro1", "GoPro2", "GoPro4"] {
+        h.query_all_by(|n| n.label().as_deref() == Some(camera) && n.role() == egui::accesskit::Role::CheckBox)
+            .next()
+            .unwrap_or_else(|| panic!("a {camera} box in the Run panel"))
+            .click();
+        h.step();
+        h.step();
+    }
+    assert_eq!(in_runs(&h), [false, false, true, false, true]);
+    assert!(h.query_all_by_label_contains("Not calibrated yet").next().is_none());
+    h.key_press_modifiers(Modifiers::COMMAND, egui::Key::Z);
+    h.step();
+    assert_eq!(in_runs(&h), [false, false, true, true, true], "undo puts GoPro4 back in runs");
+    h.key_press_modifiers(Modifiers::COMMAND | Modifiers::SHIFT, egui::Key::Z);
+    h.step();
+    assert_eq!(in_runs(&h), [false, false, true, false, true]);
+    // The two calibrated views are in; GoPro5 has no detector boxes in this project, so the run
+    // stops at once and says so in the panel.
+    press(&mut h, "Start run");
+    wait_until(&mut h, "the run's end", |a| {
+        a.session.as_ref().is_some_and(|s| matches!(s.run_status, aviary::gui::runs::RunStatus::Failed(_)))
+    });
+    let aviary::gui::runs::RunStatus::Failed(e) = &h.state().session.as_ref().unwrap().run_status else {
+        unreachable!()
+    };
+    assert!(e.contains("GoPro5") && e.contains("no detections"), "{e}");
+    h.step();
+    assert!(h.query_all_by_label_contains("no detections").count() >= 1, "the error is on screen");
+    // Saved: project.toml keeps the three cameras out of runs.
+    h.state_mut().save();
+    wait_idle(&mut h);
+    assert_eq!(Project::open(&root).unwrap().cameras_out_of_runs(), ["GoPro1", "GoPro2", "GoPro4"]);
 }

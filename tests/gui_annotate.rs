@@ -130,6 +130,7 @@ fn project(root: &Path) {
             fps: 30.0,
             width: W_PX as u32,
             height: H_PX as u32,
+            in_runs: true,
         });
     }
     let project = Project { root: root.to_path_buf(), spec };

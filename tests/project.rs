@@ -11,6 +11,7 @@ fn camera(name: &str) -> CameraSpec {
         fps: 30.0,
         width: 1920,
         height: 1080,
+        in_runs: true,
     }
 }
 

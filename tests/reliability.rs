@@ -39,6 +39,7 @@ fn sigkill_during_saves_never_loses_a_project() {
             fps: 30.0,
             width: 1920,
             height: 1080,
+            in_runs: true,
         });
     }
     project.save().unwrap();

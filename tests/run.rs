@@ -53,6 +53,60 @@ fn a_run_without_calibration_names_the_cameras() {
     assert!(err.contains("cameras without calibration") && err.contains("cam1") && err.contains("cam5"), "{err}");
 }
 
+/// A camera that is not calibrated (nor has boxes) can stay in the project and out of runs: the
+/// run uses the others, says which it left out, and its 3D points still match the truth.
+#[test]
+fn a_camera_left_out_of_runs_is_not_needed_and_the_run_says_so() {
+    let dir = tempdir();
+    let project = dir.path().join("scene");
+    let cfg =
+        aviary::synth::SynthConfig { seed: 2, birds: 5, duration_secs: 3.0, render_video: false, ..Default::default() };
+    aviary::synth::generate(&project, &cfg, &|_| {}).unwrap();
+    // cam5 loses its calibration and its boxes.
+    let calib_path = project.join("calibration.json");
+    let mut set = aviary::calib::CalibrationSet::load(&calib_path).unwrap();
+    set.cameras.retain(|c| c.name != "cam5");
+    set.save(&calib_path).unwrap();
+    std::fs::remove_file(project.join("detections/cam5.csv")).unwrap();
+    let mut p = aviary::project::Project::open(&project).unwrap();
+    p.spec.params.matching.box_centre_association = true;
+    let err =
+        aviary::cli::run_cmd::run_opened(p.clone(), None, Some(dir.path().join("r0")), true).unwrap_err().to_string();
+    assert!(err.contains("cam5") && err.contains("in_runs"), "{err}");
+    // Out of runs in project.toml (as the Project and Run panels write it) ...
+    p.spec.cameras[4].in_runs = false;
+    p.save().unwrap();
+    let text = std::fs::read_to_string(project.join("project.toml")).unwrap();
+    assert_eq!(text.matches("in_runs = false").count(), 1, "only the camera left out says so:\n{text}");
+    assert!(!text.contains("in_runs = true"));
+    let reopened = aviary::project::Project::open(&project).unwrap();
+    assert_eq!(reopened.cameras_out_of_runs(), vec!["cam5"]);
+    let mut fast = reopened.clone();
+    fast.spec.params.matching.box_centre_association = true;
+    let out = dir.path().join("r1");
+    aviary::cli::run_cmd::run_opened(fast, None, Some(out.clone()), true).unwrap();
+    let run = RunLayout::new(&out);
+    let summary: serde_json::Value = serde_json::from_slice(&std::fs::read(&run.summary).unwrap()).unwrap();
+    assert_eq!(summary["cameras"], serde_json::json!(["cam1", "cam2", "cam3", "cam4"]));
+    assert_eq!(summary["cameras_left_out"], serde_json::json!(["cam5"]));
+    assert!(!run.tracks_2d("cam5").exists() && run.tracks_2d("cam4").exists());
+    let rmse = summary["evaluation"]["rmse_m"].as_f64().unwrap();
+    let mota = summary["evaluation"]["motmetrics"]["mota"].as_f64().unwrap();
+    assert!(rmse < 0.04 && mota > 0.8, "four cameras: RMSE {rmse} m, MOTA {mota}");
+    // ... or for one run from the command line (`aviary run --cameras`), naming unknown ones.
+    let mut q = aviary::project::Project::open(&project).unwrap();
+    let err = q.set_run_cameras(&["cam1".into(), "nope".into()]).unwrap_err().to_string();
+    assert!(err.contains("nope") && err.contains("cam1, cam2"), "{err}");
+    q.set_run_cameras(&["cam1".into(), "cam3".into()]).unwrap();
+    assert_eq!(
+        q.for_runs().unwrap().spec.cameras.iter().map(|c| c.name.as_str()).collect::<Vec<_>>(),
+        ["cam1", "cam3"]
+    );
+    q.set_run_cameras(&[]).unwrap();
+    let err = q.for_runs().unwrap_err().to_string();
+    assert!(err.contains("no camera") && err.contains("in_runs"), "{err}");
+}
+
 /// Track-driven association (tracks claim the boxes their predictions project onto, and only
 /// unexplained boxes start tracks) against the paper's order (tracks take the per-frame
 /// triangulated birds), and the perched mode of the filter against the constant-acceleration

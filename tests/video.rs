@@ -87,8 +87,24 @@ fn sources_that_disagree_with_the_project_are_reported() {
     write_frames(&dir.path().join("b"), &[0, 1, 2]);
     let mut p = Project::create(dir.path(), "t").unwrap();
     p.spec.cameras = vec![
-        CameraSpec { name: "a".into(), source: "a".into(), frame_offset: 0, fps: 30.0, width: 64, height: 48 },
-        CameraSpec { name: "b".into(), source: "b".into(), frame_offset: 0, fps: 30.0, width: 640, height: 480 },
+        CameraSpec {
+            name: "a".into(),
+            source: "a".into(),
+            frame_offset: 0,
+            fps: 30.0,
+            width: 64,
+            height: 48,
+            in_runs: true,
+        },
+        CameraSpec {
+            name: "b".into(),
+            source: "b".into(),
+            frame_offset: 0,
+            fps: 30.0,
+            width: 640,
+            height: 480,
+            in_runs: true,
+        },
         CameraSpec {
             name: "c".into(),
             source: "missing.mp4".into(),
@@ -96,6 +112,7 @@ fn sources_that_disagree_with_the_project_are_reported() {
             fps: 30.0,
             width: 64,
             height: 48,
+            in_runs: true,
         },
     ];
     p.save().unwrap();

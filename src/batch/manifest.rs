@@ -258,6 +258,7 @@ pub fn split_frames(frames: std::ops::Range<usize>, chunk_frames: usize, overlap
 
 /// The number of synchronized frames a run of `project` can read (what `aviary run` clips to).
 pub fn available_frames(project: &Project) -> Result<usize> {
+    let project = &project.for_runs()?;
     let pipeline = crate::pipeline::Pipeline::new(project, None)?;
     if pipeline.needs_images() {
         Ok(crate::pipeline::FrameReader::open(project)?.frame_count())

@@ -187,3 +187,138 @@ pub fn solve_pose(camera: &Camera, points: &[PointCorrespondence]) -> Result<Pos
         rms_px: rms,
     })
 }
+
+/// A focal length estimated from clicked known points, with its uncertainty.
+#[derive(Debug, Clone, Serialize)]
+pub struct FocalEstimate {
+    /// Focal length, pixels (fx = fy).
+    pub focal_px: f64,
+    /// One standard deviation of the focal length from the residuals (Gauss–Newton covariance
+    /// scaled by the residual variance), pixels; large when the points cannot tell focal length
+    /// from distance (a plane seen face on, points bunched in the image centre).
+    pub focal_std_px: f64,
+    /// The horizontal field of view this focal length gives, degrees.
+    pub hfov_deg: f64,
+    /// The pose and residuals with this focal length.
+    pub pose: PoseSolution,
+}
+
+/// Fewest clicked known points for estimating the focal length with the pose (7 unknowns:
+/// two equations per point, and one point of redundancy so the residuals say something).
+pub const FOCAL_MIN_POINTS: usize = 5;
+
+/// A pinhole camera (square pixels, principal point at the image centre, no distortion) whose
+/// focal length comes from the clicked known points together with its pose — the way a camera
+/// is calibrated when no chessboard was filmed ("six known points" of the enclosure frame).
+/// The focal length is started from the best of a sweep of fields of view (each solved by
+/// [`solve_pose`]) and refined with the pose by Levenberg–Marquardt on the pixel error.
+pub fn estimate_focal_and_pose(
+    name: &str,
+    width: u32,
+    height: u32,
+    points: &[PointCorrespondence],
+) -> Result<(Camera, FocalEstimate)> {
+    check_geometry(points)?;
+    if points.len() < FOCAL_MIN_POINTS {
+        return Err(Error::Calibration(format!(
+            "estimating the focal length with the pose needs at least {FOCAL_MIN_POINTS} clicked known points in the view; {name} has {}",
+            points.len()
+        )));
+    }
+    if width == 0 || height == 0 {
+        return Err(Error::Calibration(format!("camera '{name}' has no image size")));
+    }
+    let (w, h) = (width as f64, height as f64);
+    let camera_with = |f: f64| {
+        let k = nalgebra::Matrix3::new(f, 0.0, (w - 1.0) / 2.0, 0.0, f, (h - 1.0) / 2.0, 0.0, 0.0, 1.0);
+        Camera::new(name, width, height, k)
+    };
+    // Sweep 20°…160° of horizontal field of view; keep the best pose.
+    let mut best: Option<(f64, f64, PoseSolution)> = None;
+    for step in 0..=70 {
+        let hfov = (20.0 + 2.0 * step as f64).to_radians();
+        let f = (w / 2.0) / (hfov / 2.0).tan();
+        if let Ok(sol) = solve_pose(&camera_with(f), points) {
+            if sol.rms_px.is_finite() && best.as_ref().is_none_or(|b| sol.rms_px < b.1) {
+                best = Some((f, sol.rms_px, sol));
+            }
+        }
+    }
+    let Some((f0, _, start_pose)) = best else {
+        return Err(Error::Calibration(format!(
+            "no focal length between 20 and 160 degrees of field of view gives a pose for {name}'s clicks; check the clicked names"
+        )));
+    };
+    // Parameters: log focal, rvec, tvec (log keeps the focal length positive).
+    let residual = |x: &[f64], out: &mut Vec<f64>| {
+        let mut c = camera_with(x[0].exp());
+        c.rvec = Vector3::new(x[1], x[2], x[3]);
+        c.tvec = Vector3::new(x[4], x[5], x[6]);
+        for p in points {
+            let pc = c.point_in_camera(&p.point_in_world);
+            let q = if pc.z > 1e-9 {
+                c.pixel_from_normalized(&Vector2::new(pc.x / pc.z, pc.y / pc.z))
+            } else {
+                Point2::new(f64::NAN, f64::NAN)
+            };
+            out.push(q.x - p.pixel.x);
+            out.push(q.y - p.pixel.y);
+        }
+    };
+    let start: Vec<f64> = std::iter::once(f0.ln()).chain(start_pose.rvec).chain(start_pose.tvec).collect();
+    let sol = lsq::minimize(&start, residual, 500);
+    let mut start_cost = Vec::new();
+    residual(&start, &mut start_cost);
+    let start_cost: f64 = start_cost.iter().map(|r| r * r).sum();
+    let params = if sol.cost.is_finite() && sol.cost <= start_cost { sol.params } else { start };
+    let focal = params[0].exp();
+    if !(focal.is_finite() && focal > 1.0) {
+        return Err(Error::Calibration(format!("the focal length of {name} did not converge")));
+    }
+    let std = focal_std(&params, &residual, points.len()) * focal;
+    // The final pose with this focal length, by the same solver a fixed-intrinsics view uses.
+    let camera = camera_with(focal);
+    let pose = solve_pose(&camera, points)?;
+    let mut solved = camera;
+    solved.rvec = Vector3::from(pose.rvec);
+    solved.tvec = Vector3::from(pose.tvec);
+    let hfov_deg = 2.0 * (w / 2.0 / focal).atan().to_degrees();
+    Ok((solved, FocalEstimate { focal_px: focal, focal_std_px: std, hfov_deg, pose }))
+}
+
+/// One standard deviation of the first parameter (log focal) from the Gauss–Newton covariance
+/// σ²·(JᵀJ)⁻¹ with σ² the residual variance; infinite when JᵀJ is singular or nothing is left
+/// over to estimate σ.
+fn focal_std(params: &[f64], residual: &dyn Fn(&[f64], &mut Vec<f64>), n_points: usize) -> f64 {
+    let n = params.len();
+    let dof = (2 * n_points) as f64 - n as f64;
+    let eval = |x: &[f64]| {
+        let mut r = Vec::new();
+        residual(x, &mut r);
+        r
+    };
+    let r0 = eval(params);
+    let m = r0.len();
+    if dof <= 0.0 || r0.iter().any(|v| !v.is_finite()) {
+        return f64::INFINITY;
+    }
+    let mut jac = DMatrix::zeros(m, n);
+    let mut x = params.to_vec();
+    for j in 0..n {
+        let step = 1e-6 * (1.0 + x[j].abs());
+        let orig = x[j];
+        x[j] = orig + step;
+        let plus = eval(&x);
+        x[j] = orig - step;
+        let minus = eval(&x);
+        x[j] = orig;
+        for i in 0..m {
+            jac[(i, j)] = (plus[i] - minus[i]) / (2.0 * step);
+        }
+    }
+    let sigma2 = r0.iter().map(|v| v * v).sum::<f64>() / dof;
+    match (jac.transpose() * &jac).try_inverse() {
+        Some(cov) if cov[(0, 0)].is_finite() && cov[(0, 0)] >= 0.0 => (sigma2 * cov[(0, 0)]).sqrt(),
+        _ => f64::INFINITY,
+    }
+}

@@ -2,7 +2,7 @@
 //! bundle adjustment over all cameras, and conversion between calibration formats.
 
 use crate::calib::bundle::{adjust, Observation};
-use crate::calib::extrinsics::{solve_pose, PointCorrespondence};
+use crate::calib::extrinsics::{estimate_focal_and_pose, solve_pose, PointCorrespondence, PoseSolution};
 use crate::calib::intrinsics::{calibrate, corners_from_images, corners_from_video, Chessboard};
 use crate::calib::CalibrationSet;
 use crate::project::{load_world_points_for, ImagePoint, ImagePoints, Project};
@@ -47,6 +47,11 @@ pub enum CalibrateCommand {
         project: PathBuf,
         #[arg(long)]
         camera: String,
+        /// Also estimate the focal length from the clicks (pinhole: square pixels, principal
+        /// point at the image centre, no distortion; at least 5 points), for cameras filmed
+        /// without a chessboard; replaces the camera's intrinsics.
+        #[arg(long)]
+        estimate_focal: bool,
         #[arg(long)]
         json: bool,
     },
@@ -98,7 +103,9 @@ pub fn run(command: CalibrateCommand) -> anyhow::Result<()> {
         CalibrateCommand::Intrinsics { images, video, frames, pattern, square, out, camera, project, json } => {
             intrinsics(images, video, frames, &pattern, square, out, camera, project, json)
         }
-        CalibrateCommand::Extrinsics { project, camera, json } => extrinsics(&project, &camera, json),
+        CalibrateCommand::Extrinsics { project, camera, estimate_focal, json } => {
+            extrinsics(&project, &camera, estimate_focal, json)
+        }
         CalibrateCommand::Refine { project, json } => refine(&project, json),
         CalibrateCommand::Convert { input, output } => {
             let set = CalibrationSet::load(&input)?;
@@ -202,10 +209,25 @@ pub fn correspondences(project: &Project, camera: &str) -> crate::Result<Vec<Poi
     Ok(out)
 }
 
-fn extrinsics(path: &Path, camera: &str, json: bool) -> anyhow::Result<()> {
+fn extrinsics(path: &Path, camera: &str, estimate_focal: bool, json: bool) -> anyhow::Result<()> {
     let project = Project::open(path)?;
     let spec = project.camera(camera)?.clone();
     let mut set = load_calibration(&project)?;
+    if estimate_focal {
+        let points = correspondences(&project, camera)?;
+        let (solved, estimate) = estimate_focal_and_pose(camera, spec.width, spec.height, &points)?;
+        set.upsert(solved);
+        set.save(&project.layout().calibration)?;
+        if json {
+            return super::print_json(&estimate);
+        }
+        println!(
+            "camera {camera}: focal {:.1} ± {:.1} px (horizontal field of view {:.1} deg), principal point at the image centre, no distortion",
+            estimate.focal_px, estimate.focal_std_px, estimate.hfov_deg
+        );
+        print_pose(&project, camera, &estimate.pose);
+        return Ok(());
+    }
     let Some(cam) = set.camera(camera).cloned() else {
         return Err(Error::Calibration(format!(
             "camera '{camera}' has no intrinsics yet in {}; run `aviary calibrate intrinsics --project … --camera {camera}` first",
@@ -230,6 +252,11 @@ fn extrinsics(path: &Path, camera: &str, json: bool) -> anyhow::Result<()> {
     if json {
         return super::print_json(&solution);
     }
+    print_pose(&project, camera, &solution);
+    Ok(())
+}
+
+fn print_pose(project: &Project, camera: &str, solution: &PoseSolution) {
     let flag = project.spec.params.calibration.pnp_flag_residual_px;
     println!("camera {camera}: RMS {:.3} px over {} points", solution.rms_px, solution.residuals.len());
     for r in &solution.residuals {
@@ -239,24 +266,28 @@ fn extrinsics(path: &Path, camera: &str, json: bool) -> anyhow::Result<()> {
             r.name, r.error_px, r.residual_px[0], r.residual_px[1]
         );
     }
-    Ok(())
 }
 
 fn refine(path: &Path, json: bool) -> anyhow::Result<()> {
     let project = Project::open(path)?;
     let mut set = load_calibration(&project)?;
     let mut cameras = Vec::new();
+    let mut left_out = Vec::new();
     for spec in &project.spec.cameras {
         match set.camera(&spec.name) {
             Some(c) => cameras.push(c.clone()),
-            None => {
-                return Err(Error::Calibration(format!(
-                    "camera '{}' is not calibrated yet; solve its extrinsics first",
-                    spec.name
-                ))
-                .into())
-            }
+            None => left_out.push(spec.name.as_str()),
         }
+    }
+    if cameras.is_empty() {
+        return Err(Error::Calibration(format!(
+            "no camera of the project is calibrated yet ({}); solve their extrinsics first",
+            project.layout().calibration.display()
+        ))
+        .into());
+    }
+    if !left_out.is_empty() {
+        eprintln!("not calibrated, left out of the adjustment: {}", left_out.join(", "));
     }
     let known: BTreeMap<String, nalgebra::Point3<f64>> =
         load_world_points_for(&project)?.into_iter().map(|p| (p.name.clone(), p.position())).collect();

@@ -3,7 +3,7 @@
 
 pub mod batch;
 mod bench;
-mod calibrate;
+pub mod calibrate;
 pub mod debug;
 pub mod detect;
 pub mod eval;
@@ -89,6 +89,10 @@ pub enum Command {
         /// Associate box centres without SIFT (fast path for long runs; no video decoding).
         #[arg(long)]
         fast: bool,
+        /// Only these cameras, comma-separated (default: the project's cameras in runs, all
+        /// unless `in_runs = false`); the project file is not changed.
+        #[arg(long, value_name = "A,B,…", value_delimiter = ',')]
+        cameras: Option<Vec<String>>,
     },
     /// Camera calibration.
     Calibrate {
@@ -127,12 +131,15 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Some(Command::New { dir, name, cameras }) => project_cmd::new_project(&dir, name, &cameras),
         Some(Command::Check { project, count_frames, json }) => project_cmd::check(&project, count_frames, json),
         Some(Command::Calibrate { command }) => calibrate::run(command),
-        Some(Command::Run { project, frames, out, fast }) => {
-            if fast {
-                run_cmd::run_project_fast(&project, frames.as_deref(), out).map(|_| ())
-            } else {
-                run_cmd::run_project(&project, frames.as_deref(), out, false).map(|_| ())
+        Some(Command::Run { project, frames, out, fast, cameras }) => {
+            let mut opened = crate::project::Project::open(&project)?;
+            if let Some(names) = cameras {
+                opened.set_run_cameras(&names)?;
             }
+            if fast {
+                opened.spec.params.matching.box_centre_association = true;
+            }
+            run_cmd::run_opened(opened, frames.as_deref(), out, false).map(|_| ())
         }
         Some(Command::Match { project, frames, pair, fast, json }) => {
             match_cmd::run(&project, frames.as_deref(), pair.as_deref(), fast, json)

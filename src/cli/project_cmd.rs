@@ -29,6 +29,7 @@ pub fn new_project(dir: &Path, name: Option<String>, cameras: &[String]) -> anyh
             fps: if info.fps > 0.0 { info.fps } else { 30.0 },
             width: info.width,
             height: info.height,
+            in_runs: true,
         });
     }
     let mut project = Project::create(dir, &name)?;

@@ -27,6 +27,10 @@ pub fn run_opened(
     quiet: bool,
 ) -> anyhow::Result<PathBuf> {
     let frames = frames.map(super::calibrate::parse_range).transpose()?;
+    let left_out = project.cameras_out_of_runs();
+    if !quiet && !left_out.is_empty() {
+        eprintln!("cameras left out of this run: {}", left_out.join(", "));
+    }
     let bar = indicatif::ProgressBar::new(0);
     bar.set_style(
         indicatif::ProgressStyle::with_template("{msg} {bar:40} {pos}/{len} frames  {per_sec}  eta {eta}")

@@ -425,6 +425,28 @@ impl AviaryApp {
                     s.pose_solved(&camera, key, result, now);
                 }
             }
+            Event::FocalEstimated { camera, result } => match result {
+                _ if self.session.as_mut().is_none_or(|s| !s.focal_pending.remove(&camera)) => {}
+                Ok(b) => {
+                    let (cam, estimate) = *b;
+                    let Some(s) = &mut self.session else { return };
+                    let edit = s.doc.set_calibration(cam);
+                    self.apply(edit);
+                    self.say(format!(
+                        "{camera}: focal {:.0} ± {:.0} px ({:.1} deg horizontal field of view), RMS {:.2} px over {} points; its pose now follows its clicks",
+                        estimate.focal_px,
+                        estimate.focal_std_px,
+                        estimate.hfov_deg,
+                        estimate.pose.rms_px,
+                        estimate.pose.residuals.len()
+                    ));
+                    if let Some(s) = &mut self.session {
+                        s.start_live_solve(&camera);
+                        s.sync_solves(&self.worker);
+                    }
+                }
+                Err(e) => self.say(format!("{camera}: the focal length could not be estimated: {e}")),
+            },
             Event::IntrinsicsProgress { done, total } => {
                 if let Some(s) = &mut self.session {
                     s.intrinsics = IntrinsicsStatus::Running { done, total };
@@ -850,6 +872,7 @@ impl AviaryApp {
             frame_count: s.frame_count(),
             current_frame: s.frame,
             dirty: s.is_dirty(),
+            cameras: &s.doc.project.spec.cameras,
             uncalibrated: s
                 .camera_names()
                 .into_iter()
@@ -886,6 +909,11 @@ impl AviaryApp {
                         self.worker.job(Job::ListRuns(s.doc.project.layout().runs_dir));
                     }
                 }
+                RunAction::SetCameras(after) => {
+                    let Some(s) = &self.session else { return };
+                    let before = s.doc.project.spec.cameras.clone();
+                    self.apply(Edit::SetCameras { before, after });
+                }
             }
         }
     }
@@ -908,6 +936,7 @@ impl AviaryApp {
             fps: if info.fps > 0.0 { info.fps } else { 30.0 },
             width: info.width,
             height: info.height,
+            in_runs: true,
         };
         let before = s.doc.project.spec.cameras.clone();
         let mut after = before.clone();
@@ -1655,6 +1684,19 @@ impl AviaryApp {
                 Err(e) => self.calibration_panel.error = Some(e),
             },
             CalibrationAction::Solve(camera) => self.solve(camera.as_deref()),
+            CalibrationAction::EstimateFocal(camera) => {
+                let Some(i) = s.camera_names().iter().position(|c| *c == camera) else { return };
+                let size = s.image_size(i);
+                let points = s.correspondences(&camera);
+                self.status = format!("estimating the focal length of {camera} ...");
+                s.focal_pending.insert(camera.clone());
+                self.worker.job(Job::EstimateFocal(Box::new(super::worker::EstimateFocalRequest {
+                    camera,
+                    width: size.x as u32,
+                    height: size.y as u32,
+                    points,
+                })));
+            }
             CalibrationAction::GuessIntrinsics { camera, hfov_deg } => {
                 let Some(i) = s.camera_names().iter().position(|c| *c == camera) else { return };
                 let size = s.image_size(i);
@@ -1787,15 +1829,19 @@ impl AviaryApp {
     pub fn refine(&mut self) {
         let Some(s) = &mut self.session else { return };
         let mut cameras = Vec::new();
+        let mut left_out = Vec::new();
         for name in s.camera_names() {
             match s.doc.calibration.camera(&name) {
                 Some(c) => cameras.push(c.clone()),
-                None => {
-                    s.refine =
-                        RefineStatus::Failed(format!("camera {name} is not calibrated yet: solve its pose first"));
-                    return;
-                }
+                None => left_out.push(name),
             }
+        }
+        if cameras.is_empty() {
+            s.refine = RefineStatus::Failed("no camera is calibrated yet: solve a pose first".into());
+            return;
+        }
+        if !left_out.is_empty() {
+            self.status = format!("refining the calibrated cameras; not calibrated, left out: {}", left_out.join(", "));
         }
         let known = s.doc.world_points.iter().map(|p| (p.name.clone(), p.position())).collect();
         let mut observations = Vec::new();

@@ -83,6 +83,8 @@ pub struct Session {
     pub selected_landmark: Option<String>,
     pub selected_point: Option<String>,
     pub solves: BTreeMap<String, SolveStatus>,
+    /// Views whose focal-length estimate is on the worker.
+    pub focal_pending: std::collections::BTreeSet<String>,
     solve_inputs: BTreeMap<String, SolveInputs>,
     next_key: u64,
     pub detections: BTreeMap<String, DetectionTable>,
@@ -140,6 +142,7 @@ impl Session {
             selected_landmark: None,
             selected_point: None,
             solves: BTreeMap::new(),
+            focal_pending: Default::default(),
             solve_inputs: BTreeMap::new(),
             next_key: 0,
             detections: BTreeMap::new(),
@@ -480,6 +483,7 @@ impl Session {
     pub fn busy(&self) -> bool {
         self.saving.is_some()
             || self.solves.values().any(|s| s.pending.is_some())
+            || !self.focal_pending.is_empty()
             || matches!(self.intrinsics, IntrinsicsStatus::Running { .. })
             || matches!(self.refine, RefineStatus::Running)
             || self.run_status.is_running()

@@ -14,7 +14,7 @@ use super::frame_cache::{FrameCache, FrameKey};
 use super::runs::{list_runs, load_run, LoadedRun, RunEntry};
 use super::state::State;
 use crate::calib::bundle::{adjust, BundleReport, Observation};
-use crate::calib::extrinsics::{solve_pose, PointCorrespondence, PoseSolution};
+use crate::calib::extrinsics::{estimate_focal_and_pose, solve_pose, FocalEstimate, PointCorrespondence, PoseSolution};
 use crate::calib::intrinsics::IntrinsicsResult;
 use crate::calib::intrinsics::{calibrate, corners_from_images, corners_from_video, Chessboard, DetectedCorners};
 use crate::calib::CalibrationSet;
@@ -66,6 +66,14 @@ pub enum ChessboardSource {
         path: PathBuf,
         frames: std::ops::Range<usize>,
     },
+}
+
+#[derive(Debug, Clone)]
+pub struct EstimateFocalRequest {
+    pub camera: String,
+    pub width: u32,
+    pub height: u32,
+    pub points: Vec<PointCorrespondence>,
 }
 
 #[derive(Debug, Clone)]
@@ -128,6 +136,8 @@ pub enum Job {
     /// Opens a source to learn its size, frame rate and length (for adding a camera).
     Probe(PathBuf),
     Solve(Box<SolveRequest>),
+    /// A view's focal length with its pose from its clicked known points.
+    EstimateFocal(Box<EstimateFocalRequest>),
     Intrinsics(Box<IntrinsicsRequest>),
     Refine(Box<RefineRequest>),
     ImportCalibration(PathBuf),
@@ -314,6 +324,10 @@ pub enum Event {
         camera: String,
         key: u64,
         result: Result<PoseSolution, String>,
+    },
+    FocalEstimated {
+        camera: String,
+        result: Result<Box<(Camera, FocalEstimate)>, String>,
     },
     IntrinsicsProgress {
         done: usize,
@@ -701,6 +715,10 @@ fn run_job(job: Job, sink: &EventSink) {
         Job::Solve(r) => {
             let result = text(solve_pose(&r.intrinsics, &r.points));
             sink.send(Event::PoseSolved { camera: r.camera, key: r.key, result });
+        }
+        Job::EstimateFocal(r) => {
+            let result = text(estimate_focal_and_pose(&r.camera, r.width, r.height, &r.points)).map(Box::new);
+            sink.send(Event::FocalEstimated { camera: r.camera, result });
         }
         Job::Intrinsics(r) => {
             let sink = sink.clone();

@@ -149,6 +149,10 @@ pub fn observations(result: &FrameResult, cameras: &[crate::geometry::Camera]) -
 struct RunSummary<'a> {
     project: &'a str,
     frames: [usize; 2],
+    /// The cameras this run used, and those the project left out of runs.
+    cameras: Vec<&'a str>,
+    #[serde(skip_serializing_if = "<[_]>::is_empty")]
+    cameras_left_out: &'a [String],
     matching: &'a crate::matching::RunMatchStats,
     tracking: &'a crate::track::TrackingSummary,
     #[serde(skip_serializing_if = "Option::is_none")]
@@ -178,6 +182,7 @@ fn open_frames(
 /// The project's synchronized frame count as a run sees it (decoded sources, or the detections on
 /// the SIFT-free path).
 pub fn available_frames(project: &Project) -> Result<usize> {
+    let project = &project.for_runs()?;
     let pipeline = Pipeline::new(project, None)?;
     Ok(open_frames(project, &pipeline, None)?.2)
 }
@@ -193,6 +198,8 @@ pub fn run_engine(
     progress: &mut dyn FnMut(RunProgress),
     cancel: &AtomicBool,
 ) -> Result<RunOutcome> {
+    let left_out: Vec<String> = project.cameras_out_of_runs().into_iter().map(String::from).collect();
+    let project = &project.for_runs()?;
     let layout = project.layout();
     let calibration = if layout.calibration.exists() {
         CalibrationSet::load(&layout.calibration)?
@@ -208,7 +215,7 @@ pub fn run_engine(
         .collect();
     if !missing.is_empty() {
         return Err(Error::Calibration(format!(
-            "cameras without calibration: {} — calibrate them (aviary calibrate …) before a run ({})",
+            "cameras without calibration: {} — calibrate them (aviary calibrate …) before a run ({}), or leave them out of runs (`in_runs = false` in project.toml, `aviary run --cameras`, or the Run panel)",
             missing.join(", "),
             layout.calibration.display()
         )));
@@ -303,6 +310,8 @@ pub fn run_engine(
     let summary = RunSummary {
         project: &project.spec.name,
         frames: [range.start, range.end],
+        cameras: project.spec.cameras.iter().map(|c| c.name.as_str()).collect(),
+        cameras_left_out: &left_out,
         matching: &matching,
         tracking: &tracking.summary,
         evaluation,

@@ -38,6 +38,19 @@ pub struct CameraSpec {
     pub width: u32,
     /// Expected image height, pixels.
     pub height: u32,
+    /// Whether runs use this camera (default true). A camera not calibrated yet, or without a
+    /// detector's boxes, can stay in the project (its landmarks, its calibration clicks) and out
+    /// of runs.
+    #[serde(default = "in_runs_default", skip_serializing_if = "is_in_runs_default")]
+    pub in_runs: bool,
+}
+
+fn in_runs_default() -> bool {
+    true
+}
+
+fn is_in_runs_default(v: &bool) -> bool {
+    *v
 }
 
 /// Relative paths of the project's files (defaults are the standard layout).
@@ -192,6 +205,39 @@ impl Project {
     }
 
     /// The camera with this name, or an error listing the project's cameras.
+    /// The project as a run sees it: only the cameras with `in_runs` (an error when none is).
+    pub fn for_runs(&self) -> Result<Project> {
+        if self.spec.cameras.iter().all(|c| c.in_runs) {
+            return Ok(self.clone());
+        }
+        let mut out = self.clone();
+        out.spec.cameras.retain(|c| c.in_runs);
+        if out.spec.cameras.is_empty() {
+            return Err(Error::Usage(format!(
+                "no camera of project '{}' is in runs: set `in_runs = true` for some in {} (or tick them in the Run panel)",
+                self.spec.name,
+                self.root.join(PROJECT_FILE).display()
+            )));
+        }
+        Ok(out)
+    }
+
+    /// Puts exactly these cameras in runs (the others out); an error names an unknown camera.
+    pub fn set_run_cameras(&mut self, names: &[String]) -> Result<()> {
+        for n in names {
+            self.camera(n)?;
+        }
+        for c in &mut self.spec.cameras {
+            c.in_runs = names.contains(&c.name);
+        }
+        Ok(())
+    }
+
+    /// The cameras left out of runs, in project order.
+    pub fn cameras_out_of_runs(&self) -> Vec<&str> {
+        self.spec.cameras.iter().filter(|c| !c.in_runs).map(|c| c.name.as_str()).collect()
+    }
+
     pub fn camera(&self, name: &str) -> Result<&CameraSpec> {
         self.spec.cameras.iter().find(|c| c.name == name).ok_or_else(|| {
             let names: Vec<_> = self.spec.cameras.iter().map(|c| c.name.as_str()).collect();

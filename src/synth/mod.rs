@@ -446,6 +446,7 @@ pub fn generate(out_dir: &Path, config: &SynthConfig, progress: &(dyn Fn(&Progre
             fps: config.fps,
             width: cam.width,
             height: cam.height,
+            in_runs: true,
         });
     }
     let mut project = Project::create(out_dir, &name)?;

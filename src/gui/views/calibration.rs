@@ -138,6 +138,8 @@ pub enum CalibrationAction {
         camera: String,
         hfov_deg: f64,
     },
+    /// Estimate the view's focal length with its pose from its clicks (replaces its intrinsics).
+    EstimateFocal(String),
     ChooseChessboardFolder,
     DetectChessboard,
     UseIntrinsics,
@@ -323,6 +325,7 @@ fn views_ui(
         ui.label("clicks");
         ui.label("RMS");
         ui.label("");
+        ui.label("");
         ui.end_row();
         for row in &input.views {
             ui.label(row.camera);
@@ -367,6 +370,20 @@ fn views_ui(
                     camera: row.camera.to_string(),
                     hfov_deg: panel.guess_hfov_deg,
                 });
+            }
+            let enough = row.clicks >= crate::calib::extrinsics::FOCAL_MIN_POINTS;
+            if ui
+                .add_enabled(enough, egui::Button::new("Focal"))
+                .on_hover_text(format!(
+                    "estimate {}'s focal length with its pose from its clicks (pinhole, principal point at the \
+                     image centre, no distortion; needs {} clicked points; replaces its intrinsics) - for cameras \
+                     filmed without a chessboard",
+                    row.camera,
+                    crate::calib::extrinsics::FOCAL_MIN_POINTS
+                ))
+                .clicked()
+            {
+                actions.push(CalibrationAction::EstimateFocal(row.camera.to_string()));
             }
             ui.end_row();
         }

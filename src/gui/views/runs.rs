@@ -46,7 +46,9 @@ pub struct RunPanelInput<'a> {
     pub frame_count: usize,
     pub current_frame: usize,
     pub dirty: bool,
-    /// Cameras without a solved pose (a run needs every camera calibrated).
+    /// The project's cameras (their `in_runs` flags are what the Cameras row edits).
+    pub cameras: &'a [crate::project::CameraSpec],
+    /// Cameras without a solved pose (a run needs every camera it uses calibrated).
     pub uncalibrated: Vec<String>,
 }
 
@@ -56,6 +58,8 @@ pub enum RunAction {
     Cancel,
     Open(PathBuf),
     Refresh,
+    /// The cameras with their new `in_runs` flags (an undoable project edit).
+    SetCameras(Vec<crate::project::CameraSpec>),
 }
 
 /// "1 min 05 s" style.
@@ -104,6 +108,24 @@ pub fn run_panel_ui(ui: &mut egui::Ui, input: &RunPanelInput<'_>, form: &mut Run
                 form.end_frame = form.end_frame.max(form.first_frame + 1);
             }
         });
+        ui.horizontal_wrapped(|ui| {
+            ui.label("Cameras");
+            let mut cameras = input.cameras.to_vec();
+            let mut changed = false;
+            for cam in &mut cameras {
+                let calibrated = !input.uncalibrated.contains(&cam.name);
+                let hover = if calibrated {
+                    format!("use {} in runs (saved in the project)", cam.name)
+                } else {
+                    format!("use {} in runs: it is not calibrated yet, so a run with it cannot start", cam.name)
+                };
+                let text = if calibrated { RichText::new(&cam.name) } else { RichText::new(&cam.name).weak() };
+                changed |= ui.checkbox(&mut cam.in_runs, text).on_hover_text(hover).changed();
+            }
+            if changed {
+                actions.push(RunAction::SetCameras(cameras));
+            }
+        });
         ui.checkbox(&mut form.fast, "Box centres only (fast: no SIFT, no video decoding)");
         ui.checkbox(&mut form.batch, "As a batch of chunks (whole project, stitched)").on_hover_text(
             "plans the project in overlapping chunks, runs them one after another and stitches the tracks \
@@ -125,7 +147,10 @@ pub fn run_panel_ui(ui: &mut egui::Ui, input: &RunPanelInput<'_>, form: &mut Run
     ui.horizontal(|ui| {
         let hint = if input.dirty { "saves the project first, then runs on it" } else { "runs on the saved project" };
         if ui
-            .add_enabled(!running && input.frame_count > 0, egui::Button::new("Start run"))
+            .add_enabled(
+                !running && input.frame_count > 0 && input.cameras.iter().filter(|c| c.in_runs).count() >= 2,
+                egui::Button::new("Start run"),
+            )
             .on_hover_text(hint)
             .clicked()
         {
@@ -136,15 +161,24 @@ pub fn run_panel_ui(ui: &mut egui::Ui, input: &RunPanelInput<'_>, form: &mut Run
             actions.push(RunAction::Cancel);
         }
     });
-    if !input.uncalibrated.is_empty() && !running {
+    let blocking: Vec<&str> = input
+        .cameras
+        .iter()
+        .filter(|c| c.in_runs && input.uncalibrated.contains(&c.name))
+        .map(|c| c.name.as_str())
+        .collect();
+    if !blocking.is_empty() && !running {
         ui.colored_label(
             Color32::from_rgb(255, 170, 60),
             format!(
-                "Not calibrated yet: {}. A run needs every camera's pose: solve them in Calibration mode \
-                 (or Project > Import calibration...).",
-                input.uncalibrated.join(", ")
+                "Not calibrated yet: {}. A run needs the pose of every camera it uses: solve them in Calibration mode \
+                 (or Project > Import calibration...), or untick them above to run without them.",
+                blocking.join(", ")
             ),
         );
+    }
+    if input.cameras.iter().filter(|c| c.in_runs).count() < 2 && !running {
+        ui.colored_label(Color32::from_rgb(255, 170, 60), "Tick at least two cameras: 3D points need two views.");
     }
     match input.status {
         RunStatus::Idle => {}
