@@ -148,3 +148,24 @@ fn convert_between_formats() {
     assert_eq!(code, 0, "{stderr}");
     assert_eq!(CalibrationSet::load(&out).unwrap().cameras.len(), 7);
 }
+
+#[test]
+fn run_cameras_picks_the_cameras_of_one_run_and_names_unknown_ones() {
+    let dir = tempdir();
+    let project = dir.path().join("scene");
+    let cfg =
+        aviary::synth::SynthConfig { seed: 3, birds: 3, duration_secs: 1.0, render_video: false, ..Default::default() };
+    aviary::synth::generate(&project, &cfg, &|_| {}).unwrap();
+    let (code, _, stderr) = run(aviary().arg("run").arg(&project).args(["--fast", "--cameras", "cam1,cam9"]));
+    assert_ne!(code, 0);
+    assert!(stderr.contains("cam9") && stderr.contains("cam1, cam2"), "{stderr}");
+    let out = dir.path().join("r");
+    let (code, stdout, stderr) =
+        run(aviary().arg("run").arg(&project).args(["--fast", "--cameras", "cam2,cam4"]).arg("--out").arg(&out));
+    assert_eq!(code, 0, "{stdout}{stderr}");
+    assert!(stderr.contains("cameras left out of this run: cam1, cam3, cam5"), "{stderr}");
+    let summary: serde_json::Value = serde_json::from_slice(&std::fs::read(out.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(summary["cameras"], serde_json::json!(["cam2", "cam4"]));
+    // One run only: the project file keeps every camera in runs.
+    assert!(aviary::project::Project::open(&project).unwrap().cameras_out_of_runs().is_empty());
+}
