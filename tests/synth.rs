@@ -384,3 +384,54 @@ fn the_engine_recovers_every_camera_pose_from_the_synthetic_calibration_clicks()
     }
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// (frame, bird) → (position, state) from a scene's `gt_3d.csv`.
+fn gt_positions(dir: &Path) -> std::collections::BTreeMap<i64, Vec<(nalgebra::Point3<f64>, String)>> {
+    let mut out: std::collections::BTreeMap<i64, Vec<_>> = Default::default();
+    let mut reader = csv::Reader::from_path(dir.join("gt_3d.csv")).unwrap();
+    for row in reader.records() {
+        let r = row.unwrap();
+        let v = |i: usize| r[i].parse::<f64>().unwrap();
+        out.entry(r[0].parse().unwrap()).or_default().push((nalgebra::Point3::new(v(2), v(3), v(4)), r[5].to_string()));
+    }
+    out
+}
+
+/// The closest a flying bird came to a bird that was not hopping, over every frame, metres.
+fn closest_flight_pass(dir: &Path) -> f64 {
+    let mut closest = f64::INFINITY;
+    for birds in gt_positions(dir).values() {
+        for (i, (p, s)) in birds.iter().enumerate() {
+            for (q, t) in &birds[i + 1..] {
+                let flying = s == "flying" || t == "flying";
+                if flying && s != "hopping" && t != "hopping" {
+                    closest = closest.min((p - q).norm());
+                }
+            }
+        }
+    }
+    closest
+}
+
+/// By default flights ignore the other birds (a bird can fly through a perched one); with
+/// `birds.min_flight_separation_m` every frame keeps flying birds that far from the others.
+#[test]
+fn flights_keep_their_distance_from_other_birds_when_asked() {
+    let dir = crate::common::tempdir();
+    let base = SynthConfig { seed: 5, birds: 20, duration_secs: 30.0, render_video: false, ..Default::default() };
+    generate(&dir.path().join("free"), &base, &|_| {}).unwrap();
+    let free = closest_flight_pass(&dir.path().join("free"));
+    assert!(free < 0.05, "without the option a flight passed {free} m from another bird");
+    let mut apart = base.clone();
+    apart.bird.min_flight_separation_m = 0.10;
+    generate(&dir.path().join("apart"), &apart, &|_| {}).unwrap();
+    let closest = closest_flight_pass(&dir.path().join("apart"));
+    // gt_3d.csv holds millimetres: two rounded points are off by at most √3 mm together.
+    assert!(closest >= 0.10 - 0.0018, "a flight passed {closest} m from another bird");
+    // Still a busy scene: as many birds, and most of them fly in 30 s.
+    let flew: std::collections::BTreeSet<usize> = gt_positions(&dir.path().join("apart"))
+        .values()
+        .flat_map(|b| b.iter().enumerate().filter(|(_, (_, s))| s == "flying").map(|(i, _)| i))
+        .collect();
+    assert!(flew.len() >= 15, "{} birds flew", flew.len());
+}

@@ -32,6 +32,10 @@ pub struct SynthArgs {
     /// Image size WIDTHxHEIGHT (default 1920x1080; smaller sizes scale the lenses).
     #[arg(long, value_name = "WxH")]
     pub size: Option<String>,
+    /// Flights keep at least this distance (metres) from every other bird at every frame
+    /// (default 0: flights ignore the other birds; see `birds.min_flight_separation_m`).
+    #[arg(long, value_name = "M", default_value_t = 0.0)]
+    pub min_flight_separation: f64,
     /// Print the summary as JSON.
     #[arg(long)]
     pub json: bool,
@@ -46,6 +50,10 @@ pub fn run(args: SynthArgs) -> anyhow::Result<()> {
         ..Default::default()
     };
     config.render_video = !args.no_video;
+    if !(args.min_flight_separation.is_finite() && args.min_flight_separation >= 0.0) {
+        anyhow::bail!("--min-flight-separation must be a distance in metres ≥ 0, not {}", args.min_flight_separation);
+    }
+    config.bird.min_flight_separation_m = args.min_flight_separation;
     config.render.png_frames = args.png;
     if let Some(size) = &args.size {
         let parsed =

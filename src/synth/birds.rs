@@ -176,8 +176,7 @@ enum Place {
 impl Bird {
     /// The pose at time `t` seconds (clamped to the simulated span).
     pub fn pose(&self, t: f64, cfg: &SynthConfig) -> BirdPose {
-        let i = self.segments.partition_point(|s| s.t1 < t).min(self.segments.len() - 1);
-        let seg = &self.segments[i];
+        let seg = segment_at(&self.segments, t);
         let tau = if seg.t1 > seg.t0 { ((t - seg.t0) / (seg.t1 - seg.t0)).clamp(0.0, 1.0) } else { 0.0 };
         match &seg.motion {
             Motion::Still { at, yaw, pitch } => {
@@ -369,16 +368,55 @@ pub fn simulate(cfg: &SynthConfig, scene: &Scene) -> Vec<Bird> {
                 (motion, np, pos, cfg.bird.hop_secs)
             }
             None => {
-                let (np, pos) = sim.flight_target(&mut rng, b, &from, &positions);
-                let path = sim.flight_path(&mut rng, &from, &pos);
-                let peak = rng
-                    .range(cfg.bird.flight_speed_mps[0], cfg.bird.flight_speed_mps[1])
-                    .min(2.0 + 2.5 * path.length());
-                let dur = 2.0 * path.length() / peak.max(0.5);
-                (Motion::Fly { path }, np, pos, dur.max(0.1))
+                let separation = cfg.bird.min_flight_separation_m;
+                let plan = |rng: &mut Rng, sim: &mut Sim| {
+                    let (np, pos) = sim.flight_target(rng, b, &from, &positions);
+                    let path = sim.flight_path(rng, &from, &pos);
+                    let peak = rng
+                        .range(cfg.bird.flight_speed_mps[0], cfg.bird.flight_speed_mps[1])
+                        .min(2.0 + 2.5 * path.length());
+                    let dur = (2.0 * path.length() / peak.max(0.5)).max(0.1);
+                    (path, np, pos, dur)
+                };
+                if separation > 0.0 {
+                    let mut clear = None;
+                    for _ in 0..16 {
+                        let (path, np, pos, dur) = plan(&mut rng, &mut sim);
+                        if flight_is_clear(&segments, b, &path, t, dur, separation, cfg.fps) {
+                            clear = Some((Motion::Fly { path }, np, pos, dur));
+                            break;
+                        }
+                        // Give the target back (and the floor spot the bird stands on).
+                        sim.release(b, &np);
+                        if matches!(place, Place::Floor) {
+                            sim.floor[b] = Some(from);
+                        }
+                    }
+                    match clear {
+                        Some(c) => c,
+                        None => {
+                            // Wait on the spot and try again.
+                            let wait = 0.3;
+                            if let Some(last) = segments[b].last_mut() {
+                                last.t1 = t + wait;
+                            }
+                            next_event[b] = t + wait;
+                            continue;
+                        }
+                    }
+                } else {
+                    let (path, np, pos, dur) = plan(&mut rng, &mut sim);
+                    (Motion::Fly { path }, np, pos, dur)
+                }
             }
         };
-        sim.release(b, &place);
+        // A move from the floor to the floor has already replaced the bird's one floor spot;
+        // releasing the old one would drop the new. Kept as it was without the separation
+        // option, so the scenes measured so far stay as they were.
+        let keeps_floor = matches!(place, Place::Floor) && matches!(new_place, Place::Floor);
+        if !(keeps_floor && cfg.bird.min_flight_separation_m > 0.0) {
+            sim.release(b, &place);
+        }
         segments[b].push(Segment { t0: t, t1: t + dur, motion });
         let mean =
             if matches!(new_place, Place::Floor) { 0.25 * cfg.bird.perch_mean_secs } else { cfg.bird.perch_mean_secs };
@@ -393,6 +431,60 @@ pub fn simulate(cfg: &SynthConfig, scene: &Scene) -> Vec<Bird> {
         next_event[b] = t + dur + stay;
     }
     identities.into_iter().zip(segments).map(|(identity, segments)| Bird { identity, segments }).collect()
+}
+
+/// The segment a bird is in at time `t` (the last one after its end).
+fn segment_at(segments: &[Segment], t: f64) -> &Segment {
+    let i = segments.partition_point(|s| s.t1 < t).min(segments.len() - 1);
+    &segments[i]
+}
+
+/// Where a bird is at time `t` (its last position after its planned segments end).
+fn position_at(segments: &[Segment], t: f64) -> Point3<f64> {
+    let seg = segment_at(segments, t);
+    let tau = if seg.t1 > seg.t0 { ((t - seg.t0) / (seg.t1 - seg.t0)).clamp(0.0, 1.0) } else { 0.0 };
+    match &seg.motion {
+        Motion::Still { at, .. } => *at,
+        Motion::Hop { from, to, height } => {
+            let mut p = from + (to - from) * tau;
+            p.z += 4.0 * height * tau * (1.0 - tau);
+            p
+        }
+        Motion::Fly { path } => bezier(&path.ctrl, path.param_at(ease(tau))),
+    }
+}
+
+/// Whether bird `b` flying `path` over `[t0, t0 + dur]`, then sitting at its end, stays at least
+/// `separation` from every other bird at every video frame until the others' plans end.
+fn flight_is_clear(
+    segments: &[Vec<Segment>],
+    b: usize,
+    path: &FlightPath,
+    t0: f64,
+    dur: f64,
+    separation: f64,
+    fps: f64,
+) -> bool {
+    let planned_until =
+        segments.iter().enumerate().filter(|(c, _)| *c != b).filter_map(|(_, s)| s.last()).map(|s| s.t1);
+    let end = planned_until.fold(t0 + dur, f64::max);
+    let own = |t: f64| {
+        if t >= t0 + dur {
+            path.ctrl[3]
+        } else {
+            bezier(&path.ctrl, path.param_at(ease(((t - t0) / dur).clamp(0.0, 1.0))))
+        }
+    };
+    let first = (t0 * fps).ceil() as i64;
+    let last = (end * fps).floor() as i64;
+    (first..=last).all(|k| {
+        let t = k as f64 / fps;
+        let p = own(t);
+        segments.iter().enumerate().all(|(c, s)| {
+            // After another bird's plan ends it will plan its next move later, around this one.
+            c == b || s.last().is_none_or(|l| l.t1 < t) || (position_at(s, t) - p).norm() >= separation
+        })
+    })
 }
 
 fn still(at: Point3<f64>, place: &Place, scene: &Scene, rng: &mut Rng) -> Motion {

@@ -176,6 +176,16 @@ pub struct BirdConfig {
     pub flap_hz: f64,
     /// Minimum distance between perched birds, metres. Default 0.11.
     pub perch_spacing_m: f64,
+    /// Flights keep at least this distance from every other bird at every frame of the video
+    /// (from the other birds' flights, hops and perches already planned), metres; a flight
+    /// that cannot be planned clear (16 tries of target and path) waits 0.3 s and tries again.
+    /// Default 0 = off: flights ignore the other birds, so a bird can fly through a perched one
+    /// (on a 300 s, 20-bird scene their centres came within 5 cm 8.8 times a minute). Keep it at
+    /// or under `perch_spacing_m` (a bird lands next to a perched one at that spacing). When on,
+    /// a bird hopping from one floor spot to another also keeps the new spot reserved (off, the
+    /// hop gives it up and another bird can land on it — kept so that earlier scenes stay as they
+    /// were).
+    pub min_flight_separation_m: f64,
 }
 
 impl Default for BirdConfig {
@@ -190,6 +200,7 @@ impl Default for BirdConfig {
             floor_probability: 0.25,
             flap_hz: 15.0,
             perch_spacing_m: 0.11,
+            min_flight_separation_m: 0.0,
         }
     }
 }
