@@ -169,3 +169,38 @@ fn run_cameras_picks_the_cameras_of_one_run_and_names_unknown_ones() {
     // One run only: the project file keeps every camera in runs.
     assert!(aviary::project::Project::open(&project).unwrap().cameras_out_of_runs().is_empty());
 }
+
+/// Refining encl4's two calibrated views (the others are not calibrated and are left out, by
+/// name): the four floor joints both views see come out within 8 cm of the frame's nominal
+/// post positions, and the adjustment does not make the fit worse.
+#[test]
+fn refine_adjusts_the_calibrated_cameras_of_encl4_and_names_the_others() {
+    let dir = tempdir();
+    let src = repo().join("projects/encl4");
+    for f in ["project.toml", "calibration.json", "calibration_points.csv", "calibration_clicks.csv", "landmarks.csv"] {
+        std::fs::copy(src.join(f), dir.path().join(f)).unwrap();
+    }
+    let (code, stdout, stderr) = run(aviary().args(["calibrate", "refine"]).arg(dir.path()).arg("--json"));
+    assert_eq!(code, 0, "{stdout}{stderr}");
+    assert!(stderr.contains("left out of the adjustment: GoPro1, GoPro2, GoPro4"), "{stderr}");
+    let report: serde_json::Value = serde_json::from_str(&stdout).unwrap();
+    let (before, after) = (report["rms_before_px"].as_f64().unwrap(), report["rms_after_px"].as_f64().unwrap());
+    assert!(after <= before && after < 13.0, "RMS {before} → {after} px");
+    let (w, l, _) = aviary::project::points::ENCLOSURE_DIMENSIONS_M;
+    let nominal = [
+        ("left-bottom2", [0.0, l / 3.0, 0.0]),
+        ("left-bottom3", [0.0, 2.0 * l / 3.0, 0.0]),
+        ("right-bottom2", [w, l / 3.0, 0.0]),
+        ("right-bottom3", [w, 2.0 * l / 3.0, 0.0]),
+    ];
+    let points = report["estimated_points"].as_object().unwrap();
+    assert_eq!(points.len(), 4, "{points:?}");
+    for (name, truth) in nominal {
+        let p: Vec<f64> = points[name].as_array().unwrap().iter().map(|v| v.as_f64().unwrap()).collect();
+        let d = ((p[0] - truth[0]).powi(2) + (p[1] - truth[1]).powi(2) + (p[2] - truth[2]).powi(2)).sqrt();
+        assert!(d < 0.08, "{name} at {p:?}, {d:.3} m from its nominal place");
+    }
+    // The refined cameras were written; the uncalibrated ones are still absent.
+    let set = aviary::calib::CalibrationSet::load(&dir.path().join("calibration.json")).unwrap();
+    assert_eq!(set.cameras.iter().map(|c| c.name.as_str()).collect::<Vec<_>>(), ["GoPro3", "GoPro5"]);
+}
