@@ -100,17 +100,7 @@ fn pnp_on_a_real_view_matches_opencv_solvepnp() {
 
 fn corner_clicks(cam: &aviary::geometry::Camera, noise_px: f64, rng: &mut Rng) -> Vec<PointCorrespondence> {
     let (w, l, h) = aviary::project::points::ENCLOSURE_DIMENSIONS_M;
-    enclosure_corners(w, l, h)
-        .iter()
-        .filter_map(|wp| {
-            let q = cam.project(&wp.position())?;
-            cam.contains(&q).then(|| PointCorrespondence {
-                name: wp.name.clone(),
-                point_in_world: wp.position(),
-                pixel: Point2::new(q.x + noise_px * rng.normal(), q.y + noise_px * rng.normal()),
-            })
-        })
-        .collect()
+    clicks_of(cam, &enclosure_corners(w, l, h), noise_px, rng)
 }
 
 #[test]

@@ -153,9 +153,7 @@ fn convert_between_formats() {
 fn run_cameras_picks_the_cameras_of_one_run_and_names_unknown_ones() {
     let dir = tempdir();
     let project = dir.path().join("scene");
-    let cfg =
-        aviary::synth::SynthConfig { seed: 3, birds: 3, duration_secs: 1.0, render_video: false, ..Default::default() };
-    aviary::synth::generate(&project, &cfg, &|_| {}).unwrap();
+    crate::common::detections_scene(&project, 3, 3, 1.0);
     let (code, _, stderr) = run(aviary().arg("run").arg(&project).args(["--fast", "--cameras", "cam1,cam9"]));
     assert_ne!(code, 0);
     assert!(stderr.contains("cam9") && stderr.contains("cam1, cam2"), "{stderr}");

@@ -33,6 +33,13 @@ pub fn generate_quick(dir: &std::path::Path, mut config: aviary::synth::SynthCon
     aviary::synth::generate(dir, &config, &|_| {}).expect("generate");
 }
 
+/// A synthetic aviary without video (calibration, truth, simulated detections) at `dir`.
+pub fn detections_scene(dir: &std::path::Path, seed: u64, birds: usize, secs: f64) {
+    let config =
+        aviary::synth::SynthConfig { seed, birds, duration_secs: secs, render_video: false, ..Default::default() };
+    aviary::synth::generate(dir, &config, &|_| {}).expect("generate");
+}
+
 /// A camera looking at `target` from `eye` (z up in the world), GoPro-like intrinsics.
 pub fn look_at(name: &str, eye: Point3<f64>, target: Point3<f64>, model: LensModel) -> Camera {
     let forward = (target - eye).normalize();

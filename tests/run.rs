@@ -45,9 +45,7 @@ fn a_run_writes_every_output_and_measures_itself_against_truth() {
 fn a_run_without_calibration_names_the_cameras() {
     let dir = tempdir();
     let project = dir.path().join("scene");
-    let cfg =
-        aviary::synth::SynthConfig { seed: 2, birds: 3, duration_secs: 1.0, render_video: false, ..Default::default() };
-    aviary::synth::generate(&project, &cfg, &|_| {}).unwrap();
+    crate::common::detections_scene(&project, 2, 3, 1.0);
     std::fs::remove_file(project.join("calibration.json")).unwrap();
     let err = aviary::cli::run_cmd::run_project(&project, None, None, true).unwrap_err().to_string();
     assert!(err.contains("cameras without calibration") && err.contains("cam1") && err.contains("cam5"), "{err}");
@@ -59,9 +57,7 @@ fn a_run_without_calibration_names_the_cameras() {
 fn a_camera_left_out_of_runs_is_not_needed_and_the_run_says_so() {
     let dir = tempdir();
     let project = dir.path().join("scene");
-    let cfg =
-        aviary::synth::SynthConfig { seed: 2, birds: 5, duration_secs: 3.0, render_video: false, ..Default::default() };
-    aviary::synth::generate(&project, &cfg, &|_| {}).unwrap();
+    crate::common::detections_scene(&project, 2, 5, 3.0);
     // cam5 loses its calibration and its boxes.
     let calib_path = project.join("calibration.json");
     let mut set = aviary::calib::CalibrationSet::load(&calib_path).unwrap();

@@ -107,6 +107,21 @@ fn residuals(camera: &Camera, points: &[PointCorrespondence]) -> (Vec<PointResid
     (out, rms)
 }
 
+/// Pushes projected − clicked (x, y) of every point, pixels, with the full lens model (NaN for a
+/// point behind the camera).
+fn push_pixel_residuals(c: &Camera, points: &[PointCorrespondence], out: &mut Vec<f64>) {
+    for p in points {
+        let pc = c.point_in_camera(&p.point_in_world);
+        let q = if pc.z > 1e-9 {
+            c.pixel_from_normalized(&Vector2::new(pc.x / pc.z, pc.y / pc.z))
+        } else {
+            Point2::new(f64::NAN, f64::NAN)
+        };
+        out.push(q.x - p.pixel.x);
+        out.push(q.y - p.pixel.y);
+    }
+}
+
 /// Solves the pose of `camera` (its K and distortion are used, its pose ignored).
 pub fn solve_pose(camera: &Camera, points: &[PointCorrespondence]) -> Result<PoseSolution> {
     check_geometry(points)?;
@@ -151,16 +166,7 @@ pub fn solve_pose(camera: &Camera, points: &[PointCorrespondence]) -> Result<Pos
             let mut c = base.clone();
             c.rvec = Vector3::new(x[0], x[1], x[2]);
             c.tvec = Vector3::new(x[3], x[4], x[5]);
-            for p in points {
-                let pc = c.point_in_camera(&p.point_in_world);
-                let q = if pc.z > 1e-9 {
-                    c.pixel_from_normalized(&Vector2::new(pc.x / pc.z, pc.y / pc.z))
-                } else {
-                    Point2::new(f64::NAN, f64::NAN)
-                };
-                out.push(q.x - p.pixel.x);
-                out.push(q.y - p.pixel.y);
-            }
+            push_pixel_residuals(&c, points, out);
         },
         200,
     );
@@ -254,16 +260,7 @@ pub fn estimate_focal_and_pose(
         let mut c = camera_with(x[0].exp());
         c.rvec = Vector3::new(x[1], x[2], x[3]);
         c.tvec = Vector3::new(x[4], x[5], x[6]);
-        for p in points {
-            let pc = c.point_in_camera(&p.point_in_world);
-            let q = if pc.z > 1e-9 {
-                c.pixel_from_normalized(&Vector2::new(pc.x / pc.z, pc.y / pc.z))
-            } else {
-                Point2::new(f64::NAN, f64::NAN)
-            };
-            out.push(q.x - p.pixel.x);
-            out.push(q.y - p.pixel.y);
-        }
+        push_pixel_residuals(&c, points, out);
     };
     let start: Vec<f64> = std::iter::once(f0.ln()).chain(start_pose.rvec).chain(start_pose.tvec).collect();
     let sol = lsq::minimize(&start, residual, 500);
