@@ -1643,6 +1643,10 @@ fn encl4_focal_from_clicks_and_cameras_left_out_of_runs() {
         // Its pose now follows its clicks (the live PnP with the estimated focal length).
         assert_abs_diff_eq!(solution_rms(h.state(), camera), rms, epsilon = 0.01);
     }
+    // The panel shows each estimate beside its view.
+    h.step();
+    h.get_by_label("1293 px");
+    h.get_by_label("1268 px");
     h.key_press_modifiers(Modifiers::COMMAND, egui::Key::Z);
     h.step();
     assert!(h.state().document().unwrap().calibration.camera("GoPro5").is_none(), "undo takes the estimate back");

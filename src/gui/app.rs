@@ -1623,6 +1623,7 @@ impl AviaryApp {
             .map(|c| ViewRow {
                 camera: c,
                 has_intrinsics: s.doc.calibration.camera(c).is_some(),
+                focal_px: s.doc.calibration.camera(c).map(|cam| cam.k[(0, 0)]),
                 clicks: s.correspondences(c).len(),
                 status: s.solves.get(c),
             })

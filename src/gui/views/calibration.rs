@@ -27,6 +27,8 @@ pub struct SolveStatus {
 pub struct ViewRow<'a> {
     pub camera: &'a str,
     pub has_intrinsics: bool,
+    /// The camera's focal length (fx), pixels, when it has intrinsics.
+    pub focal_px: Option<f64>,
     pub clicks: usize,
     pub status: Option<&'a SolveStatus>,
 }
@@ -323,6 +325,7 @@ fn views_ui(
     egui::Grid::new("view-solve").striped(true).show(ui, |ui| {
         ui.label("camera");
         ui.label("clicks");
+        ui.label("focal");
         ui.label("RMS");
         ui.label("");
         ui.label("");
@@ -330,6 +333,10 @@ fn views_ui(
         for row in &input.views {
             ui.label(row.camera);
             ui.label(row.clicks.to_string());
+            match row.focal_px {
+                Some(f) => ui.label(format!("{f:.0} px")).on_hover_text(format!("{}'s focal length fx", row.camera)),
+                None => ui.label("-"),
+            };
             match row.status.and_then(|s| s.result.as_ref()) {
                 Some(Ok(sol)) => {
                     let color =
