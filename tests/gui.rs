@@ -1676,8 +1676,9 @@ fn encl4_focal_from_clicks_and_cameras_left_out_of_runs() {
     h.key_press_modifiers(Modifiers::COMMAND | Modifiers::SHIFT, egui::Key::Z);
     h.step();
     assert_eq!(in_runs(&h), [false, false, true, false, true]);
-    // The two calibrated views are in; GoPro5 has no detector boxes in this project, so the run
-    // stops at once and says so in the panel.
+    // The two calibrated views are in; GoPro5 has no detector boxes in this project: the panel
+    // says so before a run, and a run stops at once and says so too.
+    h.get_by_label_contains("No detector boxes yet: GoPro5.");
     press(&mut h, "Start run");
     wait_until(&mut h, "the run's end", |a| {
         a.session.as_ref().is_some_and(|s| matches!(s.run_status, aviary::gui::runs::RunStatus::Failed(_)))

@@ -873,6 +873,11 @@ impl AviaryApp {
             current_frame: s.frame,
             dirty: s.is_dirty(),
             cameras: &s.doc.project.spec.cameras,
+            without_boxes: s
+                .camera_names()
+                .into_iter()
+                .filter(|c| s.detections.get(c).is_none_or(|d| d.frames.values().all(Vec::is_empty)))
+                .collect(),
             uncalibrated: s
                 .camera_names()
                 .into_iter()

@@ -50,6 +50,8 @@ pub struct RunPanelInput<'a> {
     pub cameras: &'a [crate::project::CameraSpec],
     /// Cameras without a solved pose (a run needs every camera it uses calibrated).
     pub uncalibrated: Vec<String>,
+    /// Cameras without any detector boxes loaded (a run needs boxes from every camera it uses).
+    pub without_boxes: Vec<String>,
 }
 
 #[derive(Debug, Clone, PartialEq)]
@@ -174,6 +176,22 @@ pub fn run_panel_ui(ui: &mut egui::Ui, input: &RunPanelInput<'_>, form: &mut Run
                 "Not calibrated yet: {}. A run needs the pose of every camera it uses: solve them in Calibration mode \
                  (or Project > Import calibration...), or untick them above to run without them.",
                 blocking.join(", ")
+            ),
+        );
+    }
+    let boxless: Vec<&str> = input
+        .cameras
+        .iter()
+        .filter(|c| c.in_runs && input.without_boxes.contains(&c.name))
+        .map(|c| c.name.as_str())
+        .collect();
+    if !boxless.is_empty() && !running {
+        ui.colored_label(
+            Color32::from_rgb(255, 170, 60),
+            format!(
+                "No detector boxes yet: {}. A run needs boxes from every camera it uses: run a detector \
+                 (aviary detect), import a CSV, draw them in Annotate mode, or untick them above.",
+                boxless.join(", ")
             ),
         );
     }
