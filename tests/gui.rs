@@ -1689,6 +1689,25 @@ fn encl4_focal_from_clicks_and_cameras_left_out_of_runs() {
     assert!(e.contains("GoPro5") && e.contains("no detections"), "{e}");
     h.step();
     assert!(h.query_all_by_label_contains("no detections").count() >= 1, "the error is on screen");
+    // The Project panel shows the same flags, one "in runs" box per camera, and edits them too.
+    h.state_mut().state.mode = Mode::Project;
+    h.step();
+    h.step();
+    let boxes: Vec<bool> = h
+        .query_all_by(|n| n.label().as_deref() == Some("in runs") && n.role() == egui::accesskit::Role::CheckBox)
+        .map(|n| n.accesskit_node().toggled() == Some(egui::accesskit::Toggled::True))
+        .collect();
+    assert_eq!(boxes, [false, false, true, false, true]);
+    h.query_all_by(|n| n.label().as_deref() == Some("in runs") && n.role() == egui::accesskit::Role::CheckBox)
+        .nth(3)
+        .unwrap()
+        .click();
+    h.step();
+    h.step();
+    assert_eq!(in_runs(&h), [false, false, true, true, true]);
+    h.key_press_modifiers(Modifiers::COMMAND, egui::Key::Z);
+    h.step();
+    assert_eq!(in_runs(&h), [false, false, true, false, true]);
     // Saved: project.toml keeps the three cameras out of runs.
     h.state_mut().save();
     wait_idle(&mut h);

@@ -38,7 +38,7 @@ pub fn project_panel_ui(ui: &mut Ui, input: &ProjectPanelInput<'_>) -> Vec<Proje
         ui.label("offset");
         ui.label("frames");
         ui.label("boxes");
-        ui.label("in runs");
+        ui.label("");
         ui.label("");
         ui.end_row();
         for (i, cam) in cameras.iter_mut().enumerate() {
@@ -68,7 +68,7 @@ pub fn project_panel_ui(ui: &mut Ui, input: &ProjectPanelInput<'_>) -> Vec<Proje
             }
             ui.label(input.detections.get(i).copied().unwrap_or(0).to_string());
             changed |= ui
-                .checkbox(&mut cam.in_runs, "")
+                .checkbox(&mut cam.in_runs, "in runs")
                 .on_hover_text(format!(
                     "use {} in runs (untick a camera that is not calibrated or has no detections yet)",
                     cam.name
