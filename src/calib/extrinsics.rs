@@ -287,32 +287,15 @@ pub fn estimate_focal_and_pose(
 /// σ²·(JᵀJ)⁻¹ with σ² the residual variance; infinite when JᵀJ is singular or nothing is left
 /// over to estimate σ.
 fn focal_std(params: &[f64], residual: &dyn Fn(&[f64], &mut Vec<f64>), n_points: usize) -> f64 {
-    let n = params.len();
-    let dof = (2 * n_points) as f64 - n as f64;
-    let eval = |x: &[f64]| {
-        let mut r = Vec::new();
-        residual(x, &mut r);
-        r
-    };
-    let r0 = eval(params);
-    let m = r0.len();
-    if dof <= 0.0 || r0.iter().any(|v| !v.is_finite()) {
+    let mut r0 = Vec::new();
+    residual(params, &mut r0);
+    let dof = r0.len() as f64 - params.len() as f64;
+    if dof <= 0.0 || r0.len() != 2 * n_points || r0.iter().any(|v| !v.is_finite()) {
         return f64::INFINITY;
     }
-    let mut jac = DMatrix::zeros(m, n);
-    let mut x = params.to_vec();
-    for j in 0..n {
-        let step = 1e-6 * (1.0 + x[j].abs());
-        let orig = x[j];
-        x[j] = orig + step;
-        let plus = eval(&x);
-        x[j] = orig - step;
-        let minus = eval(&x);
-        x[j] = orig;
-        for i in 0..m {
-            jac[(i, j)] = (plus[i] - minus[i]) / (2.0 * step);
-        }
-    }
+    let Some(jac) = lsq::numeric_jacobian(residual, params, &vec![1e-6; params.len()], r0.len()) else {
+        return f64::INFINITY;
+    };
     let sigma2 = r0.iter().map(|v| v * v).sum::<f64>() / dof;
     match (jac.transpose() * &jac).try_inverse() {
         Some(cov) if cov[(0, 0)].is_finite() && cov[(0, 0)] >= 0.0 => (sigma2 * cov[(0, 0)]).sqrt(),

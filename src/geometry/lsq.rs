@@ -52,29 +52,41 @@ impl<F: Fn(&[f64], &mut Vec<f64>)> LeastSquaresProblem<f64, Dyn, Dyn> for Proble
     }
 
     fn jacobian(&self) -> Option<DMatrix<f64>> {
-        let n = self.params.len();
-        let mut jac = DMatrix::zeros(self.n_residuals, n);
-        let mut p = self.params.as_slice().to_vec();
-        for j in 0..n {
-            let h = self.steps[j] * (1.0 + p[j].abs());
-            let orig = p[j];
-            p[j] = orig + h;
-            let plus = self.eval(&p);
-            p[j] = orig - h;
-            let minus = self.eval(&p);
-            p[j] = orig;
-            if plus.len() != self.n_residuals || minus.len() != self.n_residuals {
-                return None;
-            }
-            for i in 0..self.n_residuals {
-                jac[(i, j)] = (plus[i] - minus[i]) / (2.0 * h);
-            }
-        }
-        if jac.iter().any(|v| !v.is_finite()) {
+        numeric_jacobian(self.residual_fn, self.params.as_slice(), &self.steps, self.n_residuals)
+    }
+}
+
+/// The Jacobian of `residual_fn` at `params` by central differences (step `steps[j]·(1 + |xⱼ|)`
+/// for parameter j); `None` when a call gives other than `n_residuals` values or any entry is
+/// not finite.
+pub fn numeric_jacobian<F>(residual_fn: &F, params: &[f64], steps: &[f64], n_residuals: usize) -> Option<DMatrix<f64>>
+where
+    F: Fn(&[f64], &mut Vec<f64>) + ?Sized,
+{
+    let eval = |x: &[f64]| {
+        let mut r = Vec::with_capacity(n_residuals);
+        residual_fn(x, &mut r);
+        r
+    };
+    let n = params.len();
+    let mut jac = DMatrix::zeros(n_residuals, n);
+    let mut p = params.to_vec();
+    for j in 0..n {
+        let h = steps[j] * (1.0 + p[j].abs());
+        let orig = p[j];
+        p[j] = orig + h;
+        let plus = eval(&p);
+        p[j] = orig - h;
+        let minus = eval(&p);
+        p[j] = orig;
+        if plus.len() != n_residuals || minus.len() != n_residuals {
             return None;
         }
-        Some(jac)
+        for i in 0..n_residuals {
+            jac[(i, j)] = (plus[i] - minus[i]) / (2.0 * h);
+        }
     }
+    jac.iter().all(|v| v.is_finite()).then_some(jac)
 }
 
 /// Minimises the sum of squares of `residual_fn(params)` from `initial`. `residual_fn` must push

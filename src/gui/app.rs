@@ -425,14 +425,18 @@ impl AviaryApp {
                     s.pose_solved(&camera, key, result, now);
                 }
             }
-            Event::FocalEstimated { camera, result } => match result {
-                _ if self.session.as_mut().is_none_or(|s| !s.focal_pending.remove(&camera)) => {}
-                Ok(b) => {
-                    let (cam, estimate) = *b;
-                    let Some(s) = &mut self.session else { return };
-                    let edit = s.doc.set_calibration(cam);
-                    self.apply(edit);
-                    self.say(format!(
+            Event::FocalEstimated { camera, result } => {
+                // An answer for a project closed meanwhile (or asked for twice) is dropped.
+                let Some(s) = &mut self.session else { return };
+                if !s.focal_pending.remove(&camera) {
+                    return;
+                }
+                match result {
+                    Ok(b) => {
+                        let (cam, estimate) = *b;
+                        let edit = s.doc.set_calibration(cam);
+                        self.apply(edit);
+                        self.say(format!(
                         "{camera}: focal {:.0} ± {:.0} px ({:.1} deg horizontal field of view), RMS {:.2} px over {} points; its pose now follows its clicks",
                         estimate.focal_px,
                         estimate.focal_std_px,
@@ -440,13 +444,14 @@ impl AviaryApp {
                         estimate.pose.rms_px,
                         estimate.pose.residuals.len()
                     ));
-                    if let Some(s) = &mut self.session {
-                        s.start_live_solve(&camera);
-                        s.sync_solves(&self.worker);
+                        if let Some(s) = &mut self.session {
+                            s.start_live_solve(&camera);
+                            s.sync_solves(&self.worker);
+                        }
                     }
+                    Err(e) => self.say(format!("{camera}: the focal length could not be estimated: {e}")),
                 }
-                Err(e) => self.say(format!("{camera}: the focal length could not be estimated: {e}")),
-            },
+            }
             Event::IntrinsicsProgress { done, total } => {
                 if let Some(s) = &mut self.session {
                     s.intrinsics = IntrinsicsStatus::Running { done, total };

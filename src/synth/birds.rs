@@ -177,26 +177,22 @@ impl Bird {
     /// The pose at time `t` seconds (clamped to the simulated span).
     pub fn pose(&self, t: f64, cfg: &SynthConfig) -> BirdPose {
         let seg = segment_at(&self.segments, t);
-        let tau = if seg.t1 > seg.t0 { ((t - seg.t0) / (seg.t1 - seg.t0)).clamp(0.0, 1.0) } else { 0.0 };
+        let position = segment_position(seg, t);
         match &seg.motion {
-            Motion::Still { at, yaw, pitch } => {
-                BirdPose { position: *at, yaw: *yaw, pitch: *pitch, activity: Activity::Perched, wing_angle: None }
+            Motion::Still { yaw, pitch, .. } => {
+                BirdPose { position, yaw: *yaw, pitch: *pitch, activity: Activity::Perched, wing_angle: None }
             }
-            Motion::Hop { from, to, height } => {
-                let mut p = from + (to - from) * tau;
-                p.z += 4.0 * height * tau * (1.0 - tau);
+            Motion::Hop { from, to, .. } => {
                 let d = to - from;
-                BirdPose { position: p, yaw: d.y.atan2(d.x), pitch: 0.2, activity: Activity::Hopping, wing_angle: None }
+                BirdPose { position, yaw: d.y.atan2(d.x), pitch: 0.2, activity: Activity::Hopping, wing_angle: None }
             }
             Motion::Fly { path } => {
-                let u = path.param_at(ease(tau));
-                let p = bezier(&path.ctrl, u);
-                let v = bezier_tangent(&path.ctrl, u);
+                let v = bezier_tangent(&path.ctrl, path.param_at(ease(segment_tau(seg, t))));
                 let horizontal = (v.x * v.x + v.y * v.y).sqrt();
                 let pitch = (0.5 * v.z.atan2(horizontal)).clamp(-0.5, 0.5);
                 let beat = TAU * cfg.bird.flap_hz * t + self.identity.flap_phase;
                 BirdPose {
-                    position: p,
+                    position,
                     yaw: v.y.atan2(v.x),
                     pitch,
                     activity: Activity::Flying,
@@ -439,10 +435,18 @@ fn segment_at(segments: &[Segment], t: f64) -> &Segment {
     &segments[i]
 }
 
-/// Where a bird is at time `t` (its last position after its planned segments end).
-fn position_at(segments: &[Segment], t: f64) -> Point3<f64> {
-    let seg = segment_at(segments, t);
-    let tau = if seg.t1 > seg.t0 { ((t - seg.t0) / (seg.t1 - seg.t0)).clamp(0.0, 1.0) } else { 0.0 };
+/// How far through its segment a bird is at time `t`, 0–1.
+fn segment_tau(seg: &Segment, t: f64) -> f64 {
+    if seg.t1 > seg.t0 {
+        ((t - seg.t0) / (seg.t1 - seg.t0)).clamp(0.0, 1.0)
+    } else {
+        0.0
+    }
+}
+
+/// Where a bird on segment `seg` is at time `t`.
+fn segment_position(seg: &Segment, t: f64) -> Point3<f64> {
+    let tau = segment_tau(seg, t);
     match &seg.motion {
         Motion::Still { at, .. } => *at,
         Motion::Hop { from, to, height } => {
@@ -468,13 +472,9 @@ fn flight_is_clear(
     let planned_until =
         segments.iter().enumerate().filter(|(c, _)| *c != b).filter_map(|(_, s)| s.last()).map(|s| s.t1);
     let end = planned_until.fold(t0 + dur, f64::max);
-    let own = |t: f64| {
-        if t >= t0 + dur {
-            path.ctrl[3]
-        } else {
-            bezier(&path.ctrl, path.param_at(ease(((t - t0) / dur).clamp(0.0, 1.0))))
-        }
-    };
+    let flight = Segment { t0, t1: t0 + dur, motion: Motion::Fly { path: path.clone() } };
+    // After landing the bird sits at the path's end (`segment_position` clamps to it).
+    let own = |t: f64| segment_position(&flight, t);
     let first = (t0 * fps).ceil() as i64;
     let last = (end * fps).floor() as i64;
     (first..=last).all(|k| {
@@ -482,7 +482,9 @@ fn flight_is_clear(
         let p = own(t);
         segments.iter().enumerate().all(|(c, s)| {
             // After another bird's plan ends it will plan its next move later, around this one.
-            c == b || s.last().is_none_or(|l| l.t1 < t) || (position_at(s, t) - p).norm() >= separation
+            c == b
+                || s.last().is_none_or(|l| l.t1 < t)
+                || (segment_position(segment_at(s, t), t) - p).norm() >= separation
         })
     })
 }

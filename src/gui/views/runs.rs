@@ -74,6 +74,9 @@ pub fn format_secs(secs: f64) -> String {
     }
 }
 
+/// The colour of the Run panel's warnings (what keeps a run from starting).
+const WARNING: Color32 = Color32::from_rgb(255, 170, 60);
+
 pub fn run_panel_ui(ui: &mut egui::Ui, input: &RunPanelInput<'_>, form: &mut RunForm) -> Vec<RunAction> {
     let mut actions = Vec::new();
     if form.initialised_for != Some(input.frame_count) && input.frame_count > 0 {
@@ -146,13 +149,11 @@ pub fn run_panel_ui(ui: &mut egui::Ui, input: &RunPanelInput<'_>, form: &mut Run
             });
         }
     });
+    let in_run_count = input.cameras.iter().filter(|c| c.in_runs).count();
     ui.horizontal(|ui| {
         let hint = if input.dirty { "saves the project first, then runs on it" } else { "runs on the saved project" };
         if ui
-            .add_enabled(
-                !running && input.frame_count > 0 && input.cameras.iter().filter(|c| c.in_runs).count() >= 2,
-                egui::Button::new("Start run"),
-            )
+            .add_enabled(!running && input.frame_count > 0 && in_run_count >= 2, egui::Button::new("Start run"))
             .on_hover_text(hint)
             .clicked()
         {
@@ -163,40 +164,31 @@ pub fn run_panel_ui(ui: &mut egui::Ui, input: &RunPanelInput<'_>, form: &mut Run
             actions.push(RunAction::Cancel);
         }
     });
-    let blocking: Vec<&str> = input
-        .cameras
-        .iter()
-        .filter(|c| c.in_runs && input.uncalibrated.contains(&c.name))
-        .map(|c| c.name.as_str())
-        .collect();
-    if !blocking.is_empty() && !running {
-        ui.colored_label(
-            Color32::from_rgb(255, 170, 60),
-            format!(
+    if !running {
+        // The cameras of the run that are also in `names`.
+        let in_run = |names: &[String]| -> Vec<&str> {
+            input.cameras.iter().filter(|c| c.in_runs && names.contains(&c.name)).map(|c| c.name.as_str()).collect()
+        };
+        let warnings = [
+            (
+                in_run(&input.uncalibrated),
                 "Not calibrated yet: {}. A run needs the pose of every camera it uses: solve them in Calibration mode \
                  (or Project > Import calibration...), or untick them above to run without them.",
-                blocking.join(", ")
             ),
-        );
-    }
-    let boxless: Vec<&str> = input
-        .cameras
-        .iter()
-        .filter(|c| c.in_runs && input.without_boxes.contains(&c.name))
-        .map(|c| c.name.as_str())
-        .collect();
-    if !boxless.is_empty() && !running {
-        ui.colored_label(
-            Color32::from_rgb(255, 170, 60),
-            format!(
+            (
+                in_run(&input.without_boxes),
                 "No detector boxes yet: {}. A run needs boxes from every camera it uses: run a detector \
                  (aviary detect), import a CSV, draw them in Annotate mode, or untick them above.",
-                boxless.join(", ")
             ),
-        );
-    }
-    if input.cameras.iter().filter(|c| c.in_runs).count() < 2 && !running {
-        ui.colored_label(Color32::from_rgb(255, 170, 60), "Tick at least two cameras: 3D points need two views.");
+        ];
+        for (cameras, text) in warnings {
+            if !cameras.is_empty() {
+                ui.colored_label(WARNING, text.replacen("{}", &cameras.join(", "), 1));
+            }
+        }
+        if in_run_count < 2 {
+            ui.colored_label(WARNING, "Tick at least two cameras: 3D points need two views.");
+        }
     }
     match input.status {
         RunStatus::Idle => {}
@@ -210,9 +202,7 @@ pub fn run_panel_ui(ui: &mut egui::Ui, input: &RunPanelInput<'_>, form: &mut Run
             ui.label(format!("Finished: {}", dir.file_name().map(|n| n.to_string_lossy()).unwrap_or_default()));
         }
         RunStatus::Cancelled => {
-            ui.label(
-                RichText::new("The run was cancelled; nothing was written.").color(Color32::from_rgb(255, 170, 60)),
-            );
+            ui.label(RichText::new("The run was cancelled; nothing was written.").color(WARNING));
         }
         RunStatus::Failed(e) => {
             ui.colored_label(Color32::LIGHT_RED, format!("The run failed: {e}"));
