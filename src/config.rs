@@ -428,6 +428,12 @@ pub struct TrackingConfig {
     /// swapping (at the best cut frame) by over this, in negative log likelihood ×2 summed over
     /// both tracks. Default 20.
     pub encounter_swap_margin: f64,
+    /// Offline smoothing of the finished trajectories (`track::smoothing`): each track's
+    /// observations run through the tracker's motion model forwards and backwards in time and the
+    /// two estimates are fused at every frame, so a written position uses the observations after
+    /// it as well as before (a perched bird's boxes are averaged over its whole stay). Changes
+    /// only the positions and velocities written. Default on.
+    pub smooth_trajectories: bool,
     /// ID-switch candidates: two tracks closer than this form an encounter, metres. Default 0.12.
     pub switch_close_distance_m: f64,
     /// ID-switch candidates: a track moving faster than this between two rows jumped, m/s.
@@ -473,6 +479,7 @@ impl Default for TrackingConfig {
             encounter_jerk_psd_m2_per_s5: 0.0,
             encounter_merge_gap_frames: 3,
             encounter_swap_margin: 20.0,
+            smooth_trajectories: true,
             switch_close_distance_m: 0.12,
             max_plausible_speed_m_per_s: 12.0,
         }

@@ -2,7 +2,7 @@
 
 use crate::common::{enclosure_rig, Rng};
 use aviary::config::TriangulationConfig;
-use aviary::geometry::{triangulate, Camera, LensModel, ViewObservation};
+use aviary::geometry::{triangulate, triangulate_consensus, Camera, LensModel, ViewObservation};
 use nalgebra::{Point2, Point3};
 use opencv::core::{Mat, Point2d, Point3d, Vector};
 use opencv::prelude::*;
@@ -164,6 +164,91 @@ fn triangulation_drops_a_view_that_disagrees() {
     let t = triangulate(&views, &TriangulationConfig::default()).unwrap();
     assert_eq!(t.rejected_views, vec![bad_cam]);
     assert!((Point3::from(t.point_in_world) - p).norm() < 1e-6);
+}
+
+/// Views of bird A where `split[k]` is 0, of bird B where it is 1 (camera k of the rig).
+fn mixed_views<'a>(cams: &'a [Camera], a: &Point3<f64>, b: &Point3<f64>, split: &[u8; 5]) -> Vec<ViewObservation<'a>> {
+    let (obs_a, obs_b) = (observe(cams, a), observe(cams, b));
+    assert!(obs_a.len() == 5 && obs_b.len() == 5, "every camera of the rig sees both birds");
+    (0..5)
+        .map(|k| {
+            let (i, q) = if split[k] == 0 { obs_a[k] } else { obs_b[k] };
+            ViewObservation { camera: &cams[i], camera_index: i, pixel: q }
+        })
+        .collect()
+}
+
+#[test]
+fn consensus_triangulation_keeps_one_bird_where_two_are_mixed() {
+    let cams = enclosure_rig(LensModel::Standard);
+    let cfg = TriangulationConfig::default();
+    let a = Point3::new(1.0, 2.0, 1.2);
+    let near = |t: &aviary::geometry::Triangulated, b: &Point3<f64>| {
+        let p = Point3::from(t.point_in_world);
+        (p - a).norm().min((p - b).norm())
+    };
+    // A track that claimed boxes of two birds 12 cm apart: cameras 1–3 see bird A, 4–5 bird B.
+    let b = a + nalgebra::Vector3::new(1.0, 0.0, 1.0).normalize() * 0.12;
+    let mixed = mixed_views(&cams, &a, &b, &[0, 0, 0, 1, 1]);
+    let t = triangulate_consensus(&mixed, &cfg).expect("three views agree");
+    assert!((Point3::from(t.point_in_world) - a).norm() < 1e-6, "bird A, not a point between the birds");
+    assert_eq!(t.used_views, vec![0, 1, 2]);
+    let mut rejected = t.rejected_views.clone();
+    rejected.sort_unstable();
+    assert_eq!(rejected, vec![3, 4]);
+    // All views together, dropping the worst one at a time, land between the birds here.
+    let greedy = triangulate(&mixed, &cfg).expect("triangulates");
+    assert!(near(&greedy, &b) > 0.03, "greedy rejection {} m off both birds", near(&greedy, &b));
+
+    // Over birds 12–20 cm apart in 8 directions, with 5 ways of splitting the views (3 + 2):
+    // the consensus point lies on one of the birds far more often, and is off by less.
+    let dirs = [
+        (1., 0., 0.),
+        (0., 1., 0.),
+        (0., 0., 1.),
+        (1., 1., 0.),
+        (1., 0., 1.),
+        (0., 1., 1.),
+        (1., -1., 0.),
+        (1., 1., 1.),
+    ];
+    let splits = [[0, 0, 0, 1, 1], [0, 1, 0, 1, 0], [1, 1, 0, 0, 0], [0, 0, 1, 1, 0], [1, 0, 0, 0, 1]];
+    let (mut off_greedy, mut off_consensus) = (Vec::new(), Vec::new());
+    for d in [0.12, 0.15, 0.2] {
+        for (x, y, z) in dirs {
+            let b = a + nalgebra::Vector3::new(x, y, z).normalize() * d;
+            for split in &splits {
+                let views = mixed_views(&cams, &a, &b, split);
+                off_greedy.push(near(&triangulate(&views, &cfg).unwrap(), &b));
+                off_consensus.push(near(&triangulate_consensus(&views, &cfg).unwrap(), &b));
+            }
+        }
+    }
+    let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len() as f64;
+    let over_1cm = |v: &[f64]| v.iter().filter(|e| **e > 0.01).count();
+    let report = format!(
+        "mean distance to the nearer bird: greedy {:.4} m, consensus {:.4} m; over 1 cm: {} / {} of {}",
+        mean(&off_greedy),
+        mean(&off_consensus),
+        over_1cm(&off_greedy),
+        over_1cm(&off_consensus),
+        off_greedy.len()
+    );
+    println!("{report}");
+    assert!(mean(&off_consensus) < 0.5 * mean(&off_greedy), "{report}");
+    assert!(over_1cm(&off_consensus) * 3 < over_1cm(&off_greedy) * 2, "{report}");
+
+    // Exact views of one bird: the same answer as `triangulate`, nothing rejected.
+    let clean = mixed_views(&cams, &a, &a, &[0; 5]);
+    let t = triangulate_consensus(&clean, &cfg).unwrap();
+    assert!((Point3::from(t.point_in_world) - a).norm() < 1e-6);
+    assert!(t.rejected_views.is_empty());
+    // Two views whose rays miss each other by more than the residual limit: no point (the
+    // all-view triangulation keeps a two-view point whatever its residual).
+    let mut two = vec![clean[0], clean[1]];
+    two[1].pixel.y += 3.0 * cfg.max_view_residual_px;
+    assert!(triangulate(&two, &cfg).is_some_and(|t| t.residuals_px.iter().any(|r| *r > cfg.max_view_residual_px)));
+    assert!(triangulate_consensus(&two, &cfg).is_none());
 }
 
 #[test]

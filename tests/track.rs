@@ -682,3 +682,95 @@ fn tracks_follow_their_birds_from_the_boxes_they_claim() {
     assert!(r.paper.id_switches_per_minute <= 4.0, "{text}");
     assert!(r.rmse_m.unwrap() <= 0.01, "{text}");
 }
+
+/// One bird perched for 2 s, flying a curve at about 3 m/s for 1.5 s (hidden for 10 frames in
+/// mid-flight), then perched again; boxes triangulated with 2 cm of noise per axis.
+#[test]
+fn smoothing_uses_the_frames_after_each_point_and_lowers_the_error() {
+    let cameras = enclosure_rig(LensModel::Standard);
+    let mut rng = Rng::new(21);
+    let perch_a = Point3::new(0.6, 1.0, 1.2);
+    let perch_b = Point3::new(1.8, 3.4, 1.6);
+    let n_flight = 45;
+    let mut truth = Vec::new();
+    truth.extend(std::iter::repeat_n(perch_a, 60));
+    for k in 1..=n_flight {
+        let s = k as f64 / n_flight as f64;
+        let e = s * s * (3.0 - 2.0 * s); // smooth start and stop
+        let arc = Vector3::new(0.0, 0.0, 0.6 * (std::f64::consts::PI * s).sin());
+        truth.push(perch_a + (perch_b - perch_a) * e + arc);
+    }
+    truth.extend(std::iter::repeat_n(perch_b, 60));
+    let hidden = 60 + 20..60 + 30;
+    let frames: Vec<FrameObservations> = truth
+        .iter()
+        .enumerate()
+        .map(|(f, p)| {
+            let mut obs = FrameObservations { frame: f as i64, ..Default::default() };
+            if !hidden.contains(&f) {
+                obs.birds.push(BirdObservation3d {
+                    position_m: p + Vector3::new(rng.normal(), rng.normal(), rng.normal()) * 0.02,
+                    reprojection_px: vec![3.0, 3.0, 3.0],
+                    n_views: 3,
+                    sources: (0..3).map(|c| BoxRef { camera_index: c, box_index: 0 }).collect(),
+                });
+            }
+            obs
+        })
+        .collect();
+    let run = |smooth: bool| {
+        let cfg = TrackingConfig { smooth_trajectories: smooth, ..TrackingConfig::default() };
+        let result = track_frames(&cfg, FPS, cameras.clone(), &frames).unwrap();
+        assert_eq!(result.trajectories.len(), 1, "one bird, one track");
+        result.trajectories[0].clone()
+    };
+    let (filtered, smoothed) = (run(false), run(true));
+    // Same frames, views and sources: only positions and velocities change.
+    assert_eq!(filtered.points.len(), smoothed.points.len());
+    for (a, b) in filtered.points.iter().zip(&smoothed.points) {
+        assert_eq!((a.frame, a.n_views, a.source, a.reproj_px), (b.frame, b.n_views, b.source, b.reproj_px));
+    }
+    let rms = |t: &aviary::track::Trajectory, range: std::ops::Range<usize>| {
+        let sq: Vec<f64> = t
+            .points
+            .iter()
+            .filter(|p| range.contains(&(p.frame as usize)))
+            .map(|p| (p.position_m - truth[p.frame as usize]).norm_squared())
+            .collect();
+        (sq.iter().sum::<f64>() / sq.len() as f64).sqrt()
+    };
+    let speed_err = |t: &aviary::track::Trajectory, range: std::ops::Range<usize>| {
+        let e: Vec<f64> = t
+            .points
+            .iter()
+            .filter(|p| range.contains(&(p.frame as usize)) && p.frame > 0)
+            .map(|p| {
+                let f = p.frame as usize;
+                let v = (truth[(f + 1).min(truth.len() - 1)] - truth[f - 1]) * (FPS / 2.0);
+                (p.velocity_m_per_s - v).norm()
+            })
+            .collect();
+        e.iter().sum::<f64>() / e.len() as f64
+    };
+    let perched = 10..60;
+    let flight = 60..60 + n_flight;
+    let report = format!(
+        "perched {:.4} → {:.4} m, flight {:.4} → {:.4} m, gap {:.4} → {:.4} m, flight speed error {:.3} → {:.3} m/s",
+        rms(&filtered, perched.clone()),
+        rms(&smoothed, perched.clone()),
+        rms(&filtered, flight.clone()),
+        rms(&smoothed, flight.clone()),
+        rms(&filtered, hidden.clone()),
+        rms(&smoothed, hidden.clone()),
+        speed_err(&filtered, flight.clone()),
+        speed_err(&smoothed, flight.clone()),
+    );
+    println!("{report}");
+    // Both sides of each frame: a perched bird's boxes averaged over twice as many frames, no
+    // lag in flight, and a gap bridged from both of its ends.
+    assert!(rms(&smoothed, perched.clone()) < 0.8 * rms(&filtered, perched), "{report}");
+    assert!(rms(&smoothed, flight.clone()) < 0.7 * rms(&filtered, flight.clone()), "{report}");
+    assert!(rms(&smoothed, hidden.clone()) < 0.7 * rms(&filtered, hidden.clone()), "{report}");
+    assert!(rms(&smoothed, hidden) < 0.1, "{report}");
+    assert!(speed_err(&smoothed, flight.clone()) < 0.6 * speed_err(&filtered, flight), "{report}");
+}

@@ -193,6 +193,7 @@ fn track_point(r: &PointRecord) -> TrackPoint {
         // The file keeps no source; a row without views was coasted or bridged (what the
         // ID-switch review treats as uncertain), any other was observed.
         source: if r.n_views.unwrap_or(0) == 0 { PointSource::Coasted } else { PointSource::Triangulated },
+        observed: Vec::new(),
     }
 }
 

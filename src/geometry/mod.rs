@@ -6,4 +6,4 @@ pub mod lsq;
 pub mod triangulation;
 
 pub use camera::{Camera, LensModel};
-pub use triangulation::{triangulate, Triangulated, ViewObservation};
+pub use triangulation::{triangulate, triangulate_consensus, Triangulated, ViewObservation};

@@ -115,6 +115,47 @@ fn max_ray_angle_deg(views: &[ViewObservation<'_>], p: &Point3<f64>) -> f64 {
     best
 }
 
+/// Triangulates from the largest set of views that agree: every pair of views is triangulated
+/// (linear), the views within `config.max_view_residual_px` of each pair's point are counted, and
+/// the pair with the most such views (then the smallest summed residual) decides which views are
+/// used; the point is then estimated from those views, as [`triangulate`] does. Unlike
+/// [`triangulate`], which drops the worst view of an all-view estimate one at a time, two views of
+/// one bird and two of a neighbour cannot pull the estimate between them, and a result whose
+/// worst used view still exceeds the residual limit (two views that do not meet) is `None`.
+pub fn triangulate_consensus(views: &[ViewObservation<'_>], config: &TriangulationConfig) -> Option<Triangulated> {
+    if views.len() <= 2 {
+        return triangulate(views, config).filter(|t| t.residuals_px.iter().all(|r| *r <= config.max_view_residual_px));
+    }
+    let mut best: Option<(usize, f64, Vec<usize>)> = None;
+    for i in 0..views.len() {
+        for j in i + 1..views.len() {
+            let Some(p) = dlt(&[views[i], views[j]]) else { continue };
+            let res = residuals(views, &p);
+            if res[i] > config.max_view_residual_px || res[j] > config.max_view_residual_px {
+                continue;
+            }
+            let inliers: Vec<usize> = (0..views.len()).filter(|&k| res[k] <= config.max_view_residual_px).collect();
+            let sum: f64 = inliers.iter().map(|&k| res[k]).sum();
+            let better = match &best {
+                None => true,
+                Some((n, s, _)) => inliers.len() > *n || (inliers.len() == *n && sum < *s),
+            };
+            if better {
+                best = Some((inliers.len(), sum, inliers));
+            }
+        }
+    }
+    let (_, _, inliers) = best?;
+    let chosen: Vec<ViewObservation<'_>> = inliers.iter().map(|&k| views[k]).collect();
+    let mut tri = triangulate(&chosen, config)?;
+    if tri.residuals_px.iter().any(|r| *r > config.max_view_residual_px) {
+        return None;
+    }
+    let outside = (0..views.len()).filter(|k| !inliers.contains(k)).map(|k| views[k].camera_index);
+    tri.rejected_views.splice(0..0, outside);
+    Some(tri)
+}
+
 /// Triangulates from 2..N views. While the worst view's residual exceeds
 /// `config.max_view_residual_px` and more than two views remain, that view is dropped and the
 /// point re-estimated. Returns `None` when fewer than two usable views remain, the point lies

@@ -178,14 +178,14 @@ pub fn resolve_encounters(trajectories: &mut [Trajectory], cfg: &TrackingConfig,
     let dt = 1.0 / fps;
     let scorer = Scorer {
         cfg,
-        models: ModeModels::new(
-            dt,
+        models: ModeModels::from_config(
+            cfg,
+            fps,
             if cfg.encounter_jerk_psd_m2_per_s5 > 0.0 {
                 cfg.encounter_jerk_psd_m2_per_s5
             } else {
                 cfg.jerk_psd_m2_per_s5
             },
-            cfg.perched_mode.then_some((cfg.perched_drift_std_m, cfg.perched_mean_secs, cfg.moving_mean_secs)),
         ),
         decay: (-dt / cfg.coast_acceleration_decay_secs).exp(),
     };
@@ -273,6 +273,7 @@ mod tests {
             n_views: 3,
             reproj_px: Some(1.0),
             source: PointSource::Triangulated,
+            observed: Vec::new(),
         };
         let (mut a, mut b) = (Vec::new(), Vec::new());
         for f in 0..60 {

@@ -194,6 +194,7 @@ pub fn close_gaps(mut fragments: Vec<Fragment>, cfg: &TrackingConfig, fps: f64) 
                     n_views: 0,
                     reproj_px: None,
                     source: PointSource::Bridged,
+                    observed: Vec::new(),
                 });
             }
             links.push(GapLink {

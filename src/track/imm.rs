@@ -47,6 +47,16 @@ impl ModeModels {
         }
     }
 
+    /// The tracker's models for frames at `fps`, with the jerk PSD `jerk_psd_m2_per_s5` (the
+    /// tracker's own, or the encounter scorer's).
+    pub fn from_config(cfg: &crate::config::TrackingConfig, fps: f64, jerk_psd_m2_per_s5: f64) -> Self {
+        Self::new(
+            1.0 / fps,
+            jerk_psd_m2_per_s5,
+            cfg.perched_mode.then_some((cfg.perched_drift_std_m, cfg.perched_mean_secs, cfg.moving_mean_secs)),
+        )
+    }
+
     pub fn dt_secs(&self) -> f64 {
         self.moving.dt_secs
     }

@@ -13,7 +13,9 @@
 //! by the reprojection distance of the prediction in that camera. Tracks are tentative until
 //! confirmed, coast through short occlusions and end after a few misses ([`tracker`]); offline,
 //! fragments are linked across gaps by a global assignment over fragment ends ([`gap_closing`]),
-//! and frames where identities may have been swapped are listed worst first ([`switches`]).
+//! each finished trajectory is smoothed with the observations on both sides of every frame
+//! ([`smoothing`]), and frames where identities may have been swapped are listed worst first
+//! ([`switches`]).
 //! [`output`] writes and reads `trajectories.csv` and `id_switch_candidates.csv`.
 //!
 //! Memory: the online tracker holds only live tracks; what grows is the output trajectories.
@@ -25,6 +27,7 @@ pub mod gap_closing;
 pub mod imm;
 pub mod kalman;
 pub mod output;
+pub mod smoothing;
 pub mod switches;
 pub mod tracker;
 
@@ -162,6 +165,19 @@ pub struct TrackPoint {
     /// Mean reprojection error of the observation used, pixels (`None` when coasted or bridged).
     pub reproj_px: Option<f64>,
     pub source: PointSource,
+    /// What updated the track at this frame (empty when coasted or bridged): kept for the
+    /// offline smoother ([`smoothing`]), not written.
+    #[serde(skip)]
+    pub observed: Vec<Observed>,
+}
+
+/// An observation a track took at one frame.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Observed {
+    /// A triangulated position, metres.
+    Point(Point3<f64>),
+    /// One camera's pixel (a single-view update).
+    Pixel { camera_index: usize, pixel: Point2<f64> },
 }
 
 /// One bird's final trajectory.

@@ -12,11 +12,11 @@ use super::gap_closing::{close_gaps, Fragment, GapLink};
 use super::imm::{ImmFilter, ModeModels};
 use super::kalman::Kalman3d;
 use super::switches::{find_candidates, IdSwitchCandidate};
-use super::{BoxObservation, BoxRef, FrameObservations, PointSource, TrackPoint, Trajectory};
+use super::{BoxObservation, BoxRef, FrameObservations, Observed, PointSource, TrackPoint, Trajectory};
 use crate::config::TriangulationConfig;
 use crate::config::{AssignmentMethod, TrackingConfig};
 use crate::eval::paper::ReprojectionStats;
-use crate::geometry::triangulation::{triangulate, ViewObservation};
+use crate::geometry::triangulation::{triangulate_consensus, ViewObservation};
 use crate::geometry::Camera;
 use crate::{Error, Result};
 use nalgebra::Point3;
@@ -191,15 +191,7 @@ impl Tracker {
         Ok(Self {
             config: config.clone(),
             fps,
-            model: ModeModels::new(
-                1.0 / fps,
-                config.jerk_psd_m2_per_s5,
-                config.perched_mode.then_some((
-                    config.perched_drift_std_m,
-                    config.perched_mean_secs,
-                    config.moving_mean_secs,
-                )),
-            ),
+            model: ModeModels::from_config(config, fps, config.jerk_psd_m2_per_s5),
             cameras,
             triangulation: TriangulationConfig::default(),
             live: Vec::new(),
@@ -220,8 +212,9 @@ impl Tracker {
 
     /// Stage 0 of a frame: the tracks `rows` claim boxes not yet claimed, camera by camera, by a
     /// global assignment on the reprojection distance of their predictions (gated as single-view
-    /// pixels); a track with two or more claims is triangulated from them (views that disagree
-    /// are released) and updated in 3D when the point passes its 3D gate, otherwise it is
+    /// pixels); a track with two or more claims is triangulated from the largest set of them that
+    /// agree ([`triangulate_consensus`]; the other views are released, and two views that do not
+    /// meet give no point) and updated in 3D when the point passes its 3D gate, otherwise it is
     /// updated with its best pixel. Returns (track, updated in 3D) for the tracks updated.
     fn claim_boxes(
         &mut self,
@@ -283,12 +276,15 @@ impl Tracker {
             let box_in =
                 |cam: usize| track_claims.iter().map(|&(b, _)| b).find(|&b| boxes[b].source.camera_index == cam);
             let track = &mut self.live[t];
-            let point = (views.len() >= 2).then(|| triangulate(&views, &self.triangulation)).flatten().filter(|tri| {
-                let p = Point3::from(tri.point_in_world);
-                track.filter.innovation_3d(&p, cfg.position_std_m).is_some_and(|inn| {
-                    inn.mahalanobis_sq <= cfg.gate_chi2_3d && inn.distance <= cfg.max_gate_distance_m
-                })
-            });
+            let point = (views.len() >= 2)
+                .then(|| triangulate_consensus(&views, &self.triangulation))
+                .flatten()
+                .filter(|tri| {
+                    let p = Point3::from(tri.point_in_world);
+                    track.filter.innovation_3d(&p, cfg.position_std_m).is_some_and(|inn| {
+                        inn.mahalanobis_sq <= cfg.gate_chi2_3d && inn.distance <= cfg.max_gate_distance_m
+                    })
+                });
             if let Some(tri) = point {
                 if !track.filter.update_3d(&Point3::from(tri.point_in_world), cfg.position_std_m) {
                     continue;
@@ -308,6 +304,7 @@ impl Tracker {
                     n_views: n_views as u32,
                     reproj_px: Some(tri.mean_residual_px),
                     source: PointSource::Triangulated,
+                    observed: vec![Observed::Point(Point3::from(tri.point_in_world))],
                 });
                 outcome.push((t, true));
             } else {
@@ -331,6 +328,7 @@ impl Tracker {
                     n_views: 1,
                     reproj_px: Some(residual.distance),
                     source: PointSource::SingleView,
+                    observed: vec![Observed::Pixel { camera_index: b.source.camera_index, pixel: b.pixel }],
                 });
                 outcome.push((t, false));
             }
@@ -481,12 +479,14 @@ impl Tracker {
                     n_views: bird.n_views as u32,
                     reproj_px: bird.mean_reprojection_px(),
                     source: PointSource::Triangulated,
+                    observed: vec![Observed::Point(bird.position_m)],
                 });
             }
         }
 
         // Stage 2: single-view pixels, camera by camera, for confirmed tracks still unmatched.
         let mut single_residuals: Vec<Vec<f64>> = vec![Vec::new(); n_tracks];
+        let mut single_observed: Vec<Vec<Observed>> = vec![Vec::new(); n_tracks];
         for cam_index in 0..self.cameras.len() {
             let in_cam: Vec<_> = singles.iter().filter(|s| s.source.camera_index == cam_index).collect();
             if in_cam.is_empty() {
@@ -521,6 +521,8 @@ impl Tracker {
                         let ray = in_cam[p.col];
                         track.last_ray = Some((obs.frame, ray.ray_origin_m, ray.ray_direction));
                         single_residuals[t].push(residual);
+                        single_observed[t]
+                            .push(Observed::Pixel { camera_index: ray.source.camera_index, pixel: ray.pixel });
                         self.counts.used_single_view += 1;
                     }
                 }
@@ -539,6 +541,7 @@ impl Tracker {
                 n_views: residuals.len() as u32,
                 reproj_px: Some(residuals.iter().sum::<f64>() / residuals.len() as f64),
                 source: PointSource::SingleView,
+                observed: std::mem::take(&mut single_observed[t]),
             });
         }
 
@@ -608,6 +611,7 @@ impl Tracker {
                     n_views: bird.n_views as u32,
                     reproj_px: bird.mean_reprojection_px(),
                     source: PointSource::Triangulated,
+                    observed: vec![Observed::Point(bird.position_m)],
                 }],
                 last_update: filter.combined().clone(),
                 at_confirmation: confirmed.then(|| (obs.frame, filter.combined().clone())),
@@ -704,6 +708,7 @@ impl Tracker {
                 n_views: 0,
                 reproj_px: None,
                 source: PointSource::Coasted,
+                observed: Vec::new(),
             });
             keep.push(track);
         }
@@ -728,6 +733,9 @@ impl Tracker {
         trajectories.retain(|t| t.hits() >= cfg.min_track_hits as usize);
         let dropped = before - trajectories.len();
         super::encounters::resolve_encounters(&mut trajectories, cfg, self.fps);
+        if cfg.smooth_trajectories {
+            super::smoothing::smooth_trajectories(&mut trajectories, cfg, self.fps, &self.cameras);
+        }
         trajectories.sort_by_key(|t| (t.first_frame(), t.last_frame(), t.track_id));
         let mut renumber = std::collections::HashMap::new();
         for (i, t) in trajectories.iter_mut().enumerate() {

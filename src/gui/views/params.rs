@@ -603,6 +603,12 @@ fn tracking_ui(ui: &mut Ui, config: &mut EngineConfig) -> bool {
         "",
         "swap only when keeping costs more than swapping by over this (negative log likelihood x2)",
     );
+    changed |= flag(
+        ui,
+        "smooth trajectories",
+        &mut t.smooth_trajectories,
+        "offline: each written position also uses the frames after it (forward and backward filter fused)",
+    );
     changed |= number(
         ui,
         "ID-switch encounter distance",
