@@ -345,6 +345,15 @@ pub struct TrackingConfig {
     /// of partly hidden or flapping birds stray 1–3 cm from the body (60 s synthetic aviary, with
     /// `pixel_std_px` 6: IDF1 0.80 against 0.76 with 0.015).
     pub position_std_m: f64,
+    /// A point triangulated from the boxes a track claimed updates the track with the covariance
+    /// `position_std_m`² on every axis plus the covariance its views' geometry gives when each
+    /// view's pixel has this error per axis (the inverse of Σ Jᵀ J / σ² over the views' projection
+    /// Jacobians), pixels; 0 = `position_std_m` alone. Two views at a narrow angle then say
+    /// little about the depth along their rays, and a point pulled along them by a neighbour's
+    /// box no longer drags the track. Default 3 (300 s synthetic scenes, release `--fast`, ID
+    /// switches with 0 / 1.9 / 3.3 / 6 px: seed 11 92 / 94 / 81 / –, seed 12 85 / 63 / 71 / –,
+    /// flights apart seed 11 59 / 33 / 35 / –, seed 12 70 / 48 / 43 / 48).
+    pub triangulated_view_std_px: f64,
     /// Standard deviation of a single-view observation's pixel, per axis, pixels. Default 6 (a box
     /// centre's jitter; 3 gave IDF1 0.54, 4 0.75, 6 0.76, 8 0.75 on the 60 s synthetic aviary).
     pub pixel_std_px: f64,
@@ -480,6 +489,7 @@ impl Default for TrackingConfig {
             encounter_merge_gap_frames: 3,
             encounter_swap_margin: 20.0,
             smooth_trajectories: true,
+            triangulated_view_std_px: 3.0,
             switch_close_distance_m: 0.12,
             max_plausible_speed_m_per_s: 12.0,
         }

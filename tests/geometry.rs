@@ -2,6 +2,7 @@
 
 use crate::common::{enclosure_rig, Rng};
 use aviary::config::TriangulationConfig;
+use aviary::geometry::triangulation::point_covariance;
 use aviary::geometry::{triangulate, triangulate_consensus, Camera, LensModel, ViewObservation};
 use nalgebra::{Point2, Point3};
 use opencv::core::{Mat, Point2d, Point3d, Vector};
@@ -249,6 +250,54 @@ fn consensus_triangulation_keeps_one_bird_where_two_are_mixed() {
     two[1].pixel.y += 3.0 * cfg.max_view_residual_px;
     assert!(triangulate(&two, &cfg).is_some_and(|t| t.residuals_px.iter().any(|r| *r > cfg.max_view_residual_px)));
     assert!(triangulate_consensus(&two, &cfg).is_none());
+}
+
+/// The covariance a point's views predict matches the scatter of points triangulated from
+/// noisy pixels (2 000 draws of 2 px per axis): elongated along the rays for two views at a
+/// narrow angle, tight for five.
+#[test]
+fn a_triangulated_point_s_covariance_matches_its_scatter_under_pixel_noise() {
+    let cams = enclosure_rig(LensModel::Standard);
+    let cfg = TriangulationConfig::default();
+    let p = Point3::new(1.0, 2.0, 1.2);
+    let obs = observe(&cams, &p);
+    assert_eq!(obs.len(), 5);
+    let std_px = 2.0;
+    let mut rng = Rng::new(9);
+    // Cameras 1 and 5 stand on the same end wall: their rays meet at about 30°.
+    for (which, expect_elongated) in [(vec![0usize, 4], true), (vec![0, 1, 2, 3, 4], false)] {
+        let views: Vec<ViewObservation> = which
+            .iter()
+            .map(|&k| ViewObservation { camera: &cams[obs[k].0], camera_index: obs[k].0, pixel: obs[k].1 })
+            .collect();
+        let predicted = point_covariance(&views, &p, std_px).expect("a covariance");
+        let n = 2000;
+        let mut samples = Vec::with_capacity(n);
+        for _ in 0..n {
+            let noisy: Vec<ViewObservation> = views
+                .iter()
+                .map(|v| ViewObservation {
+                    pixel: Point2::new(v.pixel.x + std_px * rng.normal(), v.pixel.y + std_px * rng.normal()),
+                    ..*v
+                })
+                .collect();
+            samples.push(Point3::from(triangulate(&noisy, &cfg).unwrap().point_in_world).coords);
+        }
+        let mean = samples.iter().sum::<nalgebra::Vector3<f64>>() / n as f64;
+        let scatter = samples.iter().map(|x| (x - mean) * (x - mean).transpose()).sum::<nalgebra::Matrix3<f64>>()
+            / (n - 1) as f64;
+        // Along each of the predicted principal axes, the sampled variance within 15 %.
+        let eig = predicted.symmetric_eigen();
+        for k in 0..3 {
+            let axis = eig.eigenvectors.column(k);
+            let sampled = (axis.transpose() * scatter * axis)[(0, 0)];
+            let ratio = sampled / eig.eigenvalues[k];
+            assert!((ratio - 1.0).abs() < 0.15, "views {which:?}, axis {k}: sampled / predicted variance {ratio}");
+        }
+        let (lo, hi) = (eig.eigenvalues.min(), eig.eigenvalues.max());
+        println!("views {which:?}: principal std {:.2} / {:.2} mm", 1e3 * lo.sqrt(), 1e3 * hi.sqrt());
+        assert_eq!(hi / lo > 10.0, expect_elongated, "views {which:?}: principal variances {lo} … {hi}");
+    }
 }
 
 #[test]

@@ -103,6 +103,28 @@ fn refine(views: &[ViewObservation<'_>], start: Point3<f64>) -> Point3<f64> {
     }
 }
 
+/// Covariance of a point triangulated from `views` when each view's pixel has an error of
+/// `std_px` per axis: the inverse of Σ Jᵢᵀ Jᵢ / σ² over the views' 2×3 projection Jacobians at `p`
+/// (central differences, 0.1 mm). Two views at a narrow angle give a covariance elongated along
+/// the rays. `None` when a view cannot project `p` or the information is singular.
+pub fn point_covariance(views: &[ViewObservation<'_>], p: &Point3<f64>, std_px: f64) -> Option<nalgebra::Matrix3<f64>> {
+    let step = 1e-4;
+    let mut info = nalgebra::Matrix3::<f64>::zeros();
+    for v in views {
+        let mut jac = nalgebra::Matrix2x3::<f64>::zeros();
+        for axis in 0..3 {
+            let (mut plus, mut minus) = (*p, *p);
+            plus[axis] += step;
+            minus[axis] -= step;
+            let (a, b) = (v.camera.project(&plus)?, v.camera.project(&minus)?);
+            jac.set_column(axis, &((a - b) / (2.0 * step)));
+        }
+        info += jac.transpose() * jac / (std_px * std_px);
+    }
+    let cov = info.try_inverse()?;
+    cov.iter().all(|x| x.is_finite()).then_some((cov + cov.transpose()) * 0.5)
+}
+
 /// Largest angle between any two views' rays to `p`, degrees.
 fn max_ray_angle_deg(views: &[ViewObservation<'_>], p: &Point3<f64>) -> f64 {
     let dirs: Vec<_> = views.iter().map(|v| (p - v.camera.centre_in_world()).normalize()).collect();

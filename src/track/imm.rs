@@ -13,7 +13,7 @@
 
 use super::kalman::{Covariance, Innovation, Kalman3d, MotionModel, State};
 use crate::geometry::Camera;
-use nalgebra::{Point2, Point3, Vector3};
+use nalgebra::{Matrix3, Point2, Point3, Vector3};
 
 /// The motion models of one time step and the mode switching probabilities.
 #[derive(Debug, Clone, PartialEq)]
@@ -198,6 +198,16 @@ impl ImmFilter {
 
     pub fn innovation_3d(&self, observed: &Point3<f64>, std_m: f64) -> Option<Innovation> {
         self.mixture(|m| m.innovation_3d(observed, std_m))
+    }
+
+    /// As [`Self::innovation_3d`] with a full measurement covariance.
+    pub fn innovation_3d_cov(&self, observed: &Point3<f64>, r: &Matrix3<f64>) -> Option<Innovation> {
+        self.mixture(|m| m.innovation_3d_cov(observed, r))
+    }
+
+    /// As [`Self::update_3d`] with a full measurement covariance.
+    pub fn update_3d_cov(&mut self, observed: &Point3<f64>, r: &Matrix3<f64>) -> bool {
+        self.update_with(|m| m.innovation_3d_cov(observed, r), |m| m.update_3d_cov(observed, r))
     }
 
     pub fn innovation_pixel(&self, camera: &Camera, pixel: &Point2<f64>, std_px: f64) -> Option<Innovation> {

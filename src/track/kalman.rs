@@ -153,11 +153,16 @@ impl Kalman3d {
 
     /// Gating quantities of a 3D observation; `None` for a non-finite input.
     pub fn innovation_3d(&self, observed: &Point3<f64>, std_m: f64) -> Option<Innovation> {
-        if !observed.coords.iter().all(|v| v.is_finite()) {
+        self.innovation_3d_cov(observed, &(Matrix3::identity() * std_m * std_m))
+    }
+
+    /// As [`Self::innovation_3d`] with a full measurement covariance `r`.
+    pub fn innovation_3d_cov(&self, observed: &Point3<f64>, r: &Matrix3<f64>) -> Option<Innovation> {
+        if !observed.coords.iter().all(|v| v.is_finite()) || !r.iter().all(|v| v.is_finite()) {
             return None;
         }
         let residual = observed.coords - self.position().coords;
-        let s = self.position_covariance() + Matrix3::identity() * std_m * std_m;
+        let s = self.position_covariance() + r;
         let chol = s.cholesky()?;
         let d2 = residual.dot(&chol.solve(&residual));
         let ln_det = s.determinant().ln();
@@ -171,7 +176,12 @@ impl Kalman3d {
     /// Updates with a triangulated position. Returns false (state unchanged) when the input or
     /// the result is not finite.
     pub fn update_3d(&mut self, observed: &Point3<f64>, std_m: f64) -> bool {
-        if !observed.coords.iter().all(|v| v.is_finite()) {
+        self.update_3d_cov(observed, &(Matrix3::identity() * std_m * std_m))
+    }
+
+    /// As [`Self::update_3d`] with a full measurement covariance `r`.
+    pub fn update_3d_cov(&mut self, observed: &Point3<f64>, r: &Matrix3<f64>) -> bool {
+        if !observed.coords.iter().all(|v| v.is_finite()) || !r.iter().all(|v| v.is_finite()) {
             return false;
         }
         let mut h = SMatrix::<f64, 3, 9>::zeros();
@@ -179,8 +189,7 @@ impl Kalman3d {
             h[(axis, axis)] = 1.0;
         }
         let residual = observed.coords - self.position().coords;
-        let r = Matrix3::identity() * std_m * std_m;
-        self.linear_update(&h, &residual, &r)
+        self.linear_update(&h, &residual, r)
     }
 
     /// Projection of the predicted position in a camera and its 2×3 Jacobian (central

@@ -36,7 +36,7 @@ pub use switches::{IdSwitchCandidate, SwitchKind};
 pub use tracker::{Tracker, TrackingResult, TrackingSummary};
 
 use crate::geometry::Camera;
-use nalgebra::{Point2, Point3, Vector3};
+use nalgebra::{Matrix3, Point2, Point3, Vector3};
 use serde::{Deserialize, Serialize};
 
 /// Which detection box an observation came from.
@@ -174,8 +174,8 @@ pub struct TrackPoint {
 /// An observation a track took at one frame.
 #[derive(Debug, Clone, PartialEq)]
 pub enum Observed {
-    /// A triangulated position, metres.
-    Point(Point3<f64>),
+    /// A triangulated position, metres, with its measurement covariance, m².
+    Point { position: Point3<f64>, covariance: Matrix3<f64> },
     /// One camera's pixel (a single-view update).
     Pixel { camera_index: usize, pixel: Point2<f64> },
 }
@@ -199,5 +199,12 @@ impl Trajectory {
     /// Frames with an observation (triangulated or single-view).
     pub fn hits(&self) -> usize {
         self.points.iter().filter(|p| matches!(p.source, PointSource::Triangulated | PointSource::SingleView)).count()
+    }
+}
+
+impl Observed {
+    /// A triangulated position with `std_m` of error on every axis.
+    pub fn point(position: Point3<f64>, std_m: f64) -> Self {
+        Observed::Point { position, covariance: Matrix3::identity() * std_m * std_m }
     }
 }

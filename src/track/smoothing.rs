@@ -55,9 +55,9 @@ fn run_filter(
         last_3d = false;
         for obs in &p.observed {
             match (obs, filter.as_mut()) {
-                (Observed::Point(q), None) => {
+                (Observed::Point { position, .. }, None) => {
                     filter = Some(ImmFilter::new(
-                        q,
+                        position,
                         cfg.position_std_m,
                         cfg.initial_velocity_std_m_per_s,
                         cfg.initial_acceleration_std_m_per_s2,
@@ -65,7 +65,7 @@ fn run_filter(
                     ));
                     last_3d = true;
                 }
-                (Observed::Point(q), Some(f)) => last_3d |= f.update_3d(q, cfg.position_std_m),
+                (Observed::Point { position, covariance }, Some(f)) => last_3d |= f.update_3d_cov(position, covariance),
                 (Observed::Pixel { camera_index, pixel }, Some(f)) => {
                     if let Some(camera) = cameras.get(*camera_index) {
                         f.update_pixel(camera, pixel, cfg.pixel_std_px);

@@ -16,10 +16,10 @@ use super::{BoxObservation, BoxRef, FrameObservations, Observed, PointSource, Tr
 use crate::config::TriangulationConfig;
 use crate::config::{AssignmentMethod, TrackingConfig};
 use crate::eval::paper::ReprojectionStats;
-use crate::geometry::triangulation::{triangulate_consensus, ViewObservation};
+use crate::geometry::triangulation::{point_covariance, triangulate_consensus, Triangulated, ViewObservation};
 use crate::geometry::Camera;
 use crate::{Error, Result};
-use nalgebra::Point3;
+use nalgebra::{Matrix3, Point3};
 use serde::{Deserialize, Serialize};
 use std::collections::HashSet;
 
@@ -165,6 +165,7 @@ fn check_config(c: &TrackingConfig, fps: f64) -> Result<()> {
         ("tracking.encounter_distance_m", c.encounter_distance_m),
         ("tracking.encounter_swap_margin", c.encounter_swap_margin),
         ("tracking.encounter_jerk_psd_m2_per_s5", c.encounter_jerk_psd_m2_per_s5),
+        ("tracking.triangulated_view_std_px", c.triangulated_view_std_px),
     ];
     for (name, v) in non_negative {
         if !(v.is_finite() && v >= 0.0) {
@@ -279,14 +280,18 @@ impl Tracker {
             let point = (views.len() >= 2)
                 .then(|| triangulate_consensus(&views, &self.triangulation))
                 .flatten()
-                .filter(|tri| {
+                .and_then(|tri| {
+                    let r = triangulated_covariance(cfg, &views, &tri)?;
+                    Some((tri, r))
+                })
+                .filter(|(tri, r)| {
                     let p = Point3::from(tri.point_in_world);
-                    track.filter.innovation_3d(&p, cfg.position_std_m).is_some_and(|inn| {
+                    track.filter.innovation_3d_cov(&p, r).is_some_and(|inn| {
                         inn.mahalanobis_sq <= cfg.gate_chi2_3d && inn.distance <= cfg.max_gate_distance_m
                     })
                 });
-            if let Some(tri) = point {
-                if !track.filter.update_3d(&Point3::from(tri.point_in_world), cfg.position_std_m) {
+            if let Some((tri, r)) = point {
+                if !track.filter.update_3d_cov(&Point3::from(tri.point_in_world), &r) {
                     continue;
                 }
                 for &cam in &tri.used_views {
@@ -304,7 +309,7 @@ impl Tracker {
                     n_views: n_views as u32,
                     reproj_px: Some(tri.mean_residual_px),
                     source: PointSource::Triangulated,
-                    observed: vec![Observed::Point(Point3::from(tri.point_in_world))],
+                    observed: vec![Observed::Point { position: Point3::from(tri.point_in_world), covariance: r }],
                 });
                 outcome.push((t, true));
             } else {
@@ -479,7 +484,7 @@ impl Tracker {
                     n_views: bird.n_views as u32,
                     reproj_px: bird.mean_reprojection_px(),
                     source: PointSource::Triangulated,
-                    observed: vec![Observed::Point(bird.position_m)],
+                    observed: vec![Observed::point(bird.position_m, cfg.position_std_m)],
                 });
             }
         }
@@ -611,7 +616,7 @@ impl Tracker {
                     n_views: bird.n_views as u32,
                     reproj_px: bird.mean_reprojection_px(),
                     source: PointSource::Triangulated,
-                    observed: vec![Observed::Point(bird.position_m)],
+                    observed: vec![Observed::point(bird.position_m, cfg.position_std_m)],
                 }],
                 last_update: filter.combined().clone(),
                 at_confirmation: confirmed.then(|| (obs.frame, filter.combined().clone())),
@@ -777,6 +782,22 @@ impl Tracker {
         };
         TrackingResult { trajectories, links, id_switch_candidates: candidates, summary }
     }
+}
+
+/// Measurement covariance of a point triangulated from the views `tri` used (of `views`):
+/// `position_std_m`² on every axis, plus the covariance the views' geometry gives with
+/// `triangulated_view_std_px` of pixel error per view (see the config field).
+fn triangulated_covariance(
+    cfg: &TrackingConfig,
+    views: &[ViewObservation<'_>],
+    tri: &Triangulated,
+) -> Option<Matrix3<f64>> {
+    let mut r = Matrix3::identity() * cfg.position_std_m.powi(2);
+    if cfg.triangulated_view_std_px > 0.0 {
+        let used: Vec<_> = views.iter().filter(|v| tri.used_views.contains(&v.camera_index)).copied().collect();
+        r += point_covariance(&used, &Point3::from(tri.point_in_world), cfg.triangulated_view_std_px)?;
+    }
+    Some(r)
 }
 
 /// How many missed frames in a row a confirmed track may coast: longer for a perched bird (it

@@ -427,6 +427,14 @@ fn tracking_ui(ui: &mut Ui, config: &mut EngineConfig) -> bool {
     );
     changed |= number(
         ui,
+        "triangulated view std",
+        &mut t.triangulated_view_std_px,
+        0.0..=100.0,
+        "px",
+        "pixel error per view that shapes a claimed point's covariance along its rays; 0 = the position std alone",
+    );
+    changed |= number(
+        ui,
         "pixel std",
         &mut t.pixel_std_px,
         0.0..=100.0,
