@@ -341,9 +341,13 @@ pub struct TrackingConfig {
     pub perched_max_coast_frames: u32,
     /// See `perched_max_coast_frames`. Default 0.8.
     pub perched_coast_probability: f64,
-    /// Standard deviation of a triangulated position, per axis, metres. Default 0.025: box centres
-    /// of partly hidden or flapping birds stray 1–3 cm from the body (60 s synthetic aviary, with
-    /// `pixel_std_px` 6: IDF1 0.80 against 0.76 with 0.015).
+    /// Standard deviation of a triangulated position, per axis, metres (with
+    /// `triangulated_view_std_px`, the part of a claimed point's error that its views' geometry
+    /// does not explain). Default 0.02: box centres of partly hidden or flapping birds stray 1–3 cm
+    /// from the body. With the geometric covariance of 3 px, on the four 300 s synthetic scenes
+    /// (release `--fast`) 0.02 against 0.025 gave IDF1 0.570 / 0.532 / 0.692 / 0.693 against
+    /// 0.488 / 0.527 / 0.708 / 0.671, ID switches 222 against 219 in all, RMSE ≤ 2.00 cm on all
+    /// four (2.07 cm on one with 0.025); 0.015 was worse (seed 11: 88 switches).
     pub position_std_m: f64,
     /// A point triangulated from the boxes a track claimed updates the track with the covariance
     /// `position_std_m`² on every axis plus the covariance its views' geometry gives when each
@@ -464,7 +468,7 @@ impl Default for TrackingConfig {
             moving_mean_secs: 1.0,
             perched_max_coast_frames: 90,
             perched_coast_probability: 0.8,
-            position_std_m: 0.025,
+            position_std_m: 0.02,
             pixel_std_px: 6.0,
             initial_velocity_std_m_per_s: 3.0,
             initial_acceleration_std_m_per_s2: 10.0,
