@@ -2,7 +2,7 @@
 //! model) and the world-to-camera pose as OpenCV's `rvec`/`tvec`.
 
 use crate::{Error, Result};
-use nalgebra::{Matrix3, Point2, Point3, Rotation3, Vector2, Vector3};
+use nalgebra::{Matrix2x3, Matrix3, Point2, Point3, Rotation3, Vector2, Vector3};
 use serde::{Deserialize, Serialize};
 
 /// Lens distortion model.
@@ -110,6 +110,21 @@ impl Camera {
             return None;
         }
         Some(self.pixel_from_normalized(&Vector2::new(pc.x / pc.z, pc.y / pc.z)))
+    }
+
+    /// The 2×3 Jacobian of [`Self::project`] at `point_in_world` (central differences of 0.1 mm),
+    /// pixels per metre; `None` when a nearby point does not project.
+    pub fn projection_jacobian(&self, point_in_world: &Point3<f64>) -> Option<Matrix2x3<f64>> {
+        let step = 1e-4;
+        let mut jac = Matrix2x3::zeros();
+        for axis in 0..3 {
+            let (mut plus, mut minus) = (*point_in_world, *point_in_world);
+            plus[axis] += step;
+            minus[axis] -= step;
+            let (a, b) = (self.project(&plus)?, self.project(&minus)?);
+            jac.set_column(axis, &((a - b) / (2.0 * step)));
+        }
+        Some(jac)
     }
 
     /// Applies distortion and K to an ideal normalised image point (x/z, y/z).

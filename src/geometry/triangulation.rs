@@ -108,17 +108,9 @@ fn refine(views: &[ViewObservation<'_>], start: Point3<f64>) -> Point3<f64> {
 /// (central differences, 0.1 mm). Two views at a narrow angle give a covariance elongated along
 /// the rays. `None` when a view cannot project `p` or the information is singular.
 pub fn point_covariance(views: &[ViewObservation<'_>], p: &Point3<f64>, std_px: f64) -> Option<nalgebra::Matrix3<f64>> {
-    let step = 1e-4;
     let mut info = nalgebra::Matrix3::<f64>::zeros();
     for v in views {
-        let mut jac = nalgebra::Matrix2x3::<f64>::zeros();
-        for axis in 0..3 {
-            let (mut plus, mut minus) = (*p, *p);
-            plus[axis] += step;
-            minus[axis] -= step;
-            let (a, b) = (v.camera.project(&plus)?, v.camera.project(&minus)?);
-            jac.set_column(axis, &((a - b) / (2.0 * step)));
-        }
+        let jac = v.camera.projection_jacobian(p)?;
         info += jac.transpose() * jac / (std_px * std_px);
     }
     let cov = info.try_inverse()?;

@@ -197,16 +197,7 @@ impl Kalman3d {
     fn projection(&self, camera: &Camera) -> Option<(Point2<f64>, SMatrix<f64, 2, 3>)> {
         let p = self.position();
         let q = camera.project(&p)?;
-        let step = 1e-4;
-        let mut jac = SMatrix::<f64, 2, 3>::zeros();
-        for axis in 0..3 {
-            let mut plus = p;
-            let mut minus = p;
-            plus[axis] += step;
-            minus[axis] -= step;
-            let (a, b) = (camera.project(&plus)?, camera.project(&minus)?);
-            jac.set_column(axis, &((a - b) / (2.0 * step)));
-        }
+        let jac = camera.projection_jacobian(&p)?;
         (q.coords.iter().all(|v| v.is_finite()) && finite(&jac)).then_some((q, jac))
     }
 
