@@ -404,11 +404,14 @@ fn onnx_batches_of_frames_give_each_frame_its_own_boxes() {
         OnnxDetector::new(&onnx_model("yolov5_batch.onnx"), &OnnxDetectorConfig { batch_frames: 1, ..config.clone() })
             .unwrap();
     let (a, b) = (dir.path().join("a.csv"), dir.path().join("b.csv"));
-    let alone = detect_camera("c", &a, &mut one_by_one, source.as_mut(), 0..6, opts, &mut |_, _| {}).unwrap();
-    detect_camera("c", &b, &mut batched, source.as_mut(), 0..3, opts, &mut |_, _| {}).unwrap();
+    let alone = detect_camera("c", &a, &mut one_by_one, source.as_mut(), 0..6, opts, &mut |_, _| true).unwrap();
+    detect_camera("c", &b, &mut batched, source.as_mut(), 0..3, opts, &mut |_, _| true).unwrap();
     let mut progress = Vec::new();
-    let in_batches =
-        detect_camera("c", &b, &mut batched, source.as_mut(), 0..6, opts, &mut |done, _| progress.push(done)).unwrap();
+    let in_batches = detect_camera("c", &b, &mut batched, source.as_mut(), 0..6, opts, &mut |done, _| {
+        progress.push(done);
+        true
+    })
+    .unwrap();
     assert_eq!((in_batches.summary.frames_detected, in_batches.summary.frames_cached), (3, 3));
     assert_eq!(progress, vec![1, 2, 3, 4, 5, 6]);
     assert_eq!(in_batches.table, alone.table);
@@ -427,13 +430,13 @@ fn detection_runs_are_cached_per_frame_and_another_detector_starts_afresh() {
     let mut det = BgSubDetector::from_source(source.as_mut(), &config).unwrap();
     let opts = DetectOptions::default();
     let aviary::detect::CameraDetection { summary: first, table } =
-        detect_camera("c", &csv, &mut det, source.as_mut(), 0..10, opts, &mut |_, _| {}).unwrap();
+        detect_camera("c", &csv, &mut det, source.as_mut(), 0..10, opts, &mut |_, _| true).unwrap();
     assert_eq!((first.frames_detected, first.frames_cached), (10, 0));
     assert_eq!(DetectionTable::load(&csv).unwrap(), table);
     assert_eq!(DetectionCache::load(&csv).unwrap().unwrap().frames, vec![[0, 10]]);
     // Overlapping range: only the new frames run; the table keeps the old ones.
     let aviary::detect::CameraDetection { summary: second, table: table2 } =
-        detect_camera("c", &csv, &mut det, source.as_mut(), 5..15, opts, &mut |_, _| {}).unwrap();
+        detect_camera("c", &csv, &mut det, source.as_mut(), 5..15, opts, &mut |_, _| true).unwrap();
     assert_eq!((second.frames_detected, second.frames_cached), (5, 5));
     for f in 0..10 {
         assert_eq!(table2.frame(f), table.frame(f));
@@ -443,7 +446,7 @@ fn detection_runs_are_cached_per_frame_and_another_detector_starts_afresh() {
     let mut other =
         BgSubDetector::from_source(source.as_mut(), &BgSubConfig { diff_threshold: 60.0, ..config }).unwrap();
     let aviary::detect::CameraDetection { summary: third, table: table3 } =
-        detect_camera("c", &csv, &mut other, source.as_mut(), 0..3, opts, &mut |_, _| {}).unwrap();
+        detect_camera("c", &csv, &mut other, source.as_mut(), 0..3, opts, &mut |_, _| true).unwrap();
     assert!(third.replaced_previous);
     assert_eq!(third.frames_detected, 3);
     assert!(table3.frames.keys().all(|f| *f < 3));
@@ -451,7 +454,7 @@ fn detection_runs_are_cached_per_frame_and_another_detector_starts_afresh() {
     let before = std::fs::read(&csv).unwrap();
     let dry = DetectOptions { dry_run: true, ..opts };
     let aviary::detect::CameraDetection { summary: fourth, .. } =
-        detect_camera("c", &csv, &mut det, source.as_mut(), 0..3, dry, &mut |_, _| {}).unwrap();
+        detect_camera("c", &csv, &mut det, source.as_mut(), 0..3, dry, &mut |_, _| true).unwrap();
     assert_eq!(fourth.frames_detected, 3);
     assert_eq!(std::fs::read(&csv).unwrap(), before);
 }

@@ -1,18 +1,126 @@
 //! Runs in the app beyond the happy path: cancelling a run from the Run panel (the UI keeps
-//! drawing and answering while the worker runs, reports the cancel, and nothing is written), and
-//! crash recovery of the ID-switch review's corrections (autosaved, offered and restored).
+//! drawing and answering while the worker runs, reports the cancel, and nothing is written),
+//! crash recovery of the ID-switch review's corrections (autosaved, offered and restored), and
+//! the real encl4 footage from detecting boxes in the Run panel to a run's review and report.
 
 use crate::gui::{
-    corrections_of, open, open_and_run, press, press_key, run_state, synthetic_detections_project, wait_until,
+    corrections_of, encl4_copy, open, open_and_run, press, press_key, run_state, synthetic_detections_project,
+    wait_until,
 };
+use aviary::detect::run::{detect_project, DetectRequest};
+use aviary::detect::{DetectOptions, DetectionTable};
 use aviary::gui::document::load_recovery;
+use aviary::gui::runs::DetectStatus;
 use aviary::gui::runs::RunStatus;
 use aviary::gui::views::review::ReviewAction;
+use aviary::project::Project;
 use aviary::track::corrections::{apply_corrections, corrections_path, load_corrections};
 use egui_kittest::kittest::{NodeT, Queryable};
 
 fn run_status(h: &crate::gui::AppHarness) -> &RunStatus {
     &h.state().session.as_ref().unwrap().run_status
+}
+
+fn detect_status(h: &crate::gui::AppHarness) -> &DetectStatus {
+    &h.state().session.as_ref().unwrap().detect_status
+}
+
+/// The real encl4 footage end to end in the app: its two calibrated cameras (GoPro3, GoPro5)
+/// in runs, GoPro5's missing boxes detected from the Run panel (cancelled once, then resumed
+/// from the frames already done), a SIFT run of the pair, its results in the 3D view, the
+/// ID-switch review and the report.
+#[test]
+fn encl4_boxes_detected_from_the_run_panel_then_a_run_of_the_calibrated_pair_opens_for_review() {
+    let (_dir, root) = encl4_copy();
+    let mut project = Project::open(&root).unwrap();
+    for c in &mut project.spec.cameras {
+        c.in_runs = c.name == "GoPro3" || c.name == "GoPro5";
+    }
+    project.save().unwrap();
+    // What the engine's background subtraction finds in GoPro5, written nowhere.
+    let request = DetectRequest {
+        kind: aviary::config::DetectorKind::Bgsub,
+        cameras: vec!["GoPro5".into()],
+        frames: None,
+        model: None,
+        options: DetectOptions { force: true, dry_run: true },
+    };
+    let expected = detect_project(&project, &request, &mut |_, _, _| true).unwrap().remove(0).table;
+    assert!(!root.join("detections/GoPro5.csv").exists());
+
+    let mut h = open(&root, [1400.0, 1000.0]);
+    wait_until(&mut h, "first frames", |a| a.frames_ready());
+    press(&mut h, "Runs & tracks");
+    h.get_by_label_contains("No detector boxes yet: GoPro5.");
+    press(&mut h, "Detect boxes");
+    assert!(detect_status(&h).is_running());
+    assert!(h.query_all_by_label("Cancel detection").count() == 1);
+    press(&mut h, "Cancel detection");
+    wait_until(&mut h, "the cancelled detection", |a| !a.session.as_ref().unwrap().detect_status.is_running());
+    assert!(
+        matches!(detect_status(&h), DetectStatus::Cancelled(c) if c == &["GoPro5".to_string()]),
+        "{:?}",
+        detect_status(&h)
+    );
+    let cache = aviary::detect::DetectionCache::load(&root.join("detections/GoPro5.csv")).unwrap().unwrap();
+    let kept: usize = cache.frames.iter().map(|r| r[1] - r[0]).sum();
+    assert!((1..100).contains(&kept), "{kept} frames kept");
+    h.step();
+    h.get_by_label_contains("The detection was cancelled");
+    // Detect boxes goes on from the frames already done.
+    press(&mut h, "Detect boxes");
+    wait_until(&mut h, "the detection", |a| !a.session.as_ref().unwrap().detect_status.is_running());
+    let DetectStatus::Finished(summaries) = detect_status(&h).clone() else {
+        panic!("{:?}", detect_status(&h));
+    };
+    assert_eq!(summaries.len(), 1);
+    assert_eq!((summaries[0].camera.as_str(), summaries[0].frames), ("GoPro5", [0, 100]));
+    assert_eq!(summaries[0].frames_cached, kept);
+    assert_eq!(summaries[0].frames_detected, 100 - kept);
+    // The app shows, and the file holds, exactly the engine's boxes.
+    let shown = h.state().session.as_ref().unwrap().detections.get("GoPro5").cloned().expect("GoPro5's boxes loaded");
+    assert_eq!(shown, expected);
+    assert_eq!(DetectionTable::load(&root.join("detections/GoPro5.csv")).unwrap(), expected);
+    assert_eq!(summaries[0].boxes, expected.frames.values().map(Vec::len).sum::<usize>());
+    assert!(summaries[0].boxes > 0);
+    h.step();
+    assert_eq!(h.query_all_by_label_contains("No detector boxes yet").count(), 0);
+    h.get_by_label_contains(&format!("GoPro5: {} boxes in 100 frames (bgsub)", summaries[0].boxes));
+
+    // A run of the calibrated pair with SIFT over all 100 frames.
+    assert!(!h.state().run_form.fast);
+    press(&mut h, "Start run");
+    wait_until(&mut h, "the run's results", |a| a.session.as_ref().is_some_and(|s| s.run.is_some()));
+    h.step();
+    h.step();
+    let run = run_state(&h).clone();
+    assert_eq!(run.summary["cameras"], serde_json::json!(["GoPro3", "GoPro5"]));
+    assert_eq!(run.summary["frames"], serde_json::json!([0, 100]));
+    let pair = &run.summary["matching"]["pairs"]["GoPro3,GoPro5"]["counts"];
+    let count = |k: &str| pair[k].as_u64().unwrap_or_else(|| panic!("{k} in {pair}"));
+    assert!(count("initial") > 0, "SIFT matched the two real views: {pair}");
+    let fates = ["kept", "rejected_landmark", "rejected_epipolar", "rejected_both", "rejected_cluster"];
+    assert_eq!(fates.iter().map(|k| count(k)).sum::<u64>(), count("initial"), "every match has one fate: {pair}");
+    assert_eq!(run.frame_stats.len(), 100);
+    // The app shows what the engine wrote (in these 100 frames no bird is in both views:
+    // GoPro3's one imported box is a nest box, GoPro5's boxes are branches moving in the wind,
+    // and the landmark and epipolar rules reject every match between them).
+    let written = std::fs::read_to_string(&run.layout.trajectories).unwrap();
+    assert_eq!(run.rows.len(), written.lines().count() - 1);
+    assert_eq!(run.summary["tracking"]["tracks"].as_u64().unwrap() as usize, run.tracks.len());
+    if run.tracks.is_empty() {
+        h.get_by_label_contains(&format!("This run found no tracks: all {} SIFT matches", count("initial")));
+    }
+    // The 3D view is drawn with the run (enclosure and the two cameras); each candidate of the
+    // review jumps to its frame; the report lists the pair's matches.
+    assert!(h.state().session.as_ref().unwrap().view3d_rect.is_some());
+    for (i, c) in run.candidates.iter().enumerate() {
+        h.state_mut().review_action(ReviewAction::Jump(i));
+        h.step();
+        assert_eq!(h.state().session.as_ref().unwrap().frame as i64, c.frame);
+    }
+    press(&mut h, "Report");
+    h.get_by_label_contains("GoPro3,GoPro5");
 }
 
 #[test]

@@ -7,10 +7,8 @@
 use crate::config::DetectorKind;
 use crate::detect::metrics::{load_bird_states, load_truth_boxes, match_frame, match_frame_counting, DetectionCounts};
 use crate::detect::run::store_imported;
-use crate::detect::{
-    detect_camera, BgSubDetector, CameraDetectionSummary, DetectOptions, DetectionTable, Detector, ImportFormat,
-    ImportOptions, OnnxDetector,
-};
+use crate::detect::run::{detect_project, DetectRequest};
+use crate::detect::{CameraDetectionSummary, DetectOptions, DetectionTable, ImportFormat, ImportOptions};
 use crate::project::Project;
 use crate::Error;
 use clap::{Args, ValueEnum};
@@ -194,67 +192,43 @@ pub fn run(args: DetectArgs) -> anyhow::Result<()> {
         return import_cmd(&project, &args, &cameras);
     }
     let range = args.frames.as_deref().map(super::calibrate::parse_range).transpose()?;
-    let mut onnx = match kind {
-        DetectorKind::Onnx => {
-            let model = match &args.model {
-                Some(m) => m.clone(),
-                None if !project.spec.detector.onnx.model.is_empty() => {
-                    project.resolve(&project.spec.detector.onnx.model)
-                }
-                None => {
-                    return Err(Error::Usage(
-                        "no ONNX model: give --model PATH or set [detector.onnx] model in project.toml".into(),
-                    )
-                    .into())
-                }
-            };
-            Some(OnnxDetector::new(&model, &project.spec.detector.onnx)?)
-        }
-        _ => None,
+    let request = DetectRequest {
+        kind,
+        cameras: cameras.iter().map(|c| c.name.clone()).collect(),
+        frames: range,
+        model: args.model.clone(),
+        options: DetectOptions { force: args.force, dry_run: args.bench },
     };
-    let layout = project.layout();
-    let mut reports = Vec::new();
-    for cam in &cameras {
-        let mut source = crate::video::open_camera(&project, cam)?;
-        let count = source.info().frame_count;
-        let frames = match &range {
-            Some(r) => {
-                let map = |f: usize| (f as i64 + cam.frame_offset).clamp(0, count as i64) as usize;
-                map(r.start)..map(r.end)
+    // One bar per camera, started when its first frame is done (after a background model).
+    let mut bar: Option<(String, indicatif::ProgressBar)> = None;
+    let mut progress = |camera: &str, done: usize, total: usize| {
+        if bar.as_ref().is_none_or(|(c, _)| c != camera) {
+            if let Some((_, b)) = bar.take() {
+                b.finish_and_clear();
             }
-            None => 0..count,
-        };
-        let mut bgsub;
-        let detector: &mut dyn Detector = match &mut onnx {
-            Some(d) => d,
-            None => {
-                let scale = source.info().width as f64 / 1920.0;
-                let config = project.spec.detector.bgsub.scaled(scale);
-                bgsub = BgSubDetector::from_source(source.as_mut(), &config)?;
-                &mut bgsub
+            let b = indicatif::ProgressBar::new(total as u64);
+            b.set_style(
+                indicatif::ProgressStyle::with_template("{msg:>10} {bar:40} {pos}/{len} frames, eta {eta}")
+                    .unwrap_or(indicatif::ProgressStyle::default_bar()),
+            );
+            b.set_message(camera.to_string());
+            if args.json {
+                b.set_draw_target(indicatif::ProgressDrawTarget::hidden());
             }
-        };
-        let bar = indicatif::ProgressBar::new(frames.len() as u64);
-        bar.set_style(
-            indicatif::ProgressStyle::with_template("{msg:>10} {bar:40} {pos}/{len} frames, eta {eta}")
-                .unwrap_or(indicatif::ProgressStyle::default_bar()),
-        );
-        bar.set_message(cam.name.clone());
-        if args.json {
-            bar.set_draw_target(indicatif::ProgressDrawTarget::hidden());
+            bar = Some((camera.to_string(), b));
         }
-        let options = DetectOptions { force: args.force, dry_run: args.bench };
-        let crate::detect::CameraDetection { summary, table } = detect_camera(
-            &cam.name,
-            &layout.detections(&cam.name),
-            detector,
-            source.as_mut(),
-            frames,
-            options,
-            &mut |done, _| bar.set_position(done as u64),
-        )?;
-        bar.finish_and_clear();
-        let acc = accuracy(&project, &cam.name, &table, summary.frames)?;
+        if let Some((_, b)) = &bar {
+            b.set_position(done as u64);
+        }
+        true
+    };
+    let detected = detect_project(&project, &request, &mut progress)?;
+    if let Some((_, b)) = bar.take() {
+        b.finish_and_clear();
+    }
+    let mut reports = Vec::new();
+    for crate::detect::CameraDetection { summary, table } in detected {
+        let acc = accuracy(&project, &summary.camera, &table, summary.frames)?;
         reports.push(CameraReport { run: summary, accuracy: acc });
     }
     if args.json {

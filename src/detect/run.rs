@@ -3,8 +3,10 @@
 //! (its [`Detector::fingerprint`]) produced which frames, so a second run skips frames already
 //! done and a run with another detector or other settings starts the table afresh.
 
-use super::{Detection, DetectionTable};
+use super::{BgSubDetector, Detection, DetectionTable, OnnxDetector};
+use crate::config::DetectorKind;
 use crate::io::{parse_json, read_text, write_atomic};
+use crate::project::{CameraSpec, Project};
 use crate::video::FrameSource;
 use crate::{Error, Result};
 use opencv::core::Mat;
@@ -127,7 +129,9 @@ pub struct DetectOptions {
 
 /// Runs `detector` over `frames` of `source` and stores the boxes in `csv` (atomically, every
 /// 300 detected frames and at the end), skipping frames the cache holds for this detector
-/// unless `options.force`. `progress(done, total)` is called after each frame.
+/// unless `options.force`. `progress(done, total)` is called after each frame; when it returns
+/// `false` the run stops there, stores the frames detected so far (the cache lets the next run
+/// go on from them) and returns the error [`is_detection_cancelled`] recognises.
 pub fn detect_camera(
     camera: &str,
     csv: &Path,
@@ -135,7 +139,7 @@ pub fn detect_camera(
     source: &mut dyn FrameSource,
     frames: Range<usize>,
     options: DetectOptions,
-    progress: &mut dyn FnMut(usize, usize),
+    progress: &mut dyn FnMut(usize, usize) -> bool,
 ) -> Result<CameraDetection> {
     const SAVE_EVERY: usize = 300;
     let fingerprint = detector.fingerprint();
@@ -158,11 +162,15 @@ pub fn detect_camera(
     let mut pending: Vec<(usize, Mat)> = Vec::with_capacity(batch);
     let mut done = 0usize;
     let last = frames.end.saturating_sub(1);
+    let mut cancelled = false;
     for f in frames.clone() {
+        if cancelled {
+            break;
+        }
         if !force && cache.contains(f) {
             cached += 1;
             done += 1;
-            progress(done, total);
+            cancelled = !progress(done, total);
         } else {
             let t0 = Instant::now();
             pending.push((f, source.read(f)?));
@@ -199,12 +207,15 @@ pub fn detect_camera(
                 cache.save(csv)?;
             }
             done += 1;
-            progress(done, total);
+            cancelled |= !progress(done, total);
         }
     }
     if write && (detected > 0 || replaced_previous || !csv.exists()) {
         table.save(csv)?;
         cache.save(csv)?;
+    }
+    if cancelled {
+        return Err(Error::Usage(DETECTION_CANCELLED.into()));
     }
     let per = |s: f64| if detected > 0 { 1000.0 * s / detected as f64 } else { 0.0 };
     let summary = CameraDetectionSummary {
@@ -221,6 +232,104 @@ pub fn detect_camera(
         detect_ms_per_frame: per(detect_secs),
     };
     Ok(CameraDetection { summary, table })
+}
+
+/// The message of the error a cancelled detection returns.
+pub const DETECTION_CANCELLED: &str = "the detection was cancelled (the frames detected so far are kept)";
+
+/// Whether an error is the one a cancelled detection returns.
+pub fn is_detection_cancelled(error: &Error) -> bool {
+    matches!(error, Error::Usage(m) if m == DETECTION_CANCELLED)
+}
+
+/// What [`detect_project`] runs.
+#[derive(Debug, Clone, PartialEq)]
+pub struct DetectRequest {
+    /// `Onnx` or `Bgsub` (imported boxes have nothing to run).
+    pub kind: DetectorKind,
+    /// The cameras, by name, in this order.
+    pub cameras: Vec<String>,
+    /// Project frames (each camera's frame offset applies; end exclusive); `None`: every frame
+    /// of each camera's video.
+    pub frames: Option<Range<usize>>,
+    /// The ONNX model (default: the project's `[detector.onnx] model`).
+    pub model: Option<PathBuf>,
+    pub options: DetectOptions,
+}
+
+/// Runs the requested detector over each requested camera of the project and stores each
+/// camera's boxes in `detections/<camera>.csv` (see [`detect_camera`]), one camera after
+/// another. `progress(camera, done, total)` is called after each frame; returning `false`
+/// cancels (the cameras done and the frames of the current one stay stored).
+pub fn detect_project(
+    project: &Project,
+    request: &DetectRequest,
+    progress: &mut dyn FnMut(&str, usize, usize) -> bool,
+) -> Result<Vec<CameraDetection>> {
+    let cameras =
+        request.cameras.iter().map(|name| project.camera(name).cloned()).collect::<Result<Vec<CameraSpec>>>()?;
+    if cameras.is_empty() {
+        return Err(Error::Usage("no camera to detect boxes in".into()));
+    }
+    let mut onnx = match request.kind {
+        DetectorKind::Onnx => {
+            let model = match &request.model {
+                Some(m) => m.clone(),
+                None if !project.spec.detector.onnx.model.is_empty() => {
+                    project.resolve(&project.spec.detector.onnx.model)
+                }
+                None => {
+                    return Err(Error::Usage(
+                        "no ONNX model: give --model PATH or set [detector.onnx] model in project.toml".into(),
+                    ))
+                }
+            };
+            Some(OnnxDetector::new(&model, &project.spec.detector.onnx)?)
+        }
+        DetectorKind::Bgsub => None,
+        DetectorKind::Csv => {
+            return Err(Error::Usage(
+                "imported boxes (detector kind \"csv\") have no detector to run: import them with \
+                 aviary detect --detector csv --from FILE --camera NAME"
+                    .into(),
+            ))
+        }
+    };
+    let layout = project.layout();
+    let mut results = Vec::with_capacity(cameras.len());
+    for cam in &cameras {
+        let mut source = crate::video::open_camera(project, cam)?;
+        let count = source.info().frame_count;
+        let frames = match &request.frames {
+            Some(r) => {
+                let map = |f: usize| (f as i64 + cam.frame_offset).clamp(0, count as i64) as usize;
+                map(r.start)..map(r.end)
+            }
+            None => 0..count,
+        };
+        let mut bgsub;
+        let detector: &mut dyn Detector = match &mut onnx {
+            Some(d) => d,
+            None => {
+                let scale = source.info().width as f64 / 1920.0;
+                let config = project.spec.detector.bgsub.scaled(scale);
+                bgsub = BgSubDetector::from_source(source.as_mut(), &config)?;
+                &mut bgsub
+            }
+        };
+        let csv = layout.detections(&cam.name);
+        let mut camera_progress = |done: usize, total: usize| progress(&cam.name, done, total);
+        results.push(detect_camera(
+            &cam.name,
+            &csv,
+            detector,
+            source.as_mut(),
+            frames,
+            request.options,
+            &mut camera_progress,
+        )?);
+    }
+    Ok(results)
 }
 
 /// Writes imported boxes as a camera's detection CSV (atomically) and drops its cache: the

@@ -4,7 +4,7 @@
 //! actions into undoable edits and worker jobs, and drains the worker's events each frame.
 
 use super::document::{discard_recovery, Document, Edit, History, PointSet, Recovery};
-use super::runs::RunStatus;
+use super::runs::{DetectStatus, RunStatus};
 use super::session::Session;
 use super::state::{default_config_dir, Mode, State};
 use super::views::annotate::{self, AnnotateAction};
@@ -509,6 +509,52 @@ impl AviaryApp {
                     s.run_status = status;
                 }
             }
+            Event::DetectProgress { camera: now, done, total } => {
+                if let Some(DetectStatus::Running { camera, frames_done, frames_total, .. }) =
+                    self.session.as_mut().map(|s| &mut s.detect_status)
+                {
+                    *camera = now;
+                    *frames_done = done;
+                    *frames_total = total;
+                }
+            }
+            Event::DetectFinished { end, tables } => {
+                let Some(s) = &mut self.session else { return };
+                let asked = match &s.detect_status {
+                    DetectStatus::Running { cameras, .. } => cameras.clone(),
+                    _ => Vec::new(),
+                };
+                let mut problems = Vec::new();
+                for (camera, table) in tables {
+                    match table {
+                        Ok(Some(t)) => {
+                            s.detections.insert(camera, t);
+                        }
+                        Ok(None) => {
+                            s.detections.remove(&camera);
+                        }
+                        Err(e) => problems.push(format!("detections of {camera}: {e}")),
+                    }
+                }
+                s.detect_status = match end {
+                    super::worker::DetectEnd::Done(summaries) => {
+                        let boxes: usize = summaries.iter().map(|d| d.boxes).sum();
+                        self.status = format!("detected {boxes} boxes in {}", asked.join(", "));
+                        DetectStatus::Finished(summaries)
+                    }
+                    super::worker::DetectEnd::Cancelled => {
+                        self.status = "the detection was cancelled".into();
+                        DetectStatus::Cancelled(asked)
+                    }
+                    super::worker::DetectEnd::Failed(e) => {
+                        problems.push(format!("the detection failed: {e}"));
+                        DetectStatus::Failed(e)
+                    }
+                };
+                for p in problems {
+                    self.say(p);
+                }
+            }
             Event::RunsListed { runs_dir, result } => {
                 let Some(s) = &mut self.session else { return };
                 if s.doc.project.layout().runs_dir != runs_dir {
@@ -583,7 +629,7 @@ impl AviaryApp {
         }
         let form = self.run_form.clone();
         let Some(s) = &mut self.session else { return };
-        if s.run_status.is_running() {
+        if s.run_status.is_running() || s.detect_status.is_running() {
             return;
         }
         let mut project = s.doc.project.clone();
@@ -606,6 +652,36 @@ impl AviaryApp {
             self.status = "running the project as a local batch of chunks ...".into();
         }
         self.worker.job(Job::Run(Box::new(RunRequest { project, frames, cancel, batch })));
+    }
+
+    /// Runs a detector over every frame of these cameras in the background; their boxes are
+    /// saved in the project's detection files and shown when it ends.
+    pub fn start_detection(&mut self, cameras: Vec<String>, kind: crate::config::DetectorKind) {
+        let Some(s) = &mut self.session else { return };
+        if s.detect_status.is_running() || s.run_status.is_running() || cameras.is_empty() {
+            return;
+        }
+        let cancel = Arc::new(std::sync::atomic::AtomicBool::new(false));
+        s.detect_status = DetectStatus::Running {
+            camera: cameras[0].clone(),
+            cameras: cameras.clone(),
+            frames_done: 0,
+            frames_total: 0,
+            cancel: cancel.clone(),
+        };
+        self.status = format!("detecting boxes in {} ...", cameras.join(", "));
+        let request =
+            crate::detect::run::DetectRequest { kind, cameras, frames: None, model: None, options: Default::default() };
+        let project = s.doc.project.clone();
+        self.worker.job(Job::Detect(Box::new(super::worker::DetectJob { project, request, cancel })));
+    }
+
+    /// Asks the detection in progress to stop after its current frame.
+    pub fn cancel_detection(&mut self) {
+        if let Some(DetectStatus::Running { cancel, .. }) = self.session.as_ref().map(|s| &s.detect_status) {
+            cancel.store(true, std::sync::atomic::Ordering::Relaxed);
+            self.status = "cancelling the detection ...".into();
+        }
     }
 
     /// Asks the run in progress to stop before its next frame.
@@ -724,13 +800,7 @@ impl AviaryApp {
             let Some(s) = &mut self.session else { return };
             let Some(run) = &s.run else { return };
             if run.tracks.is_empty() {
-                ui.label(
-                    RichText::new(
-                        "This run found no tracks: too few frames or detections. Run more frames, or check the \
-                         detections (Project mode) and the calibration.",
-                    )
-                    .weak(),
-                );
+                ui.label(RichText::new(no_tracks_message(&run.summary)).weak());
                 return;
             }
             let count = s.frame_count() as i64;
@@ -888,9 +958,12 @@ impl AviaryApp {
                 .into_iter()
                 .filter(|c| s.doc.calibration.camera(c).filter(|cam| is_posed(cam)).is_none())
                 .collect(),
+            detect: &s.detect_status,
+            project_detector: s.doc.project.spec.detector.kind,
+            onnx_model: Some(s.doc.project.spec.detector.onnx.model.as_str()).filter(|m| !m.is_empty()),
         };
         let actions = run_panel_ui(ui, &input, &mut self.run_form);
-        if s.run_status.is_running() {
+        if s.run_status.is_running() || s.detect_status.is_running() {
             ui.ctx().request_repaint_after(std::time::Duration::from_millis(250));
         }
         let review = s.run.as_ref().map(|run| {
@@ -913,6 +986,8 @@ impl AviaryApp {
             match action {
                 RunAction::Start => self.start_run(),
                 RunAction::Cancel => self.cancel_run(),
+                RunAction::Detect { cameras, kind } => self.start_detection(cameras, kind),
+                RunAction::CancelDetect => self.cancel_detection(),
                 RunAction::Open(dir) => self.open_run(dir),
                 RunAction::Refresh => {
                     if let Some(s) = &self.session {
@@ -2325,4 +2400,21 @@ impl eframe::App for AviaryApp {
     fn on_exit(&mut self) {
         self.save_state_now();
     }
+}
+
+/// Why a run found no tracks, from its summary.
+fn no_tracks_message(summary: &serde_json::Value) -> String {
+    let count = |path: &str| summary.pointer(path).and_then(serde_json::Value::as_u64).unwrap_or(0);
+    let initial = count("/matching/all_pairs/counts/initial");
+    if initial > 0 && count("/matching/all_pairs/counts/kept") == 0 {
+        return format!(
+            "This run found no tracks: all {initial} SIFT matches between the cameras were rejected (by the landmark \
+             and epipolar rules), so no box was seen as the same bird in two views. Check that the cameras see the \
+             same birds in these frames, their boxes (Detections overlay) and the calibration; the Report tab \
+             shows the rejections per pair."
+        );
+    }
+    "This run found no tracks: too few frames or detections. Run more frames, or check the detections (Project \
+     mode) and the calibration."
+        .into()
 }

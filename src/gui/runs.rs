@@ -302,3 +302,29 @@ impl RunStatus {
         }
     }
 }
+
+/// A detection started from the Run panel (boxes for cameras that have none).
+#[derive(Debug, Clone, Default)]
+pub enum DetectStatus {
+    #[default]
+    Idle,
+    Running {
+        /// The camera being detected now and the cameras asked for.
+        camera: String,
+        cameras: Vec<String>,
+        frames_done: usize,
+        frames_total: usize,
+        cancel: Arc<AtomicBool>,
+    },
+    /// Finished: what each camera's detection did.
+    Finished(Vec<crate::detect::CameraDetectionSummary>),
+    /// Cancelled: the cameras it was asked for (their detection can go on).
+    Cancelled(Vec<String>),
+    Failed(String),
+}
+
+impl DetectStatus {
+    pub fn is_running(&self) -> bool {
+        matches!(self, DetectStatus::Running { .. })
+    }
+}

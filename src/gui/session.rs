@@ -111,6 +111,8 @@ pub struct Session {
     pub run_loading: Option<std::path::PathBuf>,
     /// A run started from the app.
     pub run_status: RunStatus,
+    /// A detection started from the app.
+    pub detect_status: super::runs::DetectStatus,
     /// Tracks selected in the 3D view, the timeline or the lists.
     pub selected_tracks: std::collections::BTreeSet<u64>,
     /// The 3D view's camera (`None`: fit to the scene when next drawn).
@@ -161,6 +163,7 @@ impl Session {
             run: None,
             run_loading: None,
             run_status: RunStatus::Idle,
+            detect_status: Default::default(),
             selected_tracks: Default::default(),
             orbit: None,
             view3d_rect: None,
@@ -487,6 +490,7 @@ impl Session {
             || matches!(self.intrinsics, IntrinsicsStatus::Running { .. })
             || matches!(self.refine, RefineStatus::Running)
             || self.run_status.is_running()
+            || self.detect_status.is_running()
             || self.run_loading.is_some()
             || self.annotate.export == super::views::annotate::ExportStatus::Running
     }

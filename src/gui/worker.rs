@@ -175,6 +175,25 @@ pub enum Job {
     },
     /// Scores a run's corrected trajectories against the project's ground truth.
     EvaluateCorrected(Box<super::runs::CorrectedEvaluationRequest>),
+    /// Runs a detector over cameras of the saved project (their boxes land in its files).
+    Detect(Box<DetectJob>),
+}
+
+/// A detection started from the app.
+#[derive(Debug, Clone)]
+pub struct DetectJob {
+    pub project: Project,
+    pub request: crate::detect::run::DetectRequest,
+    /// Set by Cancel; the detection stops after the current frame.
+    pub cancel: Arc<AtomicBool>,
+}
+
+/// How a detection ended.
+#[derive(Debug, Clone, PartialEq)]
+pub enum DetectEnd {
+    Done(Vec<crate::detect::CameraDetectionSummary>),
+    Cancelled,
+    Failed(String),
 }
 
 /// A run of the engine started from the app.
@@ -359,6 +378,18 @@ pub enum Event {
     Matched {
         key: u64,
         result: Result<Box<MatchOutcome>, String>,
+    },
+    /// A detection's progress: frames of the camera being detected now.
+    DetectProgress {
+        camera: String,
+        done: usize,
+        total: usize,
+    },
+    /// A detection ended; `tables` are the asked cameras' detection files as they now are
+    /// (`None`: the camera has none; an error: the file cannot be read).
+    DetectFinished {
+        end: DetectEnd,
+        tables: Vec<(String, Result<Option<DetectionTable>, String>)>,
     },
     /// A training-set export finished.
     DatasetExported(Result<crate::detect::dataset::ExportSummary, String>),
@@ -767,6 +798,13 @@ fn run_job(job: Job, sink: &EventSink) {
                 .spawn(move || run_in_background(&r, &sink))
                 .expect("spawn the run thread");
         }
+        Job::Detect(r) => {
+            let sink = sink.clone();
+            std::thread::Builder::new()
+                .name("aviary-detect".into())
+                .spawn(move || detect_in_background(&r, &sink))
+                .expect("spawn the detection thread");
+        }
         Job::ListRuns(runs_dir) => {
             let result = text(list_runs(&runs_dir));
             sink.send(Event::RunsListed { runs_dir, result });
@@ -897,6 +935,36 @@ fn run_in_background(r: &RunRequest, sink: &EventSink) {
     let runs_dir = r.project.layout().runs_dir;
     let result = text(list_runs(&runs_dir));
     sink.send(Event::RunsListed { runs_dir, result });
+}
+
+fn detect_in_background(r: &DetectJob, sink: &EventSink) {
+    use crate::detect::run::{detect_project, is_detection_cancelled};
+    let mut last = std::time::Instant::now();
+    let mut progress = |camera: &str, done: usize, total: usize| {
+        if done <= 1 || done == total || last.elapsed().as_secs_f64() >= RUN_PROGRESS_INTERVAL_SECS {
+            last = std::time::Instant::now();
+            sink.send(Event::DetectProgress { camera: camera.to_string(), done, total });
+        }
+        !r.cancel.load(std::sync::atomic::Ordering::Relaxed)
+    };
+    let end = match detect_project(&r.project, &r.request, &mut progress) {
+        Ok(done) => DetectEnd::Done(done.into_iter().map(|d| d.summary).collect()),
+        Err(e) if is_detection_cancelled(&e) => DetectEnd::Cancelled,
+        Err(e) => DetectEnd::Failed(format!("{e:#}")),
+    };
+    // What the files now hold (a cancelled or failed detection keeps the frames it stored).
+    let layout = r.project.layout();
+    let tables = r
+        .request
+        .cameras
+        .iter()
+        .map(|camera| {
+            let path = layout.detections(camera);
+            let table = if path.exists() { text(DetectionTable::load(&path)).map(Some) } else { Ok(None) };
+            (camera.clone(), table)
+        })
+        .collect();
+    sink.send(Event::DetectFinished { end, tables });
 }
 
 /// Plans the saved project as a batch under its runs folder (`batch-<time>`), runs the chunks

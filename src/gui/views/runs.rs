@@ -1,7 +1,8 @@
 //! The Run panel: a frame range, Start, a progress bar with ETA and Cancel for a run of the engine
 //! in the background, its error if it failed, and the project's past runs to open.
 
-use crate::gui::runs::{LoadedRun, RunEntry, RunStatus};
+use crate::config::DetectorKind;
+use crate::gui::runs::{DetectStatus, LoadedRun, RunEntry, RunStatus};
 use egui::{Color32, RichText};
 use std::path::PathBuf;
 
@@ -22,6 +23,9 @@ pub struct RunForm {
     pub chunk_secs: f64,
     /// Batch: seconds two neighbouring chunks share.
     pub overlap_secs: f64,
+    /// The detector "Detect boxes" runs (`None`: the project's, background subtraction when
+    /// the project imports its boxes).
+    pub detector: Option<DetectorKind>,
 }
 
 impl Default for RunForm {
@@ -34,6 +38,7 @@ impl Default for RunForm {
             batch: false,
             chunk_secs: 60.0,
             overlap_secs: 4.0,
+            detector: None,
         }
     }
 }
@@ -52,6 +57,11 @@ pub struct RunPanelInput<'a> {
     pub uncalibrated: Vec<String>,
     /// Cameras without any detector boxes loaded (a run needs boxes from every camera it uses).
     pub without_boxes: Vec<String>,
+    pub detect: &'a DetectStatus,
+    /// The project's `[detector] kind`.
+    pub project_detector: DetectorKind,
+    /// The project's ONNX model (`[detector.onnx] model`), when it names one.
+    pub onnx_model: Option<&'a str>,
 }
 
 #[derive(Debug, Clone, PartialEq)]
@@ -62,6 +72,133 @@ pub enum RunAction {
     Refresh,
     /// The cameras with their new `in_runs` flags (an undoable project edit).
     SetCameras(Vec<crate::project::CameraSpec>),
+    /// Detect boxes in these cameras (every frame of each) with this detector.
+    Detect {
+        cameras: Vec<String>,
+        kind: DetectorKind,
+    },
+    CancelDetect,
+}
+
+/// The detector's name in the panel.
+fn detector_label(kind: DetectorKind, model: Option<&str>) -> String {
+    match kind {
+        DetectorKind::Onnx => format!("ONNX model ({})", model.unwrap_or("none set")),
+        DetectorKind::Bgsub | DetectorKind::Csv => "Background subtraction".into(),
+    }
+}
+
+/// The "Detect boxes" row: the detector, the button for the cameras of the run that have no
+/// boxes (and those of a cancelled detection), its progress and Cancel, and what it did.
+fn detect_ui(ui: &mut egui::Ui, input: &RunPanelInput<'_>, form: &mut RunForm, actions: &mut Vec<RunAction>) {
+    let mut kind = form.detector.unwrap_or(match input.project_detector {
+        DetectorKind::Csv => DetectorKind::Bgsub,
+        k => k,
+    });
+    if kind == DetectorKind::Onnx && input.onnx_model.is_none() {
+        kind = DetectorKind::Bgsub;
+    }
+    let mut to_detect: Vec<String> = input
+        .cameras
+        .iter()
+        .filter(|c| c.in_runs && input.without_boxes.contains(&c.name))
+        .map(|c| c.name.clone())
+        .collect();
+    if let DetectStatus::Cancelled(cameras) = input.detect {
+        for c in cameras {
+            if !to_detect.contains(c) && input.cameras.iter().any(|k| k.in_runs && &k.name == c) {
+                to_detect.push(c.clone());
+            }
+        }
+    }
+    let detecting = input.detect.is_running();
+    ui.horizontal_wrapped(|ui| {
+        ui.label("Boxes");
+        ui.add_enabled_ui(!detecting, |ui| {
+            egui::ComboBox::from_id_salt("detector").selected_text(detector_label(kind, input.onnx_model)).show_ui(
+                ui,
+                |ui| {
+                    ui.selectable_value(&mut kind, DetectorKind::Bgsub, detector_label(DetectorKind::Bgsub, None))
+                        .on_hover_text(
+                            "needs no model; finds birds that move (a bird perched for about half the video \
+                             is background)",
+                        );
+                    ui.add_enabled_ui(input.onnx_model.is_some(), |ui| {
+                        ui.selectable_value(
+                            &mut kind,
+                            DetectorKind::Onnx,
+                            detector_label(DetectorKind::Onnx, input.onnx_model),
+                        )
+                        .on_hover_text("the project's YOLO model ([detector.onnx] model in project.toml)")
+                        .on_disabled_hover_text("set [detector.onnx] model in project.toml to use a YOLO model");
+                    });
+                },
+            );
+        });
+        let hover = if to_detect.is_empty() {
+            "every camera of the run has boxes (aviary detect --force detects again)".to_string()
+        } else {
+            format!(
+                "runs the detector over every frame of {} and saves detections/<camera>.csv (frames already \
+                 detected are kept)",
+                to_detect.join(", ")
+            )
+        };
+        if ui
+            .add_enabled(
+                !detecting && !input.status.is_running() && !to_detect.is_empty(),
+                egui::Button::new("Detect boxes"),
+            )
+            .on_hover_text(&hover)
+            .on_disabled_hover_text(&hover)
+            .clicked()
+        {
+            actions.push(RunAction::Detect { cameras: to_detect.clone(), kind });
+        }
+        if detecting
+            && ui
+                .button("Cancel detection")
+                .on_hover_text("stop after the current frame; what is done is kept")
+                .clicked()
+        {
+            actions.push(RunAction::CancelDetect);
+        }
+    });
+    form.detector = Some(kind);
+    match input.detect {
+        DetectStatus::Idle => {}
+        DetectStatus::Running { camera, cameras, frames_done, frames_total, .. } => {
+            let fraction = if *frames_total > 0 { *frames_done as f32 / *frames_total as f32 } else { 0.0 };
+            let which = cameras.iter().position(|c| c == camera).map(|i| i + 1).unwrap_or(1);
+            let text = if *frames_done == 0 {
+                format!("{camera}: preparing (camera {which} of {})", cameras.len())
+            } else {
+                format!("{camera}: {frames_done}/{frames_total} frames (camera {which} of {})", cameras.len())
+            };
+            ui.add(egui::ProgressBar::new(fraction).text(text));
+        }
+        DetectStatus::Finished(summaries) => {
+            for s in summaries {
+                ui.label(format!(
+                    "{}: {} boxes in {} frames ({}){}",
+                    s.camera,
+                    s.boxes,
+                    s.frames[1] - s.frames[0],
+                    s.detector,
+                    if s.replaced_previous { ", replacing its earlier boxes" } else { "" }
+                ));
+            }
+        }
+        DetectStatus::Cancelled(_) => {
+            ui.label(
+                RichText::new("The detection was cancelled; the frames detected so far are kept and Detect boxes goes on from them.")
+                    .color(WARNING),
+            );
+        }
+        DetectStatus::Failed(e) => {
+            ui.colored_label(Color32::LIGHT_RED, format!("The detection failed: {e}"));
+        }
+    }
 }
 
 /// "1 min 05 s" style.
@@ -152,8 +289,12 @@ pub fn run_panel_ui(ui: &mut egui::Ui, input: &RunPanelInput<'_>, form: &mut Run
     let in_run_count = input.cameras.iter().filter(|c| c.in_runs).count();
     ui.horizontal(|ui| {
         let hint = if input.dirty { "saves the project first, then runs on it" } else { "runs on the saved project" };
+        let detecting = input.detect.is_running();
         if ui
-            .add_enabled(!running && input.frame_count > 0 && in_run_count >= 2, egui::Button::new("Start run"))
+            .add_enabled(
+                !running && !detecting && input.frame_count > 0 && in_run_count >= 2,
+                egui::Button::new("Start run"),
+            )
             .on_hover_text(hint)
             .clicked()
         {
@@ -177,8 +318,8 @@ pub fn run_panel_ui(ui: &mut egui::Ui, input: &RunPanelInput<'_>, form: &mut Run
             ),
             (
                 in_run(&input.without_boxes),
-                "No detector boxes yet: {}. A run needs boxes from every camera it uses: run a detector \
-                 (aviary detect), import a CSV, draw them in Annotate mode, or untick them above.",
+                "No detector boxes yet: {}. A run needs boxes from every camera it uses: Detect boxes below \
+                 (or aviary detect), import a CSV, draw them in Annotate mode, or untick them above.",
             ),
         ];
         for (cameras, text) in warnings {
@@ -190,6 +331,7 @@ pub fn run_panel_ui(ui: &mut egui::Ui, input: &RunPanelInput<'_>, form: &mut Run
             ui.colored_label(WARNING, "Tick at least two cameras: 3D points need two views.");
         }
     }
+    detect_ui(ui, input, form, &mut actions);
     match input.status {
         RunStatus::Idle => {}
         RunStatus::Running { frames_done, frames_total, .. } => {
