@@ -141,7 +141,22 @@ fn screenshots_of_every_mode() {
             demo_dir.path().to_path_buf()
         }
     });
+    // encl4 as the Run panel leaves it: its calibrated pair in runs, GoPro5's boxes detected.
+    let mut project = aviary::project::Project::open(&encl4).unwrap();
+    for c in &mut project.spec.cameras {
+        c.in_runs = c.name == "GoPro3" || c.name == "GoPro5";
+    }
+    project.save().unwrap();
+    let request = aviary::detect::run::DetectRequest {
+        kind: aviary::config::DetectorKind::Bgsub,
+        cameras: vec!["GoPro5".into()],
+        frames: None,
+        model: None,
+        options: Default::default(),
+    };
+    aviary::detect::run::detect_project(&project, &request, &mut |_, _, _| true).unwrap();
     for (tag, root) in [("encl4", encl4), ("demo", demo)] {
+        let real = tag == "encl4";
         let mut h = open(&root, [1400.0, 900.0]);
         wait_until(&mut h, "frames", |a| a.frames_ready());
         h.state_mut().session.as_mut().unwrap().doc.project.spec.name = tag.into();
@@ -165,8 +180,9 @@ fn screenshots_of_every_mode() {
         shoot(&mut h, &out, &format!("{tag}-5-calibration-solved"));
         h.state_mut().state.mode = Mode::Matches;
         shoot(&mut h, &out, &format!("{tag}-6-matches-empty"));
-        h.state_mut().match_view.camera_a = Some(0);
-        h.state_mut().match_view.camera_b = Some(1);
+        // encl4: its calibrated pair.
+        h.state_mut().match_view.camera_a = Some(if real { 2 } else { 0 });
+        h.state_mut().match_view.camera_b = Some(if real { 4 } else { 1 });
         h.run_steps(2);
         wait_until(&mut h, "matches", |a| {
             !a.match_view.busy() && (a.match_view.result.is_some() || a.match_view.error.is_some())
@@ -176,7 +192,7 @@ fn screenshots_of_every_mode() {
         h.state_mut().state.show_params = true;
         shoot(&mut h, &out, &format!("{tag}-8-runs-empty-params"));
         h.state_mut().state.show_params = false;
-        h.state_mut().run_form.fast = true;
+        h.state_mut().run_form.fast = !real;
         h.state_mut().start_run();
         wait_until(&mut h, "the run", |a| !a.session.as_ref().unwrap().run_status.is_running());
         wait_until(&mut h, "its results", |a| {
@@ -195,6 +211,8 @@ fn screenshots_of_every_mode() {
             h.state_mut().select_track(Some(track), false);
             h.state_mut().step_candidate(1);
             shoot(&mut h, &out, &format!("{tag}-10-review"));
+        }
+        if h.state().session.as_ref().is_some_and(|s| s.run.is_some()) {
             h.state_mut().timeline_tab = aviary::gui::app::TimelineTab::Report;
             shoot(&mut h, &out, &format!("{tag}-11-report"));
         }

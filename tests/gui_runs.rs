@@ -87,6 +87,21 @@ fn encl4_boxes_detected_from_the_run_panel_then_a_run_of_the_calibrated_pair_ope
     assert_eq!(h.query_all_by_label_contains("No detector boxes yet").count(), 0);
     h.get_by_label_contains(&format!("GoPro5: {} boxes in 100 frames (bgsub)", summaries[0].boxes));
 
+    // The match view of the pair: GoPro5's new boxes have keypoints; only the pair's own
+    // cameras are spoken of (the uncalibrated GoPro1, 2 and 4 are not in it).
+    h.state_mut().state.mode = aviary::gui::state::Mode::Matches;
+    h.state_mut().match_view.camera_a = Some(2);
+    h.state_mut().match_view.camera_b = Some(4);
+    h.run_steps(2);
+    wait_until(&mut h, "the pair's matches", |a| {
+        !a.match_view.busy() && (a.match_view.result.is_some() || a.match_view.error.is_some())
+    });
+    let outcome = h.state().match_view.result.clone().expect("the pair's matches");
+    assert_eq!((outcome.camera_a, outcome.camera_b), (2, 4));
+    let in_boxes = shown.frame(outcome.frame).len();
+    assert!(outcome.keypoints_b.len() > 0 || in_boxes == 0, "GoPro5's boxes give keypoints");
+    assert!(outcome.warnings.iter().all(|w| !w.contains("GoPro1") && !w.contains("GoPro4")), "{:?}", outcome.warnings);
+    press(&mut h, "Runs & tracks");
     // A run of the calibrated pair with SIFT over all 100 frames.
     assert!(!h.state().run_form.fast);
     press(&mut h, "Start run");

@@ -117,15 +117,19 @@ impl Pipeline {
         let mut truth = Vec::new();
         let mut warnings = Vec::new();
         for cam in &project.spec.cameras {
+            let index = detections.len();
+            // Only the pair's cameras matter when one pair is asked for.
+            let needed = only_pair.is_none_or(|(x, y)| x == index || y == index);
             let calibrated = calibration.as_ref().and_then(|c| c.camera(&cam.name)).cloned();
-            if calibrated.is_none() && (config.matching.epipolar_rule || config.matching.box_centre_association) {
+            if needed
+                && calibrated.is_none()
+                && (config.matching.epipolar_rule || config.matching.box_centre_association)
+            {
                 warnings
                     .push(format!("camera '{}' has no calibration: epipolar checks and 3D points skip it", cam.name));
             }
             cameras.push(calibrated);
             let det_path = layout.detections(&cam.name);
-            let index = detections.len();
-            let needed = only_pair.is_none_or(|(x, y)| x == index || y == index);
             if !det_path.exists() {
                 if needed {
                     return Err(Error::Usage(format!(
