@@ -99,7 +99,7 @@ fn encl4_boxes_detected_from_the_run_panel_then_a_run_of_the_calibrated_pair_ope
     let outcome = h.state().match_view.result.clone().expect("the pair's matches");
     assert_eq!((outcome.camera_a, outcome.camera_b), (2, 4));
     let in_boxes = shown.frame(outcome.frame).len();
-    assert!(outcome.keypoints_b.len() > 0 || in_boxes == 0, "GoPro5's boxes give keypoints");
+    assert!(!outcome.keypoints_b.is_empty() || in_boxes == 0, "GoPro5's boxes give keypoints");
     assert!(outcome.warnings.iter().all(|w| !w.contains("GoPro1") && !w.contains("GoPro4")), "{:?}", outcome.warnings);
     press(&mut h, "Runs & tracks");
     // A run of the calibrated pair with SIFT over all 100 frames.
