@@ -1311,8 +1311,11 @@ impl AviaryApp {
         }
         let tracks_view = self.state.mode == Mode::Tracks && self.session.as_ref().is_some_and(|s| s.run.is_some());
         if tracks_view {
+            // At least tall enough for the report's tables (a panel otherwise shrinks to what
+            // it held when first shown, e.g. one line for a run without tracks).
             egui::Panel::bottom("timeline")
                 .default_size(230.0)
+                .min_size(200.0)
                 .resizable(true)
                 .show(ui, |ui| self.timeline_panel_ui(ui));
         }
