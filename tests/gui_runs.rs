@@ -236,3 +236,51 @@ fn a_review_correction_survives_a_crash_through_the_autosave() {
     let h = open(&root, [1400.0, 900.0]);
     assert!(h.state().recovery.is_none());
 }
+
+/// "Import boxes..." in the Run panel: the authors' raw YOLOv5 CSV of GoPro4 becomes that
+/// camera's boxes exactly as the engine's import reads it (and as saved); a file that is not a
+/// box table is refused with its name and line, and the camera keeps its boxes.
+#[test]
+fn boxes_imported_from_the_run_panel_are_the_engines_import_and_a_bad_file_is_refused_by_line() {
+    use aviary::detect::{import, ImportFormat, ImportOptions};
+    let (_dir, root) = encl4_copy();
+    let raw = crate::common::shared().join("data/real-encl4/detections-base-yolov5/GoPro4.csv");
+    let options = ImportOptions { image_size_px: Some((1920, 1080)), ..Default::default() };
+    let format = ImportFormat::guess(&raw).unwrap();
+    assert_eq!(format, ImportFormat::Yolov5Csv);
+    let expected = import(&raw, format, &options).unwrap();
+    // The project ships this very import; start without it.
+    let shipped = root.join("detections/GoPro4.csv");
+    assert!(DetectionTable::load(&shipped).unwrap() == expected);
+    std::fs::remove_file(&shipped).unwrap();
+
+    let mut h = open(&root, [1400.0, 1000.0]);
+    press(&mut h, "Runs & tracks");
+    h.get_by_label("Import boxes...");
+    let loaded = |h: &crate::gui::AppHarness| h.state().session.as_ref().unwrap().detections.get("GoPro4").cloned();
+    assert!(loaded(&h).is_none());
+    h.get_by_label_contains("No detector boxes yet: GoPro1, GoPro2, GoPro4, GoPro5.");
+    h.state_mut().import_boxes("GoPro4".into(), raw.clone());
+    wait_until(&mut h, "the imported boxes", |a| {
+        a.session.as_ref().unwrap().detections.get("GoPro4") == Some(&expected)
+    });
+    assert!(DetectionTable::load(&shipped).unwrap() == expected, "saved as imported");
+    h.step();
+    h.get_by_label_contains("No detector boxes yet: GoPro1, GoPro2, GoPro5.");
+    assert!(h.state().status.contains("imported 562 boxes on 511 frames for GoPro4"), "{}", h.state().status);
+
+    let bad = root.join("notes.txt");
+    std::fs::write(&bad, "bird seen at the feeder\n").unwrap();
+    let said = h.state().messages.len();
+    h.state_mut().import_boxes("GoPro4".into(), bad.clone());
+    wait_until(&mut h, "the refusal", |a| a.messages.len() > said);
+    let message = h.state().messages.last().unwrap().clone();
+    assert!(
+        message.contains("cannot import boxes for GoPro4")
+            && message.contains("notes.txt")
+            && message.contains("line 1"),
+        "{message}"
+    );
+    assert!(loaded(&h).as_ref() == Some(&expected), "the camera keeps its boxes");
+    assert!(DetectionTable::load(&shipped).unwrap() == expected);
+}

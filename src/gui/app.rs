@@ -555,6 +555,21 @@ impl AviaryApp {
                     self.say(p);
                 }
             }
+            Event::BoxesImported { camera, path, result } => {
+                let Some(s) = &mut self.session else { return };
+                match result {
+                    Ok((format, table)) => {
+                        let boxes: usize = table.frames.values().map(Vec::len).sum();
+                        self.status = format!(
+                            "imported {boxes} boxes on {} frames for {camera} ({format:?}) from {}",
+                            table.frames.len(),
+                            path.display()
+                        );
+                        s.detections.insert(camera, table);
+                    }
+                    Err(e) => self.say(format!("cannot import boxes for {camera} from {}: {e}", path.display())),
+                }
+            }
             Event::RunsListed { runs_dir, result } => {
                 let Some(s) = &mut self.session else { return };
                 if s.doc.project.layout().runs_dir != runs_dir {
@@ -674,6 +689,26 @@ impl AviaryApp {
             crate::detect::run::DetectRequest { kind, cameras, frames: None, model: None, options: Default::default() };
         let project = s.doc.project.clone();
         self.worker.job(Job::Detect(Box::new(super::worker::DetectJob { project, request, cancel })));
+    }
+
+    fn import_boxes_dialog(&mut self, camera: String) {
+        match rfd::FileDialog::new()
+            .set_title(format!("Import boxes for {camera} (YOLOv5 CSV, MOTChallenge det.txt, aviary CSV)"))
+            .add_filter("boxes", &["csv", "txt"])
+            .pick_file()
+        {
+            Some(path) => self.import_boxes(camera, path),
+            None => self.no_dialog(),
+        }
+    }
+
+    /// Imports another tool's boxes as a camera's detections (on the worker; the format is read
+    /// from the file) and shows them.
+    pub fn import_boxes(&mut self, camera: String, path: PathBuf) {
+        let Some(s) = &self.session else { return };
+        self.status = format!("importing boxes for {camera} from {} ...", path.display());
+        let project = Box::new(s.doc.project.clone());
+        self.worker.job(Job::ImportBoxes { project, camera, path });
     }
 
     /// Asks the detection in progress to stop after its current frame.
@@ -961,6 +996,11 @@ impl AviaryApp {
             detect: &s.detect_status,
             project_detector: s.doc.project.spec.detector.kind,
             onnx_model: Some(s.doc.project.spec.detector.onnx.model.as_str()).filter(|m| !m.is_empty()),
+            box_counts: s
+                .camera_names()
+                .iter()
+                .map(|c| s.detections.get(c).map(|d| d.frames.values().map(Vec::len).sum()).unwrap_or(0))
+                .collect(),
         };
         let actions = run_panel_ui(ui, &input, &mut self.run_form);
         if s.run_status.is_running() || s.detect_status.is_running() {
@@ -988,6 +1028,7 @@ impl AviaryApp {
                 RunAction::Cancel => self.cancel_run(),
                 RunAction::Detect { cameras, kind } => self.start_detection(cameras, kind),
                 RunAction::CancelDetect => self.cancel_detection(),
+                RunAction::ImportBoxes(camera) => self.import_boxes_dialog(camera),
                 RunAction::Open(dir) => self.open_run(dir),
                 RunAction::Refresh => {
                     if let Some(s) = &self.session {

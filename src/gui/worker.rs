@@ -177,6 +177,12 @@ pub enum Job {
     EvaluateCorrected(Box<super::runs::CorrectedEvaluationRequest>),
     /// Runs a detector over cameras of the saved project (their boxes land in its files).
     Detect(Box<DetectJob>),
+    /// Imports another tool's boxes (format guessed from the file) as a camera's detections.
+    ImportBoxes {
+        project: Box<Project>,
+        camera: String,
+        path: PathBuf,
+    },
 }
 
 /// A detection started from the app.
@@ -390,6 +396,12 @@ pub enum Event {
     DetectFinished {
         end: DetectEnd,
         tables: Vec<(String, Result<Option<DetectionTable>, String>)>,
+    },
+    /// An import of boxes ended: the format read and the camera's new table (as saved).
+    BoxesImported {
+        camera: String,
+        path: PathBuf,
+        result: Result<(crate::detect::ImportFormat, DetectionTable), String>,
     },
     /// A training-set export finished.
     DatasetExported(Result<crate::detect::dataset::ExportSummary, String>),
@@ -805,6 +817,10 @@ fn run_job(job: Job, sink: &EventSink) {
                 .spawn(move || detect_in_background(&r, &sink))
                 .expect("spawn the detection thread");
         }
+        Job::ImportBoxes { project, camera, path } => {
+            let result = text(import_boxes(&project, &camera, &path));
+            sink.send(Event::BoxesImported { camera, path, result });
+        }
         Job::ListRuns(runs_dir) => {
             let result = text(list_runs(&runs_dir));
             sink.send(Event::RunsListed { runs_dir, result });
@@ -935,6 +951,21 @@ fn run_in_background(r: &RunRequest, sink: &EventSink) {
     let runs_dir = r.project.layout().runs_dir;
     let result = text(list_runs(&runs_dir));
     sink.send(Event::RunsListed { runs_dir, result });
+}
+
+/// Imports `path` (format guessed from it; YOLO txt coordinates scaled by the camera's size) as
+/// the camera's detections and saves them (atomically; the camera's detector cache is dropped).
+fn import_boxes(
+    project: &Project,
+    camera: &str,
+    path: &Path,
+) -> crate::Result<(crate::detect::ImportFormat, DetectionTable)> {
+    let cam = project.camera(camera)?;
+    let format = crate::detect::ImportFormat::guess(path)?;
+    let options = crate::detect::ImportOptions { image_size_px: Some((cam.width, cam.height)), ..Default::default() };
+    let table = crate::detect::import(path, format, &options)?;
+    crate::detect::run::store_imported(&project.layout().detections(camera), &table)?;
+    Ok((format, table))
 }
 
 fn detect_in_background(r: &DetectJob, sink: &EventSink) {

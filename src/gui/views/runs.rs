@@ -26,6 +26,8 @@ pub struct RunForm {
     /// The detector "Detect boxes" runs (`None`: the project's, background subtraction when
     /// the project imports its boxes).
     pub detector: Option<DetectorKind>,
+    /// The camera "Import boxes..." imports for (`None`: the first camera).
+    pub import_camera: Option<String>,
 }
 
 impl Default for RunForm {
@@ -39,6 +41,7 @@ impl Default for RunForm {
             chunk_secs: 60.0,
             overlap_secs: 4.0,
             detector: None,
+            import_camera: None,
         }
     }
 }
@@ -62,6 +65,8 @@ pub struct RunPanelInput<'a> {
     pub project_detector: DetectorKind,
     /// The project's ONNX model (`[detector.onnx] model`), when it names one.
     pub onnx_model: Option<&'a str>,
+    /// Boxes loaded per camera (project order).
+    pub box_counts: Vec<usize>,
 }
 
 #[derive(Debug, Clone, PartialEq)]
@@ -78,6 +83,8 @@ pub enum RunAction {
         kind: DetectorKind,
     },
     CancelDetect,
+    /// Import another tool's boxes for this camera (a file dialog picks the file).
+    ImportBoxes(String),
 }
 
 /// The detector's name in the panel.
@@ -165,6 +172,34 @@ fn detect_ui(ui: &mut egui::Ui, input: &RunPanelInput<'_>, form: &mut RunForm, a
         }
     });
     form.detector = Some(kind);
+    if !input.cameras.is_empty() {
+        let names: Vec<&str> = input.cameras.iter().map(|c| c.name.as_str()).collect();
+        let mut camera = form.import_camera.clone().filter(|c| names.contains(&c.as_str())).unwrap_or(names[0].into());
+        ui.horizontal_wrapped(|ui| {
+            ui.label("Import boxes for");
+            egui::ComboBox::from_id_salt("import-camera").selected_text(&camera).show_ui(ui, |ui| {
+                for n in &names {
+                    ui.selectable_value(&mut camera, n.to_string(), *n);
+                }
+            });
+            let count = names.iter().position(|n| *n == camera).and_then(|i| input.box_counts.get(i)).copied();
+            let replaces = match count {
+                Some(n) if n > 0 => format!("; replaces its {n} boxes"),
+                _ => String::new(),
+            };
+            if ui
+                .add_enabled(!detecting && !input.status.is_running(), egui::Button::new("Import boxes..."))
+                .on_hover_text(format!(
+                    "another tool's boxes for {camera}: a YOLOv5 detect.py --save-csv file, a MOTChallenge det.txt \
+                     or an aviary CSV (the format is read from the file){replaces}"
+                ))
+                .clicked()
+            {
+                actions.push(RunAction::ImportBoxes(camera.clone()));
+            }
+        });
+        form.import_camera = Some(camera);
+    }
     match input.detect {
         DetectStatus::Idle => {}
         DetectStatus::Running { camera, cameras, frames_done, frames_total, .. } => {
