@@ -415,6 +415,17 @@ pub struct TrackingConfig {
     /// Gap closing: Mahalanobis gate between the predicted and the observed start (χ², 3 dof).
     /// Default 16.27.
     pub gap_close_gate_chi2: f64,
+    /// Gap closing: a track may still be linked to a track that started up to this many frames
+    /// before it ended; the earlier track then ends at its last update before the later one
+    /// starts (the frames after are dropped). A track that lost its bird is pulled along by
+    /// stray single-view rays or a neighbour's boxes for a few frames before it ends, while
+    /// the bird itself is already followed by a new track, so the two overlap and could not be
+    /// linked. 0: no overlap. Default 30 (1 s at 30 fps; release, `--fast`, 0.1 m, 300 s
+    /// scenes, free flights seeds 11/12 and flights 0.10 m apart seeds 11/12: IDF1 0.570 →
+    /// 0.583, 0.532 → 0.565, 0.692 → 0.698, 0.693 → 0.707; HOTA 0.557 → 0.572, 0.529 → 0.536,
+    /// 0.674 → 0.676, 0.639 → 0.646; ID switches 73 → 70, 65 → 61, 38 → 36, 46 → 45; 10 frames
+    /// linked fewer, 60 the same as 30; the 20 s and 60 s scenes unchanged).
+    pub gap_close_max_overlap_frames: u32,
     /// Tracks (after gap closing) with fewer updates than this are dropped as clutter. Default 5.
     pub min_track_hits: u32,
     /// Offline encounter resolution (`track::encounters`): two tracks closer than this form an
@@ -486,6 +497,7 @@ impl Default for TrackingConfig {
             gap_close_max_secs: 2.0,
             gap_close_max_speed_m_per_s: 8.0,
             gap_close_gate_chi2: 16.27,
+            gap_close_max_overlap_frames: 30,
             min_track_hits: 5,
             encounter_distance_m: 0.0,
             encounter_window_frames: 8,

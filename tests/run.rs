@@ -142,14 +142,17 @@ fn claiming_boxes_the_perched_mode_and_the_nearest_box_rule_each_keep_identities
          every box near two predictions merged: IDF1 {idf1_no_nearest:.3}, {switches_no_nearest}"
     );
     // Measured (seed 3, with consensus triangulation of the claims, their geometric covariance,
-    // position std 2 cm and smoothing): 0.973 / 5 switches, against 0.451 / 80 without claims,
-    // 0.925 / 12 without the perched mode and 0.910 / 9 without the nearest-box rule. The rule's
+    // position std 2 cm, smoothing and gap closing across overlaps): 0.979 / 4 switches, against
+    // 0.456 / 75 without claims, 0.948 / 10 without the perched mode and 0.918 / 8 without the
+    // nearest-box rule (before gap closing across overlaps 0.973 / 5, 0.451 / 80, 0.925 / 12 and
+    // 0.910 / 9: linking across overlaps mends more of the constant-acceleration filter's lost
+    // tracks, so the perched mode's IDF1 margin is now 0.03 while it still halves the switches). The rule's
     // share has shrunk as the claims got more robust (session 4: 0.965 / 3 against 0.923 / 10 on
     // seed 5, where it now ties); on the 300 s scenes it still saves switches (seed 11, before the
     // 2 cm position std: 76 against 110; seed 12 with flights apart: 39 against 42).
     assert!(idf1 > idf1_no_claim + 0.25, "IDF1 {idf1} vs {idf1_no_claim}");
     assert!(switches * 3.0 < switches_no_claim, "switches {switches} vs {switches_no_claim}");
-    assert!(idf1 > idf1_no_perch + 0.04, "IDF1 {idf1} vs {idf1_no_perch}");
+    assert!(idf1 > idf1_no_perch + 0.02, "IDF1 {idf1} vs {idf1_no_perch}");
     assert!(switches * 2.0 <= switches_no_perch, "switches {switches} vs {switches_no_perch}");
     assert!(idf1 > idf1_no_nearest + 0.02, "IDF1 {idf1} vs {idf1_no_nearest}");
     assert!(switches < switches_no_nearest, "switches {switches} vs {switches_no_nearest}");

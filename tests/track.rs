@@ -774,3 +774,83 @@ fn smoothing_uses_the_frames_after_each_point_and_lowers_the_error() {
     assert!(rms(&smoothed, hidden) < 0.1, "{report}");
     assert!(speed_err(&smoothed, flight.clone()) < 0.6 * speed_err(&filtered, flight), "{report}");
 }
+
+/// Gap closing across an overlap: a track that lost its bird is pulled off by stray single-view
+/// rays for eight frames after a new track has taken the bird up; with the overlap allowed the
+/// two are one trajectory (the stray frames dropped, the gap bridged on the bird's path), a
+/// start a metre away is not linked, and without the overlap nothing is.
+#[test]
+fn gap_closing_links_a_track_that_went_on_after_its_bird_was_taken_up_again() {
+    use aviary::track::gap_closing::{close_gaps, Fragment};
+    use aviary::track::kalman::Kalman3d;
+    use aviary::track::{PointSource, TrackPoint};
+    let fps = 30.0;
+    // The bird flies along x at 3 m/s, 1.5 m up.
+    let truth = |f: i64| Point3::new(0.2 + 3.0 * f as f64 / fps, 2.0, 1.5);
+    let velocity = Vector3::new(3.0, 0.0, 0.0);
+    let point = |f: i64, p: Point3<f64>, v: Vector3<f64>, source: PointSource| TrackPoint {
+        frame: f,
+        position_m: p,
+        velocity_m_per_s: v,
+        n_views: if source == PointSource::SingleView { 1 } else { 3 },
+        reproj_px: Some(1.0),
+        source,
+        observed: Vec::new(),
+    };
+    let filter = |p: Point3<f64>, v: Vector3<f64>| {
+        let mut k = Kalman3d { state: Default::default(), covariance: Default::default() };
+        k.state.fixed_rows_mut::<3>(0).copy_from(&p.coords);
+        k.state.fixed_rows_mut::<3>(3).copy_from(&v);
+        for i in 0..9 {
+            k.covariance[(i, i)] = [1e-4, 0.04, 4.0][i / 3];
+        }
+        k
+    };
+    // Fragment 0: the bird for frames 0–40, then 41–48 dragged sideways along a ray.
+    let mut old: Vec<TrackPoint> = (0..=40).map(|f| point(f, truth(f), velocity, PointSource::Triangulated)).collect();
+    for f in 41..=48 {
+        let drift = Vector3::new(0.0, 0.06 * (f - 40) as f64, 0.0);
+        old.push(point(f, truth(f) + drift, velocity + Vector3::new(0.0, 1.8, 0.0), PointSource::SingleView));
+    }
+    let last = old.last().unwrap().clone();
+    let old = Fragment {
+        fragment_id: 0,
+        hits: 49,
+        end_filter: filter(last.position_m, last.velocity_m_per_s),
+        start_frame_filter: (2, filter(truth(2), velocity)),
+        points: old,
+    };
+    // Fragment 1 takes the bird up at frame 44 (confirmed at 46).
+    let young = |id: u64, offset: Vector3<f64>| Fragment {
+        fragment_id: id,
+        hits: 57,
+        end_filter: filter(truth(100) + offset, velocity),
+        start_frame_filter: (46, filter(truth(46) + offset, velocity)),
+        points: (44..=100).map(|f| point(f, truth(f) + offset, velocity, PointSource::Triangulated)).collect(),
+    };
+    let cfg = |overlap: u32| TrackingConfig { gap_close_max_overlap_frames: overlap, ..TrackingConfig::default() };
+
+    let (tracks, links) = close_gaps(vec![old.clone(), young(1, Vector3::zeros())], &cfg(30), fps);
+    assert_eq!(tracks.len(), 1, "one trajectory");
+    assert_eq!(links.len(), 1);
+    assert_eq!((links[0].end_frame, links[0].start_frame), (40, 44));
+    let frames: Vec<i64> = tracks[0].points.iter().map(|p| p.frame).collect();
+    assert_eq!(frames, (0..=100).collect::<Vec<_>>(), "every frame once, in order");
+    for p in &tracks[0].points {
+        let error = (p.position_m - truth(p.frame)).norm();
+        assert!(error < 0.01, "frame {}: {error:.3} m off the bird ({:?})", p.frame, p.source);
+        assert_ne!(p.source, PointSource::SingleView, "frame {}: the stray frames are dropped", p.frame);
+    }
+    assert!(tracks[0].points[41..44].iter().all(|p| p.source == PointSource::Bridged));
+
+    // A start a metre to the side is another bird: not linked.
+    let (tracks, links) = close_gaps(vec![old.clone(), young(1, Vector3::new(0.0, 1.0, 0.0))], &cfg(30), fps);
+    assert!(links.is_empty());
+    assert_eq!(tracks.len(), 2);
+    assert_eq!(tracks.iter().map(|t| t.points.len()).sum::<usize>(), 49 + 57, "nothing dropped");
+
+    // Without the overlap the two cannot be linked (the old track ends after the new starts).
+    let (tracks, links) = close_gaps(vec![old, young(1, Vector3::zeros())], &cfg(0), fps);
+    assert!(links.is_empty());
+    assert_eq!(tracks.len(), 2);
+}

@@ -13,6 +13,12 @@
 //!   + 2 (σ_a (Δ/2)² / 2)² I, σ_a = `initial_acceleration_std_m_per_s2` (unknown manoeuvres).
 //!
 //! Its cost is the negative log likelihood r ᵀ Σ⁻¹ r + ln det Σ.
+//!
+//! A fragment *i* that goes on after *j* starts (by at most `gap_close_max_overlap_frames`:
+//! a track that lost its bird, pulled along by stray single-view rays or a neighbour's boxes
+//! while a new track already follows the bird) is linked from its last triangulated point
+//! before `s` instead (`e` is that frame, `(p_i, v_i)` its position and velocity, the
+//! covariance that of its last filter); the link drops *i*'s frames from `e + 1` on.
 
 use super::assignment::{min_cost_assignment, CostMatrix};
 use super::kalman::Kalman3d;
@@ -52,14 +58,35 @@ struct Candidate {
     mahalanobis_sq: f64,
     cost: f64,
     speed: f64,
+    /// How many of the earlier fragment's points the link keeps (fewer than all when it
+    /// overlaps the later fragment).
+    kept: usize,
 }
 
 fn link_candidate(a: &Fragment, b: &Fragment, cfg: &TrackingConfig, fps: f64) -> Option<Candidate> {
-    let end = a.points.last()?;
     let start = b.points.first()?;
-    if start.frame <= end.frame {
-        return None;
-    }
+    let last = a.points.last()?;
+    // The end: the last update before `b` starts (all of `a` when it ends before).
+    let kept = if last.frame < start.frame {
+        a.points.len()
+    } else {
+        if last.frame - start.frame + 1 > cfg.gap_close_max_overlap_frames as i64 {
+            return None;
+        }
+        a.points.iter().rposition(|p| p.frame < start.frame && p.source == PointSource::Triangulated)? + 1
+    };
+    let end = &a.points[kept - 1];
+    // After an update the filter's position and velocity are the point's; an earlier end keeps
+    // the last filter's covariance (an overlapping tail was pulled, not observed better).
+    let end_filter = if kept == a.points.len() {
+        a.end_filter.clone()
+    } else {
+        let mut k = a.end_filter.clone();
+        k.state.fixed_rows_mut::<3>(0).copy_from(&end.position_m.coords);
+        k.state.fixed_rows_mut::<3>(3).copy_from(&end.velocity_m_per_s);
+        k.state.fixed_rows_mut::<3>(6).fill(0.0);
+        k
+    };
     let gap_secs = (start.frame - end.frame) as f64 / fps;
     if gap_secs > cfg.gap_close_max_secs {
         return None;
@@ -70,7 +97,7 @@ fn link_candidate(a: &Fragment, b: &Fragment, cfg: &TrackingConfig, fps: f64) ->
     }
     let (conf_frame, conf) = &b.start_frame_filter;
     let half = (*conf_frame - end.frame) as f64 / fps / 2.0;
-    let ai = &a.end_filter;
+    let ai = &end_filter;
     let forward = ai.position() + ai.velocity() * half;
     let backward = conf.position() - conf.velocity() * half;
     let r = backward - forward;
@@ -87,6 +114,7 @@ fn link_candidate(a: &Fragment, b: &Fragment, cfg: &TrackingConfig, fps: f64) ->
         mahalanobis_sq: d2,
         cost: d2 + ln_det,
         speed,
+        kept,
     })
 }
 
@@ -175,10 +203,12 @@ pub fn close_gaps(mut fragments: Vec<Fragment>, cfg: &TrackingConfig, fps: f64) 
         let mut cur = head;
         loop {
             used[cur] = true;
+            let base = points.len();
             points.extend(fragments[cur].points.iter().cloned());
             let Some((nxt, cand)) = next[cur].take() else {
                 break;
             };
+            points.truncate(base + cand.kept);
             let end = points.last().cloned().expect("fragment has points");
             let start = &fragments[nxt].points[0];
             let start_velocity = fragments[nxt].start_frame_filter.1.velocity();

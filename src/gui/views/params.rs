@@ -569,6 +569,14 @@ fn tracking_ui(ui: &mut Ui, config: &mut EngineConfig) -> bool {
         "",
         "Mahalanobis gate between predicted and observed start",
     );
+    changed |= number(
+        ui,
+        "gap closing overlap up to",
+        &mut t.gap_close_max_overlap_frames,
+        0..=10000,
+        "frames",
+        "a track that goes on this many frames after a later one starts can still be linked to it (its frames after its last 3D point before the start are dropped)",
+    );
     changed |=
         number(ui, "min track hits", &mut t.min_track_hits, 0..=1000, "", "shorter tracks are dropped as clutter");
     changed |= number(
