@@ -117,9 +117,8 @@ fn encl4_boxes_detected_from_the_run_panel_then_a_run_of_the_calibrated_pair_ope
     let fates = ["kept", "rejected_landmark", "rejected_epipolar", "rejected_both", "rejected_cluster"];
     assert_eq!(fates.iter().map(|k| count(k)).sum::<u64>(), count("initial"), "every match has one fate: {pair}");
     assert_eq!(run.frame_stats.len(), 100);
-    // The app shows what the engine wrote (in these 100 frames no bird is in both views:
-    // GoPro3's one imported box is a nest box, GoPro5's boxes are branches moving in the wind,
-    // and the landmark and epipolar rules reject every match between them).
+    // The app shows what the engine wrote (GoPro3's one imported box is a nest box, GoPro5's
+    // boxes are mostly branches moving in the wind; no bird was found in both views by eye).
     let written = std::fs::read_to_string(&run.layout.trajectories).unwrap();
     assert_eq!(run.rows.len(), written.lines().count() - 1);
     assert_eq!(run.summary["tracking"]["tracks"].as_u64().unwrap() as usize, run.tracks.len());
