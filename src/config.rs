@@ -416,8 +416,9 @@ pub struct TrackingConfig {
     /// Default 16.27.
     pub gap_close_gate_chi2: f64,
     /// Gap closing: a track may still be linked to a track that started up to this many frames
-    /// before it ended; the earlier track then ends at its last update before the later one
-    /// starts (the frames after are dropped). A track that lost its bird is pulled along by
+    /// before it ended; the earlier track then ends at its last triangulated point before the
+    /// later one starts, which must lie within `max_coast_frames` of it (the frames after are
+    /// dropped). A track that lost its bird is pulled along by
     /// stray single-view rays or a neighbour's boxes for a few frames before it ends, while
     /// the bird itself is already followed by a new track, so the two overlap and could not be
     /// linked. 0: no overlap. Default 30 (1 s at 30 fps; release, `--fast`, 0.1 m, 300 s

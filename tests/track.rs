@@ -849,6 +849,19 @@ fn gap_closing_links_a_track_that_went_on_after_its_bird_was_taken_up_again() {
     assert_eq!(tracks.len(), 2);
     assert_eq!(tracks.iter().map(|t| t.points.len()).sum::<usize>(), 49 + 57, "nothing dropped");
 
+    // Nor when the old track went on for 25 frames: its points from 25 frames before the start
+    // would reach a bird a metre away, so only as many frames back as it went on are tried.
+    let mut long = old.clone();
+    for f in 49..=68 {
+        let drift = Vector3::new(0.0, 0.06 * (f - 40) as f64, 0.0);
+        long.points.push(point(f, truth(f) + drift, velocity, PointSource::SingleView));
+    }
+    let (_, links) = close_gaps(vec![long.clone(), young(1, Vector3::new(0.0, 1.0, 0.0))], &cfg(30), fps);
+    assert!(links.is_empty(), "{links:?}");
+    let (_, links) = close_gaps(vec![long, young(1, Vector3::zeros())], &cfg(30), fps);
+    assert_eq!(links.len(), 1, "the bird itself is still linked");
+    assert_eq!(links[0].end_frame, 40);
+
     // Without the overlap the two cannot be linked (the old track ends after the new starts).
     let (tracks, links) = close_gaps(vec![old, young(1, Vector3::zeros())], &cfg(0), fps);
     assert!(links.is_empty());

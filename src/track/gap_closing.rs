@@ -17,8 +17,9 @@
 //! A fragment *i* that goes on after *j* starts (by at most `gap_close_max_overlap_frames`:
 //! a track that lost its bird, pulled along by stray single-view rays or a neighbour's boxes
 //! while a new track already follows the bird) is linked from its last triangulated point
-//! before `s` instead (`e` is that frame, `(p_i, v_i)` its position and velocity, the
-//! covariance that of its last filter); the link drops *i*'s frames from `e + 1` on.
+//! before `s` instead, when that point is at most `max_coast_frames` before `s` (`e` is its
+//! frame, `(p_i, v_i)` its position and velocity, the covariance that of the last filter); the
+//! link drops *i*'s frames from `e + 1` on.
 
 use super::assignment::{min_cost_assignment, CostMatrix};
 use super::kalman::Kalman3d;
@@ -73,7 +74,13 @@ fn link_candidate(a: &Fragment, b: &Fragment, cfg: &TrackingConfig, fps: f64) ->
         if last.frame - start.frame + 1 > cfg.gap_close_max_overlap_frames as i64 {
             return None;
         }
-        a.points.iter().rposition(|p| p.frame < start.frame && p.source == PointSource::Triangulated)? + 1
+        // Its last triangulated point before `b` starts, at most as long before as a track may
+        // coast (from further back an extrapolation is loose enough to meet a neighbour).
+        let i = a.points.iter().rposition(|p| p.frame < start.frame && p.source == PointSource::Triangulated)?;
+        if start.frame - a.points[i].frame > cfg.max_coast_frames as i64 {
+            return None;
+        }
+        i + 1
     };
     let end = &a.points[kept - 1];
     // After an update the filter's position and velocity are the point's; an earlier end keeps
