@@ -518,8 +518,9 @@ impl AviaryApp {
                     *frames_total = total;
                 }
             }
-            Event::DetectFinished { end, tables } => {
-                let Some(s) = &mut self.session else { return };
+            Event::DetectFinished { root, end, tables } => {
+                // A detection of a project opened before this one wrote its own files only.
+                let Some(s) = self.session.as_mut().filter(|s| s.doc.project.root == root) else { return };
                 let asked = match &s.detect_status {
                     DetectStatus::Running { cameras, .. } => cameras.clone(),
                     _ => Vec::new(),
@@ -555,8 +556,8 @@ impl AviaryApp {
                     self.say(p);
                 }
             }
-            Event::BoxesImported { camera, path, result } => {
-                let Some(s) = &mut self.session else { return };
+            Event::BoxesImported { root, camera, path, result } => {
+                let Some(s) = self.session.as_mut().filter(|s| s.doc.project.root == root) else { return };
                 match result {
                     Ok((format, table)) => {
                         let boxes: usize = table.frames.values().map(Vec::len).sum();

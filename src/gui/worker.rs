@@ -394,11 +394,14 @@ pub enum Event {
     /// A detection ended; `tables` are the asked cameras' detection files as they now are
     /// (`None`: the camera has none; an error: the file cannot be read).
     DetectFinished {
+        /// The project it ran on.
+        root: PathBuf,
         end: DetectEnd,
         tables: Vec<(String, Result<Option<DetectionTable>, String>)>,
     },
     /// An import of boxes ended: the format read and the camera's new table (as saved).
     BoxesImported {
+        root: PathBuf,
         camera: String,
         path: PathBuf,
         result: Result<(crate::detect::ImportFormat, DetectionTable), String>,
@@ -819,7 +822,7 @@ fn run_job(job: Job, sink: &EventSink) {
         }
         Job::ImportBoxes { project, camera, path } => {
             let result = text(import_boxes(&project, &camera, &path));
-            sink.send(Event::BoxesImported { camera, path, result });
+            sink.send(Event::BoxesImported { root: project.root.clone(), camera, path, result });
         }
         Job::ListRuns(runs_dir) => {
             let result = text(list_runs(&runs_dir));
@@ -995,7 +998,7 @@ fn detect_in_background(r: &DetectJob, sink: &EventSink) {
             (camera.clone(), table)
         })
         .collect();
-    sink.send(Event::DetectFinished { end, tables });
+    sink.send(Event::DetectFinished { root: r.project.root.clone(), end, tables });
 }
 
 /// Plans the saved project as a batch under its runs folder (`batch-<time>`), runs the chunks
