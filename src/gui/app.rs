@@ -987,7 +987,9 @@ impl AviaryApp {
             without_boxes: s
                 .camera_names()
                 .into_iter()
-                .filter(|c| s.detections.get(c).is_none_or(|d| d.frames.values().all(Vec::is_empty)))
+                .zip(s.box_counts())
+                .filter(|(_, boxes)| *boxes == 0)
+                .map(|(c, _)| c)
                 .collect(),
             uncalibrated: s
                 .camera_names()
@@ -997,11 +999,7 @@ impl AviaryApp {
             detect: &s.detect_status,
             project_detector: s.doc.project.spec.detector.kind,
             onnx_model: Some(s.doc.project.spec.detector.onnx.model.as_str()).filter(|m| !m.is_empty()),
-            box_counts: s
-                .camera_names()
-                .iter()
-                .map(|c| s.detections.get(c).map(|d| d.frames.values().map(Vec::len).sum()).unwrap_or(0))
-                .collect(),
+            box_counts: s.box_counts(),
         };
         let actions = run_panel_ui(ui, &input, &mut self.run_form);
         if s.run_status.is_running() || s.detect_status.is_running() {
@@ -1662,16 +1660,12 @@ impl AviaryApp {
 
     fn project_panel(&mut self, ui: &mut egui::Ui) {
         let Some(s) = &self.session else { return };
-        let names = s.camera_names();
         let input = ProjectPanelInput {
             name: &s.doc.project.spec.name,
             root: &s.doc.project.root,
             cameras: &s.doc.project.spec.cameras,
             sources: s.cameras.iter().map(|c| c.source.as_ref().map(|r| r.as_ref().map_err(String::as_str))).collect(),
-            detections: names
-                .iter()
-                .map(|n| s.detections.get(n).map(|d| d.frames.values().map(Vec::len).sum()).unwrap_or(0))
-                .collect(),
+            detections: s.box_counts(),
         };
         let actions = project_panel_ui(ui, &input);
         for action in actions {

@@ -232,6 +232,12 @@ impl Session {
         self.doc.project.spec.cameras.iter().map(|c| c.name.clone()).collect()
     }
 
+    /// Detector boxes loaded for each camera, in project order.
+    pub fn box_counts(&self) -> Vec<usize> {
+        let count = |c: &CameraSpec| self.detections.get(&c.name).map(|d| d.frames.values().map(Vec::len).sum());
+        self.doc.project.spec.cameras.iter().map(|c| count(c).unwrap_or(0)).collect()
+    }
+
     pub fn spec(&self, camera: usize) -> Option<&CameraSpec> {
         self.doc.project.spec.cameras.get(camera)
     }

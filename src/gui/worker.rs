@@ -687,6 +687,12 @@ fn job_loop(jobs: Receiver<Job>, sink: EventSink) {
     }
 }
 
+/// Starts a named background thread for a long job (a run, a detection). Failing to start a
+/// thread means the process is out of resources, as for the worker's own threads.
+fn spawn_named(name: &str, job: impl FnOnce() + Send + 'static) {
+    std::thread::Builder::new().name(name.into()).spawn(job).expect("spawn a background thread");
+}
+
 fn text<T>(r: crate::Result<T>) -> Result<T, String> {
     r.map_err(|e| format!("{e:#}"))
 }
@@ -808,17 +814,11 @@ fn run_job(job: Job, sink: &EventSink) {
         },
         Job::Run(r) => {
             let sink = sink.clone();
-            std::thread::Builder::new()
-                .name("aviary-run".into())
-                .spawn(move || run_in_background(&r, &sink))
-                .expect("spawn the run thread");
+            spawn_named("aviary-run", move || run_in_background(&r, &sink));
         }
         Job::Detect(r) => {
             let sink = sink.clone();
-            std::thread::Builder::new()
-                .name("aviary-detect".into())
-                .spawn(move || detect_in_background(&r, &sink))
-                .expect("spawn the detection thread");
+            spawn_named("aviary-detect", move || detect_in_background(&r, &sink));
         }
         Job::ImportBoxes { project, camera, path } => {
             let result = text(import_boxes(&project, &camera, &path));
