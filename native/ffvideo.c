@@ -7,11 +7,15 @@
  * are numbered as OpenCV numbers them (the n-th decoded frame from the start is frame n) and
  * converted to packed BGR with the same swscale settings (bicubic), so both give the same pixels.
  *
+ * avf_read_grey gives the frame as 8-bit grey instead (the luma plane, expanded from limited range),
+ * for the batch pipeline, which works on grey only.
+ *
  * The Rust side (src/video/ffmpeg.rs) owns one handle per source and calls it from one thread. */
 #define _POSIX_C_SOURCE 200809L
 #include <libavcodec/avcodec.h>
 #include <libavformat/avformat.h>
 #include <libavutil/imgutils.h>
+#include <libavutil/pixdesc.h>
 #include <libswscale/swscale.h>
 #include <math.h>
 #include <stdint.h>
@@ -30,6 +34,7 @@ typedef struct AvfVideo {
     AVFormatContext *fmt;
     AVCodecContext *dec;
     struct SwsContext *sws;
+    struct SwsContext *sws_grey; /* fallback for pixel formats without an 8-bit luma plane */
     AVPacket *pkt;
     AVFrame *frame;
     int stream;
@@ -186,6 +191,7 @@ void avf_close(AvfVideo *v) {
     if (!v) return;
     close_streams(v);
     if (v->sws) sws_freeContext(v->sws);
+    if (v->sws_grey) sws_freeContext(v->sws_grey);
     if (v->pkt) av_packet_free(&v->pkt);
     if (v->frame) av_frame_free(&v->frame);
     free(v->path);
@@ -300,9 +306,65 @@ static int convert(AvfVideo *v, uint8_t *out, int64_t stride) {
     return 0;
 }
 
-/* Decodes frame `index` into `out` (height rows of `stride` bytes, packed BGR): 0 or a negative
- * code with avf_error set. */
-int avf_read(AvfVideo *v, int64_t index, uint8_t *out, int64_t stride, int fast_seek) {
+/* Whether the frame's format stores 8-bit luma as its own first plane (YUV 4:2:0/4:2:2/4:4:4,
+ * NV12, grey): its bytes are the image's grey levels up to the colour range. */
+static int has_luma_plane(enum AVPixelFormat format) {
+    const AVPixFmtDescriptor *d = av_pix_fmt_desc_get(format);
+    if (!d || (d->flags & (AV_PIX_FMT_FLAG_RGB | AV_PIX_FMT_FLAG_PAL | AV_PIX_FMT_FLAG_BE))) return 0;
+    return d->nb_components >= 1 && d->comp[0].plane == 0 && d->comp[0].step == 1 && d->comp[0].offset == 0 &&
+           d->comp[0].shift == 0 && d->comp[0].depth == 8;
+}
+
+/* Writes the frame as 8-bit grey (height rows of `stride` bytes): the luma plane, expanded from
+ * limited range (16-235) to 0-255 unless the video is full range. That is what converting the
+ * BGR frame to grey gives up to rounding (grey = 0.299 R + 0.587 G + 0.114 B of BT.601 RGB is its
+ * luma: the chroma terms cancel), at a fraction of the cost: no chroma upsampling, no BGR. */
+static int convert_grey(AvfVideo *v, uint8_t *out, int64_t stride) {
+    AVFrame *f = v->frame;
+    if (f->width != v->width || f->height != v->height) {
+        set_err(v, "the frame size changes within the video", 0);
+        return AVERROR_INVALIDDATA;
+    }
+    enum AVPixelFormat format = (enum AVPixelFormat)f->format;
+    if (!has_luma_plane(format)) {
+        v->sws_grey = sws_getCachedContext(v->sws_grey, f->width, f->height, format, f->width, f->height,
+                                           AV_PIX_FMT_GRAY8, SWS_BICUBIC, NULL, NULL, NULL);
+        if (!v->sws_grey) {
+            set_err(v, "cannot convert the frame's pixel format", 0);
+            return AVERROR(EINVAL);
+        }
+        uint8_t *dst[4] = {out, NULL, NULL, NULL};
+        int dst_stride[4] = {(int)stride, 0, 0, 0};
+        sws_scale(v->sws_grey, (const uint8_t *const *)f->data, f->linesize, 0, f->height, dst, dst_stride);
+        return 0;
+    }
+    int full = f->color_range == AVCOL_RANGE_JPEG || format == AV_PIX_FMT_YUVJ420P ||
+               format == AV_PIX_FMT_YUVJ422P || format == AV_PIX_FMT_YUVJ444P || format == AV_PIX_FMT_GRAY8;
+    for (int row = 0; row < f->height; row++) {
+        const uint8_t *src = f->data[0] + (int64_t)row * f->linesize[0];
+        uint8_t *dst = out + row * stride;
+        if (full) {
+            memcpy(dst, src, (size_t)f->width);
+            continue;
+        }
+        /* (y - 16) * 255 / 219 in 8.8 fixed point (298 / 256 = 1.1641), clamped to 0-255; a plain
+         * loop the compiler vectorises. */
+        for (int x = 0; x < f->width; x++) {
+            int g = ((int)src[x] - 16) * 298 + 128;
+            g = g < 0 ? 0 : g >> 8;
+            dst[x] = (uint8_t)(g > 255 ? 255 : g);
+        }
+    }
+    return 0;
+}
+
+static int convert_to(AvfVideo *v, uint8_t *out, int64_t stride, int grey) {
+    return grey ? convert_grey(v, out, stride) : convert(v, out, stride);
+}
+
+/* Decodes frame `index` into `out` (height rows of `stride` bytes, packed BGR, or 8-bit grey when
+ * `grey` is set): 0 or a negative code with avf_error set. */
+static int read_frame(AvfVideo *v, int64_t index, uint8_t *out, int64_t stride, int fast_seek, int grey) {
     v->decoded = 0;
     v->seeks = 0;
     v->err[0] = 0;
@@ -310,11 +372,11 @@ int avf_read(AvfVideo *v, int64_t index, uint8_t *out, int64_t stride, int fast_
         set_err(v, "past the end", 0);
         return AVERROR(ERANGE);
     }
-    if (stride < (int64_t)v->width * 3) {
+    if (stride < (int64_t)v->width * (grey ? 1 : 3)) {
         set_err(v, "the output buffer is too small", 0);
         return AVERROR(EINVAL);
     }
-    if (index == v->current_index) return convert(v, out, stride);
+    if (index == v->current_index) return convert_to(v, out, stride, grey);
     int errors = 0;
     int64_t back = 0;
     int skip = 1;
@@ -363,7 +425,7 @@ int avf_read(AvfVideo *v, int64_t index, uint8_t *out, int64_t stride, int fast_
         if (at < index) continue;
         if (at == index) {
             v->drain_after_pts = AV_NOPTS_VALUE;
-            return convert(v, out, stride);
+            return convert_to(v, out, stride, grey);
         }
         /* Landed past the target (the keyframe found lies after it, or the frame was skipped):
          * start further back and decode every frame. */
@@ -379,4 +441,14 @@ int avf_read(AvfVideo *v, int64_t index, uint8_t *out, int64_t stride, int fast_
         v->drain_after_pts = AV_NOPTS_VALUE;
         if ((r = seek_before(v, index, back)) < 0) return r;
     }
+}
+
+/* Frame `index` as packed BGR (OpenCV's pixels). */
+int avf_read(AvfVideo *v, int64_t index, uint8_t *out, int64_t stride, int fast_seek) {
+    return read_frame(v, index, out, stride, fast_seek, 0);
+}
+
+/* Frame `index` as 8-bit grey (see convert_grey). */
+int avf_read_grey(AvfVideo *v, int64_t index, uint8_t *out, int64_t stride, int fast_seek) {
+    return read_frame(v, index, out, stride, fast_seek, 1);
 }

@@ -145,27 +145,31 @@ fn bgr_crops_extract_exactly_what_a_grey_frame_does() {
 
 #[test]
 fn the_read_ahead_decoder_yields_the_inline_readers_frames() {
+    use aviary::video::PipelineDecoding;
     let mut project = Project::open(&repo().join("projects/encl4")).unwrap();
     aviary::bench::select_cameras(&mut project, &["GoPro3".into(), "GoPro4".into()]).unwrap();
     // An offset on one camera: its frames start later in the file.
     project.spec.cameras[1].frame_offset = 2;
-    let mut inline = FrameReader::open(&project).unwrap();
-    let range = 3..9;
-    let mut ahead = FrameReader::open(&project).unwrap().prefetch(range.clone(), 2);
-    for f in range.clone() {
-        let a = inline.read(f).unwrap();
-        let b = ahead.read(f).unwrap();
-        assert_eq!(a.len(), 2);
-        for (x, y) in a.iter().zip(&b) {
-            let (x, y) = (x.as_ref().unwrap(), y.as_ref().unwrap());
-            assert_eq!(x.data_bytes().unwrap(), y.data_bytes().unwrap(), "frame {f}");
+    for (decoding, channels) in [(PipelineDecoding::Grey, 1), (PipelineDecoding::OpencvBgr, 3)] {
+        let mut inline = FrameReader::open_with(&project, decoding).unwrap();
+        let range = 3..9;
+        let mut ahead = FrameReader::open_with(&project, decoding).unwrap().prefetch(range.clone(), 2);
+        for f in range.clone() {
+            let a = inline.read(f).unwrap();
+            let b = ahead.read(f).unwrap();
+            assert_eq!(a.len(), 2);
+            for (x, y) in a.iter().zip(&b) {
+                let (x, y) = (x.as_ref().unwrap(), y.as_ref().unwrap());
+                assert_eq!(x.channels(), channels, "{decoding:?}");
+                assert_eq!(x.data_bytes().unwrap(), y.data_bytes().unwrap(), "frame {f}, {decoding:?}");
+            }
+            // Buffers handed back are decoded into again: the next frames must still be exact.
+            ahead.recycle(b);
         }
-        // Buffers handed back are decoded into again: the next frames must still be exact.
-        ahead.recycle(b);
+        // Out of order or past the end: a clear error, no hang.
+        let err = ahead.read(3).unwrap_err().to_string();
+        assert!(err.contains("asked for frame 3"), "{err}");
     }
-    // Out of order or past the end: a clear error, no hang.
-    let err = ahead.read(3).unwrap_err().to_string();
-    assert!(err.contains("asked for frame 3"), "{err}");
     // Dropping a reader with frames still queued ends its threads.
     let mut early = FrameReader::open(&project).unwrap().prefetch(0..50, 2);
     early.read(0).unwrap();
@@ -181,9 +185,11 @@ fn the_benchmark_report_adds_up() {
         cameras: Some(vec!["GoPro3".into(), "GoPro4".into()]),
         rss_every: 1,
         reader: ReaderMode::Prefetch,
+        decoding: aviary::video::PipelineDecoding::Grey,
         full_only: false,
     };
     let r = aviary::bench::run(project, &options).unwrap();
+    assert_eq!(r.decoding, aviary::video::PipelineDecoding::Grey);
     assert_eq!(r.cameras, ["GoPro3", "GoPro4"]);
     assert_eq!(r.frames, [0, 3]);
     assert_eq!(r.pairs, 1);

@@ -225,3 +225,90 @@ fn the_seeking_reader_names_the_file_of_a_missing_junk_or_truncated_video() {
     assert_eq!(folder.info().frame_count, 3);
     assert!(folder.read(2).is_ok());
 }
+
+/// Grey decoding (the luma plane, what `aviary run` reads) against OpenCV's BGR frame converted
+/// to grey: the same frames, within a grey level almost everywhere, and SIFT finds the same
+/// keypoints in the boxes of a real frame.
+#[test]
+fn grey_decoding_gives_opencv_s_grey_frames_within_a_level_and_the_same_keypoints() {
+    use aviary::detect::DetectionTable;
+    use aviary::features::FeatureExtractor;
+    use aviary::video::FfmpegVideo;
+    let grey_of = |bgr: &Mat| {
+        let mut g = Mat::default();
+        opencv::imgproc::cvt_color_def(bgr, &mut g, opencv::imgproc::COLOR_BGR2GRAY).unwrap();
+        g
+    };
+    for camera in ["GoPro5", "GoPro4"] {
+        let path = encl4().join(format!("video/{camera}.mp4"));
+        let mut opencv_reader = VideoFile::open(&path).unwrap();
+        let reference: Vec<Mat> = (0..60).map(|i| grey_of(&opencv_reader.read(i).unwrap())).collect();
+        let mut grey = FfmpegVideo::open(&path, 1).unwrap();
+        assert!(grey.decodes_grey());
+        let mut diffs: Vec<i16> = Vec::new();
+        // Mixed order: sequential runs, seeks back and forth, the same frame again.
+        for &i in &[0usize, 1, 2, 29, 30, 31, 58, 59, 12, 12, 45, 3] {
+            let mut frame = Mat::default();
+            grey.read_grey_into(i, &mut frame).unwrap();
+            assert_eq!((frame.typ(), frame.cols(), frame.rows()), (opencv::core::CV_8UC1, 1920, 1080));
+            let (a, b) = (frame.data_bytes().unwrap(), reference[i].data_bytes().unwrap());
+            diffs.extend(a.iter().zip(b).map(|(x, y)| *x as i16 - *y as i16));
+        }
+        // FFmpeg's BGR conversion (swscale's fixed-point tables) comes out about a grey level
+        // darker than the standard expansion of luma; around that offset the two agree to
+        // rounding and chroma upsampling.
+        let n = diffs.len() as f64;
+        let offset = diffs.iter().map(|&d| d as f64).sum::<f64>() / n;
+        let spread = diffs.iter().map(|&d| (d as f64 - offset).abs()).sum::<f64>() / n;
+        let rounded = offset.round() as i16;
+        let far = diffs.iter().filter(|&&d| (d - rounded).abs() > 2).count() as f64 / n;
+        eprintln!(
+            "{camera}: grey - OpenCV grey: mean {offset:.3}, mean |d - mean| {spread:.3}, {:.4} % more than 2 levels off it",
+            100.0 * far
+        );
+        assert!(offset.abs() < 2.0, "{camera}: mean difference {offset}");
+        assert!(spread < 0.7, "{camera}: mean spread {spread}");
+        assert!(far < 0.01, "{camera}: {far} of the pixels differ by more than 2 levels from the offset");
+        // A grey frame after BGR reads of the same decoder is the same frame.
+        let mut bgr = Mat::default();
+        grey.read_into(40, &mut bgr).unwrap();
+        let mut again = Mat::default();
+        grey.read_grey_into(40, &mut again).unwrap();
+        let mut fresh = Mat::default();
+        FfmpegVideo::open(&path, 1).unwrap().read_grey_into(40, &mut fresh).unwrap();
+        assert!(same(&again, &fresh), "{camera}: frame 40 differs between a fresh reader and one that read BGR");
+    }
+    // SIFT in the authors' GoPro4 boxes: keypoints of the grey-decoded frame against those of
+    // OpenCV's BGR frame (converted crop by crop, as before grey decoding).
+    let boxes = DetectionTable::load(&encl4().join("detections/GoPro4.csv")).unwrap();
+    let config = aviary::config::FeatureConfig::default();
+    let path = encl4().join("video/GoPro4.mp4");
+    let mut opencv_reader = VideoFile::open(&path).unwrap();
+    let mut grey = FfmpegVideo::open(&path, 1).unwrap();
+    let (mut found, mut twins) = (0usize, 0usize);
+    let mut grey_found = 0usize;
+    for frame in [0usize, 25, 50, 75] {
+        let dets = boxes.frame(frame);
+        assert!(!dets.is_empty(), "GoPro4 frame {frame} has boxes");
+        let bgr = opencv_reader.read(frame).unwrap();
+        let mut g = Mat::default();
+        grey.read_grey_into(frame, &mut g).unwrap();
+        let a = FeatureExtractor::new(&config).unwrap().extract(&bgr, dets).unwrap();
+        let b = FeatureExtractor::new(&config).unwrap().extract(&g, dets).unwrap();
+        found += a.keypoints.len();
+        grey_found += b.keypoints.len();
+        for k in &a.keypoints {
+            let twin = b.keypoints.iter().any(|t| {
+                t.box_index == k.box_index
+                    && (t.x_px - k.x_px).hypot(t.y_px - k.y_px) < 1.0
+                    && (t.size_px / k.size_px - 1.0).abs() < 0.1
+            });
+            twins += twin as usize;
+        }
+    }
+    let share = twins as f64 / found as f64;
+    eprintln!("GoPro4 SIFT: {found} keypoints from BGR, {grey_found} from grey, {:.1} % with a twin", 100.0 * share);
+    assert!(found > 200, "{found} keypoints");
+    assert!(share > 0.85, "only {share} of the keypoints have a twin in the grey frame");
+    assert!((grey_found as f64 / found as f64 - 1.0).abs() < 0.1, "{grey_found} against {found} keypoints");
+}

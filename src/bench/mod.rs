@@ -9,7 +9,7 @@ use crate::landmarks::{BoundedVoronoi, Landmark2d};
 use crate::pipeline::{FrameReader, Pipeline, StageTimes, StatsAccumulator};
 use crate::project::{ImagePoints, Project};
 use crate::track::Tracker;
-use crate::video::{FrameSource, VideoFile};
+use crate::video::{FrameSource, PipelineDecoding, VideoFile};
 use crate::{Error, Result};
 use serde::Serialize;
 use std::ops::Range;
@@ -91,6 +91,8 @@ pub struct BenchOptions {
     pub rss_every: usize,
     /// How frames are decoded in every phase.
     pub reader: ReaderMode,
+    /// What decodes them: grey through FFmpeg (as `aviary run`) or BGR through OpenCV.
+    pub decoding: PipelineDecoding,
     /// Only the full run (for long memory curves): no decode-only and no stage-hook phase.
     pub full_only: bool,
 }
@@ -110,8 +112,8 @@ enum Frames {
 }
 
 impl Frames {
-    fn open(project: &Project, mode: ReaderMode, range: Range<usize>) -> Result<Self> {
-        let reader = FrameReader::open(project)?;
+    fn open(project: &Project, mode: ReaderMode, decoding: PipelineDecoding, range: Range<usize>) -> Result<Self> {
+        let reader = FrameReader::open_with(project, decoding)?;
         Ok(match mode {
             ReaderMode::Prefetch => Frames::Prefetch(reader.prefetch(range, crate::pipeline::PREFETCH_DEPTH)),
             ReaderMode::Inline => Frames::Inline(reader),
@@ -140,6 +142,7 @@ impl Default for BenchOptions {
             cameras: None,
             rss_every: 10,
             reader: ReaderMode::Prefetch,
+            decoding: PipelineDecoding::default(),
             full_only: false,
         }
     }
@@ -206,6 +209,7 @@ pub struct BenchReport {
     pub tracking: bool,
     pub sift: bool,
     pub reader: ReaderMode,
+    pub decoding: PipelineDecoding,
     pub threads: usize,
     pub open_secs: f64,
     pub decode_only: PhaseTiming,
@@ -288,7 +292,7 @@ pub fn run(mut project: Project, options: &BenchOptions) -> Result<BenchReport> 
     let decode_only = if options.full_only {
         PhaseTiming::new(0.0, 0.0, 0, n_cams)
     } else {
-        let mut reader = Frames::open(&project, options.reader, range.clone())?;
+        let mut reader = Frames::open(&project, options.reader, options.decoding, range.clone())?;
         let (t0, c0) = (Instant::now(), process_cpu_secs());
         for frame in range.clone() {
             let images = reader.read(frame)?;
@@ -303,7 +307,7 @@ pub fn run(mut project: Project, options: &BenchOptions) -> Result<BenchReport> 
     let staged = if options.full_only {
         PhaseTiming::new(0.0, 0.0, 0, n_cams)
     } else {
-        let mut reader = Frames::open(&project, options.reader, range.clone())?;
+        let mut reader = Frames::open(&project, options.reader, options.decoding, range.clone())?;
         let mut tracker = match &cameras {
             Some(cams) => Some(Tracker::new(&project.spec.params.tracking, fps, cams.clone())?),
             None => None,
@@ -326,7 +330,7 @@ pub fn run(mut project: Project, options: &BenchOptions) -> Result<BenchReport> 
     let mut rss_curve = Vec::new();
     let matching;
     let full = {
-        let mut reader = Frames::open(&project, options.reader, range.clone())?;
+        let mut reader = Frames::open(&project, options.reader, options.decoding, range.clone())?;
         let mut tracker = match &cameras {
             Some(cams) => Some(Tracker::new(&project.spec.params.tracking, fps, cams.clone())?),
             None => None,
@@ -379,6 +383,7 @@ pub fn run(mut project: Project, options: &BenchOptions) -> Result<BenchReport> 
         tracking: cameras.is_some(),
         sift: true,
         reader: options.reader,
+        decoding: options.decoding,
         threads: rayon::current_num_threads(),
         open_secs,
         decode_only,

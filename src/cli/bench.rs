@@ -26,6 +26,10 @@ pub struct BenchArgs {
     /// How frames are decoded: read-ahead threads (as `aviary run`) or inline (the old way).
     #[arg(long, value_enum, default_value_t = ReaderMode::Prefetch)]
     pub reader: ReaderMode,
+    /// What decodes the frames: grey through FFmpeg (as `aviary run`: the luma plane, no colour
+    /// conversion) or BGR through OpenCV's VideoCapture (the earlier way, for comparison).
+    #[arg(long, value_enum, default_value_t = crate::video::PipelineDecoding::Grey)]
+    pub decoding: crate::video::PipelineDecoding,
     /// Sample resident memory every N frames of the full run.
     #[arg(long, default_value_t = 10)]
     pub rss_every: usize,
@@ -80,6 +84,7 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
             cameras: None,
             rss_every: args.rss_every,
             reader: args.reader,
+            decoding: args.decoding,
             full_only: args.full_only,
         };
         Some(crate::bench::run(project.clone(), &options)?)
@@ -135,7 +140,7 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
 
 fn print_pipeline(r: &BenchReport) {
     println!(
-        "project {} · cameras {} · frames {}..{} · {} pair(s) · {:.1} boxes per camera-frame · {} threads · reader {:?}",
+        "project {} · cameras {} · frames {}..{} · {} pair(s) · {:.1} boxes per camera-frame · {} threads · reader {:?} · decoding {:?}",
         r.project,
         r.cameras.join(","),
         r.frames[0],
@@ -143,7 +148,8 @@ fn print_pipeline(r: &BenchReport) {
         r.pairs,
         r.boxes_per_camera_frame,
         r.threads,
-        r.reader
+        r.reader,
+        r.decoding
     );
     for w in &r.warnings {
         println!("  note: {w}");

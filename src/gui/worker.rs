@@ -868,12 +868,17 @@ pub fn compute_matches(r: &MatchRequest) -> crate::Result<MatchOutcome> {
         return Err(crate::Error::Usage(format!("cameras {a} and {b}: choose two different cameras of the {n}")));
     }
     let mut pipeline = Pipeline::new(&r.project, Some((a, b)))?;
+    // The pipeline's pixels (grey, read as `aviary run` reads them) and the colour frame shown.
     let mut images: Vec<Option<opencv::core::Mat>> = (0..n).map(|_| None).collect();
+    let mut colour: Vec<Option<opencv::core::Mat>> = (0..n).map(|_| None).collect();
+    let decoding = crate::video::PipelineDecoding::default();
     for c in [a, b] {
         let Some(index) = pipeline.camera_frame(c, r.frame) else { continue };
-        let mut source = crate::video::open_camera(&r.project, &r.project.spec.cameras[c])?;
+        let mut source = crate::video::open_camera_for_pipeline(&r.project, &r.project.spec.cameras[c], decoding)?;
         if index < source.info().frame_count {
-            images[c] = Some(source.read(index)?);
+            let (shown, image) = crate::video::read_colour_and_pipeline(source.as_mut(), index)?;
+            images[c] = Some(image);
+            colour[c] = Some(shown);
         }
     }
     let result = pipeline.process(r.frame, &images)?;
@@ -897,7 +902,7 @@ pub fn compute_matches(r: &MatchRequest) -> crate::Result<MatchOutcome> {
             keypoints[k] = features.keypoints.iter().map(|p| [p.x_px, p.y_px]).collect();
             masks[k] = mask_patches(image, &result.boxes[c], &pipeline.config.features)?;
         }
-        let (w, h, pixels) = to_rgba(image)?;
+        let (w, h, pixels) = to_rgba(colour[c].as_ref().unwrap_or(image))?;
         rgba[k] = Some(Arc::new(ColorImage::from_rgba_unmultiplied([w as usize, h as usize], &pixels)));
     }
     let [keypoints_a, keypoints_b] = keypoints;

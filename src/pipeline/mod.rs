@@ -13,7 +13,7 @@ use crate::matching::pair::{BoxCorrespondence, PairStageTimes};
 use crate::matching::stats::{observation_stats, pair_stats, MatchStats, ObservationStats};
 use crate::matching::{associate_checked, BirdObservation, PairContext, PairMatches};
 use crate::project::{ImagePoints, Project};
-use crate::video::{open_camera, FrameSource};
+use crate::video::{open_camera_for_pipeline, read_for_pipeline, FrameSource, PipelineDecoding};
 use crate::{Error, Result};
 use nalgebra::Point2;
 use opencv::core::Mat;
@@ -438,16 +438,28 @@ impl Pipeline {
     }
 }
 
-/// Decodes the project's cameras frame by frame.
+/// Decodes the project's cameras frame by frame, as the pipeline takes them (grey video frames
+/// by default, see [`PipelineDecoding`]).
 pub struct FrameReader {
     sources: Vec<Box<dyn FrameSource>>,
     offsets: Vec<i64>,
+    decoding: PipelineDecoding,
 }
 
 impl FrameReader {
     pub fn open(project: &Project) -> Result<Self> {
-        let sources = project.spec.cameras.iter().map(|c| open_camera(project, c)).collect::<Result<Vec<_>>>()?;
-        Ok(Self { sources, offsets: project.spec.cameras.iter().map(|c| c.frame_offset).collect() })
+        Self::open_with(project, PipelineDecoding::default())
+    }
+
+    /// As [`Self::open`], decoding as `decoding` says.
+    pub fn open_with(project: &Project, decoding: PipelineDecoding) -> Result<Self> {
+        let sources = project
+            .spec
+            .cameras
+            .iter()
+            .map(|c| open_camera_for_pipeline(project, c, decoding))
+            .collect::<Result<Vec<_>>>()?;
+        Ok(Self { sources, offsets: project.spec.cameras.iter().map(|c| c.frame_offset).collect(), decoding })
     }
 
     /// Synchronized frames available in every camera.
@@ -468,12 +480,13 @@ impl FrameReader {
     /// Hands the sources to one read-ahead decoding thread per camera for the frames of `range`
     /// (`depth` frames decoded ahead per camera).
     pub fn prefetch(self, range: std::ops::Range<usize>, depth: usize) -> PrefetchReader {
-        PrefetchReader::start(self.sources, self.offsets, range, depth)
+        PrefetchReader::start(self.sources, self.offsets, range, depth, self.decoding)
     }
 
     /// Decodes one project frame of every camera (in parallel across cameras).
     pub fn read(&mut self, frame: usize) -> Result<Vec<Option<Mat>>> {
         let offsets = self.offsets.clone();
+        let decoding = self.decoding;
         self.sources
             .par_iter_mut()
             .zip(offsets)
@@ -482,7 +495,9 @@ impl FrameReader {
                 if f < 0 {
                     return Ok(None);
                 }
-                s.read(f as usize).map(Some)
+                let mut image = Mat::default();
+                read_for_pipeline(s.as_mut(), f as usize, decoding, &mut image)?;
+                Ok(Some(image))
             })
             .collect()
     }

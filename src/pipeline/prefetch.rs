@@ -3,15 +3,16 @@
 //! cameras decode in parallel without taking rayon's workers. Memory stays bounded by the queue
 //! depth (frames × cameras decoded images).
 
-use crate::video::FrameSource;
+use crate::video::{read_for_pipeline, FrameSource, PipelineDecoding};
 use crate::{Error, Result};
 use crossbeam_channel::{bounded, Receiver, Sender};
 use opencv::core::Mat;
 use std::ops::Range;
 use std::thread::JoinHandle;
 
-/// Frames decoded ahead per camera by `aviary run` and the benchmark (each 1080p BGR frame is
-/// 6 MB; with 4 the demo's peak RSS rose from 359 to 528 MiB over inline decoding).
+/// Frames decoded ahead per camera by `aviary run` and the benchmark (each 1080p frame is 2 MB
+/// grey, 6 MB BGR; with 4 BGR frames the demo's peak RSS rose from 359 to 528 MiB over inline
+/// decoding).
 pub const DEFAULT_DEPTH: usize = 2;
 
 /// A camera frame that could not be decoded.
@@ -36,8 +37,15 @@ pub struct PrefetchReader {
 
 impl PrefetchReader {
     /// Starts decoding `range` (project frames) of every source; `offsets[c]` maps a project frame
-    /// to camera c's own frame index. `depth` (≥ 1) frames per camera are decoded ahead.
-    pub fn start(sources: Vec<Box<dyn FrameSource>>, offsets: Vec<i64>, range: Range<usize>, depth: usize) -> Self {
+    /// to camera c's own frame index. `depth` (≥ 1) frames per camera are decoded ahead, as
+    /// `decoding` says (grey or BGR).
+    pub fn start(
+        sources: Vec<Box<dyn FrameSource>>,
+        offsets: Vec<i64>,
+        range: Range<usize>,
+        depth: usize,
+        decoding: PipelineDecoding,
+    ) -> Self {
         let mut receivers = Vec::with_capacity(sources.len());
         let mut recycle = Vec::with_capacity(sources.len());
         let mut threads = Vec::with_capacity(sources.len());
@@ -54,7 +62,7 @@ impl PrefetchReader {
                         Ok(None)
                     } else {
                         let mut image = back_rx.try_recv().unwrap_or_default();
-                        source.read_into(own as usize, &mut image).map(|()| Some(image))
+                        read_for_pipeline(source.as_mut(), own as usize, decoding, &mut image).map(|()| Some(image))
                     };
                     // A frame that fails to decode is reported and decoding goes on with the next
                     // one ([`PrefetchReader::read_lenient`] runs around it). The receiver is gone

@@ -11,12 +11,13 @@
 //! following sequential read seeks once more. A single jump is not drained, so playing or
 //! stepping on from it stays sequential.
 //!
-//! Used where seek latency matters: the app's frame worker and `aviary bench --seeks`. The batch
-//! pipeline reads sequentially and keeps OpenCV's reader.
+//! Used where seek latency matters (the app's frame worker, `aviary bench --seeks`) and, reading
+//! grey, by the batch pipeline ([`super::PipelineDecoding::Grey`]): the luma plane expanded to
+//! full range, without the chroma upsampling and BGR conversion it does not need.
 
 use super::{FrameSource, SourceInfo};
 use crate::{Error, Result};
-use opencv::core::{Mat, MatTraitConst, MatTraitManual, CV_8UC3};
+use opencv::core::{Mat, MatTraitConst, MatTraitManual, CV_8UC1, CV_8UC3};
 use std::ffi::{c_char, c_int, CStr, CString};
 use std::path::Path;
 
@@ -40,6 +41,7 @@ extern "C" {
     fn avf_info(v: *const AvfVideo, out: *mut AvfInfo);
     fn avf_error(v: *const AvfVideo) -> *const c_char;
     fn avf_read(v: *mut AvfVideo, index: i64, out: *mut u8, stride: i64, fast_seek: c_int) -> c_int;
+    fn avf_read_grey(v: *mut AvfVideo, index: i64, out: *mut u8, stride: i64, fast_seek: c_int) -> c_int;
     fn avf_last_read_cost(v: *const AvfVideo, decoded: *mut i64, seeks: *mut i64);
 }
 
@@ -118,21 +120,43 @@ impl FrameSource for FfmpegVideo {
     }
 
     fn read_into(&mut self, index: usize, frame: &mut Mat) -> Result<()> {
+        self.read_as(index, frame, false)
+    }
+
+    fn read_grey_into(&mut self, index: usize, frame: &mut Mat) -> Result<()> {
+        self.read_as(index, frame, true)
+    }
+
+    fn decodes_grey(&self) -> bool {
+        true
+    }
+}
+
+impl FfmpegVideo {
+    /// Frame `index` into `frame`: packed BGR, or grey (the luma plane in full range).
+    fn read_as(&mut self, index: usize, frame: &mut Mat, grey: bool) -> Result<()> {
         super::check_index(&self.info, index)?;
         let (rows, cols) = (self.info.height as i32, self.info.width as i32);
-        let fits = frame.rows() == rows && frame.cols() == cols && frame.typ() == CV_8UC3 && frame.is_continuous();
+        let (typ, channels) = if grey { (CV_8UC1, 1) } else { (CV_8UC3, 3) };
+        let fits = frame.rows() == rows && frame.cols() == cols && frame.typ() == typ && frame.is_continuous();
         if !fits {
             // SAFETY: every byte of the new matrix is written by the conversion below.
-            *frame = unsafe { Mat::new_rows_cols(rows, cols, CV_8UC3) }?;
+            *frame = unsafe { Mat::new_rows_cols(rows, cols, typ) }?;
         }
         // Continuous: rows follow each other without padding.
-        let stride = cols as i64 * 3;
+        let stride = cols as i64 * channels;
         let bytes = frame.data_bytes_mut()?;
         if (bytes.len() as i64) < stride * rows as i64 {
             return Err(Error::video(&self.info.path, "the frame buffer is too small"));
         }
-        // SAFETY: bytes holds `rows` rows of `stride` bytes, at least width × 3 each.
-        let code = unsafe { avf_read(self.handle, index as i64, bytes.as_mut_ptr(), stride, 1) };
+        // SAFETY: bytes holds `rows` rows of `stride` bytes, at least width × channels each.
+        let code = unsafe {
+            if grey {
+                avf_read_grey(self.handle, index as i64, bytes.as_mut_ptr(), stride, 1)
+            } else {
+                avf_read(self.handle, index as i64, bytes.as_mut_ptr(), stride, 1)
+            }
+        };
         if code < 0 {
             return Err(Error::video(&self.info.path, format!("cannot decode frame {index}: {}", self.last_error())));
         }

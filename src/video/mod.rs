@@ -1,5 +1,6 @@
-//! Frame sources: video files through OpenCV videoio (MP4/MOV as GoPros write them) and folders of
-//! JPG/PNG frames, with frame-accurate random access by index.
+//! Frame sources: video files through OpenCV videoio (MP4/MOV as GoPros write them) or the FFmpeg
+//! shim ([`FfmpegVideo`]: the app's scrubbing, and the batch pipeline's grey decoding), and folders
+//! of JPG/PNG frames, with frame-accurate random access by index.
 
 use crate::project::{CameraSpec, Project};
 use crate::{Error, Result};
@@ -36,6 +37,77 @@ pub trait FrameSource: Send {
     fn read_into(&mut self, index: usize, frame: &mut Mat) -> Result<()> {
         *frame = self.read(index)?;
         Ok(())
+    }
+    /// Frame `index` as 8-bit grey (what SIFT, Canny and background subtraction work on), into
+    /// `frame`. Sources that can give grey without decoding colour first ([`FfmpegVideo`]: the
+    /// luma plane) override this; the default converts the BGR frame as OpenCV does.
+    fn read_grey_into(&mut self, index: usize, frame: &mut Mat) -> Result<()> {
+        let colour = self.read(index)?;
+        imgproc::cvt_color_def(&colour, frame, imgproc::COLOR_BGR2GRAY)?;
+        Ok(())
+    }
+    /// Whether [`Self::read_grey_into`] reads grey from the decoder itself (and so can differ from
+    /// converting [`Self::read`]'s BGR frame by a grey level); false: it converts that frame.
+    fn decodes_grey(&self) -> bool {
+        false
+    }
+}
+
+/// How the engine's batch pipeline decodes its frames (`aviary run`, `aviary bench`, the app's
+/// match view: all read a frame the same way, so they see the same pixels).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, clap::ValueEnum)]
+#[serde(rename_all = "snake_case")]
+pub enum PipelineDecoding {
+    /// Video files through the FFmpeg reader as grey (the luma plane; no colour conversion, one
+    /// decoding thread per camera), frame folders and files it cannot open through OpenCV.
+    #[default]
+    Grey,
+    /// Every source through OpenCV's `VideoCapture` as BGR (the reader before grey decoding; kept
+    /// for comparison in `aviary bench --decoding opencv-bgr`).
+    OpencvBgr,
+}
+
+/// Opens a camera's source for the batch pipeline as `decoding` says (see [`PipelineDecoding`]).
+pub fn open_camera_for_pipeline(
+    project: &Project,
+    camera: &CameraSpec,
+    decoding: PipelineDecoding,
+) -> Result<Box<dyn FrameSource>> {
+    let path = project.resolve(&camera.source);
+    let text = path.to_string_lossy();
+    if decoding == PipelineDecoding::OpencvBgr || text.contains('%') || path.is_dir() || !path.exists() {
+        return open_camera(project, camera);
+    }
+    match FfmpegVideo::open(&path, 1) {
+        Ok(video) => Ok(Box::new(video)),
+        Err(_) => open_camera(project, camera),
+    }
+}
+
+/// Frame `index` of `source` in colour (BGR, for display) and as the pipeline takes it under the
+/// default [`PipelineDecoding`] (grey), decoding it once.
+pub fn read_colour_and_pipeline(source: &mut dyn FrameSource, index: usize) -> Result<(Mat, Mat)> {
+    let colour = source.read(index)?;
+    let mut grey = Mat::default();
+    if source.decodes_grey() {
+        // The frame just decoded: converted again, not decoded again.
+        source.read_grey_into(index, &mut grey)?;
+    } else {
+        imgproc::cvt_color_def(&colour, &mut grey, imgproc::COLOR_BGR2GRAY)?;
+    }
+    Ok((colour, grey))
+}
+
+/// Reads frame `index` of `source` as the pipeline takes it under `decoding`: grey, or BGR.
+pub fn read_for_pipeline(
+    source: &mut dyn FrameSource,
+    index: usize,
+    decoding: PipelineDecoding,
+    frame: &mut Mat,
+) -> Result<()> {
+    match decoding {
+        PipelineDecoding::Grey => source.read_grey_into(index, frame),
+        PipelineDecoding::OpencvBgr => source.read_into(index, frame),
     }
 }
 
