@@ -315,6 +315,17 @@ static int has_luma_plane(enum AVPixelFormat format) {
            d->comp[0].shift == 0 && d->comp[0].depth == 8;
 }
 
+/* Limited-range luma (16-235) to grey 0-255: (y - 16) * 255 / 219 in 8.8 fixed point (298 / 256 =
+ * 1.1641), clamped by clamping y to 16-235 first ((235 - 16) * 298 + 128 = 65390 fits 16 bits).
+ * The row pointers do not alias, so the compiler vectorises the loop in 16-bit lanes. */
+static void expand_luma(const uint8_t *restrict src, uint8_t *restrict dst, int n) {
+    for (int x = 0; x < n; x++) {
+        uint16_t y = src[x];
+        y = y < 16 ? 16 : y > 235 ? 235 : y;
+        dst[x] = (uint8_t)((uint16_t)((y - 16) * 298 + 128) >> 8);
+    }
+}
+
 /* Writes the frame as 8-bit grey (height rows of `stride` bytes): the luma plane, expanded from
  * limited range (16-235) to 0-255 unless the video is full range. That is what converting the
  * BGR frame to grey gives up to rounding (grey = 0.299 R + 0.587 G + 0.114 B of BT.601 RGB is its
@@ -347,13 +358,7 @@ static int convert_grey(AvfVideo *v, uint8_t *out, int64_t stride) {
             memcpy(dst, src, (size_t)f->width);
             continue;
         }
-        /* (y - 16) * 255 / 219 in 8.8 fixed point (298 / 256 = 1.1641), clamped to 0-255; a plain
-         * loop the compiler vectorises. */
-        for (int x = 0; x < f->width; x++) {
-            int g = ((int)src[x] - 16) * 298 + 128;
-            g = g < 0 ? 0 : g >> 8;
-            dst[x] = (uint8_t)(g > 255 ? 255 : g);
-        }
+        expand_luma(src, dst, f->width);
     }
     return 0;
 }
