@@ -312,3 +312,58 @@ fn grey_decoding_gives_opencv_s_grey_frames_within_a_level_and_the_same_keypoint
     assert!(share > 0.85, "only {share} of the keypoints have a twin in the grey frame");
     assert!((grey_found as f64 / found as f64 - 1.0).abs() < 0.1, "{grey_found} against {found} keypoints");
 }
+
+/// Grey decoding of the pixel formats cameras write besides GoPro's 8-bit 4:2:0 limited range:
+/// full-range 4:2:0 (phones, some action cameras), 4:2:2, 10-bit HEVC (newer GoPros) and MJPEG,
+/// each re-encoded from GoPro5 with the system ffmpeg: within a grey level or two of OpenCV's grey.
+#[test]
+fn grey_decoding_handles_full_range_422_10_bit_and_mjpeg_clips() {
+    use aviary::video::FfmpegVideo;
+    let dir = tempdir();
+    let source = encl4().join("video/GoPro5.mp4");
+    let cases: [(&str, &[&str]); 4] = [
+        ("fullrange.mp4", &["-c:v", "libx264", "-pix_fmt", "yuvj420p"]),
+        ("y422.mp4", &["-c:v", "libx264", "-pix_fmt", "yuv422p"]),
+        ("hevc10.mp4", &["-c:v", "libx265", "-pix_fmt", "yuv420p10le", "-x265-params", "log-level=error"]),
+        ("mjpeg.avi", &["-c:v", "mjpeg", "-q:v", "3"]),
+    ];
+    for (name, codec) in cases {
+        let clip = dir.path().join(name);
+        let status = std::process::Command::new("ffmpeg")
+            .args(["-v", "error", "-y", "-i"])
+            .arg(&source)
+            .args(["-frames:v", "6"])
+            .args(codec)
+            .arg(&clip)
+            .status()
+            .expect("ffmpeg runs (scripts/setup.sh installs it)");
+        assert!(status.success(), "{name}: ffmpeg failed");
+        let mut opencv_reader = VideoFile::open(&clip).unwrap();
+        let mut grey = FfmpegVideo::open(&clip, 1).unwrap();
+        let mut diffs: Vec<i16> = Vec::new();
+        for i in [0usize, 5, 2, 3] {
+            let mut reference = Mat::default();
+            opencv::imgproc::cvt_color_def(
+                &opencv_reader.read(i).unwrap(),
+                &mut reference,
+                opencv::imgproc::COLOR_BGR2GRAY,
+            )
+            .unwrap();
+            let mut frame = Mat::default();
+            grey.read_grey_into(i, &mut frame).unwrap();
+            assert_eq!(frame.typ(), opencv::core::CV_8UC1, "{name}");
+            let (a, b) = (frame.data_bytes().unwrap(), reference.data_bytes().unwrap());
+            assert_eq!(a.len(), b.len(), "{name}");
+            diffs.extend(a.iter().zip(b).map(|(x, y)| *x as i16 - *y as i16));
+        }
+        let n = diffs.len() as f64;
+        let offset = diffs.iter().map(|&d| d as f64).sum::<f64>() / n;
+        let spread = diffs.iter().map(|&d| (d as f64 - offset).abs()).sum::<f64>() / n;
+        let far = diffs.iter().filter(|&&d| (d - offset.round() as i16).abs() > 2).count() as f64 / n;
+        eprintln!(
+            "{name}: grey - OpenCV grey: mean {offset:.3}, spread {spread:.3}, {:.4} % more than 2 off",
+            100.0 * far
+        );
+        assert!(offset.abs() < 2.0 && spread < 0.7 && far < 0.01, "{name}: {offset} {spread} {far}");
+    }
+}
