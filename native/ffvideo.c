@@ -288,22 +288,34 @@ static int seek_before(AvfVideo *v, int64_t index, int64_t back) {
     return r;
 }
 
-static int convert(AvfVideo *v, uint8_t *out, int64_t stride) {
-    AVFrame *f = v->frame;
-    if (f->width != v->width || f->height != v->height) {
+/* Whether the held frame has the video's size (0), or an error with v->err set. */
+static int check_frame_size(AvfVideo *v) {
+    if (v->frame->width != v->width || v->frame->height != v->height) {
         set_err(v, "the frame size changes within the video", 0);
         return AVERROR_INVALIDDATA;
     }
-    v->sws = sws_getCachedContext(v->sws, f->width, f->height, (enum AVPixelFormat)f->format, f->width, f->height,
-                                  AV_PIX_FMT_BGR24, SWS_BICUBIC, NULL, NULL, NULL);
-    if (!v->sws) {
+    return 0;
+}
+
+/* Converts the held frame with swscale (bicubic, as OpenCV) into `out` as packed `format`,
+ * through the cached context *ctx. */
+static int sws_to(AvfVideo *v, struct SwsContext **ctx, enum AVPixelFormat format, uint8_t *out, int64_t stride) {
+    AVFrame *f = v->frame;
+    *ctx = sws_getCachedContext(*ctx, f->width, f->height, (enum AVPixelFormat)f->format, f->width, f->height,
+                                format, SWS_BICUBIC, NULL, NULL, NULL);
+    if (!*ctx) {
         set_err(v, "cannot convert the frame's pixel format", 0);
         return AVERROR(EINVAL);
     }
     uint8_t *dst[4] = {out, NULL, NULL, NULL};
     int dst_stride[4] = {(int)stride, 0, 0, 0};
-    sws_scale(v->sws, (const uint8_t *const *)f->data, f->linesize, 0, f->height, dst, dst_stride);
+    sws_scale(*ctx, (const uint8_t *const *)f->data, f->linesize, 0, f->height, dst, dst_stride);
     return 0;
+}
+
+static int convert(AvfVideo *v, uint8_t *out, int64_t stride) {
+    int r = check_frame_size(v);
+    return r < 0 ? r : sws_to(v, &v->sws, AV_PIX_FMT_BGR24, out, stride);
 }
 
 /* Whether the frame's format stores 8-bit luma as its own first plane (YUV 4:2:0/4:2:2/4:4:4,
@@ -331,24 +343,11 @@ static void expand_luma(const uint8_t *restrict src, uint8_t *restrict dst, int 
  * BGR frame to grey gives up to rounding (grey = 0.299 R + 0.587 G + 0.114 B of BT.601 RGB is its
  * luma: the chroma terms cancel), at a fraction of the cost: no chroma upsampling, no BGR. */
 static int convert_grey(AvfVideo *v, uint8_t *out, int64_t stride) {
+    int r = check_frame_size(v);
+    if (r < 0) return r;
     AVFrame *f = v->frame;
-    if (f->width != v->width || f->height != v->height) {
-        set_err(v, "the frame size changes within the video", 0);
-        return AVERROR_INVALIDDATA;
-    }
     enum AVPixelFormat format = (enum AVPixelFormat)f->format;
-    if (!has_luma_plane(format)) {
-        v->sws_grey = sws_getCachedContext(v->sws_grey, f->width, f->height, format, f->width, f->height,
-                                           AV_PIX_FMT_GRAY8, SWS_BICUBIC, NULL, NULL, NULL);
-        if (!v->sws_grey) {
-            set_err(v, "cannot convert the frame's pixel format", 0);
-            return AVERROR(EINVAL);
-        }
-        uint8_t *dst[4] = {out, NULL, NULL, NULL};
-        int dst_stride[4] = {(int)stride, 0, 0, 0};
-        sws_scale(v->sws_grey, (const uint8_t *const *)f->data, f->linesize, 0, f->height, dst, dst_stride);
-        return 0;
-    }
+    if (!has_luma_plane(format)) return sws_to(v, &v->sws_grey, AV_PIX_FMT_GRAY8, out, stride);
     int full = f->color_range == AVCOL_RANGE_JPEG || format == AV_PIX_FMT_YUVJ420P ||
                format == AV_PIX_FMT_YUVJ422P || format == AV_PIX_FMT_YUVJ444P || format == AV_PIX_FMT_GRAY8;
     for (int row = 0; row < f->height; row++) {
