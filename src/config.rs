@@ -464,6 +464,14 @@ pub struct TrackingConfig {
     /// ID-switch candidates: a track moving faster than this between two rows jumped, m/s.
     /// Default 12 (well above a small bird's flight speed).
     pub max_plausible_speed_m_per_s: f64,
+    /// ID-switch candidates: a track that ran this many frames or more in a row on at most one
+    /// view (coasted, bridged, or seen in a single camera) and is triangulated again is listed
+    /// (`reacquired`): the bird it takes up may not be the one it lost. 0 turns it off. Default
+    /// 5: on the four 300 s synthetic scenes it adds 44–68 candidates each and flags 2–8 more of
+    /// the identity changes (seed 11 with flights apart 26 → 32 of 38), where raising
+    /// `switch_close_distance_m` to 0.16 m added about 250–300 close approaches each for a similar
+    /// gain (README, tracking figures).
+    pub switch_weak_evidence_frames: u32,
 }
 
 impl Default for TrackingConfig {
@@ -508,6 +516,7 @@ impl Default for TrackingConfig {
             smooth_trajectories: true,
             triangulated_view_std_px: 3.0,
             switch_close_distance_m: 0.12,
+            switch_weak_evidence_frames: 5,
             max_plausible_speed_m_per_s: 12.0,
         }
     }

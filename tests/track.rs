@@ -867,3 +867,74 @@ fn gap_closing_links_a_track_that_went_on_after_its_bird_was_taken_up_again() {
     assert!(links.is_empty());
     assert_eq!(tracks.len(), 2);
 }
+
+/// A track triangulated again after a stretch on at most one view is listed (`reacquired`) at
+/// the first triangulated row after it, scored by the stretch's length; a shorter stretch, a
+/// stretch the track ends in, and the check turned off list nothing.
+#[test]
+fn a_track_triangulated_again_after_frames_on_one_view_is_a_reacquired_candidate() {
+    use aviary::track::switches::{find_candidates, SwitchKind};
+    use aviary::track::{TrackPoint, Trajectory};
+    // Frames 0–9 triangulated, 10–15 single-view / coasted (6), 16–25 triangulated, 26–29
+    // coasted (4), 30–39 triangulated, 40–59 single-view (20), 60–64 triangulated, 65–71
+    // coasted until the track ends.
+    let source_of = |f: i64| match f {
+        10..=15 if f % 2 == 0 => (PointSource::SingleView, 1),
+        10..=15 | 26..=29 | 65..=71 => (PointSource::Coasted, 0),
+        40..=59 => (PointSource::SingleView, 1),
+        _ => (PointSource::Triangulated, 3),
+    };
+    let track = Trajectory {
+        track_id: 7,
+        points: (0..72)
+            .map(|f| {
+                let (source, n_views) = source_of(f);
+                TrackPoint {
+                    frame: f,
+                    position_m: Point3::new(1.0 + 0.05 * f as f64, 2.0, 1.5),
+                    velocity_m_per_s: Vector3::new(1.5, 0.0, 0.0),
+                    n_views,
+                    reproj_px: (n_views > 0).then_some(2.0),
+                    source,
+                    observed: Vec::new(),
+                }
+            })
+            .collect(),
+    };
+    // A second track far away, so that nothing else is listed between the two.
+    let other = Trajectory {
+        track_id: 8,
+        points: track
+            .points
+            .iter()
+            .map(|p| TrackPoint {
+                position_m: p.position_m + Vector3::new(0.0, 2.0, 0.0),
+                n_views: 3,
+                source: PointSource::Triangulated,
+                ..p.clone()
+            })
+            .collect(),
+    };
+    let tracks = [track, other];
+    let reacquired = |weak: u32| {
+        let cfg = TrackingConfig { switch_weak_evidence_frames: weak, ..TrackingConfig::default() };
+        find_candidates(&tracks, &[], &cfg, FPS)
+            .into_iter()
+            .filter(|c| c.kind == SwitchKind::Reacquired)
+            .map(|c| (c.frame, c.track_a, c.track_b, (c.score * 1e9).round() / 1e9))
+            .collect::<Vec<_>>()
+    };
+    assert_eq!(TrackingConfig::default().switch_weak_evidence_frames, 5);
+    assert_eq!(reacquired(5), [(60, 7, None, 1.5), (16, 7, None, 0.6)], "worst first");
+    assert_eq!(reacquired(4), [(60, 7, None, 1.5), (16, 7, None, 0.6), (30, 7, None, 0.4)]);
+    assert_eq!(reacquired(7), [(60, 7, None, 1.5)]);
+    assert!(reacquired(0).is_empty());
+    // Written and read back with its kind.
+    let cfg = TrackingConfig::default();
+    let all = find_candidates(&tracks, &[], &cfg, FPS);
+    let dir = tempdir();
+    let path = dir.path().join("candidates.csv");
+    aviary::track::output::write_switch_candidates(&path, &all).unwrap();
+    assert!(std::fs::read_to_string(&path).unwrap().contains(",reacquired,"));
+    assert_eq!(read_switch_candidates(&path).unwrap(), all);
+}

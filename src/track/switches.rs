@@ -14,6 +14,11 @@
 //! - `track_start` / `track_end`: a track begins after the first frame of the run or ends before
 //!   its last — where one bird's identity may have passed to another track. Score 0.5, + 0.5 when
 //!   another track ends (for a start) or starts (for an end) within one second.
+//! - `reacquired`: a track is triangulated again after at least `switch_weak_evidence_frames`
+//!   consecutive rows on at most one view (coasted, bridged or single-view): while the evidence
+//!   was that weak it may have drifted onto another bird, or another bird may be what it took up.
+//!   At the first triangulated row after the stretch. Score: 0.1 per row of the stretch, at most
+//!   1.5.
 
 use super::gap_closing::GapLink;
 use super::{PointSource, Trajectory};
@@ -31,6 +36,7 @@ pub enum SwitchKind {
     GapLink,
     TrackStart,
     TrackEnd,
+    Reacquired,
 }
 
 /// One row of `id_switch_candidates.csv`.
@@ -139,6 +145,28 @@ pub fn find_candidates(
                     kind: SwitchKind::SpeedJump,
                     score: 1.0 + speed / cfg.max_plausible_speed_m_per_s,
                 });
+            }
+        }
+    }
+    let weak_min = cfg.switch_weak_evidence_frames as usize;
+    if weak_min > 0 {
+        for t in trajectories {
+            let mut weak = 0usize;
+            for p in &t.points {
+                if p.n_views <= 1 {
+                    weak += 1;
+                    continue;
+                }
+                if weak >= weak_min && p.source == PointSource::Triangulated {
+                    out.push(IdSwitchCandidate {
+                        frame: p.frame,
+                        track_a: t.track_id,
+                        track_b: None,
+                        kind: SwitchKind::Reacquired,
+                        score: (0.1 * weak as f64).min(1.5),
+                    });
+                }
+                weak = 0;
             }
         }
     }

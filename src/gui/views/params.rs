@@ -641,6 +641,14 @@ fn tracking_ui(ui: &mut Ui, config: &mut EngineConfig) -> bool {
         "m/s",
         "a track moving faster than this between two rows jumped",
     );
+    changed |= number(
+        ui,
+        "ID-switch weak evidence",
+        &mut t.switch_weak_evidence_frames,
+        0..=100_000,
+        "frames",
+        "a track triangulated again after this many frames in a row on at most one view is listed (reacquired); 0 = off",
+    );
     changed
 }
 
