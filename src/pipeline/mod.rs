@@ -214,7 +214,8 @@ impl Pipeline {
         !self.config.matching.box_centre_association
     }
 
-    /// Runs one frame. `images[c]` is camera c's decoded BGR frame (ignored on the fast path).
+    /// Runs one frame. `images[c]` is camera c's decoded frame, grey (as [`FrameReader`] reads it) or
+    /// BGR (ignored on the fast path).
     pub fn process(&mut self, frame: usize, images: &[Option<Mat>]) -> Result<FrameResult> {
         self.process_timed(frame, images, None)
     }
