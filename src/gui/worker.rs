@@ -687,10 +687,14 @@ fn job_loop(jobs: Receiver<Job>, sink: EventSink) {
     }
 }
 
-/// Starts a named background thread for a long job (a run, a detection). Failing to start a
-/// thread means the process is out of resources, as for the worker's own threads.
-fn spawn_named(name: &str, job: impl FnOnce() + Send + 'static) {
-    std::thread::Builder::new().name(name.into()).spawn(job).expect("spawn a background thread");
+/// Starts a named background thread for a long job (a run, a detection); the error says why it
+/// could not be started (the process is out of threads or memory), for the job's own failure.
+fn spawn_named(name: &str, job: impl FnOnce() + Send + 'static) -> Result<(), String> {
+    std::thread::Builder::new()
+        .name(name.into())
+        .spawn(job)
+        .map(drop)
+        .map_err(|e| format!("cannot start a background thread: {e}"))
 }
 
 fn text<T>(r: crate::Result<T>) -> Result<T, String> {
@@ -813,12 +817,16 @@ fn run_job(job: Job, sink: &EventSink) {
             Err(e) => sink.send(Event::Error(format!("{e:#}"))),
         },
         Job::Run(r) => {
-            let sink = sink.clone();
-            spawn_named("aviary-run", move || run_in_background(&r, &sink));
+            let job_sink = sink.clone();
+            if let Err(e) = spawn_named("aviary-run", move || run_in_background(&r, &job_sink)) {
+                sink.send(Event::RunFinished(RunEnd::Failed(e)));
+            }
         }
         Job::Detect(r) => {
-            let sink = sink.clone();
-            spawn_named("aviary-detect", move || detect_in_background(&r, &sink));
+            let (job_sink, root) = (sink.clone(), r.project.root.clone());
+            if let Err(e) = spawn_named("aviary-detect", move || detect_in_background(&r, &job_sink)) {
+                sink.send(Event::DetectFinished { root, end: DetectEnd::Failed(e), tables: Vec::new() });
+            }
         }
         Job::ImportBoxes { project, camera, path } => {
             let result = text(import_boxes(&project, &camera, &path));
