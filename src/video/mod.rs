@@ -73,15 +73,22 @@ pub fn open_camera_for_pipeline(
     camera: &CameraSpec,
     decoding: PipelineDecoding,
 ) -> Result<Box<dyn FrameSource>> {
-    let path = project.resolve(&camera.source);
-    let text = path.to_string_lossy();
-    if decoding == PipelineDecoding::OpencvBgr || text.contains('%') || path.is_dir() || !path.exists() {
-        return open_camera(project, camera);
+    if decoding == PipelineDecoding::Grey {
+        if let Some(video) = open_with_shim(&project.resolve(&camera.source), 1) {
+            return Ok(Box::new(video));
+        }
     }
-    match FfmpegVideo::open(&path, 1) {
-        Ok(video) => Ok(Box::new(video)),
-        Err(_) => open_camera(project, camera),
+    open_camera(project, camera)
+}
+
+/// `path` opened by the FFmpeg shim on `threads` threads when it is an existing video file the
+/// shim can open; `None` for frame folders and patterns, missing files and files it cannot open
+/// (the callers then use OpenCV's reader, whose error the user sees when neither can).
+fn open_with_shim(path: &Path, threads: usize) -> Option<FfmpegVideo> {
+    if path.to_string_lossy().contains('%') || path.is_dir() || !path.exists() {
+        return None;
     }
+    FfmpegVideo::open(path, threads).ok()
 }
 
 /// Frame `index` of `source` in colour (BGR, for display) and as the pipeline takes it under the
@@ -149,13 +156,9 @@ pub fn open_source(path: &Path) -> Result<Box<dyn FrameSource>> {
 /// Falls back to OpenCV's reader for a file FFmpeg's shim cannot open, so that reader's error
 /// message is the one the user sees when neither can.
 pub fn open_source_for_seeking(path: &Path, threads: usize) -> Result<Box<dyn FrameSource>> {
-    let text = path.to_string_lossy();
-    if text.contains('%') || path.is_dir() || !path.exists() {
-        return open_source(path);
-    }
-    match FfmpegVideo::open(path, threads) {
-        Ok(video) => Ok(Box::new(video)),
-        Err(_) => open_source(path),
+    match open_with_shim(path, threads) {
+        Some(video) => Ok(Box::new(video)),
+        None => open_source(path),
     }
 }
 
