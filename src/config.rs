@@ -472,6 +472,12 @@ pub struct TrackingConfig {
     /// `switch_close_distance_m` to 0.16 m added about 250–300 close approaches each for a similar
     /// gain (README, tracking figures).
     pub switch_weak_evidence_frames: u32,
+    /// ID-switch review: candidates about the same tracks within this many frames of each other
+    /// form one review event, listed once at its worst candidate (module `track::switches`). 0
+    /// lists every candidate on its own. Default 30 (one second at 30 fps): on the four 300 s
+    /// synthetic scenes a list 19–24 % shorter, whose first 25 events hold 17 / 25 / 36 / 40 of
+    /// the identity changes where the first 25 candidates held 12 / 21 / 34 / 38 (README, Runs).
+    pub switch_event_window_frames: u32,
 }
 
 impl Default for TrackingConfig {
@@ -517,6 +523,7 @@ impl Default for TrackingConfig {
             triangulated_view_std_px: 3.0,
             switch_close_distance_m: 0.12,
             switch_weak_evidence_frames: 5,
+            switch_event_window_frames: 30,
             max_plausible_speed_m_per_s: 12.0,
         }
     }

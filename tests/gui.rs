@@ -1239,7 +1239,12 @@ fn a_run_from_the_run_panel_loads_its_results_and_past_runs_reopen() {
     assert_eq!(run.summary["frames"], serde_json::json!([10, 40]));
     let candidates = aviary::track::output::read_switch_candidates(&run.layout.id_switch_candidates).unwrap();
     assert_eq!(run.candidates.len(), candidates.len());
-    assert!(run.candidates.windows(2).all(|w| w[0].score >= w[1].score), "worst first");
+    // Worst first: by review event (the events by their worst candidate), then by score.
+    assert!(run.candidates.windows(2).all(|w| (w[0].event, -w[0].score) <= (w[1].event, -w[1].score)), "worst first");
+    assert!(run.candidates.iter().all(|c| c.event >= 1), "every candidate is in an event");
+    assert!(run.events.windows(2).all(|w| w[0].score >= w[1].score), "events worst first");
+    assert_eq!(run.events.iter().map(|e| e.candidates).sum::<usize>(), run.candidates.len());
+    assert_eq!(run.summary["tracking"]["id_switch_events"].as_u64(), Some(run.events.len() as u64));
     assert!(run.layout.dir.starts_with(dir.path().join("runs")));
     let run_dir = run.layout.dir.clone();
     assert!(s.runs[0].complete && s.runs[0].frames == Some([10, 40]));
@@ -1445,16 +1450,19 @@ pub(crate) fn corrections_of(h: &AppHarness) -> Vec<aviary::track::corrections::
 #[test]
 fn id_switch_review_jumps_to_candidates_swaps_splits_deletes_undoes_saves_and_exports() {
     use aviary::gui::runs::group_tracks;
-    use aviary::gui::views::review::{candidate_label, lane_pos};
+    use aviary::gui::views::review::{event_label, lane_pos};
     use aviary::track::corrections::{apply_corrections, load_corrections, Correction};
     let dir = synthetic_detections_project(5, 10, 4.0);
     let mut h = open_and_run(dir.path());
     let run = run_state(&h).clone();
-    assert!(run.candidates.iter().any(|c| c.track_b.is_some()), "the scene has two-track candidates");
-    // The worst two-track candidate: selecting it jumps to its frame and selects both tracks.
-    let (i, c) = run.candidates.iter().enumerate().find(|(_, c)| c.track_b.is_some()).unwrap();
+    assert!(run.events.iter().any(|e| e.track_b.is_some()), "the scene has two-track events");
+    // The worst two-track event: selecting it jumps to its worst candidate's frame and selects
+    // both tracks.
+    let (i, c) = run.events.iter().enumerate().find(|(_, e)| e.track_b.is_some()).unwrap();
     let c = c.clone();
-    press(&mut h, &candidate_label(&c));
+    let head = run.candidates.iter().find(|k| k.frame == c.frame && k.track_a == c.track_a && k.track_b == c.track_b);
+    assert!(head.is_some_and(|k| k.score == c.score), "the event is listed at its worst candidate");
+    press(&mut h, &event_label(&c));
     let s = h.state().session.as_ref().unwrap();
     assert_eq!(s.frame as i64, c.frame);
     assert_eq!(s.review_candidate, Some(i));
@@ -1530,11 +1538,11 @@ fn id_switch_review_jumps_to_candidates_swaps_splits_deletes_undoes_saves_and_ex
     wait_idle(&mut h);
     assert_eq!(corrections_of(&h), all);
     assert_eq!(run_state(&h).tracks, expected);
-    // N / P walk the candidates; H shows the shortcuts.
+    // N / P walk the review events; H shows the shortcuts.
     press_key(&mut h, egui::Key::N);
     assert_eq!(h.state().session.as_ref().unwrap().review_candidate, Some(0));
     press_key(&mut h, egui::Key::P);
-    assert_eq!(h.state().session.as_ref().unwrap().review_candidate, Some(run.candidates.len() - 1));
+    assert_eq!(h.state().session.as_ref().unwrap().review_candidate, Some(run.events.len() - 1));
     press_key(&mut h, egui::Key::H);
     assert!(h.state().show_help);
     h.get_by_label("Keyboard shortcuts: ID-switch review");

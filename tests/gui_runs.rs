@@ -128,7 +128,7 @@ fn encl4_boxes_detected_from_the_run_panel_then_a_run_of_the_calibrated_pair_ope
     // The 3D view is drawn with the run (enclosure and the two cameras); each candidate of the
     // review jumps to its frame; the report lists the pair's matches.
     assert!(h.state().session.as_ref().unwrap().view3d_rect.is_some());
-    for (i, c) in run.candidates.iter().enumerate() {
+    for (i, c) in run.events.iter().enumerate() {
         h.state_mut().review_action(ReviewAction::Jump(i));
         h.step();
         assert_eq!(h.state().session.as_ref().unwrap().frame as i64, c.frame);

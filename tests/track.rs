@@ -938,3 +938,80 @@ fn a_track_triangulated_again_after_frames_on_one_view_is_a_reacquired_candidate
     assert!(std::fs::read_to_string(&path).unwrap().contains(",reacquired,"));
     assert_eq!(read_switch_candidates(&path).unwrap(), all);
 }
+
+/// Candidates about the same tracks within `switch_event_window_frames` form one review event,
+/// ranked by its worst candidate; other pairs, later frames and unrelated tracks stay apart; a
+/// file written before events existed reads with event 0, each candidate an event of its own.
+#[test]
+fn candidates_of_one_identity_change_form_one_review_event() {
+    use aviary::track::switches::{group_into_events, review_events};
+    use aviary::track::IdSwitchCandidate;
+    use aviary::track::SwitchKind;
+    let c = |frame: i64, a: u64, b: Option<u64>, kind: SwitchKind, score: f64| IdSwitchCandidate {
+        frame,
+        track_a: a,
+        track_b: b,
+        kind,
+        score,
+        event: 0,
+    };
+    let all = vec![
+        c(100, 1, Some(2), SwitchKind::CloseApproach, 0.8),
+        c(102, 1, Some(2), SwitchKind::Crossing, 1.7),
+        c(105, 1, Some(3), SwitchKind::CloseApproach, 0.9),
+        c(110, 2, None, SwitchKind::Reacquired, 0.6),
+        c(200, 1, None, SwitchKind::Reacquired, 0.3),
+        c(300, 9, None, SwitchKind::TrackStart, 0.5),
+        c(500, 7, None, SwitchKind::SpeedJump, 3.0),
+        c(501, 7, None, SwitchKind::SpeedJump, 2.5),
+        c(502, 7, None, SwitchKind::SpeedJump, 2.0),
+    ];
+    let mut grouped = all.clone();
+    group_into_events(&mut grouped, 30);
+    let events = review_events(&grouped);
+    let summary: Vec<_> = events
+        .iter()
+        .map(|e| (e.frame, e.track_a, e.track_b, e.kinds.clone(), e.candidates, e.first_frame, e.last_frame))
+        .collect();
+    use SwitchKind::{CloseApproach, Crossing, Reacquired, SpeedJump, TrackStart};
+    assert_eq!(
+        summary,
+        [
+            (500, 7, None, vec![SpeedJump], 3, 500, 502),
+            (102, 1, Some(2), vec![Crossing, CloseApproach, Reacquired], 3, 100, 110),
+            (105, 1, Some(3), vec![CloseApproach], 1, 105, 105),
+            (300, 9, None, vec![TrackStart], 1, 300, 300),
+            (200, 1, None, vec![Reacquired], 1, 200, 200),
+        ]
+    );
+    assert_eq!(events.iter().map(|e| e.score).collect::<Vec<_>>(), [3.0, 1.7, 0.9, 0.5, 0.3]);
+    // Rows sorted by event, then score; events numbered 1.. worst first.
+    let numbers: Vec<(i64, u64)> = grouped.iter().map(|k| (k.frame, k.event)).collect();
+    assert_eq!(numbers, [(500, 1), (501, 1), (502, 1), (102, 2), (100, 2), (110, 2), (105, 3), (300, 4), (200, 5)]);
+    // A window of 10 frames: the reacquired row 8 frames after the crossing still joins; 0 keeps
+    // every candidate alone.
+    let mut narrow = all.clone();
+    group_into_events(&mut narrow, 10);
+    assert_eq!(review_events(&narrow).len(), 5);
+    let mut five = all.clone();
+    group_into_events(&mut five, 5);
+    assert_eq!(review_events(&five).len(), 6, "the reacquired row 8 frames on is its own event");
+    let mut alone = all.clone();
+    group_into_events(&mut alone, 0);
+    assert_eq!(review_events(&alone).len(), all.len());
+    assert!(alone.windows(2).all(|w| w[0].score >= w[1].score), "each its own event: by score");
+    // Written with the event column and read back; an older file without it reads as event 0.
+    let dir = tempdir();
+    let path = dir.path().join("candidates.csv");
+    aviary::track::output::write_switch_candidates(&path, &grouped).unwrap();
+    assert!(std::fs::read_to_string(&path).unwrap().starts_with("frame,track_a,track_b,kind,score,event\n"));
+    assert_eq!(read_switch_candidates(&path).unwrap(), grouped);
+    let old = dir.path().join("old.csv");
+    std::fs::write(&old, "frame,track_a,track_b,kind,score\n102,1,2,crossing,1.7\n500,7,,speed_jump,3.0\n").unwrap();
+    let mut read = read_switch_candidates(&old).unwrap();
+    assert!(read.iter().all(|k| k.event == 0));
+    aviary::track::switches::sort_worst_first(&mut read);
+    let old_events = review_events(&read);
+    assert_eq!(old_events.iter().map(|e| (e.frame, e.candidates)).collect::<Vec<_>>(), [(500, 1), (102, 1)]);
+    assert_eq!(TrackingConfig::default().switch_event_window_frames, 30);
+}

@@ -25,7 +25,7 @@ use crate::config::BatchConfig;
 use crate::io::{write_atomic, write_csv};
 use crate::project::layout::RunLayout;
 use crate::track::output::{read_switch_candidates, write_switch_candidates, PointRecord};
-use crate::track::switches::{find_candidates, sort_worst_first};
+use crate::track::switches::{find_candidates, group_into_events};
 use crate::track::{IdSwitchCandidate, PointSource, SwitchKind, TrackPoint, Trajectory};
 use crate::{Error, Result};
 use nalgebra::Vector3;
@@ -206,6 +206,7 @@ struct StitchedTracking {
     mean_track_secs: f64,
     longest_track_secs: f64,
     id_switch_candidates: usize,
+    id_switch_events: usize,
     boundary_links: usize,
 }
 
@@ -383,7 +384,7 @@ pub fn stitch(dir: &Path, options: StitchOptions) -> anyhow::Result<StitchReport
             }
         }
     }
-    sort_worst_first(&mut candidates);
+    group_into_events(&mut candidates, cfg.tracking.switch_event_window_frames);
 
     // Write into a temporary folder, then rename into place.
     std::fs::create_dir_all(&layout.dir).map_err(|source| Error::Write { path: layout.dir.clone(), source })?;
@@ -463,6 +464,7 @@ pub fn stitch(dir: &Path, options: StitchOptions) -> anyhow::Result<StitchReport
             mean_track_secs: if secs.is_empty() { 0.0 } else { secs.iter().sum::<f64>() / secs.len() as f64 },
             longest_track_secs: secs.iter().copied().fold(0.0, f64::max),
             id_switch_candidates: candidates.len(),
+            id_switch_events: crate::track::switches::review_events(&candidates).len(),
             boundary_links: report.boundaries.iter().map(|b| b.links).sum(),
         },
         chunk_matching,

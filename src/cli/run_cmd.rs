@@ -58,10 +58,11 @@ pub fn run_opened(
         }
         println!("run written to {}", outcome.dir.display());
         println!(
-            "  {} frames, {} tracks, {} ID-switch candidates",
+            "  {} frames, {} tracks, {} ID-switch candidates in {} review events",
             outcome.frames.len(),
             outcome.tracks,
-            outcome.id_switch_candidates
+            outcome.id_switch_candidates,
+            outcome.id_switch_events
         );
         if let Some(p) = matching.all_pairs.precision {
             println!("  match precision {p:.4}, recall {:.4}", matching.all_pairs.recall.unwrap_or(0.0));

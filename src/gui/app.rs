@@ -591,10 +591,11 @@ impl AviaryApp {
                             && !run.layout.dir.starts_with(s.doc.project.layout().runs_dir) => {}
                     Ok(run) => {
                         self.status = format!(
-                            "opened run {} ({} trajectory points, {} ID-switch candidates)",
+                            "opened run {} ({} trajectory points, {} ID-switch candidates in {} review events)",
                             run.id(),
                             run.rows.len(),
-                            run.candidates.len()
+                            run.candidates.len(),
+                            run.events.len()
                         );
                         s.selected_tracks.retain(|t| run.track(*t).is_some());
                         s.orbit = None;
@@ -866,12 +867,12 @@ impl AviaryApp {
         let selected: Vec<u64> = s.selected_tracks.iter().copied().collect();
         let correction = match action {
             ReviewAction::Jump(i) => {
-                let n = run.candidates.len();
-                if let Some((f, a, b)) = run.candidates.get(i).map(|c| (c.frame, c.track_a, c.track_b)) {
+                let n = run.events.len();
+                if let Some(e) = run.events.get(i).cloned() {
                     s.review_candidate = Some(i);
-                    s.set_frame(f);
-                    s.selected_tracks = [Some(a), b].into_iter().flatten().collect();
-                    self.status = format!("candidate {} of {n}", i + 1);
+                    s.set_frame(e.frame);
+                    s.selected_tracks = [Some(e.track_a), e.track_b].into_iter().flatten().collect();
+                    self.status = format!("event {} of {n} ({} candidates)", i + 1, e.candidates);
                 }
                 None
             }
@@ -949,11 +950,11 @@ impl AviaryApp {
         }
     }
 
-    /// Moves the review to the next (`+1`) or previous (`-1`) candidate.
+    /// Moves the review to the next (`+1`) or previous (`-1`) review event.
     pub fn step_candidate(&mut self, delta: i64) {
         let Some(s) = &self.session else { return };
         let Some(run) = &s.run else { return };
-        let n = run.candidates.len() as i64;
+        let n = run.events.len() as i64;
         if n == 0 {
             self.status = "this run has no ID-switch candidates".into();
             return;
@@ -1009,7 +1010,8 @@ impl AviaryApp {
             ui.separator();
             let corrections = s.doc.corrections.get(&run.layout.dir).map(Vec::as_slice).unwrap_or(&[]);
             let input = ReviewInput {
-                candidates: &run.candidates,
+                events: &run.events,
+                candidates: run.candidates.len(),
                 current_candidate: s.review_candidate,
                 selected: &s.selected_tracks,
                 frame: s.frame as i64,

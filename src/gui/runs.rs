@@ -11,6 +11,7 @@ use crate::track::corrections::{
     apply_corrections, corrections_path, evaluate_corrected, load_corrections, Correction,
 };
 use crate::track::output::{read_switch_candidates, PointRecord, TrajectoryRow};
+use crate::track::switches::ReviewEvent;
 use crate::track::IdSwitchCandidate;
 use crate::Result;
 use std::collections::BTreeMap;
@@ -110,8 +111,10 @@ pub struct LoadedRun {
     pub layout: RunLayout,
     /// `trajectories.csv` as the engine wrote it.
     pub rows: Vec<TrajectoryRow>,
-    /// Worst first.
+    /// Worst first (by review event, then score).
     pub candidates: Vec<IdSwitchCandidate>,
+    /// The candidates' review events, worst first (what the review steps through).
+    pub events: Vec<ReviewEvent>,
     /// `summary.json` (statistics of the run).
     pub summary: serde_json::Value,
     /// The identity corrections saved with the run (`corrections.json`).
@@ -224,6 +227,7 @@ pub fn load_run(dir: &Path) -> Result<LoadedRun> {
         Vec::new()
     };
     crate::track::switches::sort_worst_first(&mut candidates);
+    let events = crate::track::switches::review_events(&candidates);
     let summary = if layout.summary.exists() {
         crate::io::parse_json(&layout.summary, &crate::io::read_text(&layout.summary)?)?
     } else {
@@ -237,6 +241,7 @@ pub fn load_run(dir: &Path) -> Result<LoadedRun> {
         layout,
         rows,
         candidates,
+        events,
         summary,
         applied: saved_corrections.clone(),
         saved_corrections,

@@ -119,7 +119,7 @@ pub struct Session {
     pub orbit: Option<super::views::tracks3d::Orbit>,
     /// Where the 3D view was last drawn (for tests and picking).
     pub view3d_rect: Option<egui::Rect>,
-    /// The ID-switch candidate under review (index in the run's list).
+    /// The ID-switch review event under review (index in the run's list of events).
     pub review_candidate: Option<usize>,
     /// Where a segment to delete starts.
     pub segment_start: Option<i64>,

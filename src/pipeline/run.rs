@@ -32,6 +32,8 @@ pub struct RunOutcome {
     pub frames: Range<usize>,
     pub tracks: usize,
     pub id_switch_candidates: usize,
+    /// The review events they form.
+    pub id_switch_events: usize,
     pub matching: crate::matching::RunMatchStats,
     pub evaluation: Option<crate::eval::EvalReport>,
     /// Damaged or missing video, per camera (also in summary.json as `video_problems`); empty
@@ -326,6 +328,7 @@ pub fn run_engine(
         frames: range,
         tracks: tracking.summary.tracks,
         id_switch_candidates: tracking.id_switch_candidates.len(),
+        id_switch_events: tracking.summary.id_switch_events,
         matching,
         evaluation,
         video_problems: problems,

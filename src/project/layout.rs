@@ -12,7 +12,7 @@
 //!     run.toml                 the parameters and frame range it ran with
 //!     trajectories.csv         frame,track_id,x,y,z,vx,vy,vz,n_views,reproj_px
 //!     tracks_2d/<camera>.csv   per-camera 2D tracks
-//!     id_switch_candidates.csv frame,track_a,track_b,kind,score
+//!     id_switch_candidates.csv frame,track_a,track_b,kind,score,event
 //!     summary.json             statistics of the run
 //!     frame_stats.csv          keypoints and match fates per frame
 //! ```

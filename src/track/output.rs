@@ -1,7 +1,7 @@
 //! The tracker's files in a run folder ([`RunLayout`]): `trajectories.csv`
 //! (`frame,track_id,x,y,z,vx,vy,vz,n_views,reproj_px`, metres and m/s in the world frame, sorted
 //! by frame then track; `n_views` 0 and an empty `reproj_px` mark coasted or bridged frames),
-//! `id_switch_candidates.csv` (`frame,track_a,track_b,kind,score`, worst first) and
+//! `id_switch_candidates.csv` (`frame,track_a,track_b,kind,score,event`, worst event first) and
 //! `summary.json`; and a strict reader for 3D point tables (our trajectories and ground truth)
 //! whose errors name the file, line and column.
 
@@ -112,7 +112,7 @@ impl TrackingResult {
 /// Writes `id_switch_candidates.csv` (with its header even when empty).
 pub fn write_switch_candidates(path: &Path, candidates: &[IdSwitchCandidate]) -> Result<()> {
     if candidates.is_empty() {
-        return write_atomic(path, b"frame,track_a,track_b,kind,score\n");
+        return write_atomic(path, b"frame,track_a,track_b,kind,score,event\n");
     }
     write_csv(path, candidates)
 }

@@ -19,6 +19,16 @@
 //!   was that weak it may have drifted onto another bird, or another bird may be what it took up.
 //!   At the first triangulated row after the stretch. Score: 0.1 per row of the stretch, at most
 //!   1.5.
+//!
+//! **Review events.** One identity change usually raises several candidates: a close approach
+//! and a crossing of the same two tracks, the `reacquired` of one of them a few frames later, a
+//! speed jump on three consecutive rows. [`group_into_events`] puts candidates that concern the
+//! same tracks within `switch_event_window_frames` of each other into one *event* (in frame
+//! order, a candidate joins an event whose last candidate is at most that many frames earlier
+//! and that shares a track with it, unless both name two tracks and the pairs differ). An event
+//! scores as its worst candidate; events are numbered worst first (`event` column, 1 = worst) and
+//! the app's review steps through events, not rows. Candidates read from a run written before
+//! events existed have event 0: each is then an event of its own.
 
 use super::gap_closing::GapLink;
 use super::{PointSource, Trajectory};
@@ -39,6 +49,21 @@ pub enum SwitchKind {
     Reacquired,
 }
 
+impl SwitchKind {
+    /// The kind as `id_switch_candidates.csv` writes it.
+    pub fn name(self) -> &'static str {
+        match self {
+            SwitchKind::CloseApproach => "close_approach",
+            SwitchKind::Crossing => "crossing",
+            SwitchKind::SpeedJump => "speed_jump",
+            SwitchKind::GapLink => "gap_link",
+            SwitchKind::TrackStart => "track_start",
+            SwitchKind::TrackEnd => "track_end",
+            SwitchKind::Reacquired => "reacquired",
+        }
+    }
+}
+
 /// One row of `id_switch_candidates.csv`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct IdSwitchCandidate {
@@ -48,6 +73,10 @@ pub struct IdSwitchCandidate {
     pub track_b: Option<u64>,
     pub kind: SwitchKind,
     pub score: f64,
+    /// The review event the candidate belongs to (1 = the worst event; 0: not grouped, a run
+    /// written before events existed).
+    #[serde(default)]
+    pub event: u64,
 }
 
 struct Encounter {
@@ -86,6 +115,7 @@ pub fn find_candidates(
             track_b: Some(b),
             kind: if crossed { SwitchKind::Crossing } else { SwitchKind::CloseApproach },
             score: if crossed { 1.0 + proximity } else { proximity },
+            event: 0,
         });
     };
     for (&frame, points) in &by_frame {
@@ -144,6 +174,7 @@ pub fn find_candidates(
                     track_b: None,
                     kind: SwitchKind::SpeedJump,
                     score: 1.0 + speed / cfg.max_plausible_speed_m_per_s,
+                    event: 0,
                 });
             }
         }
@@ -164,6 +195,7 @@ pub fn find_candidates(
                         track_b: None,
                         kind: SwitchKind::Reacquired,
                         score: (0.1 * weak as f64).min(1.5),
+                        event: 0,
                     });
                 }
                 weak = 0;
@@ -177,6 +209,7 @@ pub fn find_candidates(
             track_b: None,
             kind: SwitchKind::GapLink,
             score: (l.mahalanobis_sq / cfg.gap_close_gate_chi2).clamp(0.0, 1.0) + 0.5 * l.gap_secs,
+            event: 0,
         });
     }
     let first = trajectories.iter().map(|t| t.first_frame()).min().unwrap_or(0);
@@ -193,6 +226,7 @@ pub fn find_candidates(
                 track_b: None,
                 kind: SwitchKind::TrackStart,
                 score: if near { 1.0 } else { 0.5 },
+                event: 0,
             });
         }
         if t.last_frame() < last {
@@ -207,6 +241,7 @@ pub fn find_candidates(
                 track_b: None,
                 kind: SwitchKind::TrackEnd,
                 score: if near { 1.0 } else { 0.5 },
+                event: 0,
             });
         }
     }
@@ -214,13 +249,129 @@ pub fn find_candidates(
     out
 }
 
-/// Sorts candidates by decreasing score, then frame, then tracks.
+/// Sorts candidates by event (worst first), then decreasing score, then frame, then tracks; with
+/// every event 0 (not grouped), by score alone.
 pub fn sort_worst_first(c: &mut [IdSwitchCandidate]) {
     c.sort_by(|x, y| {
+        x.event
+            .cmp(&y.event)
+            .then(y.score.total_cmp(&x.score))
+            .then(x.frame.cmp(&y.frame))
+            .then(x.track_a.cmp(&y.track_a))
+            .then(x.track_b.cmp(&y.track_b))
+    });
+}
+
+/// Groups candidates into review events (see the module docs), numbers the events worst first
+/// and sorts the candidates by event. `window_frames` 0 makes every candidate an event of its own.
+pub fn group_into_events(candidates: &mut [IdSwitchCandidate], window_frames: u32) {
+    struct Open {
+        tracks: Vec<u64>,
+        last_frame: i64,
+        members: Vec<usize>,
+    }
+    let window = window_frames as i64;
+    let mut order: Vec<usize> = (0..candidates.len()).collect();
+    order.sort_by_key(|&i| (candidates[i].frame, candidates[i].track_a, candidates[i].track_b));
+    let mut events: Vec<Open> = Vec::new();
+    for i in order {
+        let c = &candidates[i];
+        let tracks: Vec<u64> = [Some(c.track_a), c.track_b].into_iter().flatten().collect();
+        let joins = |e: &Open| {
+            window > 0
+                && c.frame - e.last_frame <= window
+                && tracks.iter().any(|t| e.tracks.contains(t))
+                && (tracks.len() == 1 || e.tracks.len() == 1 || tracks.iter().all(|t| e.tracks.contains(t)))
+        };
+        // The most recent event it can join (the others are older or unrelated).
+        match events.iter_mut().rev().find(|e| joins(e)) {
+            Some(e) => {
+                e.last_frame = c.frame;
+                for t in tracks {
+                    if !e.tracks.contains(&t) {
+                        e.tracks.push(t);
+                    }
+                }
+                e.members.push(i);
+            }
+            None => events.push(Open { tracks, last_frame: c.frame, members: vec![i] }),
+        }
+    }
+    // The worst candidate of each event decides its rank.
+    let head = |e: &Open| {
+        *e.members
+            .iter()
+            .min_by(|&&a, &&b| {
+                let (x, y) = (&candidates[a], &candidates[b]);
+                y.score.total_cmp(&x.score).then(x.frame.cmp(&y.frame))
+            })
+            .expect("an event has a candidate")
+    };
+    let mut ranked: Vec<(usize, &Open)> = events.iter().map(|e| (head(e), e)).collect();
+    ranked.sort_by(|(a, _), (b, _)| {
+        let (x, y) = (&candidates[*a], &candidates[*b]);
         y.score
             .total_cmp(&x.score)
             .then(x.frame.cmp(&y.frame))
             .then(x.track_a.cmp(&y.track_a))
             .then(x.track_b.cmp(&y.track_b))
     });
+    let numbers: Vec<(usize, u64)> = ranked
+        .iter()
+        .enumerate()
+        .flat_map(|(rank, (_, e))| e.members.iter().map(move |&m| (m, rank as u64 + 1)))
+        .collect();
+    for (m, n) in numbers {
+        candidates[m].event = n;
+    }
+    sort_worst_first(candidates);
+}
+
+/// One review event as the app lists it: its worst candidate's frame and tracks, and what the
+/// event's candidates say.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ReviewEvent {
+    /// The frame and tracks of the event's worst candidate (where the review jumps).
+    pub frame: i64,
+    pub track_a: u64,
+    pub track_b: Option<u64>,
+    pub score: f64,
+    /// The kinds of the event's candidates, worst first, each once.
+    pub kinds: Vec<SwitchKind>,
+    /// How many candidates the event holds, and the frames they span.
+    pub candidates: usize,
+    pub first_frame: i64,
+    pub last_frame: i64,
+}
+
+/// The review events of candidates sorted by [`sort_worst_first`] (worst first); a candidate
+/// with event 0 is an event of its own.
+pub fn review_events(candidates: &[IdSwitchCandidate]) -> Vec<ReviewEvent> {
+    let mut out: Vec<ReviewEvent> = Vec::new();
+    let mut last_event = None;
+    for c in candidates {
+        let same = c.event != 0 && last_event == Some(c.event);
+        last_event = Some(c.event);
+        match out.last_mut() {
+            Some(e) if same => {
+                if !e.kinds.contains(&c.kind) {
+                    e.kinds.push(c.kind);
+                }
+                e.candidates += 1;
+                e.first_frame = e.first_frame.min(c.frame);
+                e.last_frame = e.last_frame.max(c.frame);
+            }
+            _ => out.push(ReviewEvent {
+                frame: c.frame,
+                track_a: c.track_a,
+                track_b: c.track_b,
+                score: c.score,
+                kinds: vec![c.kind],
+                candidates: 1,
+                first_frame: c.frame,
+                last_frame: c.frame,
+            }),
+        }
+    }
+    out
 }

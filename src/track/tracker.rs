@@ -11,7 +11,7 @@ use super::assignment::{greedy_assignment, min_cost_assignment, CostMatrix};
 use super::gap_closing::{close_gaps, Fragment, GapLink};
 use super::imm::{ImmFilter, ModeModels};
 use super::kalman::Kalman3d;
-use super::switches::{find_candidates, IdSwitchCandidate};
+use super::switches::{find_candidates, group_into_events, IdSwitchCandidate};
 use super::{BoxObservation, BoxRef, FrameObservations, Observed, PointSource, TrackPoint, Trajectory};
 use crate::config::TriangulationConfig;
 use crate::config::{AssignmentMethod, TrackingConfig};
@@ -102,6 +102,9 @@ pub struct TrackingSummary {
     pub mean_track_secs: f64,
     pub longest_track_secs: f64,
     pub id_switch_candidates: usize,
+    /// The review events the candidates form (`switch_event_window_frames`).
+    #[serde(default)]
+    pub id_switch_events: usize,
     /// Mean reprojection error of the triangulated rows written.
     pub reprojection: ReprojectionStats,
 }
@@ -754,7 +757,8 @@ impl Tracker {
             }
             None => false,
         });
-        let candidates = find_candidates(&trajectories, &links, cfg, self.fps);
+        let mut candidates = find_candidates(&trajectories, &links, cfg, self.fps);
+        group_into_events(&mut candidates, cfg.switch_event_window_frames);
         let secs: Vec<f64> =
             trajectories.iter().map(|t| (t.last_frame() - t.first_frame() + 1) as f64 / self.fps).collect();
         let count = |s: PointSource| trajectories.iter().flat_map(|t| &t.points).filter(|p| p.source == s).count();
@@ -778,6 +782,7 @@ impl Tracker {
             mean_track_secs: if secs.is_empty() { 0.0 } else { secs.iter().sum::<f64>() / secs.len() as f64 },
             longest_track_secs: secs.iter().copied().fold(0.0, f64::max),
             id_switch_candidates: candidates.len(),
+            id_switch_events: crate::track::switches::review_events(&candidates).len(),
             reprojection: ReprojectionStats::from_values(&reproj),
         };
         TrackingResult { trajectories, links, id_switch_candidates: candidates, summary }

@@ -649,6 +649,14 @@ fn tracking_ui(ui: &mut Ui, config: &mut EngineConfig) -> bool {
         "frames",
         "a track triangulated again after this many frames in a row on at most one view is listed (reacquired); 0 = off",
     );
+    changed |= number(
+        ui,
+        "ID-switch review window",
+        &mut t.switch_event_window_frames,
+        0..=100_000,
+        "frames",
+        "candidates about the same tracks within this many frames form one review event; 0 = every candidate alone",
+    );
     changed
 }
 

@@ -1,18 +1,20 @@
-//! ID-switch review: the run's ID-switch candidates worst first (selecting one jumps to its
-//! frame and selects its tracks), the correction actions with their keyboard shortcuts, the
+//! ID-switch review: the run's ID-switch review events worst first (candidates about the same
+//! tracks within a second, `track::switches`; selecting one jumps to its worst candidate's frame
+//! and selects its tracks), the correction actions with their keyboard shortcuts, the
 //! corrections made so far, and the swimlane timeline of tracks (one lane per track, candidate
 //! marks, the time cursor; a click selects a track and jumps to that frame).
 
 use crate::gui::runs::TrackSeries;
 use crate::gui::views::tracks3d::track_color;
 use crate::track::corrections::Correction;
+use crate::track::switches::ReviewEvent;
 use crate::track::IdSwitchCandidate;
 use egui::{Color32, Pos2, Rect, RichText, Sense, Stroke, Vec2};
 use std::collections::BTreeSet;
 
 /// The review's keyboard shortcuts (key, what it does), shown in tooltips and the help panel.
 pub const SHORTCUTS: &[(&str, &str)] = &[
-    ("N / P", "next / previous ID-switch candidate (jumps to its frame, selects its tracks)"),
+    ("N / P", "next / previous ID-switch review event (jumps to its frame, selects its tracks)"),
     ("S", "swap the two selected tracks' identities from this frame on"),
     ("M", "merge the two selected tracks (the higher id into the lower)"),
     ("K", "split the selected track here: from this frame on it is a new track"),
@@ -34,7 +36,7 @@ pub fn shortcut(key: &str) -> String {
 
 #[derive(Debug, Clone, PartialEq)]
 pub enum ReviewAction {
-    /// Jump to the candidate with this index in the list.
+    /// Jump to the review event with this index in the list.
     Jump(usize),
     Swap,
     Merge,
@@ -46,8 +48,10 @@ pub enum ReviewAction {
 }
 
 pub struct ReviewInput<'a> {
-    /// Worst first.
-    pub candidates: &'a [IdSwitchCandidate],
+    /// Review events, worst first.
+    pub events: &'a [ReviewEvent],
+    /// How many candidates the events hold.
+    pub candidates: usize,
     pub current_candidate: Option<usize>,
     pub selected: &'a BTreeSet<u64>,
     pub frame: i64,
@@ -55,17 +59,20 @@ pub struct ReviewInput<'a> {
     pub corrections: &'a [Correction],
 }
 
-fn describe(c: &IdSwitchCandidate) -> String {
-    let tracks = match c.track_b {
-        Some(b) => format!("tracks {} / {b}", c.track_a),
-        None => format!("track {}", c.track_a),
+/// The event's row label (as the list shows it): frame and tracks of its worst candidate, the
+/// kinds of its candidates, how many and over which frames when more than one, and its score.
+pub fn event_label(e: &ReviewEvent) -> String {
+    let tracks = match e.track_b {
+        Some(b) => format!("tracks {} / {b}", e.track_a),
+        None => format!("track {}", e.track_a),
     };
-    format!("frame {}  {tracks}  {:?}  score {:.2}", c.frame, c.kind, c.score)
-}
-
-/// The candidate's row label (as the list shows it).
-pub fn candidate_label(c: &IdSwitchCandidate) -> String {
-    describe(c)
+    let kinds = e.kinds.iter().map(|k| k.name()).collect::<Vec<_>>().join(" + ");
+    let span = if e.candidates > 1 {
+        format!(" ({} candidates, frames {}–{})", e.candidates, e.first_frame, e.last_frame)
+    } else {
+        String::new()
+    };
+    format!("frame {}  {tracks}  {kinds}{span}  score {:.2}", e.frame, e.score)
 }
 
 pub fn review_panel_ui(ui: &mut egui::Ui, input: &ReviewInput<'_>) -> Vec<ReviewAction> {
@@ -78,15 +85,16 @@ pub fn review_panel_ui(ui: &mut egui::Ui, input: &ReviewInput<'_>) -> Vec<Review
     });
     ui.label(
         RichText::new(format!(
-            "{} candidates, worst first. Pick one (or press N), check the views and the 3D paths, then correct.",
-            input.candidates.len()
+            "{} candidates in {} events, worst first. Pick one (or press N), check the views and the 3D paths, then correct.",
+            input.candidates,
+            input.events.len()
         ))
         .weak(),
     );
     egui::ScrollArea::vertical().id_salt("candidates").max_height(180.0).show(ui, |ui| {
-        for (i, c) in input.candidates.iter().enumerate() {
+        for (i, e) in input.events.iter().enumerate() {
             let selected = input.current_candidate == Some(i);
-            let response = ui.selectable_label(selected, candidate_label(c)).on_hover_text(shortcut("N / P"));
+            let response = ui.selectable_label(selected, event_label(e)).on_hover_text(shortcut("N / P"));
             if selected && response.gained_focus() {
                 response.scroll_to_me(None);
             }
