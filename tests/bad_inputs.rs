@@ -50,25 +50,22 @@ fn catalogue() -> Vec<Case> {
 /// The small valid project every case starts from (3 cameras with tiny videos, 5 birds, 10
 /// frames), generated once.
 fn base_project() -> &'static Path {
-    static BASE: OnceLock<(tempfile::TempDir, PathBuf)> = OnceLock::new();
-    &BASE
-        .get_or_init(|| {
-            let dir = tempdir();
-            let project = dir.path().join("base");
-            let cfg = aviary::synth::SynthConfig {
-                seed: 3,
-                birds: 5,
-                cameras: 3,
-                duration_secs: 10.0 / 30.0,
-                width_px: 320,
-                height_px: 180,
-                render_video: true,
-                ..Default::default()
-            };
-            aviary::synth::generate(&project, &cfg, &|_| {}).expect("base project");
-            (dir, project)
-        })
-        .1
+    static BASE: OnceLock<PathBuf> = OnceLock::new();
+    BASE.get_or_init(|| {
+        let project = crate::common::fixture_dir("bad-inputs-base");
+        let cfg = aviary::synth::SynthConfig {
+            seed: 3,
+            birds: 5,
+            cameras: 3,
+            duration_secs: 10.0 / 30.0,
+            width_px: 320,
+            height_px: 180,
+            render_video: true,
+            ..Default::default()
+        };
+        aviary::synth::generate(&project, &cfg, &|_| {}).expect("base project");
+        project
+    })
 }
 
 fn copy_dir(from: &Path, to: &Path) {

@@ -25,6 +25,16 @@ pub fn tempdir() -> tempfile::TempDir {
     tempfile::tempdir().expect("temp dir")
 }
 
+/// An empty folder for a fixture the tests of one run share, `target/tmp/fixtures/<name>`:
+/// emptied at the first use in each run, so fixtures neither pile up (a static is never dropped,
+/// so a shared `TempDir` would stay behind) nor carry over from an earlier run.
+pub fn fixture_dir(name: &str) -> std::path::PathBuf {
+    let dir = std::path::PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("fixtures").join(name);
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).expect("fixture folder");
+    dir
+}
+
 /// Generates the synthetic aviary `config` describes into `dir`, rendering with one sample per
 /// pixel (fast; the tests do not need anti-aliased frames).
 pub fn generate_quick(dir: &std::path::Path, mut config: aviary::synth::SynthConfig) {

@@ -314,8 +314,7 @@ fn bgsub_finds_bird_sized_blobs_and_drops_specks_and_bars() {
 fn synth_video_project() -> &'static PathBuf {
     static DIR: std::sync::OnceLock<PathBuf> = std::sync::OnceLock::new();
     DIR.get_or_init(|| {
-        let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join(format!("detect-synth-{}", std::process::id()));
-        let _ = std::fs::remove_dir_all(&dir);
+        let dir = crate::common::fixture_dir("detect-synth");
         let cfg = aviary::synth::SynthConfig {
             seed: 3,
             birds: 12,

@@ -2,7 +2,6 @@
 //! with video: what it shows for a camera pair and frame must be what the engine's own
 //! `Pipeline::process` finds, and it must follow parameter and frame changes.
 
-use crate::common::tempdir;
 use crate::gui::{wait_until, AppHarness};
 use aviary::config::EngineConfig;
 use aviary::gui::state::Mode;
@@ -46,9 +45,9 @@ fn press(h: &mut AppHarness, label: &str) {
 /// A synthetic aviary with full-HD video (3 cameras, 3 frames; birds need that size for SIFT to
 /// find enough keypoints), its exact calibration, landmarks and ground truth, shared by the tests.
 pub(crate) fn synthetic_video_project() -> &'static Path {
-    static DIR: std::sync::OnceLock<tempfile::TempDir> = std::sync::OnceLock::new();
+    static DIR: std::sync::OnceLock<std::path::PathBuf> = std::sync::OnceLock::new();
     DIR.get_or_init(|| {
-        let dir = tempdir();
+        let dir = crate::common::fixture_dir("gui-matches-synth");
         let config = aviary::synth::SynthConfig {
             seed: 21,
             birds: 20,
@@ -57,10 +56,9 @@ pub(crate) fn synthetic_video_project() -> &'static Path {
             render_video: true,
             ..aviary::synth::SynthConfig::default()
         };
-        crate::common::generate_quick(dir.path(), config);
+        crate::common::generate_quick(&dir, config);
         dir
     })
-    .path()
 }
 
 /// The engine's own result for one pair and frame, with these parameters.

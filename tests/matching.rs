@@ -298,8 +298,7 @@ fn bad_input_falls_back_with_warnings_or_clear_errors() {
 fn synthetic_project() -> &'static std::path::PathBuf {
     static DIR: std::sync::OnceLock<std::path::PathBuf> = std::sync::OnceLock::new();
     DIR.get_or_init(|| {
-        let dir = std::env::temp_dir().join(format!("aviary-matching-synth-{}", std::process::id()));
-        let _ = std::fs::remove_dir_all(&dir);
+        let dir = crate::common::fixture_dir("matching-synth");
         let cfg = aviary::synth::SynthConfig { seed: 7, birds: 20, duration_secs: 0.3, ..Default::default() };
         crate::common::generate_quick(&dir, cfg);
         dir

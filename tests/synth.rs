@@ -25,8 +25,7 @@ fn small_config(seed: u64) -> SynthConfig {
 fn project_dir() -> &'static PathBuf {
     static DIR: OnceLock<PathBuf> = OnceLock::new();
     DIR.get_or_init(|| {
-        let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join(format!("synth-project-{}", std::process::id()));
-        let _ = std::fs::remove_dir_all(&dir);
+        let dir = crate::common::fixture_dir("synth-project");
         generate(&dir, &small_config(5), &|_| {}).expect("generate");
         dir
     })
