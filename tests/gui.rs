@@ -906,6 +906,7 @@ fn empty_doc(root: &Path) -> Document {
         world_points: Vec::new(),
         calibration: CalibrationSet::default(),
         corrections: Default::default(),
+        reviewed: Default::default(),
         annotations: Default::default(),
     }
 }
@@ -1546,6 +1547,85 @@ fn id_switch_review_jumps_to_candidates_swaps_splits_deletes_undoes_saves_and_ex
     press_key(&mut h, egui::Key::H);
     assert!(h.state().show_help);
     h.get_by_label("Keyboard shortcuts: ID-switch review");
+}
+
+/// R marks the current review event reviewed (the list says so); N and P then skip
+/// it; the mark is undoable, saved with Ctrl+S as `RUN/reviewed.json` and back when the run is
+/// opened again; once every event is reviewed N walks all of them.
+#[test]
+fn reviewed_events_are_skipped_undoable_saved_and_restored() {
+    use aviary::gui::views::review::event_label;
+    use aviary::track::corrections::{load_reviewed, reviewed_path};
+    let dir = synthetic_detections_project(5, 10, 4.0);
+    let mut h = open_and_run(dir.path());
+    let run = run_state(&h).clone();
+    let n = run.events.len();
+    assert!(n >= 3, "the scene has review events: {n}");
+    let current = |h: &AppHarness| h.state().session.as_ref().unwrap().review_candidate;
+    let reviewed = |h: &AppHarness| {
+        let s = h.state().session.as_ref().unwrap();
+        s.doc.reviewed.get(&run.layout.dir).cloned().unwrap_or_default()
+    };
+    // R with no event picked says what to do and marks nothing.
+    press_key(&mut h, egui::Key::R);
+    assert!(reviewed(&h).is_empty());
+    press_key(&mut h, egui::Key::N);
+    assert_eq!(current(&h), Some(0));
+    press_key(&mut h, egui::Key::R);
+    assert_eq!(reviewed(&h).into_iter().collect::<Vec<_>>(), [run.events[0].key()]);
+    assert!(h.state().is_dirty());
+    h.get_by_label(&format!("[reviewed] {}", event_label(&run.events[0])));
+    h.get_by_label_contains("; 1 reviewed.");
+    // N goes on to event 1; P from there skips the reviewed event 0 and wraps to the last.
+    press_key(&mut h, egui::Key::N);
+    assert_eq!(current(&h), Some(1));
+    press_key(&mut h, egui::Key::P);
+    assert_eq!(current(&h), Some(n - 1));
+    // The button does what R does: mark the last one too, then take it back.
+    press(&mut h, "Mark reviewed");
+    assert_eq!(reviewed(&h).len(), 2);
+    press(&mut h, "Mark not reviewed");
+    assert_eq!(reviewed(&h).len(), 1);
+    // Undo and redo.
+    h.key_press_modifiers(Modifiers::COMMAND, egui::Key::Z);
+    h.step();
+    assert_eq!(reviewed(&h).len(), 2);
+    h.key_press_modifiers(Modifiers::COMMAND, egui::Key::Z);
+    h.step();
+    h.key_press_modifiers(Modifiers::COMMAND, egui::Key::Z);
+    h.step();
+    assert!(reviewed(&h).is_empty());
+    h.key_press_modifiers(Modifiers::COMMAND | Modifiers::SHIFT, egui::Key::Z);
+    h.step();
+    assert_eq!(reviewed(&h).into_iter().collect::<Vec<_>>(), [run.events[0].key()]);
+    // Saved with the run, and back when it is opened again.
+    h.key_press_modifiers(Modifiers::COMMAND, egui::Key::S);
+    h.step();
+    wait_idle(&mut h);
+    assert!(!h.state().is_dirty());
+    let path = reviewed_path(&run.layout);
+    assert_eq!(load_reviewed(&path).unwrap().into_iter().collect::<Vec<_>>(), [run.events[0].key()]);
+    h.state_mut().session.as_mut().unwrap().doc.reviewed.clear();
+    h.state_mut().open_run(run.layout.dir.clone());
+    wait_idle(&mut h);
+    assert_eq!(reviewed(&h).into_iter().collect::<Vec<_>>(), [run.events[0].key()]);
+    // Every event reviewed: N walks them all again.
+    for i in 0..n {
+        h.state_mut().review_action(aviary::gui::views::review::ReviewAction::Jump(i));
+        if !reviewed(&h).contains(&run.events[i].key()) {
+            press_key(&mut h, egui::Key::R);
+        }
+    }
+    assert_eq!(reviewed(&h).len(), n);
+    h.state_mut().review_action(aviary::gui::views::review::ReviewAction::Jump(0));
+    press_key(&mut h, egui::Key::N);
+    assert_eq!(current(&h), Some(1));
+    assert!(h.state().status.starts_with(&format!("all {n} review events are reviewed")), "{}", h.state().status);
+    // A damaged file is refused with its name when the run is opened.
+    std::fs::write(&path, "{ not json").unwrap();
+    let Err(err) = aviary::gui::runs::load_run(&run.layout.dir) else { panic!("a damaged reviewed.json was read") };
+    let err = err.to_string();
+    assert!(err.contains("reviewed.json"), "{err}");
 }
 
 #[test]

@@ -188,10 +188,10 @@ fn cancelling_a_run_from_the_panel_keeps_the_ui_responsive_and_writes_nothing() 
 }
 
 #[test]
-fn a_review_correction_survives_a_crash_through_the_autosave() {
+fn a_review_correction_and_a_reviewed_mark_survive_a_crash_through_the_autosave() {
     let dir = synthetic_detections_project(5, 10, 4.0);
     let root = dir.path().to_path_buf();
-    let (run_dir, swap, rows) = {
+    let (run_dir, swap, rows, mark) = {
         let mut h = open_and_run(&root);
         h.state_mut().state.autosave_secs = 0.0;
         let run = run_state(&h).clone();
@@ -202,12 +202,19 @@ fn a_review_correction_survives_a_crash_through_the_autosave() {
         h.state_mut().review_action(ReviewAction::Swap);
         let list = corrections_of(&h);
         assert_eq!(list.len(), 1);
+        h.state_mut().review_action(ReviewAction::Jump(0));
+        h.state_mut().review_action(ReviewAction::ToggleReviewed);
+        let marks = h.state().session.as_ref().unwrap().doc.reviewed[&run.layout.dir].clone();
+        assert_eq!(marks.len(), 1);
         assert!(h.state().is_dirty());
         wait_until(&mut h, "the autosave", |_| {
-            load_recovery(&root).ok().flatten().is_some_and(|r| r.doc.corrections.get(&run.layout.dir) == Some(&list))
+            load_recovery(&root).ok().flatten().is_some_and(|r| {
+                r.doc.corrections.get(&run.layout.dir) == Some(&list)
+                    && r.doc.reviewed.get(&run.layout.dir) == Some(&marks)
+            })
         });
         // Dropped without saving: a crash.
-        (run.layout.dir.clone(), list[0].clone(), run.rows.clone())
+        (run.layout.dir.clone(), list[0].clone(), run.rows.clone(), marks)
     };
     // Not saved with the run.
     let saved = load_corrections(&corrections_path(&aviary::project::layout::RunLayout::new(&run_dir))).unwrap();
@@ -220,6 +227,7 @@ fn a_review_correction_survives_a_crash_through_the_autosave() {
     // The run with the restored correction opens; its tracks show it.
     wait_until(&mut h, "the corrected run", |a| a.session.as_ref().is_some_and(|s| s.run.is_some()));
     assert_eq!(corrections_of(&h), vec![swap.clone()]);
+    assert_eq!(h.state().session.as_ref().unwrap().doc.reviewed.get(&run_dir), Some(&mark));
     h.step();
     let expected = aviary::gui::runs::group_tracks(&apply_corrections(&rows, std::slice::from_ref(&swap)));
     assert_eq!(run_state(&h).tracks, expected);
@@ -229,6 +237,11 @@ fn a_review_correction_survives_a_crash_through_the_autosave() {
     crate::gui::wait_idle(&mut h);
     let saved = load_corrections(&corrections_path(&aviary::project::layout::RunLayout::new(&run_dir))).unwrap();
     assert_eq!(saved, vec![swap]);
+    let layout = aviary::project::layout::RunLayout::new(&run_dir);
+    assert_eq!(
+        aviary::track::corrections::load_reviewed(&aviary::track::corrections::reviewed_path(&layout)).unwrap(),
+        mark
+    );
     assert!(load_recovery(&root).unwrap().is_none());
     drop(h);
     // Reopened: nothing to restore (what the autosave held is saved).

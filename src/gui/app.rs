@@ -607,6 +607,7 @@ impl AviaryApp {
                             .corrections
                             .entry(run.layout.dir.clone())
                             .or_insert_with(|| run.saved_corrections.clone());
+                        s.doc.reviewed.entry(run.layout.dir.clone()).or_insert_with(|| run.saved_reviewed.clone());
                         s.run = Some(*run);
                     }
                     Err(e) => self.say(format!("cannot open the run: {e}")),
@@ -929,6 +930,26 @@ impl AviaryApp {
                 self.show_help = !self.show_help;
                 None
             }
+            ReviewAction::ToggleReviewed => {
+                let Some(e) = s.review_candidate.and_then(|i| run.events.get(i)) else {
+                    self.status = "pick a review event first (N)".into();
+                    return;
+                };
+                let (dir, key) = (run.layout.dir.clone(), e.key());
+                let before = s.doc.reviewed.get(&dir).cloned().unwrap_or_default();
+                let mut after = before.clone();
+                if !after.remove(&key) {
+                    after.insert(key);
+                }
+                let (done, n) = (after.len(), run.events.len());
+                s.history.seal();
+                self.apply(Edit::SetReviewed { run: dir, before, after });
+                if let Some(s) = &mut self.session {
+                    s.history.seal();
+                }
+                self.status = format!("{done} of {n} review events reviewed");
+                None
+            }
         };
         if let Some(c) = correction {
             self.add_correction(c);
@@ -959,12 +980,22 @@ impl AviaryApp {
             self.status = "this run has no ID-switch candidates".into();
             return;
         }
-        let next = match s.review_candidate {
-            Some(i) => (i as i64 + delta).rem_euclid(n),
-            None if delta >= 0 => 0,
-            None => n - 1,
+        // The next event in that direction not marked reviewed (any, once all are).
+        let reviewed = s.doc.reviewed.get(&run.layout.dir);
+        let is_reviewed = |i: i64| reviewed.is_some_and(|r| r.contains(&run.events[i as usize].key()));
+        let start = match s.review_candidate {
+            Some(i) => i as i64,
+            None if delta >= 0 => -1,
+            None => n,
         };
+        let step = if delta >= 0 { 1 } else { -1 };
+        let mut candidates = (1..=n).map(|k| (start + step * k).rem_euclid(n));
+        let all_reviewed = (0..n).all(is_reviewed);
+        let Some(next) = candidates.find(|&i| all_reviewed || !is_reviewed(i)) else { return };
         self.review_action(ReviewAction::Jump(next as usize));
+        if all_reviewed {
+            self.status = format!("all {n} review events are reviewed; {}", self.status);
+        }
     }
 
     /// Reads a run folder's results (on the worker) and shows them.
@@ -1012,6 +1043,7 @@ impl AviaryApp {
             let input = ReviewInput {
                 events: &run.events,
                 candidates: run.candidates.len(),
+                reviewed: s.doc.reviewed.get(&run.layout.dir),
                 current_candidate: s.review_candidate,
                 selected: &s.selected_tracks,
                 frame: s.frame as i64,
@@ -1213,13 +1245,14 @@ impl AviaryApp {
             s.focused = if s.focused.is_some() { None } else { s.active };
         }
         if mode == Mode::Tracks {
-            let keys: [(Key, Option<ReviewAction>); 6] = [
+            let keys: [(Key, Option<ReviewAction>); 7] = [
                 (Key::S, Some(ReviewAction::Swap)),
                 (Key::M, Some(ReviewAction::Merge)),
                 (Key::K, Some(ReviewAction::Split)),
                 (Key::B, Some(ReviewAction::MarkSegmentStart)),
                 (Key::D, Some(ReviewAction::DeleteSegment)),
                 (Key::H, Some(ReviewAction::ToggleHelp)),
+                (Key::R, Some(ReviewAction::ToggleReviewed)),
             ];
             let (next, previous) = (pressed(Key::N), pressed(Key::P));
             let chosen: Vec<ReviewAction> =

@@ -2,7 +2,8 @@
 //! calibration and the box annotations (`annotations/<camera>.json`), changed only through
 //! [`Edit`]s kept in a [`History`] (undo/redo). Saving writes
 //! the project's own files atomically; autosave writes a recovery copy to
-//! `PROJECT/.aviary-autosave/` (the project's files and the runs' identity corrections) that is
+//! `PROJECT/.aviary-autosave/` (the project's files, the runs' identity corrections and reviewed
+//! events) that is
 //! offered when the project is reopened after a crash and removed when the project is saved or
 //! its changes are discarded.
 //!
@@ -15,10 +16,12 @@ use crate::geometry::Camera;
 use crate::io::{parse_json, read_text, write_atomic};
 use crate::project::points::{load_world_points, save_world_points};
 use crate::project::{CameraSpec, ImagePoint, ImagePoints, Project, WorldPoint, PROJECT_FILE};
-use crate::track::corrections::{corrections_path, save_corrections, Correction};
+use crate::track::corrections::{
+    corrections_path, reviewed_path, save_corrections, save_reviewed, Correction, ReviewedEvent,
+};
 use crate::{Error, Result};
 use serde::{Deserialize, Serialize};
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
 
 /// Name of the recovery folder inside a project folder.
@@ -35,6 +38,9 @@ pub struct Document {
     /// Identity corrections per run folder (of the runs opened in this session); saved as each
     /// run's `corrections.json`.
     pub corrections: BTreeMap<PathBuf, Vec<Correction>>,
+    /// The ID-switch review events marked reviewed, per run folder; saved as each run's
+    /// `reviewed.json`.
+    pub reviewed: BTreeMap<PathBuf, BTreeSet<ReviewedEvent>>,
     /// Box annotations for fine-tuning a detector, per camera name; saved as
     /// `annotations/<camera>.json`.
     pub annotations: BTreeMap<String, Annotations>,
@@ -86,6 +92,12 @@ pub enum Edit {
         run: PathBuf,
         before: Vec<Correction>,
         after: Vec<Correction>,
+    },
+    /// The review events of a run marked reviewed.
+    SetReviewed {
+        run: PathBuf,
+        before: BTreeSet<ReviewedEvent>,
+        after: BTreeSet<ReviewedEvent>,
     },
     /// One camera frame's annotation boxes `[xmin, ymin, xmax, ymax]` px (`None`: the frame is
     /// not annotated; `Some(empty)`: annotated, no birds).
@@ -152,6 +164,9 @@ impl Edit {
             Edit::SetCorrections { run, after, .. } => {
                 doc.corrections.insert(run.clone(), after.clone());
             }
+            Edit::SetReviewed { run, after, .. } => {
+                doc.reviewed.insert(run.clone(), after.clone());
+            }
             Edit::SetAnnotation { camera, frame, after, .. } => {
                 let frames = &mut doc.annotations.entry(camera.clone()).or_default().frames;
                 match after {
@@ -186,6 +201,7 @@ impl Edit {
             }
             Edit::SetParams { before, after } => Edit::SetParams { before: after, after: before },
             Edit::SetCorrections { run, before, after } => Edit::SetCorrections { run, before: after, after: before },
+            Edit::SetReviewed { run, before, after } => Edit::SetReviewed { run, before: after, after: before },
             Edit::SetAnnotation { camera, frame, before, after } => {
                 Edit::SetAnnotation { camera, frame, before: after, after: before }
             }
@@ -206,6 +222,7 @@ impl Edit {
             Edit::SetCalibration { before, after, .. } => before == after,
             Edit::SetParams { before, after } => before == after,
             Edit::SetCorrections { before, after, .. } => before == after,
+            Edit::SetReviewed { before, after, .. } => before == after,
             Edit::SetAnnotation { before, after, .. } => before == after,
             Edit::SetDetector { before, after } => before == after,
             Edit::Batch { edits, .. } => edits.iter().all(Edit::is_noop),
@@ -233,6 +250,17 @@ impl Edit {
                 Some(c) if after.len() > before.len() => c.label(),
                 _ => "change identity corrections".into(),
             },
+            Edit::SetReviewed { before, after, .. } => {
+                let event = |e: &ReviewedEvent| match e.track_b {
+                    Some(b) => format!("frame {} (tracks {} / {b})", e.frame, e.track_a),
+                    None => format!("frame {} (track {})", e.frame, e.track_a),
+                };
+                match (after.difference(before).next(), before.difference(after).next()) {
+                    (Some(e), None) => format!("mark the event at {} reviewed", event(e)),
+                    (None, Some(e)) => format!("mark the event at {} not reviewed", event(e)),
+                    _ => "change reviewed events".into(),
+                }
+            }
             Edit::SetAnnotation { camera, frame, before, after } => {
                 let count = |b: &Option<Vec<[f64; 4]>>| b.as_ref().map(Vec::len);
                 let what = match (count(before), count(after)) {
@@ -558,6 +586,7 @@ impl Document {
             calibration,
             project,
             corrections: BTreeMap::new(),
+            reviewed: BTreeMap::new(),
             annotations,
         })
     }
@@ -578,6 +607,12 @@ impl Document {
             let path = corrections_path(&crate::project::layout::RunLayout::new(run));
             if !list.is_empty() || path.exists() {
                 save_corrections(&path, list)?;
+            }
+        }
+        for (run, set) in &self.reviewed {
+            let path = reviewed_path(&crate::project::layout::RunLayout::new(run));
+            if !set.is_empty() || path.exists() {
+                save_reviewed(&path, set)?;
             }
         }
         self.write_annotations(&self.project.root.join(ANNOTATIONS_DIR), false)
@@ -644,7 +679,8 @@ impl Document {
                 .map_err(|source| Error::Write { path: annotations.clone(), source })?;
         }
         self.write_annotations(&annotations, true)?;
-        write_recovered_corrections(&dir.join(RECOVERY_CORRECTIONS), &self.project.root, &self.corrections)?;
+        write_recovered(&dir.join(RECOVERY_CORRECTIONS), &self.project.root, &self.corrections)?;
+        write_recovered(&dir.join(RECOVERY_REVIEWED), &self.project.root, &self.reviewed)?;
         let info = RecoveryInfo {
             saved_at_unix_secs: std::time::SystemTime::now()
                 .duration_since(std::time::UNIX_EPOCH)
@@ -712,7 +748,8 @@ pub fn load_recovery(root: &Path) -> Result<Option<Recovery>> {
         } else {
             Default::default()
         },
-        corrections: read_recovered_corrections(&dir.join(RECOVERY_CORRECTIONS), root)?,
+        corrections: read_recovered(&dir.join(RECOVERY_CORRECTIONS), root)?,
+        reviewed: read_recovered(&dir.join(RECOVERY_REVIEWED), root)?,
         annotations: BTreeMap::new(),
     };
     let annotations = load_annotations(&doc.project, &dir.join(ANNOTATIONS_DIR))?;
@@ -720,38 +757,33 @@ pub fn load_recovery(root: &Path) -> Result<Option<Recovery>> {
     Ok(Some(Recovery { doc, info }))
 }
 
-/// The recovery copy's file of identity corrections.
+/// The recovery copy's file of identity corrections, and of reviewed events.
 const RECOVERY_CORRECTIONS: &str = "corrections.json";
+const RECOVERY_REVIEWED: &str = "reviewed.json";
 
-/// The identity corrections of a recovery copy: per run folder (relative to the project when
-/// inside it), the corrections as `RUN/corrections.json` holds them.
+/// Per-run state of a recovery copy (identity corrections, reviewed events): per run folder
+/// (relative to the project when inside it), as the run's own file holds it.
 #[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
-struct RecoveredCorrections {
-    runs: BTreeMap<PathBuf, Vec<Correction>>,
+struct Recovered<T> {
+    runs: BTreeMap<PathBuf, T>,
 }
 
-fn write_recovered_corrections(
-    path: &Path,
-    root: &Path,
-    corrections: &BTreeMap<PathBuf, Vec<Correction>>,
-) -> Result<()> {
-    let runs = corrections
+fn write_recovered<T: Serialize + Clone>(path: &Path, root: &Path, per_run: &BTreeMap<PathBuf, T>) -> Result<()> {
+    let runs = per_run
         .iter()
-        .map(|(run, list)| {
-            (run.strip_prefix(root).map(Path::to_path_buf).unwrap_or_else(|_| run.clone()), list.clone())
-        })
+        .map(|(run, v)| (run.strip_prefix(root).map(Path::to_path_buf).unwrap_or_else(|_| run.clone()), v.clone()))
         .collect();
-    let text = serde_json::to_string_pretty(&RecoveredCorrections { runs })
+    let text = serde_json::to_string_pretty(&Recovered { runs })
         .map_err(|e| Error::Write { path: path.to_path_buf(), source: std::io::Error::other(e.to_string()) })?;
     write_atomic(path, text.as_bytes())
 }
 
-fn read_recovered_corrections(path: &Path, root: &Path) -> Result<BTreeMap<PathBuf, Vec<Correction>>> {
+fn read_recovered<T: serde::de::DeserializeOwned>(path: &Path, root: &Path) -> Result<BTreeMap<PathBuf, T>> {
     if !path.exists() {
         return Ok(BTreeMap::new());
     }
-    let file: RecoveredCorrections = parse_json(path, &read_text(path)?)?;
-    Ok(file.runs.into_iter().map(|(run, list)| (root.join(run), list)).collect())
+    let file: Recovered<T> = parse_json(path, &read_text(path)?)?;
+    Ok(file.runs.into_iter().map(|(run, v)| (root.join(run), v)).collect())
 }
 
 /// Deletes the recovery copy (after a save, or when the user discards it).

@@ -119,6 +119,8 @@ pub struct LoadedRun {
     pub summary: serde_json::Value,
     /// The identity corrections saved with the run (`corrections.json`).
     pub saved_corrections: Vec<Correction>,
+    /// The review events marked reviewed, as saved with the run (`reviewed.json`).
+    pub saved_reviewed: std::collections::BTreeSet<crate::track::corrections::ReviewedEvent>,
     /// The corrections `tracks` has applied.
     pub applied: Vec<Correction>,
     /// The trajectories by track, corrections applied.
@@ -234,6 +236,7 @@ pub fn load_run(dir: &Path) -> Result<LoadedRun> {
         serde_json::Value::Null
     };
     let saved_corrections = load_corrections(&corrections_path(&layout))?;
+    let saved_reviewed = crate::track::corrections::load_reviewed(&crate::track::corrections::reviewed_path(&layout))?;
     let tracks = group_tracks(&apply_corrections(&rows, &saved_corrections));
     let frame_stats = if layout.frame_stats.exists() { crate::io::read_csv(&layout.frame_stats)? } else { Vec::new() };
     let ground_truth = ground_truth_of(dir, &summary)?.map(Arc::new);
@@ -245,6 +248,7 @@ pub fn load_run(dir: &Path) -> Result<LoadedRun> {
         summary,
         applied: saved_corrections.clone(),
         saved_corrections,
+        saved_reviewed,
         tracks,
         frame_stats,
         ground_truth,

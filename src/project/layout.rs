@@ -15,6 +15,8 @@
 //!     id_switch_candidates.csv frame,track_a,track_b,kind,score,event
 //!     summary.json             statistics of the run
 //!     frame_stats.csv          keypoints and match fates per frame
+//!     corrections.json         the reviewer's identity corrections (the app)
+//!     reviewed.json            the review events marked reviewed (the app)
 //! ```
 
 use super::ProjectFiles;

@@ -5,7 +5,9 @@
 //! writes the corrected trajectories to `RUN/trajectories_corrected.csv`. With ground truth,
 //! [`evaluate_corrected`] scores the corrected trajectories as the run scored its own.
 //!
-//! Each correction names track ids as they are after the corrections before it.
+//! Each correction names track ids as they are after the corrections before it. Which review
+//! events the reviewer has looked at ([`ReviewedEvent`]) is kept beside them in
+//! `RUN/reviewed.json`.
 
 use super::output::{PointRecord, TrajectoryRow};
 use crate::io::{parse_json, read_text, write_atomic, write_csv};
@@ -87,6 +89,52 @@ pub fn parse_corrections(path: &Path, text: &str) -> Result<Vec<Correction>> {
         });
     }
     Ok(file.corrections)
+}
+
+/// An ID-switch review event a reviewer has looked at, named by its worst candidate's frame and
+/// tracks (the engine's track ids, as `id_switch_candidates.csv` has them); kept per run in
+/// `RUN/reviewed.json`, beside the corrections.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
+pub struct ReviewedEvent {
+    pub frame: i64,
+    pub track_a: u64,
+    pub track_b: Option<u64>,
+}
+
+/// The reviewed-events file's content.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+pub struct ReviewedFile {
+    /// Schema version of the file.
+    pub version: u32,
+    pub reviewed: Vec<ReviewedEvent>,
+}
+
+/// The schema version of `reviewed.json` this build writes and reads.
+pub const REVIEWED_VERSION: u32 = 1;
+
+/// `RUN/reviewed.json`.
+pub fn reviewed_path(run: &RunLayout) -> PathBuf {
+    run.dir.join("reviewed.json")
+}
+
+/// Reads a run's reviewed events (none when the file does not exist).
+pub fn load_reviewed(path: &Path) -> Result<std::collections::BTreeSet<ReviewedEvent>> {
+    if !path.exists() {
+        return Ok(Default::default());
+    }
+    let file: ReviewedFile = parse_json(path, &read_text(path)?)?;
+    if file.version > REVIEWED_VERSION {
+        return Err(Error::NewerSchema { path: path.to_path_buf(), found: file.version, supported: REVIEWED_VERSION });
+    }
+    Ok(file.reviewed.into_iter().collect())
+}
+
+/// Writes a run's reviewed events atomically.
+pub fn save_reviewed(path: &Path, reviewed: &std::collections::BTreeSet<ReviewedEvent>) -> Result<()> {
+    let file = ReviewedFile { version: REVIEWED_VERSION, reviewed: reviewed.iter().copied().collect() };
+    let json = serde_json::to_vec_pretty(&file)
+        .map_err(|e| Error::Write { path: path.to_path_buf(), source: std::io::Error::other(e.to_string()) })?;
+    write_atomic(path, &json)
 }
 
 /// Writes a run's corrections atomically.

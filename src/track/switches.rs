@@ -344,6 +344,13 @@ pub struct ReviewEvent {
     pub last_frame: i64,
 }
 
+impl ReviewEvent {
+    /// The name a reviewed mark keeps for the event.
+    pub fn key(&self) -> crate::track::corrections::ReviewedEvent {
+        crate::track::corrections::ReviewedEvent { frame: self.frame, track_a: self.track_a, track_b: self.track_b }
+    }
+}
+
 /// The review events of candidates sorted by [`sort_worst_first`] (worst first); a candidate
 /// with event 0 is an event of its own.
 pub fn review_events(candidates: &[IdSwitchCandidate]) -> Vec<ReviewEvent> {

@@ -14,7 +14,8 @@ use std::collections::BTreeSet;
 
 /// The review's keyboard shortcuts (key, what it does), shown in tooltips and the help panel.
 pub const SHORTCUTS: &[(&str, &str)] = &[
-    ("N / P", "next / previous ID-switch review event (jumps to its frame, selects its tracks)"),
+    ("N / P", "next / previous ID-switch review event not yet reviewed (jumps to its frame, selects its tracks)"),
+    ("R", "mark the current review event reviewed (or not reviewed again)"),
     ("S", "swap the two selected tracks' identities from this frame on"),
     ("M", "merge the two selected tracks (the higher id into the lower)"),
     ("K", "split the selected track here: from this frame on it is a new track"),
@@ -45,6 +46,8 @@ pub enum ReviewAction {
     DeleteSegment,
     Export,
     ToggleHelp,
+    /// Mark the current review event reviewed, or not reviewed again.
+    ToggleReviewed,
 }
 
 pub struct ReviewInput<'a> {
@@ -52,6 +55,8 @@ pub struct ReviewInput<'a> {
     pub events: &'a [ReviewEvent],
     /// How many candidates the events hold.
     pub candidates: usize,
+    /// The events marked reviewed.
+    pub reviewed: Option<&'a std::collections::BTreeSet<crate::track::corrections::ReviewedEvent>>,
     pub current_candidate: Option<usize>,
     pub selected: &'a BTreeSet<u64>,
     pub frame: i64,
@@ -59,7 +64,12 @@ pub struct ReviewInput<'a> {
     pub corrections: &'a [Correction],
 }
 
-/// The event's row label (as the list shows it): frame and tracks of its worst candidate, the
+/// Whether the event is marked reviewed.
+fn is_reviewed(input: &ReviewInput<'_>, e: &ReviewEvent) -> bool {
+    input.reviewed.is_some_and(|r| r.contains(&e.key()))
+}
+
+/// The event's row label (as the list shows it; a reviewed one gets "[reviewed] " in front): frame and tracks of its worst candidate, the
 /// kinds of its candidates, how many and over which frames when more than one, and its score.
 pub fn event_label(e: &ReviewEvent) -> String {
     let tracks = match e.track_b {
@@ -85,16 +95,18 @@ pub fn review_panel_ui(ui: &mut egui::Ui, input: &ReviewInput<'_>) -> Vec<Review
     });
     ui.label(
         RichText::new(format!(
-            "{} candidates in {} events, worst first. Pick one (or press N), check the views and the 3D paths, then correct.",
+            "{} candidates in {} events, worst first; {} reviewed. Pick one (or press N), check the views and the 3D paths, correct, then mark it reviewed (R).",
             input.candidates,
-            input.events.len()
+            input.events.len(),
+            input.events.iter().filter(|e| is_reviewed(input, e)).count()
         ))
         .weak(),
     );
     egui::ScrollArea::vertical().id_salt("candidates").max_height(180.0).show(ui, |ui| {
         for (i, e) in input.events.iter().enumerate() {
             let selected = input.current_candidate == Some(i);
-            let response = ui.selectable_label(selected, event_label(e)).on_hover_text(shortcut("N / P"));
+            let label = if is_reviewed(input, e) { format!("[reviewed] {}", event_label(e)) } else { event_label(e) };
+            let response = ui.selectable_label(selected, label).on_hover_text(shortcut("N / P"));
             if selected && response.gained_focus() {
                 response.scroll_to_me(None);
             }
@@ -121,6 +133,11 @@ pub fn review_panel_ui(ui: &mut egui::Ui, input: &ReviewInput<'_>) -> Vec<Review
         }
         if ui.add_enabled(one, egui::Button::new("Split here")).on_hover_text(shortcut("K")).clicked() {
             actions.push(ReviewAction::Split);
+        }
+        let current = input.current_candidate.and_then(|i| input.events.get(i));
+        let mark = if current.is_some_and(|e| is_reviewed(input, e)) { "Mark not reviewed" } else { "Mark reviewed" };
+        if ui.add_enabled(current.is_some(), egui::Button::new(mark)).on_hover_text(shortcut("R")).clicked() {
+            actions.push(ReviewAction::ToggleReviewed);
         }
         if ui.button("Mark segment start").on_hover_text(shortcut("B")).clicked() {
             actions.push(ReviewAction::MarkSegmentStart);

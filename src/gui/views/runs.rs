@@ -120,11 +120,11 @@ fn detect_ui(ui: &mut egui::Ui, input: &RunPanelInput<'_>, form: &mut RunForm, a
     }
     let detecting = input.detect.is_running();
     ui.horizontal_wrapped(|ui| {
-        ui.label("Boxes");
+        let name = ui.label("Boxes");
         ui.add_enabled_ui(!detecting, |ui| {
-            egui::ComboBox::from_id_salt("detector").selected_text(detector_label(kind, input.onnx_model)).show_ui(
-                ui,
-                |ui| {
+            let combo = egui::ComboBox::from_id_salt("detector")
+                .selected_text(detector_label(kind, input.onnx_model))
+                .show_ui(ui, |ui| {
                     ui.selectable_value(&mut kind, DetectorKind::Bgsub, detector_label(DetectorKind::Bgsub, None))
                         .on_hover_text(
                             "needs no model; finds birds that move (a bird perched for about half the video \
@@ -139,8 +139,8 @@ fn detect_ui(ui: &mut egui::Ui, input: &RunPanelInput<'_>, form: &mut RunForm, a
                         .on_hover_text("the project's YOLO model ([detector.onnx] model in project.toml)")
                         .on_disabled_hover_text("set [detector.onnx] model in project.toml to use a YOLO model");
                     });
-                },
-            );
+                });
+            combo.response.labelled_by(name.id);
         });
         let hover = if to_detect.is_empty() {
             "every camera of the run has boxes (aviary detect --force detects again)".to_string()
@@ -176,12 +176,13 @@ fn detect_ui(ui: &mut egui::Ui, input: &RunPanelInput<'_>, form: &mut RunForm, a
         let names: Vec<&str> = input.cameras.iter().map(|c| c.name.as_str()).collect();
         let mut camera = form.import_camera.clone().filter(|c| names.contains(&c.as_str())).unwrap_or(names[0].into());
         ui.horizontal_wrapped(|ui| {
-            ui.label("Import boxes for");
-            egui::ComboBox::from_id_salt("import-camera").selected_text(&camera).show_ui(ui, |ui| {
+            let name = ui.label("Import boxes for");
+            let combo = egui::ComboBox::from_id_salt("import-camera").selected_text(&camera).show_ui(ui, |ui| {
                 for n in &names {
                     ui.selectable_value(&mut camera, n.to_string(), *n);
                 }
             });
+            combo.response.labelled_by(name.id);
             let count = names.iter().position(|n| *n == camera).and_then(|i| input.box_counts.get(i)).copied();
             let replaces = match count {
                 Some(n) if n > 0 => format!("; replaces its {n} boxes"),
