@@ -589,7 +589,12 @@ fn id_switch_candidates_are_written_worst_first_and_cover_real_switches() {
     let (result, _) = track_and_evaluate(&scene, &config);
     let c = &result.id_switch_candidates;
     assert!(!c.is_empty());
-    assert!(c.windows(2).all(|w| w[0].score >= w[1].score), "not sorted worst first");
+    // Worst first: by review event (each ranked by its worst candidate), then by score.
+    assert!(c.windows(2).all(|w| (w[0].event, -w[0].score) <= (w[1].event, -w[1].score)), "not sorted worst first");
+    let events = aviary::track::switches::review_events(c);
+    assert!(events.windows(2).all(|w| w[0].score >= w[1].score), "events not worst first");
+    assert!(events.len() < c.len(), "{} candidates in {} events", c.len(), events.len());
+    assert_eq!(result.summary.id_switch_events, events.len());
     // The file round-trips.
     let dir = tempdir();
     let run = RunLayout::new(dir.path());
