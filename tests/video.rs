@@ -367,3 +367,55 @@ fn grey_decoding_handles_full_range_422_10_bit_and_mjpeg_clips() {
         assert!(offset.abs() < 2.0 && spread < 0.7 && far < 0.01, "{name}: {offset} {spread} {far}");
     }
 }
+
+/// Reading every camera at once (the app's jump to a frame) gives each camera the frame that
+/// reading them one after another gives, in the cameras' order, hands each frame to the
+/// callback with its position, and a failed read fails only its own camera.
+#[test]
+fn reading_every_camera_at_once_gives_the_frames_of_reading_them_one_by_one() {
+    use aviary::video::{open_source_for_seeking, read_each_at_once, seeking_threads, FrameSource};
+    use std::sync::Mutex;
+    let names = ["GoPro1", "GoPro2", "GoPro3", "GoPro4", "GoPro5"];
+    let paths: Vec<_> = names.iter().map(|n| encl4().join(format!("video/{n}.mp4"))).collect();
+    assert_eq!(seeking_threads(names.len()), 1);
+    assert_eq!(seeking_threads(1), 0);
+    let mut one_by_one: Vec<Box<dyn FrameSource>> =
+        paths.iter().map(|p| open_source_for_seeking(p, 1).unwrap()).collect();
+    let mut at_once: Vec<Box<dyn FrameSource>> =
+        paths.iter().map(|p| open_source_for_seeking(p, seeking_threads(names.len())).unwrap()).collect();
+    // Jumps forward, back and within a GOP, each camera to a different frame.
+    for (jump, base) in [77usize, 12, 45, 46, 3].into_iter().enumerate() {
+        let indices: Vec<usize> = (0..names.len()).map(|c| (base + 7 * c + jump) % 100).collect();
+        let expected: Vec<Mat> = one_by_one.iter_mut().zip(&indices).map(|(s, &i)| s.read(i).unwrap()).collect();
+        let seen = Mutex::new(Vec::new());
+        let reads: Vec<(&mut dyn FrameSource, usize)> =
+            at_once.iter_mut().zip(&indices).map(|(s, &i)| (s.as_mut() as &mut dyn FrameSource, i)).collect();
+        let frames = read_each_at_once(reads, |k, frame| {
+            seen.lock().unwrap().push(k);
+            frame
+        });
+        let mut seen = seen.into_inner().unwrap();
+        seen.sort();
+        assert_eq!(seen, (0..names.len()).collect::<Vec<_>>(), "each read reaches the callback once");
+        for (c, frame) in frames.into_iter().enumerate() {
+            let frame = frame.unwrap();
+            assert!(same(&frame, &expected[c]), "jump {jump}: {} frame {} differs", names[c], indices[c]);
+        }
+    }
+    // A frame past the end of one video fails that camera alone, naming its file.
+    let reads: Vec<(&mut dyn FrameSource, usize)> = at_once
+        .iter_mut()
+        .enumerate()
+        .map(|(c, s)| (s.as_mut() as &mut dyn FrameSource, if c == 2 { 100 } else { 50 }))
+        .collect();
+    let frames = read_each_at_once(reads, |_, frame| frame);
+    for (c, frame) in frames.iter().enumerate() {
+        if c == 2 {
+            let err = frame.as_ref().unwrap_err().to_string();
+            assert!(err.contains("past the end") && err.contains("GoPro3.mp4"), "{err}");
+        } else {
+            let expected = one_by_one[c].read(50).unwrap();
+            assert!(same(frame.as_ref().unwrap(), &expected), "{} frame 50 differs", names[c]);
+        }
+    }
+}

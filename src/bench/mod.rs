@@ -443,17 +443,18 @@ impl SplitMix64 {
 pub enum SeekReader {
     /// OpenCV's `VideoCapture` (what the batch pipeline reads with).
     Opencv,
-    /// The FFmpeg shim made for random access (what the app scrubs with), on all cores.
+    /// The FFmpeg shim made for random access (what the app scrubs with).
     Ffmpeg,
 }
 
 /// Random-access reads of a video: `count` jumps to seeded random frames, each timed from the
 /// request to the decoded frame (what the GUI's scrubbing pays on a cache miss). The same seed
-/// gives both readers the same frames.
-pub fn seek_benchmark(video: &Path, count: usize, seed: u64, reader: SeekReader) -> Result<SeekBench> {
+/// gives both readers the same frames. `threads` is the FFmpeg reader's decoding threads (0: as
+/// many as the machine has, as the app scrubs; OpenCV's reader picks its own).
+pub fn seek_benchmark(video: &Path, count: usize, seed: u64, reader: SeekReader, threads: usize) -> Result<SeekBench> {
     let (mut opencv_reader, mut ffmpeg_reader) = match reader {
         SeekReader::Opencv => (Some(VideoFile::open(video)?), None),
-        SeekReader::Ffmpeg => (None, Some(crate::video::FfmpegVideo::open(video, 0)?)),
+        SeekReader::Ffmpeg => (None, Some(crate::video::FfmpegVideo::open(video, threads)?)),
     };
     let n = match (&opencv_reader, &ffmpeg_reader) {
         (Some(v), _) => v.info().frame_count,
@@ -481,13 +482,24 @@ pub fn seek_benchmark(video: &Path, count: usize, seed: u64, reader: SeekReader)
         frames.push(index);
     }
     let decoded_frames_mean = (!decoded.is_empty()).then(|| decoded.iter().sum::<u64>() as f64 / decoded.len() as f64);
-    Ok(SeekBench { reader, frames, wall: TimingSummary::of(wall), cpu: TimingSummary::of(cpu), decoded_frames_mean })
+    let threads = (reader == SeekReader::Ffmpeg).then_some(threads);
+    Ok(SeekBench {
+        reader,
+        threads,
+        frames,
+        wall: TimingSummary::of(wall),
+        cpu: TimingSummary::of(cpu),
+        decoded_frames_mean,
+    })
 }
 
 /// Random seeks: the frames asked for and the wall and process-CPU time of each.
 #[derive(Debug, Clone, Serialize)]
 pub struct SeekBench {
     pub reader: SeekReader,
+    /// Decoding threads asked of the FFmpeg reader (0: as many as the machine has).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub threads: Option<usize>,
     pub frames: Vec<usize>,
     pub wall: TimingSummary,
     /// CPU of all threads (FFmpeg decodes on several): a load-independent measure.
@@ -495,6 +507,75 @@ pub struct SeekBench {
     /// Frames decoded per seek (the FFmpeg reader counts them), the asked-for one included.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub decoded_frames_mean: Option<f64>,
+}
+
+/// Jumps of every camera to one project frame, as the app's frame thread serves them.
+#[derive(Debug, Clone, Serialize)]
+pub struct CameraSeekBench {
+    /// All cameras read at once (one thread each) rather than one after another.
+    pub at_once: bool,
+    /// Decoding threads of each video's reader (0: as many as the machine has).
+    pub threads: usize,
+    pub cameras: usize,
+    /// The project frames jumped to.
+    pub frames: Vec<usize>,
+    /// From the jump until every camera's frame is decoded.
+    pub wall: TimingSummary,
+    pub cpu: TimingSummary,
+}
+
+/// `count` seeded jumps of every camera of `project` to the same project frame (each camera's
+/// frame offset applied), timed until the last camera's frame is decoded — what the app pays
+/// before all its views show a new frame on a cache miss. `at_once` reads the cameras in
+/// parallel ([`read_each_at_once`](crate::video::read_each_at_once)), else one after another.
+pub fn camera_seek_benchmark(
+    project: &Project,
+    count: usize,
+    seed: u64,
+    at_once: bool,
+    threads: usize,
+) -> Result<CameraSeekBench> {
+    let mut sources = Vec::new();
+    for cam in &project.spec.cameras {
+        sources.push(crate::video::open_source_for_seeking(&project.resolve(&cam.source), threads)?);
+    }
+    // Project frames every camera has.
+    let offsets: Vec<i64> = project.spec.cameras.iter().map(|c| c.frame_offset).collect();
+    let first = offsets.iter().map(|&o| (-o).max(0)).max().unwrap_or(0);
+    let end = sources.iter().zip(&offsets).map(|(s, &o)| s.info().frame_count as i64 - o).min().unwrap_or(0);
+    if end <= first {
+        return Err(Error::Usage("the cameras share no frame (frame counts and offsets)".into()));
+    }
+    let mut rng = SplitMix64(seed);
+    let (mut wall, mut cpu, mut frames) = (Vec::new(), Vec::new(), Vec::new());
+    for _ in 0..count {
+        let frame = first + rng.below((end - first) as usize) as i64;
+        let reads: Vec<(&mut dyn FrameSource, usize)> = sources
+            .iter_mut()
+            .zip(&offsets)
+            .map(|(s, &o)| (s.as_mut() as &mut dyn FrameSource, (frame + o) as usize))
+            .collect();
+        let (t0, c0) = (Instant::now(), process_cpu_secs());
+        let read: Vec<Result<opencv::core::Mat>> = if at_once {
+            crate::video::read_each_at_once(reads, |_, frame| frame)
+        } else {
+            reads.into_iter().map(|(source, index)| source.read(index)).collect()
+        };
+        wall.push(1000.0 * t0.elapsed().as_secs_f64());
+        cpu.push(1000.0 * (process_cpu_secs() - c0));
+        for r in read {
+            std::hint::black_box(r?);
+        }
+        frames.push(frame as usize);
+    }
+    Ok(CameraSeekBench {
+        at_once,
+        threads,
+        cameras: sources.len(),
+        frames,
+        wall: TimingSummary::of(wall),
+        cpu: TimingSummary::of(cpu),
+    })
 }
 
 /// Voronoi rebuild per camera after a simulated landmark drag: each of `count` rebuilds moves one

@@ -3,7 +3,8 @@
 //! prints the ratios the performance targets are stated in.
 
 use crate::bench::{
-    seek_benchmark, voronoi_benchmark, BenchOptions, BenchReport, ReaderMode, SeekBench, SeekReader, VoronoiBench,
+    camera_seek_benchmark, seek_benchmark, voronoi_benchmark, BenchOptions, BenchReport, CameraSeekBench, ReaderMode,
+    SeekBench, SeekReader, VoronoiBench,
 };
 use crate::project::Project;
 use clap::Args;
@@ -36,6 +37,16 @@ pub struct BenchArgs {
     /// Also time N random seeks in the first selected camera's video (0 = skip).
     #[arg(long, default_value_t = 0)]
     pub seeks: usize,
+    /// Decoding threads of the FFmpeg reader in the seek benchmark, comma-separated to compare
+    /// several in one run (0 = as many as the machine has, what the app scrubs with).
+    #[arg(long, value_name = "N,…", default_value = "0", value_delimiter = ',')]
+    pub seek_threads: Vec<usize>,
+    /// Also time N seeded jumps of every selected camera to the same frame, as the app's views
+    /// need them: one camera after another with each video decoded on all cores (the app before
+    /// 2026-12-14), at once with one decoding thread per video (the app now), and at once on all
+    /// cores (0 = skip).
+    #[arg(long, default_value_t = 0)]
+    pub camera_seeks: usize,
     /// Also time N Voronoi rebuilds per camera after a simulated landmark drag (0 = skip).
     #[arg(long, default_value_t = 0)]
     pub voronoi: usize,
@@ -56,6 +67,8 @@ struct Output {
     #[serde(skip_serializing_if = "Option::is_none")]
     seeks: Option<SeekOutput>,
     #[serde(skip_serializing_if = "Vec::is_empty")]
+    camera_seeks: Vec<CameraSeekBench>,
+    #[serde(skip_serializing_if = "Vec::is_empty")]
     voronoi: Vec<VoronoiBench>,
 }
 
@@ -64,7 +77,7 @@ struct SeekOutput {
     video: PathBuf,
     /// The same seeded frames read by OpenCV's reader and by the FFmpeg shim the app scrubs with.
     readers: Vec<SeekBench>,
-    /// Mean wall time of the OpenCV reader's seeks over the FFmpeg shim's.
+    /// Mean wall time of the OpenCV reader's seeks over the FFmpeg shim's (the first thread count).
     wall_ratio_opencv_over_ffmpeg: f64,
 }
 
@@ -93,17 +106,28 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
         let cam =
             project.spec.cameras.first().ok_or_else(|| crate::Error::Usage("the project has no cameras".into()))?;
         let video = project.resolve(&cam.source);
-        let readers = vec![
-            seek_benchmark(&video, args.seeks, 7, SeekReader::Opencv)?,
-            seek_benchmark(&video, args.seeks, 7, SeekReader::Ffmpeg)?,
-        ];
+        if args.seek_threads.is_empty() {
+            return Err(crate::Error::Usage("--seek-threads needs at least one thread count".into()).into());
+        }
+        let mut readers = vec![seek_benchmark(&video, args.seeks, 7, SeekReader::Opencv, 0)?];
+        for &threads in &args.seek_threads {
+            readers.push(seek_benchmark(&video, args.seeks, 7, SeekReader::Ffmpeg, threads)?);
+        }
         let wall_ratio_opencv_over_ffmpeg = readers[0].wall.mean_ms / readers[1].wall.mean_ms.max(1e-9);
         Some(SeekOutput { video, readers, wall_ratio_opencv_over_ffmpeg })
     } else {
         None
     };
+    let mut camera_seeks = Vec::new();
+    if args.camera_seeks > 0 {
+        for (at_once, threads) in
+            [(false, 0), (true, crate::video::seeking_threads(project.spec.cameras.len())), (true, 0)]
+        {
+            camera_seeks.push(camera_seek_benchmark(&project, args.camera_seeks, 7, at_once, threads)?);
+        }
+    }
     let voronoi = if args.voronoi > 0 { voronoi_benchmark(&project, args.voronoi, 11)? } else { Vec::new() };
-    let out = Output { pipeline, seeks, voronoi };
+    let out = Output { pipeline, seeks, camera_seeks, voronoi };
     if args.json {
         return super::print_json(&out);
     }
@@ -115,8 +139,9 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
             let (w, c) = (&r.wall, &r.cpu);
             let decoded =
                 r.decoded_frames_mean.map(|d| format!(" · {d:.1} frames decoded per seek")).unwrap_or_default();
+            let threads = r.threads.map(|t| format!(", {t} threads")).unwrap_or_default();
             println!(
-                "random seeks in {} ({} seeks, {:?} reader): wall mean {:.1} ms, max {:.1} ms, min {:.1} ms · CPU mean {:.1} ms, max {:.1} ms{decoded}",
+                "random seeks in {} ({} seeks, {:?} reader{threads}): wall mean {:.1} ms, max {:.1} ms, min {:.1} ms · CPU mean {:.1} ms, max {:.1} ms{decoded}",
                 s.video.display(),
                 w.count,
                 r.reader,
@@ -128,6 +153,13 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
             );
         }
         println!("seek wall time, OpenCV / FFmpeg reader: {:.2}×", s.wall_ratio_opencv_over_ffmpeg);
+    }
+    for c in &out.camera_seeks {
+        let how = if c.at_once { "at once" } else { "one after another" };
+        println!(
+            "jumps of all {} cameras to one frame ({} jumps, {how}, {} decoding threads per video): wall mean {:.1} ms, max {:.1} ms · CPU mean {:.1} ms",
+            c.cameras, c.wall.count, c.threads, c.wall.mean_ms, c.wall.max_ms, c.cpu.mean_ms
+        );
     }
     for v in &out.voronoi {
         println!(

@@ -27,7 +27,9 @@ use crate::matching::PairMatches;
 use crate::pipeline::run::{is_cancelled, run_engine, RunProgress};
 use crate::pipeline::Pipeline;
 use crate::project::{CameraSpec, Project};
-use crate::video::{open_source, open_source_for_seeking, to_rgba, FrameSource, SourceInfo};
+use crate::video::{
+    open_source, open_source_for_seeking, read_each_at_once, seeking_threads, to_rgba, FrameSource, SourceInfo,
+};
 use crossbeam_channel::{Receiver, Sender, TryRecvError};
 use egui::ColorImage;
 use nalgebra::Point3;
@@ -554,9 +556,7 @@ impl FrameWorker {
                 }
             }
         }
-        for (camera, frame) in wanted {
-            self.serve(camera, frame);
-        }
+        self.serve(wanted);
     }
 
     fn set_sources(&mut self, generation: u64, root: &Path, cameras: Vec<CameraSpec>) {
@@ -569,7 +569,7 @@ impl FrameWorker {
             let reused = old.iter().position(|s| s.key == key).map(|i| old.swap_remove(i));
             let opened = match reused {
                 Some(s) => Ok(s),
-                None => open_source_for_seeking(&path, 0)
+                None => open_source_for_seeking(&path, seeking_threads(cameras.len()))
                     .map(|source| OpenSource { key, source })
                     .map_err(|e| format!("{e:#}")),
             };
@@ -616,22 +616,89 @@ impl FrameWorker {
         if let Some(image) = self.cache.get(&key) {
             return Ok(image);
         }
-        let (width, height, rgba) =
-            open.source.read(index).and_then(|m| to_rgba(&m)).map_err(|e| format!("camera {}: {e:#}", camera + 1))?;
-        let image = Arc::new(ColorImage::from_rgba_unmultiplied([width as usize, height as usize], &rgba));
+        let image = open.source.read(index).and_then(|m| display_image(&m)).map_err(|e| read_error(camera, e))?;
         self.cache.insert(key, image.clone());
         Ok(image)
     }
 
-    fn serve(&mut self, camera: usize, frame: usize) {
-        if camera >= self.cameras.len() {
+    /// Sends each camera its frame: from the cache, or decoded — the cameras that need a
+    /// decode (a jump usually means a seek in each video) read at once, one thread each, and
+    /// every frame goes out as soon as it is decoded. Then queues each camera's read-ahead.
+    fn serve(&mut self, wanted: BTreeMap<usize, usize>) {
+        let generation = self.generation;
+        let mut misses: BTreeMap<usize, (usize, usize)> = BTreeMap::new(); // camera -> (frame, index)
+        for (camera, frame) in wanted {
+            if camera >= self.cameras.len() {
+                continue;
+            }
+            let cached = self.source_index(camera, frame).map(|index| {
+                let key = self.sources[camera].as_ref().map(|open| FrameKey { source: open.key.clone(), index });
+                (index, key.and_then(|key| self.cache.get(&key)))
+            });
+            match cached {
+                Ok((index, Some(image))) => self.served(camera, frame, index, Ok(image)),
+                Ok((index, None)) => {
+                    misses.insert(camera, (frame, index));
+                }
+                Err(message) => self.served(camera, frame, 0, Err(message)),
+            }
+        }
+        if misses.is_empty() {
             return;
         }
-        let generation = self.generation;
-        let result = self.source_index(camera, frame).and_then(|index| self.decode(camera, index).map(|i| (index, i)));
-        match result {
-            Ok((index, image)) => {
-                self.sink.send(Event::Frame(FrameImage { generation, camera, frame, image }));
+        let sink = &self.sink;
+        let reads: Vec<(usize, &mut dyn FrameSource, usize)> = self
+            .sources
+            .iter_mut()
+            .enumerate()
+            .filter_map(|(camera, open)| {
+                let &(_, index) = misses.get(&camera)?;
+                Some((camera, open.as_mut()?.source.as_mut() as &mut dyn FrameSource, index))
+            })
+            .collect();
+        let cameras: Vec<usize> = reads.iter().map(|r| r.0).collect();
+        let decoded =
+            read_each_at_once(reads.into_iter().map(|(_, source, index)| (source, index)).collect(), |k, read| {
+                let camera = cameras[k];
+                let image = read.and_then(|m| display_image(&m)).map_err(|e| read_error(camera, e));
+                if let Ok(image) = &image {
+                    let frame = misses[&camera].0;
+                    sink.send(Event::Frame(FrameImage { generation, camera, frame, image: image.clone() }));
+                }
+                image
+            });
+        for (camera, image) in cameras.into_iter().zip(decoded) {
+            let (frame, index) = misses[&camera];
+            if let (Ok(image), Some(open)) = (&image, self.sources[camera].as_ref()) {
+                self.cache.insert(FrameKey { source: open.key.clone(), index }, image.clone());
+            }
+            // A decoded frame was sent by its reading thread already.
+            let sent = image.is_ok();
+            self.queue_ahead(camera, frame, index, image, sent);
+        }
+    }
+
+    /// One camera's frame served from the cache, or the reason it has none.
+    fn served(&mut self, camera: usize, frame: usize, index: usize, image: Result<Arc<ColorImage>, String>) {
+        if let Ok(image) = &image {
+            let generation = self.generation;
+            self.sink.send(Event::Frame(FrameImage { generation, camera, frame, image: image.clone() }));
+        }
+        self.queue_ahead(camera, frame, index, image, true);
+    }
+
+    /// After a camera's frame `index` was served: queue the frames around it for reading ahead,
+    /// or report why there is none (unless `sent` says the event went out already).
+    fn queue_ahead(
+        &mut self,
+        camera: usize,
+        frame: usize,
+        index: usize,
+        image: Result<Arc<ColorImage>, String>,
+        sent: bool,
+    ) {
+        match image {
+            Ok(_) => {
                 let count = self.sources[camera].as_ref().map(|s| s.source.info().frame_count).unwrap_or(0);
                 let forward = (index + 1..count).take(self.read_ahead);
                 // Oldest first: one seek, then sequential reads (newest first would seek for each).
@@ -640,7 +707,10 @@ impl FrameWorker {
             }
             Err(message) => {
                 self.ahead[camera].clear();
-                self.sink.send(Event::FrameError { generation, camera, frame, message });
+                if !sent {
+                    let generation = self.generation;
+                    self.sink.send(Event::FrameError { generation, camera, frame, message });
+                }
             }
         }
     }
@@ -663,6 +733,25 @@ impl FrameWorker {
             }
         }
     }
+}
+
+/// A decoded frame as the image the views show. BGR frames (what every source decodes) become
+/// opaque pixels in one pass; anything else goes through OpenCV's conversion.
+fn display_image(frame: &opencv::core::Mat) -> crate::Result<Arc<ColorImage>> {
+    use opencv::core::{MatTraitConst, MatTraitConstManual};
+    let size = [frame.cols().max(0) as usize, frame.rows().max(0) as usize];
+    if frame.typ() == opencv::core::CV_8UC3 && frame.is_continuous() {
+        let bgr = frame.data_bytes()?;
+        let pixels = bgr.chunks_exact(3).map(|p| egui::Color32::from_rgb(p[2], p[1], p[0])).collect();
+        return Ok(Arc::new(ColorImage::new(size, pixels)));
+    }
+    let (width, height, rgba) = to_rgba(frame)?;
+    Ok(Arc::new(ColorImage::from_rgba_unmultiplied([width as usize, height as usize], &rgba)))
+}
+
+/// The message a camera's failed read shows in its view.
+fn read_error(camera: usize, error: crate::Error) -> String {
+    format!("camera {}: {error:#}", camera + 1)
 }
 
 fn job_loop(jobs: Receiver<Job>, sink: EventSink) {
@@ -1074,4 +1163,30 @@ pub fn write_png(path: &Path, image: &ColorImage) -> crate::Result<()> {
         .write_to(&mut std::io::Cursor::new(&mut png), image::ImageFormat::Png)
         .map_err(|e| crate::Error::Write { path: path.to_path_buf(), source: std::io::Error::other(e.to_string()) })?;
     crate::io::write_atomic(path, &png)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use opencv::core::{Mat, MatTrait, Scalar, Vec3b, CV_8UC3};
+
+    /// The one-pass conversion shows the pixels OpenCV's BGR → RGBA conversion gives.
+    #[test]
+    fn a_bgr_frame_shows_the_pixels_of_opencv_s_rgba_conversion() {
+        let mut frame = Mat::new_rows_cols_with_default(5, 7, CV_8UC3, Scalar::all(0.0)).unwrap();
+        for y in 0..5 {
+            for x in 0..7 {
+                *frame.at_2d_mut::<Vec3b>(y, x).unwrap() =
+                    Vec3b::from([(x * 30) as u8, (y * 50) as u8, (x * y * 7 + 1) as u8]);
+            }
+        }
+        let (w, h, rgba) = to_rgba(&frame).unwrap();
+        let expected = ColorImage::from_rgba_unmultiplied([w as usize, h as usize], &rgba);
+        let shown = display_image(&frame).unwrap();
+        assert_eq!(shown.size, [7, 5]);
+        assert_eq!(shown.size, expected.size);
+        assert_eq!(shown.pixels, expected.pixels);
+        let p = display_image(&frame).unwrap().pixels[2 * 7 + 3];
+        assert_eq!((p.r(), p.g(), p.b(), p.a()), (2 * 3 * 7 + 1, 100, 90, 255));
+    }
 }

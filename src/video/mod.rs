@@ -91,6 +91,54 @@ fn open_with_shim(path: &Path, threads: usize) -> Option<FfmpegVideo> {
     FfmpegVideo::open(path, threads).ok()
 }
 
+/// Decoding threads for a seeking reader of one of `cameras` sources shown together: one each
+/// when there are several (they are read at once, [`read_each_at_once`]: one thread per video
+/// keeps both cores busy without the frame threads' hand-over costs), as many as the machine has
+/// for a single video.
+pub fn seeking_threads(cameras: usize) -> usize {
+    if cameras > 1 {
+        1
+    } else {
+        0
+    }
+}
+
+/// Reads one frame of each of several sources at once, one thread per source, so that a jump of
+/// every camera to a new frame costs about its slowest seek instead of the sum of them. `each`
+/// runs on the reading thread as soon as its frame is read (with the read's position in `reads`),
+/// so a caller can show the first frames while the others decode; the results come back in
+/// `reads`' order. A single read runs on the calling thread; a read whose thread cannot be
+/// started (the process is out of threads) fails with that reason.
+pub fn read_each_at_once<T: Send>(
+    reads: Vec<(&mut dyn FrameSource, usize)>,
+    each: impl Fn(usize, Result<Mat>) -> T + Sync,
+) -> Vec<T> {
+    if reads.len() == 1 {
+        return reads.into_iter().map(|(source, index)| each(0, source.read(index))).collect();
+    }
+    let each = &each;
+    std::thread::scope(|scope| {
+        let running: Vec<_> = reads
+            .into_iter()
+            .enumerate()
+            .map(|(k, (source, index))| {
+                let path = source.info().path.clone();
+                std::thread::Builder::new()
+                    .name(format!("read-{k}"))
+                    .spawn_scoped(scope, move || each(k, source.read(index)))
+                    .map_err(|e| (k, Error::video(path, format!("cannot start a thread to read frame {index}: {e}"))))
+            })
+            .collect();
+        running
+            .into_iter()
+            .map(|started| match started {
+                Ok(handle) => handle.join().unwrap_or_else(|panic| std::panic::resume_unwind(panic)),
+                Err((k, error)) => each(k, Err(error)),
+            })
+            .collect()
+    })
+}
+
 /// Frame `index` of `source` in colour (BGR, for display) and as the pipeline takes it under the
 /// default [`PipelineDecoding`] (grey), decoding it once.
 pub fn read_colour_and_pipeline(source: &mut dyn FrameSource, index: usize) -> Result<(Mat, Mat)> {
