@@ -512,6 +512,9 @@ pub struct SeekBench {
 /// Jumps of every camera to one project frame, as the app's frame thread serves them.
 #[derive(Debug, Clone, Serialize)]
 pub struct CameraSeekBench {
+    /// Consecutive frames from the first one every camera has (playing, as the app's read-ahead
+    /// reads them), rather than seeded random jumps.
+    pub playing: bool,
     /// All cameras read at once (one thread each) rather than one after another.
     pub at_once: bool,
     /// Decoding threads of each video's reader (0: as many as the machine has).
@@ -526,12 +529,14 @@ pub struct CameraSeekBench {
 
 /// `count` seeded jumps of every camera of `project` to the same project frame (each camera's
 /// frame offset applied), timed until the last camera's frame is decoded — what the app pays
-/// before all its views show a new frame on a cache miss. `at_once` reads the cameras in
+/// before all its views show a new frame on a cache miss; with `playing`, `count` consecutive
+/// frames instead (what its read-ahead pays while playing). `at_once` reads the cameras in
 /// parallel ([`read_each_at_once`](crate::video::read_each_at_once)), else one after another.
 pub fn camera_seek_benchmark(
     project: &Project,
     count: usize,
     seed: u64,
+    playing: bool,
     at_once: bool,
     threads: usize,
 ) -> Result<CameraSeekBench> {
@@ -548,8 +553,9 @@ pub fn camera_seek_benchmark(
     }
     let mut rng = SplitMix64(seed);
     let (mut wall, mut cpu, mut frames) = (Vec::new(), Vec::new(), Vec::new());
-    for _ in 0..count {
-        let frame = first + rng.below((end - first) as usize) as i64;
+    for k in 0..count {
+        let frame =
+            if playing { first + (k as i64 % (end - first)) } else { first + rng.below((end - first) as usize) as i64 };
         let reads: Vec<(&mut dyn FrameSource, usize)> = sources
             .iter_mut()
             .zip(&offsets)
@@ -569,6 +575,7 @@ pub fn camera_seek_benchmark(
         frames.push(frame as usize);
     }
     Ok(CameraSeekBench {
+        playing,
         at_once,
         threads,
         cameras: sources.len(),

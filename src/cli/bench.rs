@@ -42,9 +42,9 @@ pub struct BenchArgs {
     #[arg(long, value_name = "N,…", default_value = "0", value_delimiter = ',')]
     pub seek_threads: Vec<usize>,
     /// Also time N seeded jumps of every selected camera to the same frame, as the app's views
-    /// need them: one camera after another with each video decoded on all cores (the app before
-    /// 2026-12-14), at once with one decoding thread per video (the app now), and at once on all
-    /// cores (0 = skip).
+    /// need them, and N consecutive frames (playing): one camera after another with each video
+    /// decoded on all cores (the app before 2026-12-14), at once with one decoding thread per
+    /// video (the app now), and at once on all cores (0 = skip).
     #[arg(long, default_value_t = 0)]
     pub camera_seeks: usize,
     /// Also time N Voronoi rebuilds per camera after a simulated landmark drag (0 = skip).
@@ -120,10 +120,11 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
     };
     let mut camera_seeks = Vec::new();
     if args.camera_seeks > 0 {
-        for (at_once, threads) in
-            [(false, 0), (true, crate::video::seeking_threads(project.spec.cameras.len())), (true, 0)]
-        {
-            camera_seeks.push(camera_seek_benchmark(&project, args.camera_seeks, 7, at_once, threads)?);
+        let now = crate::video::seeking_threads(project.spec.cameras.len());
+        for playing in [false, true] {
+            for (at_once, threads) in [(false, 0), (true, now), (true, 0)] {
+                camera_seeks.push(camera_seek_benchmark(&project, args.camera_seeks, 7, playing, at_once, threads)?);
+            }
         }
     }
     let voronoi = if args.voronoi > 0 { voronoi_benchmark(&project, args.voronoi, 11)? } else { Vec::new() };
@@ -156,8 +157,9 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
     }
     for c in &out.camera_seeks {
         let how = if c.at_once { "at once" } else { "one after another" };
+        let what = if c.playing { "consecutive frames" } else { "jumps to one frame" };
         println!(
-            "jumps of all {} cameras to one frame ({} jumps, {how}, {} decoding threads per video): wall mean {:.1} ms, max {:.1} ms · CPU mean {:.1} ms",
+            "all {} cameras, {} {what} ({how}, {} decoding threads per video): wall mean {:.1} ms, max {:.1} ms · CPU mean {:.1} ms",
             c.cameras, c.wall.count, c.threads, c.wall.mean_ms, c.wall.max_ms, c.cpu.mean_ms
         );
     }

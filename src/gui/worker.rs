@@ -490,7 +490,6 @@ struct FrameWorker {
     read_ahead: usize,
     /// Per camera, the source frames still to decode ahead (and behind) of the last request.
     ahead: Vec<VecDeque<usize>>,
-    next_camera: usize,
 }
 
 /// Frames decoded behind the requested one (stepping back would otherwise seek every time).
@@ -506,7 +505,6 @@ impl FrameWorker {
             cache: FrameCache::new(State::default().frame_cache_mib << 20),
             read_ahead: State::default().read_ahead_frames,
             ahead: Vec::new(),
-            next_camera: 0,
         }
     }
 
@@ -608,19 +606,6 @@ impl FrameWorker {
         Ok(index as usize)
     }
 
-    fn decode(&mut self, camera: usize, index: usize) -> Result<Arc<ColorImage>, String> {
-        let Some(open) = self.sources[camera].as_mut() else {
-            return Err("no usable source".into());
-        };
-        let key = FrameKey { source: open.key.clone(), index };
-        if let Some(image) = self.cache.get(&key) {
-            return Ok(image);
-        }
-        let image = open.source.read(index).and_then(|m| display_image(&m)).map_err(|e| read_error(camera, e))?;
-        self.cache.insert(key, image.clone());
-        Ok(image)
-    }
-
     /// Sends each camera its frame: from the cache, or decoded — the cameras that need a
     /// decode (a jump usually means a seek in each video) read at once, one thread each, and
     /// every frame goes out as soon as it is decoded. Then queues each camera's read-ahead.
@@ -646,36 +631,52 @@ impl FrameWorker {
         if misses.is_empty() {
             return;
         }
-        let sink = &self.sink;
+        let indices = misses.iter().map(|(&camera, &(_, index))| (camera, index)).collect();
+        let sink = self.sink.clone();
+        let decoded = self.decode_at_once(&indices, |camera, image| {
+            let frame = misses[&camera].0;
+            sink.send(Event::Frame(FrameImage { generation, camera, frame, image: image.clone() }));
+        });
+        for (camera, image) in decoded {
+            let (frame, index) = misses[&camera];
+            // A decoded frame was sent by its reading thread already.
+            let sent = image.is_ok();
+            self.queue_ahead(camera, frame, index, image, sent);
+        }
+    }
+
+    /// Decodes frame `indices[camera]` of each camera at once (one thread each) into the cache;
+    /// `decoded` runs on the reading thread as soon as a camera's image is ready.
+    fn decode_at_once(
+        &mut self,
+        indices: &BTreeMap<usize, usize>,
+        decoded: impl Fn(usize, &Arc<ColorImage>) + Sync,
+    ) -> Vec<(usize, Result<Arc<ColorImage>, String>)> {
         let reads: Vec<(usize, &mut dyn FrameSource, usize)> = self
             .sources
             .iter_mut()
             .enumerate()
             .filter_map(|(camera, open)| {
-                let &(_, index) = misses.get(&camera)?;
+                let &index = indices.get(&camera)?;
                 Some((camera, open.as_mut()?.source.as_mut() as &mut dyn FrameSource, index))
             })
             .collect();
         let cameras: Vec<usize> = reads.iter().map(|r| r.0).collect();
-        let decoded =
+        let images =
             read_each_at_once(reads.into_iter().map(|(_, source, index)| (source, index)).collect(), |k, read| {
                 let camera = cameras[k];
                 let image = read.and_then(|m| display_image(&m)).map_err(|e| read_error(camera, e));
                 if let Ok(image) = &image {
-                    let frame = misses[&camera].0;
-                    sink.send(Event::Frame(FrameImage { generation, camera, frame, image: image.clone() }));
+                    decoded(camera, image);
                 }
                 image
             });
-        for (camera, image) in cameras.into_iter().zip(decoded) {
-            let (frame, index) = misses[&camera];
-            if let (Ok(image), Some(open)) = (&image, self.sources[camera].as_ref()) {
-                self.cache.insert(FrameKey { source: open.key.clone(), index }, image.clone());
+        for (&camera, image) in cameras.iter().zip(&images) {
+            if let (Ok(image), Some(open)) = (image, self.sources[camera].as_ref()) {
+                self.cache.insert(FrameKey { source: open.key.clone(), index: indices[&camera] }, image.clone());
             }
-            // A decoded frame was sent by its reading thread already.
-            let sent = image.is_ok();
-            self.queue_ahead(camera, frame, index, image, sent);
         }
+        cameras.into_iter().zip(images).collect()
     }
 
     /// One camera's frame served from the cache, or the reason it has none.
@@ -715,21 +716,24 @@ impl FrameWorker {
         }
     }
 
-    /// Decodes one frame ahead, taking cameras in turn.
+    /// Decodes the next frame ahead of every camera that has one queued, the cameras at once.
     fn read_ahead_step(&mut self) {
-        let n = self.ahead.len();
-        for k in 0..n {
-            let camera = (self.next_camera + k) % n;
+        let mut next = BTreeMap::new();
+        for camera in 0..self.ahead.len() {
+            let Some(open) = self.sources[camera].as_ref() else {
+                self.ahead[camera].clear();
+                continue;
+            };
             while let Some(index) = self.ahead[camera].pop_front() {
-                let Some(open) = self.sources[camera].as_ref() else { break };
-                if self.cache.contains(&FrameKey { source: open.key.clone(), index }) {
-                    continue;
+                if !self.cache.contains(&FrameKey { source: open.key.clone(), index }) {
+                    next.insert(camera, index);
+                    break;
                 }
-                if self.decode(camera, index).is_err() {
-                    self.ahead[camera].clear();
-                }
-                self.next_camera = camera + 1;
-                return;
+            }
+        }
+        for (camera, image) in self.decode_at_once(&next, |_, _| ()) {
+            if image.is_err() {
+                self.ahead[camera].clear();
             }
         }
     }
