@@ -70,4 +70,19 @@ fn bad_landmark_sets_are_refused() {
     assert!(err.contains("outside") && err.contains("out"), "{err}");
     let err = BoundedVoronoi::new(&[lm("nan", f64::NAN, 10.0)], 640, 480).unwrap_err().to_string();
     assert!(err.contains("non-finite"), "{err}");
+    let err = BoundedVoronoi::new(&[lm("left", -0.6, 10.0)], 640, 480).unwrap_err().to_string();
+    assert!(err.contains("outside") && err.contains("'left'"), "{err}");
+}
+
+/// A landmark on the outer half of the first pixel row or column (−0.5 ≤ x < 0: inside the image
+/// for the cameras, where the synthetic aviary of seed 16 put one) gets its cell like any other.
+#[test]
+fn a_landmark_on_the_image_s_outer_edge_owns_its_cell() {
+    let v = BoundedVoronoi::new(&[lm("edge", -0.5, 464.3), lm("top", 300.0, -0.5), lm("mid", 320.0, 240.0)], 640, 480)
+        .unwrap();
+    assert_eq!(v.nearest_name(0.0, 464.0), Some("edge"));
+    assert_eq!(v.nearest_name(300.0, 0.0), Some("top"));
+    assert_eq!(v.nearest_name(320.0, 250.0), Some("mid"));
+    let total: f64 = v.cells().iter().map(|c| polygon_area(&c.polygon_px)).sum();
+    assert!((total - 640.0 * 480.0).abs() < 1e-6, "the cells tile the image: {total}");
 }

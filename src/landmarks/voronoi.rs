@@ -68,8 +68,9 @@ impl std::fmt::Debug for BoundedVoronoi {
 }
 
 impl BoundedVoronoi {
-    /// Builds the diagram. Refuses an empty set, non-finite or out-of-image positions, duplicate
-    /// names and two landmarks on the same pixel (they would share one cell).
+    /// Builds the diagram. Refuses an empty set, non-finite or out-of-image positions (outside
+    /// [−0.5, width] × [−0.5, height]), duplicate names and two landmarks on the same pixel (they
+    /// would share one cell).
     pub fn new(landmarks: &[Landmark2d], width: u32, height: u32) -> Result<Self> {
         if width == 0 || height == 0 {
             return Err(Error::Geometry("a Voronoi diagram needs an image of positive size".into()));
@@ -83,7 +84,9 @@ impl BoundedVoronoi {
             if !(lm.x_px.is_finite() && lm.y_px.is_finite()) {
                 return Err(Error::Geometry(format!("landmark '{}' has a non-finite position", lm.name)));
             }
-            if lm.x_px < 0.0 || lm.y_px < 0.0 || lm.x_px > w || lm.y_px > h {
+            // Pixel centres are at whole coordinates, so the image spans from −0.5 (the outer edge
+            // of the first pixel; `Camera::contains`); cells are clipped to [0, w] × [0, h].
+            if lm.x_px < -0.5 || lm.y_px < -0.5 || lm.x_px > w || lm.y_px > h {
                 return Err(Error::Geometry(format!(
                     "landmark '{}' at ({:.1}, {:.1}) lies outside the {width}×{height} image",
                     lm.name, lm.x_px, lm.y_px
