@@ -1020,3 +1020,78 @@ fn candidates_of_one_identity_change_form_one_review_event() {
     assert_eq!(old_events.iter().map(|e| (e.frame, e.candidates)).collect::<Vec<_>>(), [(500, 1), (102, 1)]);
     assert_eq!(TrackingConfig::default().switch_event_window_frames, 30);
 }
+
+/// The robust update: a bird flying past a perched neighbour, one frame's boxes of it pointing
+/// 15 cm above it in every camera (a stray point). Near the neighbour the point counts less and
+/// turns the track's velocity less than without the robust update; with the neighbour a metre
+/// away the update is the plain one.
+#[test]
+fn a_stray_point_near_a_neighbour_turns_a_track_less_with_the_robust_update() {
+    use aviary::track::BoxObservation;
+    let cameras = enclosure_rig(LensModel::Standard);
+    let n = 60;
+    let stray_frame = 40usize;
+    let flyer = |f: usize| Point3::new(1.22, 1.0 + 1.5 * f as f64 / FPS, 1.2);
+    let frames_with = |neighbour: Point3<f64>| -> Vec<FrameObservations> {
+        let mut rng = Rng::new(5);
+        (0..n)
+            .map(|f| {
+                let mut obs = FrameObservations { frame: f as i64, ..Default::default() };
+                let mut count = vec![0usize; cameras.len()];
+                let shown = if f == stray_frame { flyer(f) + Vector3::new(0.0, 0.0, 0.15) } else { flyer(f) };
+                for p in [shown, neighbour] {
+                    let mut sources = Vec::new();
+                    for (c, cam) in cameras.iter().enumerate() {
+                        let Some(q) = cam.project(&p).filter(|q| cam.contains(q)) else { continue };
+                        let q = Point2::new(q.x + 0.5 * rng.normal(), q.y + 0.5 * rng.normal());
+                        let source = BoxRef { camera_index: c, box_index: count[c] };
+                        count[c] += 1;
+                        obs.boxes.push(BoxObservation {
+                            source,
+                            pixel: q,
+                            min_side_px: 20.0,
+                            min_px: Point2::new(q.x - 10.0, q.y - 10.0),
+                            max_px: Point2::new(q.x + 10.0, q.y + 10.0),
+                        });
+                        sources.push(source);
+                    }
+                    if f < 10 {
+                        obs.birds.push(BirdObservation3d {
+                            position_m: p,
+                            reprojection_px: vec![0.5; sources.len()],
+                            n_views: sources.len(),
+                            sources,
+                        });
+                    }
+                }
+                obs
+            })
+            .collect()
+    };
+    // The flyer's vertical speed (truth 0) right after the stray point, and its track's frames.
+    let vertical_speed = |frames: &[FrameObservations], robust_chi2: f64| -> f64 {
+        let config = TrackingConfig {
+            smooth_trajectories: false,
+            robust_update_chi2_3d: robust_chi2,
+            ..TrackingConfig::default()
+        };
+        let result = track_frames(&config, FPS, cameras.clone(), frames).unwrap();
+        let track = result
+            .trajectories
+            .iter()
+            .find(|t| t.points.iter().any(|p| p.frame == 5 && (p.position_m - flyer(5)).norm() < 0.05))
+            .expect("a track follows the flyer");
+        let at = track.points.iter().find(|p| p.frame == stray_frame as i64).expect("the stray frame is tracked");
+        assert!((at.position_m - flyer(stray_frame)).norm() < 0.2, "the track still follows the flyer");
+        at.velocity_m_per_s.z.abs()
+    };
+    let near = frames_with(flyer(stray_frame) + Vector3::new(0.2, 0.0, 0.0));
+    let (plain, robust) = (vertical_speed(&near, 0.0), vertical_speed(&near, 4.0));
+    println!("near a neighbour: vertical speed {plain:.3} m/s plain, {robust:.3} m/s robust");
+    assert!(plain > 0.3, "the stray point kicks the plain update: {plain}");
+    // Measured 2.78 m/s plain, 2.12 m/s robust.
+    assert!(robust < 0.85 * plain, "robust {robust} against plain {plain}");
+    let far = frames_with(flyer(stray_frame) + Vector3::new(1.0, 0.0, 0.0));
+    let (plain, robust) = (vertical_speed(&far, 0.0), vertical_speed(&far, 4.0));
+    assert_eq!(plain, robust, "a metre from the neighbour the update is the plain one");
+}

@@ -169,6 +169,8 @@ fn check_config(c: &TrackingConfig, fps: f64) -> Result<()> {
         ("tracking.encounter_swap_margin", c.encounter_swap_margin),
         ("tracking.encounter_jerk_psd_m2_per_s5", c.encounter_jerk_psd_m2_per_s5),
         ("tracking.triangulated_view_std_px", c.triangulated_view_std_px),
+        ("tracking.robust_update_chi2_3d", c.robust_update_chi2_3d),
+        ("tracking.robust_neighbour_m", c.robust_neighbour_m),
     ];
     for (name, v) in non_negative {
         if !(v.is_finite() && v >= 0.0) {
@@ -261,11 +263,18 @@ impl Tracker {
             }
         }
         let mut outcome = Vec::new();
+        let predicted: Vec<Point3<f64>> = self.live.iter().map(|t| t.filter.position()).collect();
         for (i, track_claims) in claims.into_iter().enumerate() {
             if track_claims.is_empty() {
                 continue;
             }
             let t = rows[i];
+            // The robust update applies near another track (see `robust_update_chi2_3d`).
+            let near = cfg.robust_neighbour_m <= 0.0
+                || predicted
+                    .iter()
+                    .enumerate()
+                    .any(|(j, p)| j != t && (p - predicted[t]).norm() < cfg.robust_neighbour_m);
             let views: Vec<ViewObservation<'_>> = track_claims
                 .iter()
                 .map(|&(b, _)| {
@@ -287,11 +296,13 @@ impl Tracker {
                     let r = triangulated_covariance(cfg, &views, &tri)?;
                     Some((tri, r))
                 })
-                .filter(|(tri, r)| {
+                .and_then(|(tri, r)| {
                     let p = Point3::from(tri.point_in_world);
-                    track.filter.innovation_3d_cov(&p, r).is_some_and(|inn| {
-                        inn.mahalanobis_sq <= cfg.gate_chi2_3d && inn.distance <= cfg.max_gate_distance_m
-                    })
+                    let inn = track.filter.innovation_3d_cov(&p, &r)?;
+                    let gated = inn.mahalanobis_sq <= cfg.gate_chi2_3d && inn.distance <= cfg.max_gate_distance_m;
+                    let k = cfg.robust_update_chi2_3d;
+                    let r = if near && k > 0.0 && inn.mahalanobis_sq > k { r * (inn.mahalanobis_sq / k) } else { r };
+                    gated.then_some((tri, r))
                 });
             if let Some((tri, r)) = point {
                 if !track.filter.update_3d_cov(&Point3::from(tri.point_in_world), &r) {

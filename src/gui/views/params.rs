@@ -467,6 +467,22 @@ fn tracking_ui(ui: &mut Ui, config: &mut EngineConfig) -> bool {
     );
     changed |= number(
         ui,
+        "robust update above (chi2)",
+        &mut t.robust_update_chi2_3d,
+        0.0..=1000.0,
+        "",
+        "a point farther than this from the prediction of a track with a neighbour counts less (0: off)",
+    );
+    changed |= number(
+        ui,
+        "robust update neighbour",
+        &mut t.robust_neighbour_m,
+        0.0..=10.0,
+        "m",
+        "the robust update applies while another track is this near (0: always)",
+    );
+    changed |= number(
+        ui,
         "2D gate (chi2, 2 dof)",
         &mut t.gate_chi2_2d,
         0.0..=1000.0,
