@@ -373,13 +373,15 @@ pub struct TrackingConfig {
     /// covariance widened by d² / this value (a Huber-like weight), so one stray point — from a
     /// box cut by the image's edge or holding two birds — turns the track's velocity less
     /// towards its neighbour; 0 = off. Applies while another track's prediction is within
-    /// `robust_neighbour_m`. Default 4 (release `--fast`, `eval --threshold 0.1`, twelve 300 s
-    /// synthetic scenes, seeds 11–16, flights free and 0.1 m apart: ID switches 640 → 590, mean
-    /// IDF1 0.615 → 0.646, RMSE unchanged; 20 s and 60 s seed 5: 19 → 21 switches).
+    /// `robust_neighbour_m`. Default 8 (release `--fast`, `eval --threshold 0.1`, twelve 300 s
+    /// synthetic scenes, seeds 11–16, flights free and 0.1 m apart: ID switches 640 → 621, mean
+    /// IDF1 0.615 → 0.630, RMSE unchanged; the 20 s seeds 3 and 5 and 60 s seed 5 scenes
+    /// unchanged. 4 gave 590 and 0.646 on the long scenes but 4 → 7 switches on 20 s seed 3 and
+    /// 14 → 16 on 60 s seed 5).
     pub robust_update_chi2_3d: f64,
     /// See `robust_update_chi2_3d`: the distance between two tracks' predictions within which it
-    /// applies, metres; 0 = to every track. Default 0.3 (to every track: 595 switches on the
-    /// twelve scenes, but 19 → 23 on the short ones).
+    /// applies, metres; 0 = to every track. Default 0.3 (0.15: no gain on the long scenes; every
+    /// track with 4: 595 switches on them, and more on the short ones).
     pub robust_neighbour_m: f64,
     /// Mahalanobis gate for single-view observations (χ² with 2 degrees of freedom). Default
     /// 13.82, the 99.9 % quantile.
@@ -512,7 +514,7 @@ impl Default for TrackingConfig {
             initial_velocity_std_m_per_s: 3.0,
             initial_acceleration_std_m_per_s2: 10.0,
             gate_chi2_3d: 16.27,
-            robust_update_chi2_3d: 4.0,
+            robust_update_chi2_3d: 8.0,
             robust_neighbour_m: 0.3,
             gate_chi2_2d: 13.82,
             max_gate_distance_m: 1.0,
