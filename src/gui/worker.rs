@@ -685,11 +685,12 @@ impl FrameWorker {
             let generation = self.generation;
             self.sink.send(Event::Frame(FrameImage { generation, camera, frame, image: image.clone() }));
         }
-        self.queue_ahead(camera, frame, index, image, true);
+        // The reason, if any, goes out from here.
+        self.queue_ahead(camera, frame, index, image, false);
     }
 
     /// After a camera's frame `index` was served: queue the frames around it for reading ahead,
-    /// or report why there is none (unless `sent` says the event went out already).
+    /// or report why there is none (unless `sent` says that went out already).
     fn queue_ahead(
         &mut self,
         camera: usize,
