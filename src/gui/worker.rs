@@ -638,10 +638,9 @@ impl FrameWorker {
             sink.send(Event::Frame(FrameImage { generation, camera, frame, image: image.clone() }));
         });
         for (camera, image) in decoded {
-            let (frame, index) = misses[&camera];
             // A decoded frame was sent by its reading thread already.
-            let sent = image.is_ok();
-            self.queue_ahead(camera, frame, index, image, sent);
+            let (frame, index) = misses[&camera];
+            self.queue_ahead(camera, frame, index, image);
         }
     }
 
@@ -685,20 +684,12 @@ impl FrameWorker {
             let generation = self.generation;
             self.sink.send(Event::Frame(FrameImage { generation, camera, frame, image: image.clone() }));
         }
-        // The reason, if any, goes out from here.
-        self.queue_ahead(camera, frame, index, image, false);
+        self.queue_ahead(camera, frame, index, image);
     }
 
     /// After a camera's frame `index` was served: queue the frames around it for reading ahead,
-    /// or report why there is none (unless `sent` says that went out already).
-    fn queue_ahead(
-        &mut self,
-        camera: usize,
-        frame: usize,
-        index: usize,
-        image: Result<Arc<ColorImage>, String>,
-        sent: bool,
-    ) {
+    /// or report why there is none.
+    fn queue_ahead(&mut self, camera: usize, frame: usize, index: usize, image: Result<Arc<ColorImage>, String>) {
         match image {
             Ok(_) => {
                 let count = self.sources[camera].as_ref().map(|s| s.source.info().frame_count).unwrap_or(0);
@@ -709,10 +700,8 @@ impl FrameWorker {
             }
             Err(message) => {
                 self.ahead[camera].clear();
-                if !sent {
-                    let generation = self.generation;
-                    self.sink.send(Event::FrameError { generation, camera, frame, message });
-                }
+                let generation = self.generation;
+                self.sink.send(Event::FrameError { generation, camera, frame, message });
             }
         }
     }

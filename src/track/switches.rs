@@ -269,6 +269,8 @@ pub fn group_into_events(candidates: &mut [IdSwitchCandidate], window_frames: u3
         tracks: Vec<u64>,
         last_frame: i64,
         members: Vec<usize>,
+        /// The worst member (highest score; the earliest of equal scores), which ranks the event.
+        head: usize,
     }
     let window = window_frames as i64;
     let mut order: Vec<usize> = (0..candidates.len()).collect();
@@ -293,21 +295,16 @@ pub fn group_into_events(candidates: &mut [IdSwitchCandidate], window_frames: u3
                     }
                 }
                 e.members.push(i);
+                // Members come in frame order: a later one leads only with a higher score.
+                if c.score.total_cmp(&candidates[e.head].score).is_gt() {
+                    e.head = i;
+                }
             }
-            None => events.push(Open { tracks, last_frame: c.frame, members: vec![i] }),
+            None => events.push(Open { tracks, last_frame: c.frame, members: vec![i], head: i }),
         }
     }
     // The worst candidate of each event decides its rank.
-    let head = |e: &Open| {
-        *e.members
-            .iter()
-            .min_by(|&&a, &&b| {
-                let (x, y) = (&candidates[a], &candidates[b]);
-                y.score.total_cmp(&x.score).then(x.frame.cmp(&y.frame))
-            })
-            .expect("an event has a candidate")
-    };
-    let mut ranked: Vec<(usize, &Open)> = events.iter().map(|e| (head(e), e)).collect();
+    let mut ranked: Vec<(usize, &Open)> = events.iter().map(|e| (e.head, e)).collect();
     ranked.sort_by(|(a, _), (b, _)| {
         let (x, y) = (&candidates[*a], &candidates[*b]);
         y.score
