@@ -202,3 +202,35 @@ fn refine_adjusts_the_calibrated_cameras_of_encl4_and_names_the_others() {
     let set = aviary::calib::CalibrationSet::load(&dir.path().join("calibration.json")).unwrap();
     assert_eq!(set.cameras.iter().map(|c| c.name.as_str()).collect::<Vec<_>>(), ["GoPro3", "GoPro5"]);
 }
+
+/// `aviary proxy` makes the cameras' seeking proxies, says so, reports them ready, and leaves a
+/// ready one alone unless `--force`; a camera that is not in the project is a clear error.
+#[test]
+fn proxy_makes_reports_and_keeps_seeking_proxies() {
+    let dir = crate::common::tempdir();
+    let clip = dir.path().join("clip.mp4");
+    let status = Command::new("ffmpeg")
+        .args(["-v", "error", "-y", "-f", "lavfi", "-i", "testsrc2=size=160x120:rate=30", "-frames:v", "20"])
+        .args(["-c:v", "libx264", "-pix_fmt", "yuv420p"])
+        .arg(&clip)
+        .status()
+        .expect("ffmpeg runs");
+    assert!(status.success());
+    let project = dir.path().join("p");
+    let (code, _, err) = run(aviary().arg("new").arg(&project).arg("--camera").arg(format!("cam={}", clip.display())));
+    assert_eq!(code, 0, "{err}");
+    let (code, out, _) = run(aviary().arg("proxy").arg(&project).arg("--status"));
+    assert_eq!((code, out.trim()), (0, "cam: none"));
+    let (code, out, err) = run(aviary().arg("proxy").arg(&project));
+    assert_eq!(code, 0, "{err}");
+    assert!(out.contains("cam: made") && out.contains("20 frames"), "{out}");
+    let (_, out, _) = run(aviary().arg("proxy").arg(&project).arg("--status"));
+    assert!(out.starts_with("cam: ready"), "{out}");
+    let (_, out, _) = run(aviary().arg("proxy").arg(&project));
+    assert!(out.contains("ready already"), "{out}");
+    let (_, out, _) = run(aviary().arg("proxy").arg(&project).arg("--force"));
+    assert!(out.contains("cam: made"), "{out}");
+    let (code, _, err) = run(aviary().arg("proxy").arg(&project).arg("--camera").arg("nope"));
+    assert_ne!(code, 0);
+    assert!(err.contains("no camera named 'nope'"), "{err}");
+}

@@ -112,6 +112,49 @@ fn the_synthetic_demo_project_opens_decodes_and_its_landmark_voronoi_and_calibra
     assert!(s.camera_names().iter().all(|c| s.solves.get(c).is_some_and(|st| st.result.is_some())));
 }
 
+/// The Project panel makes the cameras' seeking proxies in the background (progress, then each
+/// camera marked "proxy"), the views then show frames from them, and the setting switches the
+/// views back to the videos.
+#[test]
+fn the_project_panel_makes_seeking_proxies_and_the_views_show_them() {
+    let dir = demo_copy();
+    let mut h = open(dir.path(), [1400.0, 900.0]);
+    h.state_mut().state.mode = Mode::Project;
+    wait_until(&mut h, "the first frames", |a| a.frames_ready());
+    let cameras = h.state().session.as_ref().unwrap().cameras.len();
+    assert!(h.state().session.as_ref().unwrap().cameras.iter().all(|c| c.proxy.is_none()));
+    assert_eq!(h.query_all_by_label("video").count(), cameras, "each camera seeks in its video");
+    press(&mut h, "Make seeking proxies");
+    assert!(h.state().busy(), "making proxies counts as background work");
+    wait_until(&mut h, "the proxies", |a| !a.busy());
+    wait_until(&mut h, "the views on the proxies", |a| {
+        a.session.as_ref().unwrap().cameras.iter().all(|c| c.proxy.is_some())
+    });
+    assert!(h.state().messages.is_empty(), "{:?}", h.state().messages);
+    assert!(h.state().status.contains("proxy made"), "{}", h.state().status);
+    for c in &h.state().session.as_ref().unwrap().cameras {
+        let proxy = c.proxy.as_ref().unwrap();
+        assert_eq!(proxy, &dir.path().join("proxies").join(format!("{}.mp4", c.name)));
+        assert!(proxy.exists());
+    }
+    h.run_steps(2);
+    assert_eq!(h.query_all_by_label("proxy").count(), cameras, "each camera marked as seeking in its proxy");
+    // Frames come from the proxies.
+    h.key_press(egui::Key::ArrowRight);
+    h.run_steps(2);
+    wait_until(&mut h, "frame 1 from the proxies", |a| {
+        let s = a.session.as_ref().unwrap();
+        s.frame == 1 && s.cameras.iter().all(|c| c.shown_frame == Some(1))
+    });
+    // Off: the views read the videos again.
+    press(&mut h, "Show the proxies in the views");
+    assert!(!h.state().state.seek_in_proxies);
+    wait_until(&mut h, "the views on the videos", |a| {
+        a.session.as_ref().unwrap().cameras.iter().all(|c| c.proxy.is_none() && c.info().is_some())
+    });
+    wait_until(&mut h, "frame 1 from the videos", |a| a.frames_ready());
+}
+
 fn shoot(h: &mut AppHarness, dir: &Path, name: &str) {
     h.run_steps(3);
     let image = h.render().expect("render");

@@ -419,3 +419,155 @@ fn reading_every_camera_at_once_gives_the_frames_of_reading_them_one_by_one() {
         }
     }
 }
+
+/// A project in `dir` with one camera reading `source` (a path relative to `dir`).
+fn one_camera_project(dir: &std::path::Path, source: &str, width: u32, height: u32) -> Project {
+    let mut p = Project::create(dir, "proxies").unwrap();
+    p.spec.cameras = vec![CameraSpec {
+        name: "cam".into(),
+        source: source.into(),
+        frame_offset: 0,
+        fps: 30.0,
+        width,
+        height,
+        in_runs: true,
+    }];
+    p.save().unwrap();
+    p
+}
+
+/// Peak signal-to-noise ratio of two 8-bit frames, dB (40 dB and more: visually the same).
+fn psnr(a: &Mat, b: &Mat) -> f64 {
+    let (a, b) = (a.data_bytes().unwrap(), b.data_bytes().unwrap());
+    assert_eq!(a.len(), b.len());
+    let mse = a.iter().zip(b).map(|(x, y)| ((*x as i32 - *y as i32) as f64).powi(2)).sum::<f64>() / a.len() as f64;
+    10.0 * (255.0 * 255.0 / mse.max(1e-12)).log10()
+}
+
+/// A seeking proxy of a GoPro-style clip (B frames, a keyframe every 30 frames; ffmpeg's moving
+/// test pattern, so that every frame differs from the next) holds every frame of its source in
+/// order: frame i of the proxy is close to frame i of the source (PSNR ≥ 33 dB on this sharp
+/// synthetic pattern; real footage is checked below) and far from frames i ± 1 (at least 6 dB
+/// lower). Its seeks decode at most a keyframe's group of 8. Made again only when asked or
+/// when the source changes; a damaged description names its file; cancelling leaves nothing.
+#[test]
+fn a_seeking_proxy_holds_every_frame_of_its_source_in_order_and_follows_the_source() {
+    use aviary::video::proxy::{make_project_proxies, proxy_paths, proxy_state, ProxyOutcome, ProxyState};
+    use aviary::video::FfmpegVideo;
+    use std::sync::atomic::{AtomicBool, Ordering};
+    let dir = tempdir();
+    let clip = dir.path().join("clip.mp4");
+    let status = std::process::Command::new("ffmpeg")
+        .args(["-v", "error", "-y", "-f", "lavfi", "-i", "testsrc2=size=320x240:rate=30", "-frames:v", "75"])
+        .args(["-c:v", "libx264", "-g", "30", "-bf", "3", "-pix_fmt", "yuv420p"])
+        .arg(&clip)
+        .status()
+        .expect("ffmpeg runs (scripts/setup.sh installs it)");
+    assert!(status.success());
+    let project = one_camera_project(dir.path(), "clip.mp4", 320, 240);
+    assert_eq!(proxy_state(dir.path(), "cam", &clip), ProxyState::Missing);
+    let never = AtomicBool::new(false);
+    let mut reports = Vec::new();
+    let made =
+        make_project_proxies(&project, &[], false, &mut |c, d, t| reports.push((c.to_string(), d, t)), &never).unwrap();
+    let paths = proxy_paths(dir.path(), "cam");
+    match &made[..] {
+        [(name, ProxyOutcome::Made(r))] => {
+            assert_eq!(name, "cam");
+            assert_eq!((r.frames, &r.video), (75, &paths.video));
+        }
+        other => panic!("{other:?}"),
+    }
+    assert_eq!(reports.last(), Some(&("cam".to_string(), 75, 75)), "progress ends at every frame");
+    assert_eq!(proxy_state(dir.path(), "cam", &clip), ProxyState::Ready(paths.video.clone()));
+
+    let mut source = FfmpegVideo::open(&clip, 1).unwrap();
+    let mut proxy = FfmpegVideo::open(&paths.video, 1).unwrap();
+    assert_eq!(proxy.info().frame_count, 75);
+    let originals: Vec<Mat> = (0..75).map(|i| source.read(i).unwrap()).collect();
+    let mut worst_decoded = 0;
+    for i in [74usize, 0, 37, 8, 15, 16, 59, 1, 73, 30, 29] {
+        let frame = proxy.read(i).unwrap();
+        worst_decoded = worst_decoded.max(proxy.last_read_cost().decoded_frames);
+        let same = psnr(&frame, &originals[i]);
+        assert!(same >= 33.0, "frame {i}: PSNR {same:.1} dB against its source frame");
+        for j in [i.wrapping_sub(1), i + 1].into_iter().filter(|&j| j < 75) {
+            let other = psnr(&frame, &originals[j]);
+            assert!(
+                other < same - 6.0,
+                "frame {i} of the proxy: {same:.1} dB against frame {i}, {other:.1} against {j}"
+            );
+        }
+    }
+    assert!(worst_decoded <= 8, "a proxy seek decoded {worst_decoded} frames");
+
+    // Asked again: ready, not remade; --force remakes it.
+    let again = make_project_proxies(&project, &[], false, &mut |_, _, _| (), &never).unwrap();
+    assert!(matches!(&again[..], [(_, ProxyOutcome::Ready(_))]), "{again:?}");
+    let forced = make_project_proxies(&project, &[], true, &mut |_, _, _| (), &never).unwrap();
+    assert!(matches!(&forced[..], [(_, ProxyOutcome::Made(_))]), "{forced:?}");
+
+    // The source changes: the proxy is stale, and made again.
+    let file = std::fs::File::options().write(true).open(&clip).unwrap();
+    file.set_modified(std::time::SystemTime::now() + std::time::Duration::from_secs(5)).unwrap();
+    drop(file);
+    match proxy_state(dir.path(), "cam", &clip) {
+        ProxyState::Stale(why) => assert!(why.contains("clip.mp4") && why.contains("changed"), "{why}"),
+        other => panic!("{other:?}"),
+    }
+    let remade = make_project_proxies(&project, &[], false, &mut |_, _, _| (), &never).unwrap();
+    assert!(matches!(&remade[..], [(_, ProxyOutcome::Made(_))]), "{remade:?}");
+
+    // A damaged description: stale, naming the file.
+    std::fs::write(&paths.description, "{ not json").unwrap();
+    match proxy_state(dir.path(), "cam", &clip) {
+        ProxyState::Stale(why) => assert!(why.contains("cam.json"), "{why}"),
+        other => panic!("{other:?}"),
+    }
+
+    // Cancelled while encoding: no proxy, no partial file.
+    let cancel = AtomicBool::new(false);
+    let done = make_project_proxies(&project, &[], true, &mut |_, _, _| cancel.store(true, Ordering::Relaxed), &cancel)
+        .unwrap();
+    assert!(done.is_empty(), "{done:?}");
+    assert_eq!(proxy_state(dir.path(), "cam", &clip), ProxyState::Missing);
+    let left: Vec<_> = std::fs::read_dir(dir.path().join("proxies"))
+        .unwrap()
+        .flatten()
+        .map(|e| e.file_name().to_string_lossy().into_owned())
+        .filter(|n| n.contains("partial"))
+        .collect();
+    assert!(left.is_empty(), "{left:?}");
+}
+
+/// The real encl4 clip's proxy looks the same (PSNR ≥ 40 dB against its source in BGR) and a
+/// frame folder is left alone.
+#[test]
+fn a_real_clip_s_proxy_looks_the_same_and_frame_folders_need_none() {
+    use aviary::video::proxy::{make_project_proxies, proxy_paths, ProxyOutcome};
+    use aviary::video::FfmpegVideo;
+    let dir = tempdir();
+    let clip = encl4().join("video/GoPro3.mp4");
+    let project = one_camera_project(dir.path(), &clip.display().to_string(), 1920, 1080);
+    let never = std::sync::atomic::AtomicBool::new(false);
+    let made = make_project_proxies(&project, &["cam".to_string()], false, &mut |_, _, _| (), &never).unwrap();
+    assert!(matches!(&made[..], [(_, ProxyOutcome::Made(r))] if r.frames == 100), "{made:?}");
+    let mut source = FfmpegVideo::open(&clip, 0).unwrap();
+    let mut proxy = FfmpegVideo::open(&proxy_paths(dir.path(), "cam").video, 0).unwrap();
+    for i in [0usize, 41, 99] {
+        let (a, b) = (proxy.read(i).unwrap(), source.read(i).unwrap());
+        let d = psnr(&a, &b);
+        eprintln!("encl4 GoPro3 frame {i}: proxy against source, PSNR {d:.2} dB");
+        assert!(d >= 40.0, "frame {i}: {d} dB");
+    }
+    // A frame folder: nothing to make.
+    let folder = dir.path().join("folder-project");
+    write_frames(&folder.join("frames"), &[0, 1, 2]);
+    let mut p = one_camera_project(&folder, "frames", 64, 48);
+    p.spec.cameras[0].name = "folder".into();
+    let outcome = make_project_proxies(&p, &[], false, &mut |_, _, _| (), &never).unwrap();
+    assert_eq!(outcome, vec![("folder".to_string(), ProxyOutcome::FrameFolder)]);
+    // An unknown camera is a clear error.
+    let err = make_project_proxies(&p, &["nope".to_string()], false, &mut |_, _, _| (), &never).unwrap_err();
+    assert!(err.to_string().contains("no camera named 'nope'"), "{err}");
+}

@@ -519,6 +519,8 @@ pub struct CameraSeekBench {
     pub at_once: bool,
     /// Decoding threads of each video's reader (0: as many as the machine has).
     pub threads: usize,
+    /// Read from the cameras' seeking proxies (`aviary proxy`) instead of the originals.
+    pub proxies: bool,
     pub cameras: usize,
     /// The project frames jumped to.
     pub frames: Vec<usize>,
@@ -539,10 +541,17 @@ pub fn camera_seek_benchmark(
     playing: bool,
     at_once: bool,
     threads: usize,
+    proxies: bool,
 ) -> Result<CameraSeekBench> {
     let mut sources = Vec::new();
     for cam in &project.spec.cameras {
-        sources.push(crate::video::open_source_for_seeking(&project.resolve(&cam.source), threads)?);
+        let source = project.resolve(&cam.source);
+        let (opened, proxy) =
+            crate::video::proxy::open_for_viewing(&project.root, &cam.name, &source, proxies, threads)?;
+        if proxies && proxy.is_none() {
+            return Err(Error::Usage(format!("camera {} has no ready proxy (`aviary proxy`)", cam.name)));
+        }
+        sources.push(opened);
     }
     // Project frames every camera has.
     let offsets: Vec<i64> = project.spec.cameras.iter().map(|c| c.frame_offset).collect();
@@ -578,6 +587,7 @@ pub fn camera_seek_benchmark(
         playing,
         at_once,
         threads,
+        proxies,
         cameras: sources.len(),
         frames,
         wall: TimingSummary::of(wall),

@@ -7,6 +7,7 @@ use crate::bench::{
     SeekBench, SeekReader, VoronoiBench,
 };
 use crate::project::Project;
+use crate::video::proxy::{proxy_state, ProxyState};
 use clap::Args;
 use serde::Serialize;
 use std::path::PathBuf;
@@ -79,6 +80,13 @@ struct SeekOutput {
     readers: Vec<SeekBench>,
     /// Mean wall time of the OpenCV reader's seeks over the FFmpeg shim's (the first thread count).
     wall_ratio_opencv_over_ffmpeg: f64,
+    /// The camera's seeking proxy, when it has a ready one, and the same frames read from it by
+    /// the FFmpeg shim at each thread count.
+    proxy: Option<PathBuf>,
+    proxy_readers: Vec<SeekBench>,
+    /// The FFmpeg shim's mean (and max) seek wall time in the original over the proxy's.
+    wall_ratio_original_over_proxy: Option<f64>,
+    max_ratio_original_over_proxy: Option<f64>,
 }
 
 pub fn run(args: BenchArgs) -> anyhow::Result<()> {
@@ -114,16 +122,46 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
             readers.push(seek_benchmark(&video, args.seeks, 7, SeekReader::Ffmpeg, threads)?);
         }
         let wall_ratio_opencv_over_ffmpeg = readers[0].wall.mean_ms / readers[1].wall.mean_ms.max(1e-9);
-        Some(SeekOutput { video, readers, wall_ratio_opencv_over_ffmpeg })
+        // The same frames in the camera's seeking proxy, when it has one.
+        let mut proxy_readers = Vec::new();
+        let mut proxy = None;
+        if let ProxyState::Ready(path) = proxy_state(&project.root, &cam.name, &video) {
+            for &threads in &args.seek_threads {
+                proxy_readers.push(seek_benchmark(&path, args.seeks, 7, SeekReader::Ffmpeg, threads)?);
+            }
+            proxy = Some(path);
+        }
+        let wall_ratio_original_over_proxy =
+            proxy_readers.first().map(|p| readers[1].wall.mean_ms / p.wall.mean_ms.max(1e-9));
+        let max_ratio_original_over_proxy =
+            proxy_readers.first().map(|p| readers[1].wall.max_ms / p.wall.max_ms.max(1e-9));
+        Some(SeekOutput {
+            video,
+            readers,
+            wall_ratio_opencv_over_ffmpeg,
+            proxy,
+            proxy_readers,
+            wall_ratio_original_over_proxy,
+            max_ratio_original_over_proxy,
+        })
     } else {
         None
     };
     let mut camera_seeks = Vec::new();
     if args.camera_seeks > 0 {
         let now = crate::video::seeking_threads(project.spec.cameras.len());
+        let proxies =
+            project.spec.cameras.iter().all(|c| {
+                matches!(proxy_state(&project.root, &c.name, &project.resolve(&c.source)), ProxyState::Ready(_))
+            });
         for playing in [false, true] {
             for (at_once, threads) in [(false, 0), (true, now), (true, 0)] {
-                camera_seeks.push(camera_seek_benchmark(&project, args.camera_seeks, 7, playing, at_once, threads)?);
+                let n = args.camera_seeks;
+                camera_seeks.push(camera_seek_benchmark(&project, n, 7, playing, at_once, threads, false)?);
+            }
+            if proxies {
+                // The app's way (at once, its threads) on the seeking proxies.
+                camera_seeks.push(camera_seek_benchmark(&project, args.camera_seeks, 7, playing, true, now, true)?);
             }
         }
     }
@@ -154,9 +192,31 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
             );
         }
         println!("seek wall time, OpenCV / FFmpeg reader: {:.2}×", s.wall_ratio_opencv_over_ffmpeg);
+        for r in &s.proxy_readers {
+            let (w, c) = (&r.wall, &r.cpu);
+            let decoded =
+                r.decoded_frames_mean.map(|d| format!(" · {d:.1} frames decoded per seek")).unwrap_or_default();
+            println!(
+                "the same seeks in its proxy {} ({} threads): wall mean {:.1} ms, max {:.1} ms, min {:.1} ms · CPU mean {:.1} ms, max {:.1} ms{decoded}",
+                s.proxy.as_ref().map(|p| p.display().to_string()).unwrap_or_default(),
+                r.threads.unwrap_or(0),
+                w.mean_ms,
+                w.max_ms,
+                w.min_ms,
+                c.mean_ms,
+                c.max_ms
+            );
+        }
+        if let (Some(mean), Some(max)) = (s.wall_ratio_original_over_proxy, s.max_ratio_original_over_proxy) {
+            println!("seek wall time, original / proxy (first thread count): mean {mean:.2}×, max {max:.2}×");
+        }
     }
     for c in &out.camera_seeks {
-        let how = if c.at_once { "at once" } else { "one after another" };
+        let how = match (c.at_once, c.proxies) {
+            (true, true) => "at once, seeking proxies",
+            (true, false) => "at once",
+            (false, _) => "one after another",
+        };
         let what = if c.playing { "consecutive frames" } else { "jumps to one frame" };
         println!(
             "all {} cameras, {} {what} ({how}, {} decoding threads per video): wall mean {:.1} ms, max {:.1} ms · CPU mean {:.1} ms",

@@ -10,6 +10,7 @@ pub mod eval;
 mod match_cmd;
 pub mod memory;
 mod project_cmd;
+pub mod proxy;
 pub mod run_cmd;
 mod synth;
 
@@ -107,6 +108,9 @@ pub enum Command {
     /// Detect birds in each camera's frames (ONNX YOLO model or background subtraction), or
     /// import another tool's boxes; writes detections/<camera>.csv.
     Detect(detect::DetectArgs),
+    /// Seeking proxies of the videos for the app: copies re-encoded for fast random access
+    /// (PROJECT/proxies); the pipeline keeps reading the originals.
+    Proxy(proxy::ProxyArgs),
     /// Benchmark: decode-only vs each pipeline stage vs the full pipeline, memory, seeks.
     Bench(bench::BenchArgs),
     /// Run the engine sampling resident memory every N frames (a long-run memory benchmark).
@@ -149,6 +153,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Some(Command::Synth(args)) => synth::run(args),
         Some(Command::Detect(args)) => detect::run(args),
         Some(Command::Bench(args)) => bench::run(args),
+        Some(Command::Proxy(args)) => proxy::run(args),
         Some(Command::Memory(args)) => memory::run(args),
         Some(Command::Debug { command }) => debug::run(command),
     }

@@ -353,7 +353,7 @@ impl AviaryApp {
                 self.state.remember_project(&doc.project.root);
                 let mut session = Session::new(*doc, History::new());
                 session.detections = detections;
-                session.sync_sources(&self.worker);
+                session.sync_sources(&self.worker, self.state.seek_in_proxies);
                 self.worker.job(Job::ListRuns(session.doc.project.layout().runs_dir));
                 self.session = Some(session);
                 self.run_form = RunForm::default();
@@ -366,14 +366,14 @@ impl AviaryApp {
                     self.say(p);
                 }
             }
-            Event::SourcesOpened { generation, infos } => {
+            Event::SourcesOpened { generation, infos, proxies } => {
                 if let Some(s) = &mut self.session {
                     for (name, info) in s.camera_names().iter().zip(&infos) {
                         if let Err(e) = info {
                             self.messages.push(format!("camera {name}: {e}"));
                         }
                     }
-                    s.sources_opened(generation, infos);
+                    s.sources_opened(generation, infos, proxies);
                 }
             }
             Event::Frame(f) => {
@@ -507,6 +507,29 @@ impl AviaryApp {
                 };
                 if let Some(s) = &mut self.session {
                     s.run_status = status;
+                }
+            }
+            Event::ProxyProgress { camera, done, total } => {
+                if let Some(job) = self.session.as_mut().and_then(|s| s.proxy_job.as_mut()) {
+                    job.camera = camera;
+                    job.done = done;
+                    job.total = total;
+                }
+            }
+            Event::ProxiesFinished { root, result, cancelled } => {
+                let Some(s) = self.session.as_mut().filter(|s| s.doc.project.root == root) else { return };
+                s.proxy_job = None;
+                // The views switch to the proxies made (or stay on the videos).
+                s.reopen_sources();
+                match result {
+                    Ok(lines) => {
+                        self.status = if cancelled {
+                            "making proxies was cancelled".to_string()
+                        } else {
+                            format!("seeking proxies: {}", lines.join("; "))
+                        };
+                    }
+                    Err(e) => self.say(format!("a seeking proxy could not be made: {e}")),
                 }
             }
             Event::DetectProgress { camera: now, done, total } => {
@@ -1148,12 +1171,25 @@ impl AviaryApp {
         }
     }
 
+    /// Starts making the seeking proxies the project's cameras lack (one job at a time).
+    pub fn make_proxies(&mut self) {
+        let Some(s) = &mut self.session else { return };
+        if s.proxy_job.is_some() {
+            return;
+        }
+        let cancel = Arc::new(std::sync::atomic::AtomicBool::new(false));
+        s.proxy_job =
+            Some(super::session::ProxyJobStatus { cancel: cancel.clone(), camera: String::new(), done: 0, total: 0 });
+        self.status = "making seeking proxies...".into();
+        self.worker.job(Job::MakeProxies(Box::new(super::worker::ProxyJob { project: s.doc.project.clone(), cancel })));
+    }
+
     // ---- Per-frame bookkeeping ----
 
     fn background(&mut self, ctx: &egui::Context) {
         let now = self.now_secs;
         if let Some(s) = &mut self.session {
-            s.sync_sources(&self.worker);
+            s.sync_sources(&self.worker, self.state.seek_in_proxies);
             s.sync_solves(&self.worker);
             if s.playing {
                 let fps = s.doc.project.spec.cameras.first().map(|c| c.fps).filter(|f| *f > 0.0).unwrap_or(30.0);
@@ -1568,6 +1604,7 @@ impl AviaryApp {
                 ui.checkbox(&mut self.state.advance_after_place, "Select the next name after placing");
                 ui.checkbox(&mut self.state.voronoi_fill, "Fill Voronoi cells");
                 ui.add(egui::Slider::new(&mut self.state.frame_cache_mib, 64..=8192).text("frame cache MiB"));
+                ui.checkbox(&mut self.state.seek_in_proxies, "Seeking proxies where made (Project panel)");
                 if ui.button("Fit all views").clicked() {
                     if let Some(s) = &mut self.session {
                         for c in &mut s.cameras {
@@ -1701,6 +1738,9 @@ impl AviaryApp {
             cameras: &s.doc.project.spec.cameras,
             sources: s.cameras.iter().map(|c| c.source.as_ref().map(|r| r.as_ref().map_err(String::as_str))).collect(),
             detections: s.box_counts(),
+            proxies: s.cameras.iter().map(|c| c.proxy.as_deref()).collect(),
+            proxy_job: s.proxy_job.as_ref().map(|j| (j.camera.as_str(), j.done, j.total)),
+            seek_in_proxies: self.state.seek_in_proxies,
         };
         let actions = project_panel_ui(ui, &input);
         for action in actions {
@@ -1712,6 +1752,13 @@ impl AviaryApp {
                     let before = s.doc.project.spec.cameras.clone();
                     self.apply(Edit::SetCameras { before, after });
                 }
+                ProjectAction::MakeProxies => self.make_proxies(),
+                ProjectAction::CancelProxies => {
+                    if let Some(job) = self.session.as_ref().and_then(|s| s.proxy_job.as_ref()) {
+                        job.cancel.store(true, std::sync::atomic::Ordering::Relaxed);
+                    }
+                }
+                ProjectAction::SetSeekInProxies(on) => self.state.seek_in_proxies = on,
             }
         }
     }

@@ -18,6 +18,7 @@ use egui::emath::RectTransform;
 use egui::Vec2;
 use nalgebra::Point2;
 use std::collections::BTreeMap;
+use std::path::PathBuf;
 
 /// One camera's runtime state.
 pub struct CameraRuntime {
@@ -33,6 +34,8 @@ pub struct CameraRuntime {
     pub drag: Option<DragState>,
     /// The last drawn view's mapping (for tests and key handling).
     pub ui_from_image: Option<RectTransform>,
+    /// The seeking proxy shown instead of the source (`video::proxy`), if any.
+    pub proxy: Option<PathBuf>,
     requested: Option<usize>,
 }
 
@@ -47,6 +50,7 @@ impl CameraRuntime {
             transform: None,
             drag: None,
             ui_from_image: None,
+            proxy: None,
             requested: None,
         }
     }
@@ -54,6 +58,15 @@ impl CameraRuntime {
     pub fn info(&self) -> Option<&SourceInfo> {
         self.source.as_ref().and_then(|s| s.as_ref().ok())
     }
+}
+
+/// Seeking proxies being made from the app.
+pub struct ProxyJobStatus {
+    pub cancel: std::sync::Arc<std::sync::atomic::AtomicBool>,
+    /// The camera being encoded, frames done and in all (from the last progress report).
+    pub camera: String,
+    pub done: usize,
+    pub total: usize,
 }
 
 /// A view's Voronoi overlay and the landmarks it was built from (or why it could not be).
@@ -90,6 +103,10 @@ pub struct Session {
     pub detections: BTreeMap<String, DetectionTable>,
     generation: u64,
     sent_cameras: Option<Vec<CameraSpec>>,
+    /// Seeking proxies being made for this project, if any.
+    pub proxy_job: Option<ProxyJobStatus>,
+    /// Whether the frame thread was last told to show the cameras' seeking proxies.
+    sent_use_proxies: bool,
     /// The calibration changed through a live solve (not an edit) since the last save.
     pub derived_dirty: bool,
     derived_version: u64,
@@ -150,6 +167,8 @@ impl Session {
             detections: BTreeMap::new(),
             generation: 0,
             sent_cameras: None,
+            sent_use_proxies: false,
+            proxy_job: None,
             derived_dirty: false,
             derived_version: 0,
             change: 0,
@@ -293,9 +312,10 @@ impl Session {
     }
 
     /// Keeps the frame thread's sources in step with the document's cameras.
-    pub fn sync_sources(&mut self, worker: &Worker) {
+    /// `use_proxies`: show the cameras' ready seeking proxies instead of their videos.
+    pub fn sync_sources(&mut self, worker: &Worker, use_proxies: bool) {
         let cameras = &self.doc.project.spec.cameras;
-        if self.sent_cameras.as_ref() == Some(cameras) {
+        if self.sent_cameras.as_ref() == Some(cameras) && self.sent_use_proxies == use_proxies {
             return;
         }
         // Keep the runtime state of cameras that are still there (by name).
@@ -322,10 +342,12 @@ impl Session {
         }
         self.generation += 1;
         self.sent_cameras = Some(cameras.clone());
+        self.sent_use_proxies = use_proxies;
         worker.frames(FrameCommand::SetSources {
             generation: self.generation,
             root: self.doc.project.root.clone(),
             cameras: cameras.clone(),
+            use_proxies,
         });
         if self.focused.is_some_and(|f| f >= self.cameras.len()) {
             self.focused = None;
@@ -338,12 +360,18 @@ impl Session {
     }
 
     /// The frame thread reported the sources it opened.
-    pub fn sources_opened(&mut self, generation: u64, infos: Vec<Result<SourceInfo, String>>) {
+    pub fn sources_opened(
+        &mut self,
+        generation: u64,
+        infos: Vec<Result<SourceInfo, String>>,
+        proxies: Vec<Option<PathBuf>>,
+    ) {
         if generation != self.generation {
             return;
         }
-        for (rt, info) in self.cameras.iter_mut().zip(infos) {
+        for ((rt, info), proxy) in self.cameras.iter_mut().zip(infos).zip(proxies) {
             rt.source = Some(info);
+            rt.proxy = proxy;
             rt.requested = None;
         }
         let n = self.frame_count();
@@ -361,6 +389,11 @@ impl Session {
                 rt.requested = Some(frame);
             }
         }
+    }
+
+    /// Opens the cameras' sources again at the next sync (a proxy was made or removed).
+    pub fn reopen_sources(&mut self) {
+        self.sent_cameras = None;
     }
 
     /// The known points clicked in a camera, as PnP input.
@@ -499,6 +532,7 @@ impl Session {
             || self.detect_status.is_running()
             || self.run_loading.is_some()
             || self.annotate.export == super::views::annotate::ExportStatus::Running
+            || self.proxy_job.is_some()
     }
 
     /// The point set edited in a mode.

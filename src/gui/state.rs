@@ -67,6 +67,9 @@ pub struct State {
     pub trail_frames: usize,
     /// Frames per camera the annotation sampler spreads over the video.
     pub annotate_sample_per_camera: usize,
+    /// Show a camera's seeking proxy (PROJECT/proxies, `aviary proxy`) instead of its video
+    /// when it has a ready one: seeks cost a fifth. The pipeline always reads the originals.
+    pub seek_in_proxies: bool,
 }
 
 impl Default for State {
@@ -91,6 +94,7 @@ impl Default for State {
             voronoi_fill: false,
             trail_frames: 60,
             annotate_sample_per_camera: 40,
+            seek_in_proxies: true,
         }
     }
 }

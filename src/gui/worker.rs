@@ -27,9 +27,8 @@ use crate::matching::PairMatches;
 use crate::pipeline::run::{is_cancelled, run_engine, RunProgress};
 use crate::pipeline::Pipeline;
 use crate::project::{CameraSpec, Project};
-use crate::video::{
-    open_source, open_source_for_seeking, read_each_at_once, seeking_threads, to_rgba, FrameSource, SourceInfo,
-};
+use crate::video::proxy::{open_for_viewing, proxy_state, ProxyState};
+use crate::video::{open_source, read_each_at_once, seeking_threads, to_rgba, FrameSource, SourceInfo};
 use crossbeam_channel::{Receiver, Sender, TryRecvError};
 use egui::ColorImage;
 use nalgebra::Point3;
@@ -46,6 +45,8 @@ pub enum FrameCommand {
         generation: u64,
         root: PathBuf,
         cameras: Vec<CameraSpec>,
+        /// Show each camera's seeking proxy when it has a ready one (`video::proxy`).
+        use_proxies: bool,
     },
     /// Decode `camera`'s frame for project frame `frame` (the camera's offset is applied here).
     Load {
@@ -179,6 +180,9 @@ pub enum Job {
     EvaluateCorrected(Box<super::runs::CorrectedEvaluationRequest>),
     /// Runs a detector over cameras of the saved project (their boxes land in its files).
     Detect(Box<DetectJob>),
+    /// Makes the seeking proxies of the saved project's cameras that have none (on a thread of
+    /// its own; Cancel stops the camera being encoded and leaves it without one).
+    MakeProxies(Box<ProxyJob>),
     /// Imports another tool's boxes (format guessed from the file) as a camera's detections.
     ImportBoxes {
         project: Box<Project>,
@@ -193,6 +197,14 @@ pub struct DetectJob {
     pub project: Project,
     pub request: crate::detect::run::DetectRequest,
     /// Set by Cancel; the detection stops after the current frame.
+    pub cancel: Arc<AtomicBool>,
+}
+
+/// Seeking proxies made from the app.
+#[derive(Debug, Clone)]
+pub struct ProxyJob {
+    pub project: Project,
+    /// Set by Cancel.
     pub cancel: Arc<AtomicBool>,
 }
 
@@ -328,6 +340,8 @@ pub enum Event {
     SourcesOpened {
         generation: u64,
         infos: Vec<Result<SourceInfo, String>>,
+        /// Per camera, the seeking proxy opened instead of its source.
+        proxies: Vec<Option<PathBuf>>,
     },
     Frame(FrameImage),
     FrameError {
@@ -407,6 +421,18 @@ pub enum Event {
         camera: String,
         path: PathBuf,
         result: Result<(crate::detect::ImportFormat, DetectionTable), String>,
+    },
+    /// Making proxies: frames of the camera being encoded now.
+    ProxyProgress {
+        camera: String,
+        done: usize,
+        total: usize,
+    },
+    /// Making proxies ended: a line per camera done, or the error; `cancelled` if stopped.
+    ProxiesFinished {
+        root: PathBuf,
+        result: Result<Vec<String>, String>,
+        cancelled: bool,
     },
     /// A training-set export finished.
     DatasetExported(Result<crate::detect::dataset::ExportSummary, String>),
@@ -539,9 +565,9 @@ impl FrameWorker {
         let mut wanted: BTreeMap<usize, usize> = BTreeMap::new();
         for command in batch {
             match command {
-                FrameCommand::SetSources { generation, root, cameras } => {
+                FrameCommand::SetSources { generation, root, cameras, use_proxies } => {
                     wanted.clear();
-                    self.set_sources(generation, &root, cameras);
+                    self.set_sources(generation, &root, cameras, use_proxies);
                 }
                 FrameCommand::Load { generation, camera, frame } => {
                     if generation == self.generation {
@@ -557,27 +583,38 @@ impl FrameWorker {
         self.serve(wanted);
     }
 
-    fn set_sources(&mut self, generation: u64, root: &Path, cameras: Vec<CameraSpec>) {
+    fn set_sources(&mut self, generation: u64, root: &Path, cameras: Vec<CameraSpec>, use_proxies: bool) {
         let project_root = Project { root: root.to_path_buf(), spec: crate::project::ProjectSpec::new("") };
         let mut old: Vec<OpenSource> = self.sources.drain(..).flatten().collect();
         let mut infos = Vec::new();
+        let mut proxies = Vec::new();
         for cam in &cameras {
             let path = project_root.resolve(&cam.source);
-            let key = path.to_string_lossy().to_string();
-            let reused = old.iter().position(|s| s.key == key).map(|i| old.swap_remove(i));
-            let opened = match reused {
-                Some(s) => Ok(s),
-                None => open_source_for_seeking(&path, seeking_threads(cameras.len()))
-                    .map(|source| OpenSource { key, source })
-                    .map_err(|e| format!("{e:#}")),
+            // What this camera shows: its ready proxy, or the source itself.
+            let proxy = match use_proxies.then(|| proxy_state(root, &cam.name, &path)) {
+                Some(ProxyState::Ready(proxy)) => Some(proxy),
+                _ => None,
             };
-            match opened {
-                Ok(s) => {
+            let key = proxy.as_deref().unwrap_or(&path).to_string_lossy().to_string();
+            let reused = old.iter().position(|s| s.key == key).map(|i| old.swap_remove(i));
+            let threads = seeking_threads(cameras.len());
+            let opened = match reused {
+                Some(s) => Ok((s, proxy)),
+                // A proxy that does not open is passed over: the source shows.
+                None => open_for_viewing(root, &cam.name, &path, proxy.is_some(), threads).map(|(source, proxy)| {
+                    let key = proxy.as_deref().unwrap_or(&path).to_string_lossy().to_string();
+                    (OpenSource { key, source }, proxy)
+                }),
+            };
+            match opened.map_err(|e| format!("{e:#}")) {
+                Ok((s, proxy)) => {
                     infos.push(Ok(s.source.info().clone()));
+                    proxies.push(proxy);
                     self.sources.push(Some(s));
                 }
                 Err(e) => {
                     infos.push(Err(e));
+                    proxies.push(None);
                     self.sources.push(None);
                 }
             }
@@ -588,7 +625,7 @@ impl FrameWorker {
         self.generation = generation;
         self.ahead = vec![VecDeque::new(); cameras.len()];
         self.cameras = cameras;
-        self.sink.send(Event::SourcesOpened { generation, infos });
+        self.sink.send(Event::SourcesOpened { generation, infos, proxies });
     }
 
     /// The source index of a project frame, or why there is none.
@@ -911,6 +948,12 @@ fn run_job(job: Job, sink: &EventSink) {
                 sink.send(Event::DetectFinished { root, end: DetectEnd::Failed(e), tables: Vec::new() });
             }
         }
+        Job::MakeProxies(r) => {
+            let (job_sink, root) = (sink.clone(), r.project.root.clone());
+            if let Err(e) = spawn_named("aviary-proxies", move || make_proxies_in_background(&r, &job_sink)) {
+                sink.send(Event::ProxiesFinished { root, result: Err(e), cancelled: false });
+            }
+        }
         Job::ImportBoxes { project, camera, path } => {
             let result = text(import_boxes(&project, &camera, &path));
             sink.send(Event::BoxesImported { root: project.root.clone(), camera, path, result });
@@ -1065,6 +1108,31 @@ fn import_boxes(
     let table = crate::detect::import(path, format, &options)?;
     crate::detect::run::store_imported(&project.layout().detections(camera), &table)?;
     Ok((format, table))
+}
+
+fn make_proxies_in_background(r: &ProxyJob, sink: &EventSink) {
+    use crate::video::proxy::{make_project_proxies, ProxyOutcome};
+    let mut last = std::time::Instant::now();
+    let mut progress = |camera: &str, done: usize, total: usize| {
+        if done <= 1 || done == total || last.elapsed().as_secs_f64() >= RUN_PROGRESS_INTERVAL_SECS {
+            last = std::time::Instant::now();
+            sink.send(Event::ProxyProgress { camera: camera.to_string(), done, total });
+        }
+    };
+    let result = make_project_proxies(&r.project, &[], false, &mut progress, &r.cancel).map(|outcomes| {
+        outcomes
+            .into_iter()
+            .map(|(camera, outcome)| match outcome {
+                ProxyOutcome::Made(m) => {
+                    format!("{camera}: proxy made ({} frames, {:.0} MB)", m.frames, m.bytes as f64 / 1e6)
+                }
+                ProxyOutcome::Ready(_) => format!("{camera}: proxy ready already"),
+                ProxyOutcome::FrameFolder => format!("{camera}: a frame folder, no proxy needed"),
+            })
+            .collect()
+    });
+    let cancelled = r.cancel.load(std::sync::atomic::Ordering::Relaxed);
+    sink.send(Event::ProxiesFinished { root: r.project.root.clone(), result: text(result), cancelled });
 }
 
 fn detect_in_background(r: &DetectJob, sink: &EventSink) {

@@ -10,6 +10,7 @@ use opencv::{imgcodecs, imgproc, videoio};
 use std::path::{Path, PathBuf};
 
 pub mod ffmpeg;
+pub mod proxy;
 pub use ffmpeg::{FfmpegVideo, ReadCost};
 
 /// What a source says about itself.

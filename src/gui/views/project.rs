@@ -14,6 +14,12 @@ pub struct ProjectPanelInput<'a> {
     pub sources: Vec<Option<Result<&'a SourceInfo, &'a str>>>,
     /// Per camera: number of detection boxes loaded.
     pub detections: Vec<usize>,
+    /// Per camera: the seeking proxy shown instead of its video, if any.
+    pub proxies: Vec<Option<&'a Path>>,
+    /// Proxies being made: the camera being encoded, frames done and in all.
+    pub proxy_job: Option<(&'a str, usize, usize)>,
+    /// The View setting: show the ready proxies.
+    pub seek_in_proxies: bool,
 }
 
 #[derive(Debug, Clone, PartialEq)]
@@ -21,6 +27,54 @@ pub enum ProjectAction {
     AddVideo,
     AddFrameFolder,
     SetCameras(Vec<CameraSpec>),
+    /// Make the cameras' missing seeking proxies.
+    MakeProxies,
+    CancelProxies,
+    SetSeekInProxies(bool),
+}
+
+/// Seeking proxies: make them (with progress and Cancel) and choose whether the views show them.
+fn proxies_ui(ui: &mut Ui, input: &ProjectPanelInput<'_>, actions: &mut Vec<ProjectAction>) {
+    ui.label(RichText::new("Seeking proxies").strong());
+    ui.label(
+        RichText::new(
+            "A copy of each video re-encoded for random access (a keyframe every 8 frames), kept in the project's \
+             proxies folder: jumping to a frame costs a fraction of a seek in the camera's own video. The views show \
+             it; runs, matches and detection read the original videos. A proxy whose video changed is not used.",
+        )
+        .small()
+        .weak(),
+    );
+    match input.proxy_job {
+        Some((camera, done, total)) => {
+            ui.horizontal(|ui| {
+                let fraction = if total > 0 { done as f32 / total as f32 } else { 0.0 };
+                ui.add(
+                    egui::ProgressBar::new(fraction)
+                        .desired_width(220.0)
+                        .text(format!("{camera}: {done} / {total} frames")),
+                );
+                if ui.button("Cancel").on_hover_text("stop making proxies").clicked() {
+                    actions.push(ProjectAction::CancelProxies);
+                }
+            });
+        }
+        None => {
+            let missing = input.proxies.iter().filter(|p| p.is_none()).count();
+            let hover = if missing == 0 {
+                "every camera has its proxy".to_string()
+            } else {
+                format!("encode the proxies the cameras lack ({missing} of {})", input.proxies.len())
+            };
+            if ui.button("Make seeking proxies").on_hover_text(hover).clicked() {
+                actions.push(ProjectAction::MakeProxies);
+            }
+        }
+    }
+    let mut show = input.seek_in_proxies;
+    if ui.checkbox(&mut show, "Show the proxies in the views").changed() {
+        actions.push(ProjectAction::SetSeekInProxies(show));
+    }
 }
 
 pub fn project_panel_ui(ui: &mut Ui, input: &ProjectPanelInput<'_>) -> Vec<ProjectAction> {
@@ -38,6 +92,7 @@ pub fn project_panel_ui(ui: &mut Ui, input: &ProjectPanelInput<'_>) -> Vec<Proje
         ui.label("offset");
         ui.label("frames");
         ui.label("boxes");
+        ui.label("seeks in");
         ui.label("");
         ui.label("");
         ui.end_row();
@@ -67,6 +122,21 @@ pub fn project_panel_ui(ui: &mut Ui, input: &ProjectPanelInput<'_>) -> Vec<Proje
                 }
             }
             ui.label(input.detections.get(i).copied().unwrap_or(0).to_string());
+            match input.proxies.get(i).copied().flatten() {
+                Some(proxy) => {
+                    ui.colored_label(Color32::LIGHT_GREEN, "proxy").on_hover_text(format!(
+                        "{} shows its seeking proxy {} (the engine reads the video itself)",
+                        cam.name,
+                        proxy.display()
+                    ));
+                }
+                None => {
+                    ui.label("video").on_hover_text(format!(
+                        "{} shows its video itself; a seeking proxy (below) makes its seeks several times faster",
+                        cam.name
+                    ));
+                }
+            }
             changed |= ui
                 .checkbox(&mut cam.in_runs, "in runs")
                 .on_hover_text(format!(
@@ -100,6 +170,8 @@ pub fn project_panel_ui(ui: &mut Ui, input: &ProjectPanelInput<'_>) -> Vec<Proje
             actions.push(ProjectAction::AddFrameFolder);
         }
     });
+    ui.separator();
+    proxies_ui(ui, input, &mut actions);
     ui.separator();
     ui.label(
         RichText::new(
