@@ -124,6 +124,7 @@ fn the_project_panel_makes_seeking_proxies_and_the_views_show_them() {
     let cameras = h.state().session.as_ref().unwrap().cameras.len();
     assert!(h.state().session.as_ref().unwrap().cameras.iter().all(|c| c.proxy.is_none()));
     assert_eq!(h.query_all_by_label("video").count(), cameras, "each camera seeks in its video");
+    assert!(h.state().status.contains("Make seeking proxies"), "the status line says so: {}", h.state().status);
     press(&mut h, "Make seeking proxies");
     assert!(h.state().busy(), "making proxies counts as background work");
     wait_until(&mut h, "the proxies", |a| !a.busy());

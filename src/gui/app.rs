@@ -374,6 +374,23 @@ impl AviaryApp {
                         }
                     }
                     s.sources_opened(generation, infos, proxies);
+                    // Once per project: say which videos could seek faster with a proxy.
+                    if !s.proxy_hint_given && self.state.seek_in_proxies {
+                        s.proxy_hint_given = true;
+                        let lacking: Vec<&str> = s
+                            .cameras
+                            .iter()
+                            .filter(|c| c.proxy.is_none() && c.info().is_some_and(|i| !i.path.is_dir()))
+                            .map(|c| c.name.as_str())
+                            .collect();
+                        if !lacking.is_empty() {
+                            self.status = format!(
+                                "{}; {} seek in the video itself: the Project panel's \"Make seeking proxies\" makes jumps several times faster",
+                                self.status,
+                                lacking.join(", ")
+                            );
+                        }
+                    }
                 }
             }
             Event::Frame(f) => {

@@ -105,6 +105,8 @@ pub struct Session {
     sent_cameras: Option<Vec<CameraSpec>>,
     /// Seeking proxies being made for this project, if any.
     pub proxy_job: Option<ProxyJobStatus>,
+    /// Whether the status line has said which cameras lack a seeking proxy.
+    pub proxy_hint_given: bool,
     /// Whether the frame thread was last told to show the cameras' seeking proxies.
     sent_use_proxies: bool,
     /// The calibration changed through a live solve (not an edit) since the last save.
@@ -169,6 +171,7 @@ impl Session {
             sent_cameras: None,
             sent_use_proxies: false,
             proxy_job: None,
+            proxy_hint_given: false,
             derived_dirty: false,
             derived_version: 0,
             change: 0,
