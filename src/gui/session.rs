@@ -109,6 +109,8 @@ pub struct Session {
     pub proxy_hint_given: bool,
     /// Whether the frame thread was last told to show the cameras' seeking proxies.
     sent_use_proxies: bool,
+    /// The sources are to be opened again at the next sync.
+    reopen: bool,
     /// The calibration changed through a live solve (not an edit) since the last save.
     pub derived_dirty: bool,
     derived_version: u64,
@@ -170,6 +172,7 @@ impl Session {
             generation: 0,
             sent_cameras: None,
             sent_use_proxies: false,
+            reopen: false,
             proxy_job: None,
             proxy_hint_given: false,
             derived_dirty: false,
@@ -318,9 +321,10 @@ impl Session {
     /// `use_proxies`: show the cameras' ready seeking proxies instead of their videos.
     pub fn sync_sources(&mut self, worker: &Worker, use_proxies: bool) {
         let cameras = &self.doc.project.spec.cameras;
-        if self.sent_cameras.as_ref() == Some(cameras) && self.sent_use_proxies == use_proxies {
+        if self.sent_cameras.as_ref() == Some(cameras) && self.sent_use_proxies == use_proxies && !self.reopen {
             return;
         }
+        self.reopen = false;
         // Keep the runtime state of cameras that are still there (by name).
         let mut old: Vec<CameraRuntime> = std::mem::take(&mut self.cameras);
         self.cameras = cameras
@@ -394,9 +398,10 @@ impl Session {
         }
     }
 
-    /// Opens the cameras' sources again at the next sync (a proxy was made or removed).
+    /// Opens the cameras' sources again at the next sync (a proxy was made or removed); the
+    /// views keep what they show until the new sources answer.
     pub fn reopen_sources(&mut self) {
-        self.sent_cameras = None;
+        self.reopen = true;
     }
 
     /// The known points clicked in a camera, as PnP input.

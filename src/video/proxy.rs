@@ -147,6 +147,11 @@ fn source_stamp(source: &Path) -> Result<(u64, u64)> {
     Ok((meta.len(), modified))
 }
 
+/// A folder of frames or a frame pattern (`frames/%06d.jpg`), which needs no proxy.
+fn is_frame_folder(source: &Path) -> bool {
+    source.is_dir() || source.to_string_lossy().contains('%')
+}
+
 /// What [`make_proxy`] made.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ProxyReport {
@@ -167,7 +172,7 @@ pub fn make_proxy(
     progress: &mut dyn FnMut(usize, usize),
     cancel: &AtomicBool,
 ) -> Result<Option<ProxyReport>> {
-    if source.is_dir() || source.to_string_lossy().contains('%') {
+    if is_frame_folder(source) {
         return Err(Error::video(source, "a frame folder needs no proxy: each frame is read on its own"));
     }
     let original = FfmpegVideo::open(source, 1)?;
@@ -351,7 +356,7 @@ pub fn make_project_proxies(
             break;
         }
         let source = project.resolve(&camera.source);
-        if source.is_dir() || source.to_string_lossy().contains('%') {
+        if is_frame_folder(&source) {
             done.push((camera.name.clone(), ProxyOutcome::FrameFolder));
             continue;
         }
