@@ -200,32 +200,13 @@ pub fn run(args: DetectArgs) -> anyhow::Result<()> {
         options: DetectOptions { force: args.force, dry_run: args.bench },
     };
     // One bar per camera, started when its first frame is done (after a background model).
-    let mut bar: Option<(String, indicatif::ProgressBar)> = None;
+    let mut bars = super::CameraBars::new(args.json);
     let mut progress = |camera: &str, done: usize, total: usize| {
-        if bar.as_ref().is_none_or(|(c, _)| c != camera) {
-            if let Some((_, b)) = bar.take() {
-                b.finish_and_clear();
-            }
-            let b = indicatif::ProgressBar::new(total as u64);
-            b.set_style(
-                indicatif::ProgressStyle::with_template("{msg:>10} {bar:40} {pos}/{len} frames, eta {eta}")
-                    .unwrap_or(indicatif::ProgressStyle::default_bar()),
-            );
-            b.set_message(camera.to_string());
-            if args.json {
-                b.set_draw_target(indicatif::ProgressDrawTarget::hidden());
-            }
-            bar = Some((camera.to_string(), b));
-        }
-        if let Some((_, b)) = &bar {
-            b.set_position(done as u64);
-        }
+        bars.update(camera, done, total);
         true
     };
     let detected = detect_project(&project, &request, &mut progress)?;
-    if let Some((_, b)) = bar.take() {
-        b.finish_and_clear();
-    }
+    bars.finish();
     let mut reports = Vec::new();
     for crate::detect::CameraDetection { summary, table } in detected {
         let acc = accuracy(&project, &summary.camera, &table, summary.frames)?;

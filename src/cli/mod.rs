@@ -200,6 +200,44 @@ pub fn exit_code(err: &anyhow::Error) -> i32 {
     }
 }
 
+/// A progress bar per camera in turn, in frames: a camera's bar starts with its first report
+/// and the previous one is cleared (`hidden`: none is drawn, for `--json`).
+pub(crate) struct CameraBars {
+    bar: Option<(String, indicatif::ProgressBar)>,
+    hidden: bool,
+}
+
+impl CameraBars {
+    pub(crate) fn new(hidden: bool) -> Self {
+        Self { bar: None, hidden }
+    }
+
+    pub(crate) fn update(&mut self, camera: &str, done: usize, total: usize) {
+        if self.bar.as_ref().is_none_or(|(c, _)| c != camera) {
+            self.finish();
+            let b = indicatif::ProgressBar::new(total as u64);
+            b.set_style(
+                indicatif::ProgressStyle::with_template("{msg:>10} {bar:40} {pos}/{len} frames, eta {eta}")
+                    .unwrap_or(indicatif::ProgressStyle::default_bar()),
+            );
+            b.set_message(camera.to_string());
+            if self.hidden {
+                b.set_draw_target(indicatif::ProgressDrawTarget::hidden());
+            }
+            self.bar = Some((camera.to_string(), b));
+        }
+        if let Some((_, b)) = &self.bar {
+            b.set_position(done as u64);
+        }
+    }
+
+    pub(crate) fn finish(&mut self) {
+        if let Some((_, b)) = self.bar.take() {
+            b.finish_and_clear();
+        }
+    }
+}
+
 /// Prints a value as pretty JSON on stdout.
 pub(crate) fn print_json<T: serde::Serialize>(value: &T) -> anyhow::Result<()> {
     println!("{}", serde_json::to_string_pretty(value)?);

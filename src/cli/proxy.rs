@@ -37,29 +37,16 @@ pub fn run(args: ProxyArgs) -> anyhow::Result<()> {
         }
         return Ok(());
     }
-    let mut bar: Option<(String, indicatif::ProgressBar)> = None;
-    let mut progress = |camera: &str, done: usize, total: usize| {
-        if bar.as_ref().is_none_or(|(c, _)| c != camera) {
-            if let Some((_, b)) = bar.take() {
-                b.finish_and_clear();
-            }
-            let b = indicatif::ProgressBar::new(total as u64);
-            b.set_style(
-                indicatif::ProgressStyle::with_template("{msg:>10} {bar:40} {pos}/{len} frames, eta {eta}")
-                    .unwrap_or(indicatif::ProgressStyle::default_bar()),
-            );
-            b.set_message(camera.to_string());
-            bar = Some((camera.to_string(), b));
-        }
-        if let Some((_, b)) = &bar {
-            b.set_position(done as u64);
-        }
-    };
+    let mut bars = super::CameraBars::new(false);
     let started = std::time::Instant::now();
-    let outcomes = make_project_proxies(&project, &args.cameras, args.force, &mut progress, &AtomicBool::new(false))?;
-    if let Some((_, b)) = bar.take() {
-        b.finish_and_clear();
-    }
+    let outcomes = make_project_proxies(
+        &project,
+        &args.cameras,
+        args.force,
+        &mut |camera, done, total| bars.update(camera, done, total),
+        &AtomicBool::new(false),
+    )?;
+    bars.finish();
     for (camera, outcome) in outcomes {
         match outcome {
             ProxyOutcome::Made(r) => println!(
