@@ -249,23 +249,40 @@ fn encode(
     let s = ProxySettings::default();
     let gop = s.gop_frames.to_string();
     let crf = s.crf.to_string();
-    let mut child = Command::new("ffmpeg")
-        .args(["-nostdin", "-hide_banner", "-v", "error", "-nostats", "-progress", "pipe:1", "-y", "-i"])
-        .arg(source)
-        .args(["-map", "0:v:0", "-an", "-sn", "-dn", "-c:v", "libx264", "-preset", &s.preset])
-        .args(["-tune", "fastdecode", "-g", &gop, "-keyint_min", &gop, "-sc_threshold", "0", "-bf", "0"])
-        .args(["-crf", &crf, "-fps_mode", "passthrough", "-f", "mp4"])
-        .arg(out)
-        .stdin(Stdio::null())
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .map_err(|e| {
-            Error::video(
-                source,
-                format!("cannot start ffmpeg to make its proxy ({e}); install ffmpeg (`make setup` does)"),
-            )
-        })?;
+    let mut args: Vec<std::ffi::OsString> = Vec::new();
+    for a in ["-nostdin", "-hide_banner", "-v", "error", "-nostats", "-progress", "pipe:1", "-y", "-i"] {
+        args.push(a.into());
+    }
+    args.push(source.into());
+    for a in ["-map", "0:v:0", "-an", "-sn", "-dn", "-c:v", "libx264", "-preset", &s.preset, "-tune", "fastdecode"] {
+        args.push(a.into());
+    }
+    for a in ["-g", &gop, "-keyint_min", &gop, "-sc_threshold", "0", "-bf", "0", "-crf", &crf] {
+        args.push(a.into());
+    }
+    for a in ["-fps_mode", "passthrough", "-f", "mp4"] {
+        args.push(a.into());
+    }
+    args.push(out.into());
+    // At a lower priority (`nice`, which execs ffmpeg in its place), so that the app's views and
+    // other work stay responsive while a long video encodes; plain ffmpeg where there is no nice.
+    let spawn = |program: &str, lead: &[&str]| {
+        Command::new(program)
+            .args(lead)
+            .args(&args)
+            .stdin(Stdio::null())
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+    };
+    let cannot_start = |e: String| {
+        Error::video(source, format!("cannot start ffmpeg to make its proxy ({e}); install ffmpeg (`make setup` does)"))
+    };
+    let mut child = match spawn("nice", &["-n", "10", "ffmpeg"]) {
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => spawn("ffmpeg", &[]),
+        other => other,
+    }
+    .map_err(|e| cannot_start(e.to_string()))?;
     // stderr is read on its own thread so that a chatty ffmpeg cannot block on a full pipe.
     let mut stderr = child.stderr.take();
     let errors = std::thread::spawn(move || {
@@ -293,6 +310,10 @@ fn encode(
     let errors = errors.join().unwrap_or_default();
     if cancelled || cancel.load(Ordering::Relaxed) {
         return Ok(false);
+    }
+    if status.code() == Some(127) {
+        // nice could not find ffmpeg.
+        return Err(cannot_start(errors.trim().to_string()));
     }
     if !status.success() {
         let tail: Vec<&str> = errors.lines().rev().take(4).collect();
