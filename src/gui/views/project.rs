@@ -61,7 +61,10 @@ fn proxies_ui(ui: &mut Ui, input: &ProjectPanelInput<'_>, actions: &mut Vec<Proj
         }
         None => {
             let missing = input.proxies.iter().filter(|p| p.is_none()).count();
-            let hover = if missing == 0 {
+            let hover = if !input.seek_in_proxies {
+                "encode the proxies the cameras lack (the views show the videos while the setting below is off)"
+                    .to_string()
+            } else if missing == 0 {
                 "every camera has its proxy".to_string()
             } else {
                 format!("encode the proxies the cameras lack ({missing} of {})", input.proxies.len())
