@@ -2190,6 +2190,10 @@ impl AviaryApp {
                 _ => None,
             };
             let mut caption = String::new();
+            if rt.proxy.is_some() {
+                // What the view shows is the camera's seeking proxy, not its video.
+                caption.push_str("proxy ");
+            }
             if rt.shown_frame.is_some_and(|f| f != s.frame) {
                 caption.push_str(&format!("(frame {} shown, decoding) ", rt.shown_frame.unwrap_or(0)));
             }
