@@ -546,8 +546,11 @@ pub fn camera_seek_benchmark(
     let mut sources = Vec::new();
     for cam in &project.spec.cameras {
         let source = project.resolve(&cam.source);
-        let (opened, proxy) =
-            crate::video::proxy::open_for_viewing(&project.root, &cam.name, &source, proxies, threads)?;
+        let (opened, proxy) = crate::video::proxy::open_for_viewing(
+            &source,
+            proxies.then(|| crate::video::proxy::ready_proxy(&project.root, &cam.name, &source)).flatten(),
+            threads,
+        )?;
         if proxies && proxy.is_none() {
             return Err(Error::Usage(format!("camera {} has no ready proxy (`aviary proxy`)", cam.name)));
         }

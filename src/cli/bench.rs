@@ -7,7 +7,7 @@ use crate::bench::{
     SeekBench, SeekReader, VoronoiBench,
 };
 use crate::project::Project;
-use crate::video::proxy::{proxy_state, ProxyState};
+use crate::video::proxy::ready_proxy;
 use clap::Args;
 use serde::Serialize;
 use std::path::PathBuf;
@@ -125,7 +125,7 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
         // The same frames in the camera's seeking proxy, when it has one.
         let mut proxy_readers = Vec::new();
         let mut proxy = None;
-        if let ProxyState::Ready(path) = proxy_state(&project.root, &cam.name, &video) {
+        if let Some(path) = ready_proxy(&project.root, &cam.name, &video) {
             for &threads in &args.seek_threads {
                 proxy_readers.push(seek_benchmark(&path, args.seeks, 7, SeekReader::Ffmpeg, threads)?);
             }
@@ -150,10 +150,11 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
     let mut camera_seeks = Vec::new();
     if args.camera_seeks > 0 {
         let now = crate::video::seeking_threads(project.spec.cameras.len());
-        let proxies =
-            project.spec.cameras.iter().all(|c| {
-                matches!(proxy_state(&project.root, &c.name, &project.resolve(&c.source)), ProxyState::Ready(_))
-            });
+        let proxies = project
+            .spec
+            .cameras
+            .iter()
+            .all(|c| ready_proxy(&project.root, &c.name, &project.resolve(&c.source)).is_some());
         for playing in [false, true] {
             for (at_once, threads) in [(false, 0), (true, now), (true, 0)] {
                 let n = args.camera_seeks;
@@ -175,36 +176,22 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
     }
     if let Some(s) = &out.seeks {
         for r in &s.readers {
-            let (w, c) = (&r.wall, &r.cpu);
-            let decoded =
-                r.decoded_frames_mean.map(|d| format!(" · {d:.1} frames decoded per seek")).unwrap_or_default();
             let threads = r.threads.map(|t| format!(", {t} threads")).unwrap_or_default();
             println!(
-                "random seeks in {} ({} seeks, {:?} reader{threads}): wall mean {:.1} ms, max {:.1} ms, min {:.1} ms · CPU mean {:.1} ms, max {:.1} ms{decoded}",
+                "random seeks in {} ({} seeks, {:?} reader{threads}): {}",
                 s.video.display(),
-                w.count,
+                r.wall.count,
                 r.reader,
-                w.mean_ms,
-                w.max_ms,
-                w.min_ms,
-                c.mean_ms,
-                c.max_ms
+                seek_figures(r)
             );
         }
         println!("seek wall time, OpenCV / FFmpeg reader: {:.2}×", s.wall_ratio_opencv_over_ffmpeg);
         for r in &s.proxy_readers {
-            let (w, c) = (&r.wall, &r.cpu);
-            let decoded =
-                r.decoded_frames_mean.map(|d| format!(" · {d:.1} frames decoded per seek")).unwrap_or_default();
             println!(
-                "the same seeks in its proxy {} ({} threads): wall mean {:.1} ms, max {:.1} ms, min {:.1} ms · CPU mean {:.1} ms, max {:.1} ms{decoded}",
+                "the same seeks in its proxy {} ({} threads): {}",
                 s.proxy.as_ref().map(|p| p.display().to_string()).unwrap_or_default(),
                 r.threads.unwrap_or(0),
-                w.mean_ms,
-                w.max_ms,
-                w.min_ms,
-                c.mean_ms,
-                c.max_ms
+                seek_figures(r)
             );
         }
         if let (Some(mean), Some(max)) = (s.wall_ratio_original_over_proxy, s.max_ratio_original_over_proxy) {
@@ -230,6 +217,16 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
         );
     }
     Ok(())
+}
+
+/// A seek benchmark's timings as one line's tail (wall, CPU, frames decoded per seek).
+fn seek_figures(r: &SeekBench) -> String {
+    let (w, c) = (&r.wall, &r.cpu);
+    let decoded = r.decoded_frames_mean.map(|d| format!(" · {d:.1} frames decoded per seek")).unwrap_or_default();
+    format!(
+        "wall mean {:.1} ms, max {:.1} ms, min {:.1} ms · CPU mean {:.1} ms, max {:.1} ms{decoded}",
+        w.mean_ms, w.max_ms, w.min_ms, c.mean_ms, c.max_ms
+    )
 }
 
 fn print_pipeline(r: &BenchReport) {

@@ -27,7 +27,7 @@ use crate::matching::PairMatches;
 use crate::pipeline::run::{is_cancelled, run_engine, RunProgress};
 use crate::pipeline::Pipeline;
 use crate::project::{CameraSpec, Project};
-use crate::video::proxy::{open_for_viewing, proxy_state, ProxyState};
+use crate::video::proxy::{open_for_viewing, ready_proxy};
 use crate::video::{open_source, read_each_at_once, seeking_threads, to_rgba, FrameSource, SourceInfo};
 use crossbeam_channel::{Receiver, Sender, TryRecvError};
 use egui::ColorImage;
@@ -591,17 +591,14 @@ impl FrameWorker {
         for cam in &cameras {
             let path = project_root.resolve(&cam.source);
             // What this camera shows: its ready proxy, or the source itself.
-            let proxy = match use_proxies.then(|| proxy_state(root, &cam.name, &path)) {
-                Some(ProxyState::Ready(proxy)) => Some(proxy),
-                _ => None,
-            };
+            let proxy = use_proxies.then(|| ready_proxy(root, &cam.name, &path)).flatten();
             let key = proxy.as_deref().unwrap_or(&path).to_string_lossy().to_string();
             let reused = old.iter().position(|s| s.key == key).map(|i| old.swap_remove(i));
             let threads = seeking_threads(cameras.len());
             let opened = match reused {
                 Some(s) => Ok((s, proxy)),
                 // A proxy that does not open is passed over: the source shows.
-                None => open_for_viewing(root, &cam.name, &path, proxy.is_some(), threads).map(|(source, proxy)| {
+                None => open_for_viewing(&path, proxy, threads).map(|(source, proxy)| {
                     let key = proxy.as_deref().unwrap_or(&path).to_string_lossy().to_string();
                     (OpenSource { key, source }, proxy)
                 }),
@@ -1063,14 +1060,31 @@ pub fn compute_matches(r: &MatchRequest) -> crate::Result<MatchOutcome> {
 /// Progress events are sent at most this often (a fast run does thousands of frames a second).
 const RUN_PROGRESS_INTERVAL_SECS: f64 = 0.05;
 
+/// Thins a background job's progress reports to one per [`RUN_PROGRESS_INTERVAL_SECS`], always
+/// letting the first and the last through.
+struct ProgressThrottle {
+    last: std::time::Instant,
+}
+
+impl ProgressThrottle {
+    fn new() -> Self {
+        Self { last: std::time::Instant::now() }
+    }
+
+    /// Whether this report is to be sent (`edge`: it is the first or the last).
+    fn due(&mut self, edge: bool) -> bool {
+        let due = edge || self.last.elapsed().as_secs_f64() >= RUN_PROGRESS_INTERVAL_SECS;
+        if due {
+            self.last = std::time::Instant::now();
+        }
+        due
+    }
+}
+
 fn run_in_background(r: &RunRequest, sink: &EventSink) {
-    let mut last = std::time::Instant::now();
+    let mut throttle = ProgressThrottle::new();
     let mut progress = |p: RunProgress| {
-        if p.frames_done == 0
-            || p.frames_done == p.frames_total
-            || last.elapsed().as_secs_f64() >= RUN_PROGRESS_INTERVAL_SECS
-        {
-            last = std::time::Instant::now();
+        if throttle.due(p.frames_done == 0 || p.frames_done == p.frames_total) {
             sink.send(Event::RunProgress(p));
         }
     };
@@ -1112,10 +1126,9 @@ fn import_boxes(
 
 fn make_proxies_in_background(r: &ProxyJob, sink: &EventSink) {
     use crate::video::proxy::{make_project_proxies, ProxyOutcome};
-    let mut last = std::time::Instant::now();
+    let mut throttle = ProgressThrottle::new();
     let mut progress = |camera: &str, done: usize, total: usize| {
-        if done <= 1 || done == total || last.elapsed().as_secs_f64() >= RUN_PROGRESS_INTERVAL_SECS {
-            last = std::time::Instant::now();
+        if throttle.due(done <= 1 || done == total) {
             sink.send(Event::ProxyProgress { camera: camera.to_string(), done, total });
         }
     };
@@ -1137,10 +1150,9 @@ fn make_proxies_in_background(r: &ProxyJob, sink: &EventSink) {
 
 fn detect_in_background(r: &DetectJob, sink: &EventSink) {
     use crate::detect::run::{detect_project, is_detection_cancelled};
-    let mut last = std::time::Instant::now();
+    let mut throttle = ProgressThrottle::new();
     let mut progress = |camera: &str, done: usize, total: usize| {
-        if done <= 1 || done == total || last.elapsed().as_secs_f64() >= RUN_PROGRESS_INTERVAL_SECS {
-            last = std::time::Instant::now();
+        if throttle.due(done <= 1 || done == total) {
             sink.send(Event::DetectProgress { camera: camera.to_string(), done, total });
         }
         !r.cancel.load(std::sync::atomic::Ordering::Relaxed)

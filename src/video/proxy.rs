@@ -324,24 +324,28 @@ fn encode(
     Ok(true)
 }
 
-/// The source the app shows for a camera: its proxy when one is ready and `use_proxy`, else the
-/// original (opened for seeking on `threads` decoding threads). The second value is the proxy's
-/// path when it is the one opened.
+/// The source the app shows for a camera: `proxy` (a ready one, from [`proxy_state`]) when
+/// given and it opens, else `source` itself (opened for seeking on `threads` decoding threads).
+/// The second value is the proxy's path when it is the one opened.
 pub fn open_for_viewing(
-    root: &Path,
-    camera: &str,
     source: &Path,
-    use_proxy: bool,
+    proxy: Option<PathBuf>,
     threads: usize,
 ) -> Result<(Box<dyn FrameSource>, Option<PathBuf>)> {
-    if use_proxy {
-        if let ProxyState::Ready(proxy) = proxy_state(root, camera, source) {
-            if let Ok(video) = FfmpegVideo::open(&proxy, threads) {
-                return Ok((Box::new(video), Some(proxy)));
-            }
+    if let Some(proxy) = proxy {
+        if let Ok(video) = FfmpegVideo::open(&proxy, threads) {
+            return Ok((Box::new(video), Some(proxy)));
         }
     }
     Ok((super::open_source_for_seeking(source, threads)?, None))
+}
+
+/// The camera's ready proxy, if it has one (see [`proxy_state`]).
+pub fn ready_proxy(root: &Path, camera: &str, source: &Path) -> Option<PathBuf> {
+    match proxy_state(root, camera, source) {
+        ProxyState::Ready(proxy) => Some(proxy),
+        _ => None,
+    }
 }
 
 /// What became of one camera in [`make_project_proxies`].
