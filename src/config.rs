@@ -316,6 +316,16 @@ pub struct TrackingConfig {
     /// seed 11 162 → 141, 300 s seed 12 155 → 112; IDF1 0.923 → 0.965, 0.920 → 0.901,
     /// 0.405 → 0.390, 0.397 → 0.475; MOTA up on all four).
     pub shared_box_nearest: bool,
+    /// With `claim_boxes`: whether a run also masks and describes (SIFT) the boxes that live
+    /// tracks claimed (or set aside as merged) at the start of the frame. Such boxes update only
+    /// their track and start none, so their SIFT matches would go unused. Off (the default), they
+    /// get no keypoints: the centre fill-in (`matching.centre_fill_in`) pairs them across views
+    /// as it pairs any box SIFT left without a correspondence, so a box no track claimed is still
+    /// recognised as another view of a claimed bird; the run's match statistics (`summary.json`,
+    /// `frame_stats.csv`) then count the SIFT matches of the unclaimed boxes only. On: SIFT on
+    /// every box, as `aviary match` and the app's match view do for a frame alone. The box-centre
+    /// fast path runs no SIFT either way.
+    pub sift_claimed_boxes: bool,
     /// Power spectral density of the white jerk driving the constant-acceleration model, m²/s⁵.
     /// Default 3000 (σ ≈ 300 m/s³ of jerk per frame at 30 fps): a bird leaving a perch reaches
     /// 20–30 m/s² within a few frames; 400 loses such take-offs, 8000 only adds noise (with the
@@ -502,6 +512,7 @@ impl Default for TrackingConfig {
             claim_boxes: true,
             shared_box_tracks: 2,
             shared_box_nearest: true,
+            sift_claimed_boxes: false,
             jerk_psd_m2_per_s5: 3000.0,
             perched_mode: true,
             perched_drift_std_m: 0.003,

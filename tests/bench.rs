@@ -187,6 +187,7 @@ fn the_benchmark_report_adds_up() {
         reader: ReaderMode::Prefetch,
         decoding: aviary::video::PipelineDecoding::Grey,
         full_only: false,
+        sift_claimed_boxes: false,
     };
     let r = aviary::bench::run(project, &options).unwrap();
     assert_eq!(r.decoding, aviary::video::PipelineDecoding::Grey);
@@ -195,6 +196,9 @@ fn the_benchmark_report_adds_up() {
     assert_eq!(r.pairs, 1);
     assert!(!r.tracking, "encl4 has no calibration: tracking is left out");
     assert!(r.warnings.iter().any(|w| w.contains("tracking")), "{:?}", r.warnings);
+    // Without tracks nothing is claimed: SIFT described every box of the full run.
+    assert!(r.matching.boxes > 0);
+    assert_eq!(r.matching.described_boxes, r.matching.boxes);
     for p in [&r.decode_only, &r.staged, &r.full] {
         assert_eq!((p.frames, p.camera_frames), (3, 6));
     }

@@ -49,19 +49,24 @@ fn a_run_writes_per_frame_match_fates_that_add_up_to_its_summary() {
         summary["matching"]["keypoints"].as_object().unwrap().values().map(|k| k["mean"].as_f64().unwrap()).sum();
     let per_frame = rows.iter().map(|r| r.keypoints as f64).sum::<f64>() / rows.len() as f64;
     assert!((per_frame - mean_sum).abs() < 1e-9, "{per_frame} vs {mean_sum}");
-    // Frame 1 as the engine's own per-frame processing finds it.
+    // Frame 0 (no tracks yet, so SIFT on every box) as the engine's own per-frame processing
+    // finds it; in the later frames the run described only the boxes no track had claimed.
     let mut pipeline = Pipeline::new(&project, None).unwrap();
-    let images = FrameReader::open(&project).unwrap().read(1).unwrap();
-    let result = pipeline.process(1, &images).unwrap();
+    let images = FrameReader::open(&project).unwrap().read(0).unwrap();
+    let result = pipeline.process(0, &images).unwrap();
     let mut fates = aviary::matching::stats::MatchStats::default();
     for p in &result.pairs {
         fates.add(&aviary::matching::stats::pair_stats(p, &|_, _| None));
     }
     assert_eq!(
-        (rows[1].matches, rows[1].kept, rows[1].rejected_landmark, rows[1].rejected_epipolar),
+        (rows[0].matches, rows[0].kept, rows[0].rejected_landmark, rows[0].rejected_epipolar),
         (fates.initial, fates.kept, fates.rejected_landmark, fates.rejected_epipolar)
     );
-    assert_eq!(rows[1].keypoints, result.keypoints.iter().sum::<usize>());
+    assert_eq!(rows[0].keypoints, result.keypoints.iter().sum::<usize>());
+    assert!(rows[1].keypoints < rows[0].keypoints, "claimed boxes are not described: {rows:?}");
+    let (boxes, described) =
+        (summary["matching"]["boxes"].as_u64().unwrap(), summary["matching"]["described_boxes"].as_u64().unwrap());
+    assert!(described < boxes, "{described} of {boxes}");
     // The plotted series are those shares, in percent.
     let (_, all_rules, _) = FRAME_SERIES[0];
     let plotted = frame_percentages(&rows, all_rules);
@@ -81,6 +86,8 @@ fn a_run_writes_per_frame_match_fates_that_add_up_to_its_summary() {
     h.get_by_label("Rejected matches per frame");
     assert_eq!(h.query_all_by_label_contains("no SIFT matches in this run").count(), 0);
     h.get_by_label("Keypoints per frame, by camera");
+    // The pair table says why it counts only some boxes, and how to count them all.
+    h.get_by_label(&aviary::gui::views::report::claimed_boxes_note(described, boxes));
     let keypoints = summary["matching"]["keypoints"].as_object().unwrap();
     for (camera, k) in keypoints {
         assert!(h.query_all_by_label(camera).count() >= 1, "{camera} in the keypoint table");

@@ -379,3 +379,112 @@ fn synthetic_aviary_fast_path_associates_birds_without_sift() {
     let sift = run_matching(&project);
     assert!(sift.birds.precision().unwrap() > stats.birds.precision().unwrap());
 }
+
+/// Boxes left out as claimed (`Pipeline::process_unclaimed`, what a run does with the boxes its
+/// tracks claimed) get no keypoints: the frame's SIFT matches are exactly those of the same frame
+/// without those boxes, and the claimed boxes are still paired across views by their centres
+/// (the centre fill-in), so the association sees every box.
+#[test]
+fn boxes_left_out_as_claimed_get_no_sift_and_are_still_paired_by_their_centres() {
+    use aviary::pipeline::{FrameReader, Pipeline};
+    let project = aviary::project::Project::open(synthetic_project()).unwrap();
+    assert!(project.spec.params.matching.centre_fill_in);
+    let frame = 2;
+    let images = FrameReader::open(&project).unwrap().read(frame).unwrap();
+    let mut pipeline = Pipeline::new(&project, None).unwrap();
+    let all = pipeline.frame_boxes(frame);
+    // A third of every camera's boxes, a different third in each camera.
+    let claimed = |c: usize, b: usize| (b + c) % 3 == 0;
+    let left_out = pipeline.process_unclaimed(frame, &images, Some(&claimed), None).unwrap();
+    // The same frame with those boxes removed from the detections.
+    let kept: Vec<Vec<usize>> =
+        all.iter().enumerate().map(|(c, b)| (0..b.len()).filter(|&i| !claimed(c, i)).collect()).collect();
+    let mut without = Pipeline::new(&project, None).unwrap();
+    for (c, k) in kept.iter().enumerate() {
+        let f = without.camera_frame(c, frame).unwrap();
+        without.detections[c].frames.insert(f, k.iter().map(|&i| all[c][i]).collect());
+    }
+    let expected = without.process(frame, &images).unwrap();
+    let n_kept: usize = kept.iter().map(Vec::len).sum();
+    let n_all: usize = all.iter().map(Vec::len).sum();
+    assert!(n_kept < n_all && n_kept > n_all / 2, "{n_kept} of {n_all}");
+    assert_eq!(left_out.boxes, all, "the result keeps every box");
+    assert_eq!(left_out.described_boxes, n_kept);
+    assert_eq!(left_out.keypoints, expected.keypoints);
+    let mut sift_matches = 0;
+    for (got, want) in left_out.pairs.iter().zip(&expected.pairs) {
+        let (a, b) = (&kept[got.camera_a], &kept[got.camera_b]);
+        let renumbered: Vec<_> = want
+            .matches
+            .iter()
+            .map(|m| aviary::matching::ViewMatch { box_a: a[m.box_a], box_b: b[m.box_b], ..*m })
+            .collect();
+        assert_eq!(got.matches, renumbered, "pair {},{}", got.camera_a, got.camera_b);
+        sift_matches += got.matches.len();
+        let voted = |p: &PairMatches, a: &dyn Fn(usize) -> usize, b: &dyn Fn(usize) -> usize| -> Vec<_> {
+            p.correspondences.iter().filter(|c| c.votes > 0).map(|c| (a(c.box_a), b(c.box_b), c.votes)).collect()
+        };
+        assert_eq!(voted(got, &|i| i, &|i| i), voted(want, &|i| a[i], &|i| b[i]));
+        let on_claimed = |ca: usize, a: usize, cb: usize, b: usize| claimed(ca, a) || claimed(cb, b);
+        assert!(!got.matches.iter().any(|m| on_claimed(got.camera_a, m.box_a, got.camera_b, m.box_b)));
+        assert!(!got.correspondences.iter().any(|c| on_claimed(got.camera_a, c.box_a, got.camera_b, c.box_b)));
+    }
+    // Not vacuous: SIFT found matches, and the claimed boxes, paired by their centres, joined
+    // birds of several views.
+    assert!(sift_matches > 20, "{sift_matches} SIFT matches");
+    let with_claimed = left_out.birds.iter().filter(|b| b.views.iter().any(|&(c, i)| claimed(c, i))).count();
+    assert!(with_claimed > 5, "{with_claimed} birds with a claimed view of {}", left_out.birds.len());
+    // Nothing left out: the frame alone.
+    let none = pipeline.process_unclaimed(frame, &images, None, None).unwrap();
+    let alone = Pipeline::new(&project, None).unwrap().process(frame, &images).unwrap();
+    assert_eq!((none.pairs, none.birds, none.described_boxes), (alone.pairs, alone.birds, n_all));
+}
+
+/// A run runs SIFT only on the boxes its live tracks did not claim (`tracking.sift_claimed_boxes`
+/// off, the default): few after the first frame, since a claimed box updates only its track. The
+/// birds are followed as well as with SIFT on every box.
+#[test]
+fn a_run_describes_only_the_boxes_no_track_claimed_and_follows_the_birds_as_well() {
+    use std::sync::atomic::AtomicBool;
+    let dir = tempdir();
+    let run = |sift_claimed: bool| {
+        let mut project = aviary::project::Project::open(synthetic_project()).unwrap();
+        assert!(!project.spec.params.tracking.sift_claimed_boxes, "off by default");
+        project.spec.params.tracking.sift_claimed_boxes = sift_claimed;
+        let out = dir.path().join(format!("run-{sift_claimed}"));
+        let outcome =
+            aviary::pipeline::run::run_engine(&project, None, Some(out.clone()), &mut |_| {}, &AtomicBool::new(false))
+                .unwrap();
+        let rows = aviary::track::read_trajectories(&aviary::project::layout::RunLayout::new(&out).trajectories);
+        (outcome, rows.unwrap().len())
+    };
+    let (every, every_rows) = run(true);
+    let (unclaimed, unclaimed_rows) = run(false);
+    let m = (&every.matching, &unclaimed.matching);
+    eprintln!(
+        "SIFT on every box: {} of {} described, {} putative matches, {every_rows} rows; on unclaimed ones: {} of {}, {} matches, {unclaimed_rows} rows",
+        m.0.described_boxes, m.0.boxes, m.0.all_pairs.counts.initial, m.1.described_boxes, m.1.boxes, m.1.all_pairs.counts.initial
+    );
+    assert_eq!(m.0.boxes, m.1.boxes);
+    assert_eq!(m.0.described_boxes, m.0.boxes);
+    // Frame 0 has no tracks yet: all of its boxes are described; later frames few.
+    let frames = every.frames.len();
+    assert!(frames >= 8, "{frames} frames");
+    assert!(m.1.described_boxes >= m.1.boxes / frames, "frame 0 alone holds {} boxes", m.1.boxes / frames);
+    assert!(m.1.described_boxes * 3 < m.1.boxes, "described {} of {}", m.1.described_boxes, m.1.boxes);
+    assert!(m.1.all_pairs.counts.initial * 3 < m.0.all_pairs.counts.initial);
+    let (e0, e1) = (every.evaluation.as_ref().unwrap(), unclaimed.evaluation.as_ref().unwrap());
+    eprintln!(
+        "IDF1 {:.4} / {:.4}, MOTA {:.4} / {:.4}, RMSE {:.4} / {:.4} m",
+        e0.identity.idf1,
+        e1.identity.idf1,
+        e0.motmetrics.mota,
+        e1.motmetrics.mota,
+        e0.rmse_m.unwrap(),
+        e1.rmse_m.unwrap()
+    );
+    assert!(e1.identity.idf1 >= e0.identity.idf1 - 0.01, "IDF1 {} vs {}", e1.identity.idf1, e0.identity.idf1);
+    assert!(e1.motmetrics.mota >= e0.motmetrics.mota - 0.01);
+    assert!(e1.rmse_m.unwrap() <= e0.rmse_m.unwrap() + 0.002);
+    assert!(e1.identity.idf1 > 0.8, "{:?}", e1.identity);
+}

@@ -6,6 +6,7 @@
 
 use crate::calib::CalibrationSet;
 use crate::landmarks::{BoundedVoronoi, Landmark2d};
+use crate::pipeline::run::track_frame;
 use crate::pipeline::{FrameReader, Pipeline, StageTimes, StatsAccumulator};
 use crate::project::{ImagePoints, Project};
 use crate::track::Tracker;
@@ -95,6 +96,8 @@ pub struct BenchOptions {
     pub decoding: PipelineDecoding,
     /// Only the full run (for long memory curves): no decode-only and no stage-hook phase.
     pub full_only: bool,
+    /// SIFT on the boxes live tracks claimed too (`tracking.sift_claimed_boxes`).
+    pub sift_claimed_boxes: bool,
 }
 
 /// How the benchmark decodes: as `aviary run` does (read-ahead threads) or inline on the calling
@@ -144,6 +147,7 @@ impl Default for BenchOptions {
             reader: ReaderMode::Prefetch,
             decoding: PipelineDecoding::default(),
             full_only: false,
+            sift_claimed_boxes: false,
         }
     }
 }
@@ -249,6 +253,7 @@ pub fn run(mut project: Project, options: &BenchOptions) -> Result<BenchReport> 
         select_cameras(&mut project, names)?;
     }
     project.spec.params.matching.box_centre_association = false;
+    project.spec.params.tracking.sift_claimed_boxes |= options.sift_claimed_boxes;
     let opened = Instant::now();
     let mut pipeline = Pipeline::new(&project, None)?;
     let reader = FrameReader::open(&project)?;
@@ -309,19 +314,24 @@ pub fn run(mut project: Project, options: &BenchOptions) -> Result<BenchReport> 
     } else {
         let mut reader = Frames::open(&project, options.reader, options.decoding, range.clone())?;
         let mut tracker = match &cameras {
-            Some(cams) => Some(Tracker::new(&project.spec.params.tracking, fps, cams.clone())?),
+            Some(cams) => Some(
+                Tracker::new(&project.spec.params.tracking, fps, cams.clone())?
+                    .with_triangulation(&project.spec.params.triangulation),
+            ),
             None => None,
         };
         let (t0, c0) = (Instant::now(), process_cpu_secs());
         for frame in range.clone() {
             let images = reader.read(frame)?;
-            let result = pipeline.process_timed(frame, &images, Some(&mut totals))?;
-            reader.recycle(images);
-            if let (Some(t), Some(cams)) = (&mut tracker, &cameras) {
-                let mut lap = Lap::start(true);
-                t.step(&crate::cli::run_cmd::observations(&result, cams))?;
-                totals.tracking_secs += lap.take();
+            match (&mut tracker, &cameras) {
+                (Some(t), Some(cams)) => {
+                    track_frame(&mut pipeline, t, cams, frame, &images, Some(&mut totals))?;
+                }
+                _ => {
+                    pipeline.process_timed(frame, &images, Some(&mut totals))?;
+                }
             }
+            reader.recycle(images);
         }
         PhaseTiming::new(t0.elapsed().as_secs_f64(), process_cpu_secs() - c0, range.len(), n_cams)
     };
@@ -332,19 +342,22 @@ pub fn run(mut project: Project, options: &BenchOptions) -> Result<BenchReport> 
     let full = {
         let mut reader = Frames::open(&project, options.reader, options.decoding, range.clone())?;
         let mut tracker = match &cameras {
-            Some(cams) => Some(Tracker::new(&project.spec.params.tracking, fps, cams.clone())?),
+            Some(cams) => Some(
+                Tracker::new(&project.spec.params.tracking, fps, cams.clone())?
+                    .with_triangulation(&project.spec.params.triangulation),
+            ),
             None => None,
         };
         let mut stats = StatsAccumulator::default();
         let (t0, c0) = (Instant::now(), process_cpu_secs());
         for (i, frame) in range.clone().enumerate() {
             let images = reader.read(frame)?;
-            let result = pipeline.process(frame, &images)?;
+            let result = match (&mut tracker, &cameras) {
+                (Some(t), Some(cams)) => track_frame(&mut pipeline, t, cams, frame, &images, None)?,
+                _ => pipeline.process(frame, &images)?,
+            };
             reader.recycle(images);
             stats.add(&pipeline, &result);
-            if let (Some(t), Some(cams)) = (&mut tracker, &cameras) {
-                t.step(&crate::cli::run_cmd::observations(&result, cams))?;
-            }
             if options.rss_every > 0 && i % options.rss_every == 0 {
                 if let Some(rss_mib) = rss_mib() {
                     rss_curve.push(RssSample { frame, rss_mib });

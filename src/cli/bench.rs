@@ -54,6 +54,11 @@ pub struct BenchArgs {
     /// Only the full-pipeline phase (long memory curves).
     #[arg(long)]
     pub full_only: bool,
+    /// SIFT on every box, also those the live tracks claimed (`tracking.sift_claimed_boxes`; a run
+    /// describes only the unclaimed ones by default): for comparing, and for match statistics
+    /// over every box.
+    #[arg(long)]
+    pub sift_claimed_boxes: bool,
     /// Skip the pipeline phases (only seeks / Voronoi).
     #[arg(long)]
     pub no_pipeline: bool,
@@ -107,6 +112,7 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
             reader: args.reader,
             decoding: args.decoding,
             full_only: args.full_only,
+            sift_claimed_boxes: args.sift_claimed_boxes,
         };
         Some(crate::bench::run(project.clone(), &options)?)
     };
@@ -271,6 +277,16 @@ fn print_pipeline(r: &BenchReport) {
         if r.tracking { format!("{:.3}", s.tracking) } else { "(not run)".into() }
     );
     let (ran, reused) = (r.stage_totals.sift_crops, r.stage_totals.reused_crops);
+    let (boxes, described) = (r.matching.boxes, r.matching.described_boxes);
+    println!(
+        "  boxes SIFT described in the full run: {described} of {boxes} ({:.1} %){}",
+        100.0 * described as f64 / boxes.max(1) as f64,
+        if described < boxes {
+            "; the others were claimed by tracks first (--sift-claimed-boxes describes them too)"
+        } else {
+            ""
+        }
+    );
     if reused > 0 {
         println!(
             "  SIFT ran on {ran} crops; {reused} unchanged crops ({:.1} %) reused an earlier frame's keypoints",

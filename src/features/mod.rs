@@ -185,6 +185,18 @@ impl FeatureExtractor {
         &mut self,
         image: &Mat,
         boxes: &[Detection],
+        times: Option<&mut FeatureTimes>,
+    ) -> Result<FrameFeatures> {
+        self.extract_some_timed(image, boxes, &|_| false, times)
+    }
+
+    /// As [`Self::extract_timed`], leaving out the boxes for which `skip(box_index)` holds: they
+    /// get no keypoints (the others keep their box indices).
+    pub fn extract_some_timed(
+        &mut self,
+        image: &Mat,
+        boxes: &[Detection],
+        skip: &dyn Fn(usize) -> bool,
         mut times: Option<&mut FeatureTimes>,
     ) -> Result<FrameFeatures> {
         let mut lap = crate::bench::Lap::start(times.is_some());
@@ -192,7 +204,7 @@ impl FeatureExtractor {
         let mut keypoints = Vec::new();
         let mut rows = Vector::<Mat>::new();
         let (mut reused_crops, mut computed_crops) = (0, 0);
-        for (box_index, det) in boxes.iter().enumerate() {
+        for (box_index, det) in boxes.iter().enumerate().filter(|(i, _)| !skip(*i)) {
             let Some(bx) = mask::box_rect(det, w, h) else { continue };
             let pad = self.config.crop_padding_px.max(0);
             let crop_rect = Rect::new((bx.x - pad).max(0), (bx.y - pad).max(0), 0, 0);

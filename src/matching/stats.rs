@@ -179,6 +179,10 @@ pub fn observation_stats(obs: &[BirdObservation], bird: BoxTruth<'_>) -> Observa
 #[derive(Debug, Clone, PartialEq, Serialize, Default)]
 pub struct RunMatchStats {
     pub frames: usize,
+    /// Detection boxes of the frames, and those SIFT described (in a run, the ones no track had
+    /// claimed, unless `tracking.sift_claimed_boxes`; none on the box-centre fast path).
+    pub boxes: usize,
+    pub described_boxes: usize,
     /// Keypoints per frame, by camera name.
     pub keypoints: BTreeMap<String, Summary>,
     /// Per pair "A,B".

@@ -84,6 +84,9 @@ pub struct FrameResult {
     pub singles: Vec<SingleView>,
     /// Every camera's detection boxes of this frame (index = box index), pixels.
     pub boxes: Vec<Vec<crate::detect::Detection>>,
+    /// Boxes SIFT described: every box of the cameras in a pair, or in a run those no track had
+    /// claimed ([`Pipeline::process_unclaimed`]); none on the box-centre fast path.
+    pub described_boxes: usize,
 }
 
 /// Static state of a run: cameras, detections, landmark/epipolar context of each pair.
@@ -226,13 +229,37 @@ impl Pipeline {
         &mut self,
         frame: usize,
         images: &[Option<Mat>],
+        times: Option<&mut StageTimes>,
+    ) -> Result<FrameResult> {
+        self.process_unclaimed(frame, images, None, times)
+    }
+
+    /// Every camera's detection boxes of a project frame (empty before a camera's first frame).
+    pub fn frame_boxes(&self, frame: usize) -> Vec<Vec<Detection>> {
+        (0..self.camera_names.len())
+            .map(|c| self.camera_frame(c, frame).map(|f| self.detections[c].frame(f).to_vec()).unwrap_or_default())
+            .collect()
+    }
+
+    /// As [`Self::process_timed`], without masking and SIFT for the boxes for which
+    /// `claimed(camera, box)` holds (the live tracks' claims of this frame,
+    /// [`crate::track::Tracker::claim_frame`]): they get no keypoints, so no SIFT matches, and
+    /// the centre fill-in (`matching.centre_fill_in`) pairs them with the other views' boxes as
+    /// it pairs any box SIFT left without a correspondence; association and triangulation see
+    /// every box as before. `described_boxes` counts the boxes SIFT ran on. The box-centre fast
+    /// path runs no SIFT and ignores `claimed`.
+    pub fn process_unclaimed(
+        &mut self,
+        frame: usize,
+        images: &[Option<Mat>],
+        claimed: Option<&(dyn Fn(usize, usize) -> bool + Sync)>,
         mut times: Option<&mut StageTimes>,
     ) -> Result<FrameResult> {
         let timed = times.is_some();
         let n = self.camera_names.len();
-        let boxes: Vec<_> = (0..n)
-            .map(|c| self.camera_frame(c, frame).map(|f| self.detections[c].frame(f).to_vec()).unwrap_or_default())
-            .collect();
+        let boxes = self.frame_boxes(frame);
+        let claimed = |c: usize, b: usize| claimed.is_some_and(|k| k(c, b));
+        let mut described_boxes = 0;
         let mut pairs = Vec::with_capacity(self.pairs.len());
         let mut keypoints = vec![0; n];
         if self.config.matching.box_centre_association {
@@ -252,7 +279,8 @@ impl Pipeline {
                     Some(img) => {
                         // BGR in: the extractor converts only the crops to grey.
                         let mut ft = FeatureTimes::default();
-                        let f = ex.extract_timed(img, &boxes[c], timed.then_some(&mut ft))?;
+                        let skip = |b: usize| claimed(c, b);
+                        let f = ex.extract_some_timed(img, &boxes[c], &skip, timed.then_some(&mut ft))?;
                         Ok((f, ft))
                     }
                     None => Ok((FrameFeatures::empty(), FeatureTimes::default())),
@@ -261,6 +289,9 @@ impl Pipeline {
             let mut features = Vec::with_capacity(extracted.len());
             for (c, (f, ft)) in extracted.into_iter().enumerate() {
                 keypoints[c] = f.keypoints.len();
+                if self.involved[c] && images.get(c).is_some_and(|m| m.is_some()) {
+                    described_boxes += (0..boxes[c].len()).filter(|&b| !claimed(c, b)).count();
+                }
                 if let Some(t) = times.as_deref_mut() {
                     t.masking_secs += ft.masking_secs;
                     t.sift_secs += ft.sift_secs;
@@ -399,7 +430,7 @@ impl Pipeline {
             t.triangulation_secs += lap.take();
             t.frames += 1;
         }
-        Ok(FrameResult { frame, keypoints, pairs, observations, birds, singles, boxes })
+        Ok(FrameResult { frame, keypoints, pairs, observations, birds, singles, boxes, described_boxes })
     }
 
     /// `pairs` with, in each pair, the boxes without a SIFT correspondence paired by their
@@ -550,6 +581,8 @@ pub struct StatsAccumulator {
 impl StatsAccumulator {
     pub fn add(&mut self, pipeline: &Pipeline, result: &FrameResult) {
         self.stats.frames += 1;
+        self.stats.boxes += result.boxes.iter().map(Vec::len).sum::<usize>();
+        self.stats.described_boxes += result.described_boxes;
         for (c, k) in result.keypoints.iter().enumerate().filter(|(c, _)| pipeline.involved[*c]) {
             self.stats.keypoints.entry(pipeline.camera_names[c].clone()).or_default().add(*k as f64);
         }

@@ -7,6 +7,7 @@
 
 use super::{FrameReader, FrameResult, Pipeline, StatsAccumulator};
 use crate::calib::CalibrationSet;
+use crate::detect::Detection;
 use crate::project::layout::RunLayout;
 use crate::project::Project;
 use crate::track::{BirdObservation3d, BoxObservation, BoxRef, FrameObservations, SingleViewObservation, Tracker};
@@ -127,24 +128,61 @@ pub fn observations(result: &FrameResult, cameras: &[crate::geometry::Camera]) -
                 )
             })
             .collect(),
-        boxes: result
-            .boxes
-            .iter()
-            .enumerate()
-            .flat_map(|(c, boxes)| {
-                boxes.iter().enumerate().map(move |(i, d)| {
-                    let centre = d.centre_px();
-                    BoxObservation {
-                        source: BoxRef { camera_index: c, box_index: i },
-                        pixel: Point2::new(centre[0], centre[1]),
-                        min_side_px: d.width_px().min(d.height_px()),
-                        min_px: Point2::new(d.xmin, d.ymin),
-                        max_px: Point2::new(d.xmax, d.ymax),
-                    }
-                })
-            })
-            .collect(),
+        boxes: box_observations(&result.boxes),
     }
+}
+
+/// Every camera's detection boxes of a frame as the tracker takes them (`boxes[c][i]`: camera c's
+/// box i).
+pub fn box_observations(boxes: &[Vec<Detection>]) -> Vec<BoxObservation> {
+    boxes
+        .iter()
+        .enumerate()
+        .flat_map(|(c, boxes)| {
+            boxes.iter().enumerate().map(move |(i, d)| {
+                let centre = d.centre_px();
+                BoxObservation {
+                    source: BoxRef { camera_index: c, box_index: i },
+                    pixel: Point2::new(centre[0], centre[1]),
+                    min_side_px: d.width_px().min(d.height_px()),
+                    min_px: Point2::new(d.xmin, d.ymin),
+                    max_px: Point2::new(d.xmax, d.ymax),
+                }
+            })
+        })
+        .collect()
+}
+
+/// One frame through the engine and the tracker as a run drives them: the live tracks first claim
+/// the boxes their predictions project onto ([`Tracker::claim_frame`]); then, unless
+/// `tracking.sift_claimed_boxes` is on (or claiming is off), SIFT describes only the other boxes
+/// ([`Pipeline::process_unclaimed`]), and the frame's birds and single views complete the
+/// tracker's frame. `times` gets the stages' thread-CPU time (the tracker's in
+/// `tracking_secs`) when given.
+pub fn track_frame(
+    pipeline: &mut Pipeline,
+    tracker: &mut Tracker,
+    cameras: &[crate::geometry::Camera],
+    frame: usize,
+    images: &[Option<opencv::core::Mat>],
+    mut times: Option<&mut super::StageTimes>,
+) -> Result<FrameResult> {
+    let mut lap = crate::bench::Lap::start(times.is_some());
+    let claims = tracker.claim_frame(frame as i64, &box_observations(&pipeline.frame_boxes(frame)))?;
+    let mut tracking_secs = lap.take();
+    let tracking = &pipeline.config.tracking;
+    let skip = tracking.claim_boxes && !tracking.sift_claimed_boxes;
+    let is_claimed = |c: usize, b: usize| claims.is_claimed(c, b);
+    let claimed: Option<&(dyn Fn(usize, usize) -> bool + Sync)> = skip.then_some(&is_claimed);
+    let result = pipeline.process_unclaimed(frame, images, claimed, times.as_deref_mut())?;
+    let mut lap = crate::bench::Lap::start(times.is_some());
+    let obs = observations(&result, cameras);
+    tracker.complete_frame(claims, &obs.birds, &obs.single_view)?;
+    tracking_secs += lap.take();
+    if let Some(t) = times {
+        t.tracking_secs += tracking_secs;
+    }
+    Ok(result)
 }
 
 #[derive(Serialize)]
@@ -277,12 +315,11 @@ pub fn run_engine(
             }
             None => Vec::new(),
         };
-        let result = pipeline.process(frame, &images)?;
+        let result = track_frame(&mut pipeline, &mut tracker, &cameras, frame, &images, None)?;
         if let Some(r) = &reader {
             r.recycle(images);
         }
         stats.add(&pipeline, &result);
-        tracker.step(&observations(&result, &cameras))?;
         progress(RunProgress { frames_done: done + 1, frames_total: total });
     }
     let tracking = tracker.finish();

@@ -33,7 +33,7 @@ pub mod tracker;
 
 pub use output::{read_trajectories, TrajectoryRow};
 pub use switches::{IdSwitchCandidate, SwitchKind};
-pub use tracker::{Tracker, TrackingResult, TrackingSummary};
+pub use tracker::{FrameClaims, Tracker, TrackingResult, TrackingSummary};
 
 use crate::geometry::Camera;
 use nalgebra::{Matrix3, Point2, Point3, Vector3};

@@ -12,7 +12,10 @@ use super::gap_closing::{close_gaps, Fragment, GapLink};
 use super::imm::{ImmFilter, ModeModels};
 use super::kalman::Kalman3d;
 use super::switches::{find_candidates, group_into_events, IdSwitchCandidate};
-use super::{BoxObservation, BoxRef, FrameObservations, Observed, PointSource, TrackPoint, Trajectory};
+use super::{
+    BirdObservation3d, BoxObservation, BoxRef, FrameObservations, Observed, PointSource, SingleViewObservation,
+    TrackPoint, Trajectory,
+};
 use crate::config::TriangulationConfig;
 use crate::config::{AssignmentMethod, TrackingConfig};
 use crate::eval::paper::ReprojectionStats;
@@ -81,6 +84,9 @@ pub struct TrackingCounts {
     pub fragments: u64,
     /// Boxes around the predictions of several tracks (merged boxes), used by none.
     pub shared_boxes: u64,
+    /// Boxes claimed by a live track or set aside as merged (these included), summed over frames.
+    #[serde(default)]
+    pub claimed_boxes: u64,
 }
 
 /// Statistics of a finished run (`summary.json`).
@@ -116,6 +122,33 @@ pub struct TrackingResult {
     pub links: Vec<GapLink>,
     pub id_switch_candidates: Vec<IdSwitchCandidate>,
     pub summary: TrackingSummary,
+}
+
+/// The boxes the live tracks claimed in the first half of a frame ([`Tracker::claim_frame`]),
+/// with what that half did to each track; [`Tracker::complete_frame`] takes it back.
+#[derive(Debug, Clone)]
+pub struct FrameClaims {
+    frame: i64,
+    claimed: HashSet<BoxRef>,
+    updated: Vec<bool>,
+    updated_3d: Vec<bool>,
+}
+
+impl FrameClaims {
+    /// Whether a track claimed camera `camera_index`'s box `box_index` (or it was set aside as a
+    /// merged box of several tracks).
+    pub fn is_claimed(&self, camera_index: usize, box_index: usize) -> bool {
+        self.claimed.contains(&BoxRef { camera_index, box_index })
+    }
+
+    /// Boxes claimed or set aside.
+    pub fn len(&self) -> usize {
+        self.claimed.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.claimed.is_empty()
+    }
 }
 
 /// The online multi-bird tracker.
@@ -361,35 +394,36 @@ impl Tracker {
     }
 
     /// Processes one frame. Frames must come in increasing order; skipped frame numbers count as
-    /// frames without observations.
+    /// frames without observations. The same as [`Self::claim_frame`] with the frame's boxes, then
+    /// [`Self::complete_frame`] with its birds and single views.
     pub fn step(&mut self, obs: &FrameObservations) -> Result<()> {
+        let claims = self.claim_frame(obs.frame, &obs.boxes)?;
+        self.complete_frame(claims, &obs.birds, &obs.single_view)
+    }
+
+    /// The first half of a frame (stage 0): every live track is predicted to `frame` and claims
+    /// the boxes its prediction projects onto (with `tracking.claim_boxes`); boxes around several
+    /// tracks' predictions are claimed by none but set aside as merged. The boxes returned as
+    /// claimed update no other track and start none, so a run need not describe them with SIFT
+    /// (`tracking.sift_claimed_boxes`). Must be followed by [`Self::complete_frame`] before the
+    /// next frame.
+    pub fn claim_frame(&mut self, frame: i64, boxes: &[BoxObservation]) -> Result<FrameClaims> {
         if let Some(last) = self.last_frame {
-            if obs.frame <= last {
+            if frame <= last {
                 return Err(Error::Usage(format!(
-                    "tracker: frame {} comes after frame {last}; frames must increase",
-                    obs.frame
+                    "tracker: frame {frame} comes after frame {last}; frames must increase"
                 )));
             }
-            for skipped in last + 1..obs.frame {
+            for skipped in last + 1..frame {
                 self.advance(skipped);
                 self.finish_frame(&[]);
             }
         } else {
-            self.first_frame = Some(obs.frame);
+            self.first_frame = Some(frame);
         }
-        self.last_frame = Some(obs.frame);
+        self.last_frame = Some(frame);
         self.counts.frames += 1;
-        self.counts.observations_3d += obs.birds.len() as u64;
-        self.counts.observations_single_view += obs.single_view.len() as u64;
-
-        let birds: Vec<_> = obs.birds.iter().filter(|b| b.is_finite() && b.n_views >= 2).collect();
-        let singles: Vec<_> =
-            obs.single_view.iter().filter(|s| s.is_finite() && s.source.camera_index < self.cameras.len()).collect();
-        self.counts.rejected_non_finite += (obs.birds.iter().filter(|b| !b.is_finite()).count()
-            + obs.single_view.iter().filter(|s| !s.is_finite()).count())
-            as u64;
-
-        self.advance(obs.frame);
+        self.advance(frame);
         let cfg = &self.config.clone();
         let n_tracks = self.live.len();
         let mut updated = vec![false; n_tracks];
@@ -397,7 +431,7 @@ impl Tracker {
 
         // Stage 0: live tracks claim the boxes their predictions project onto.
         let boxes: Vec<&BoxObservation> = if cfg.claim_boxes {
-            obs.boxes.iter().filter(|b| b.is_finite() && b.source.camera_index < self.cameras.len()).collect()
+            boxes.iter().filter(|b| b.is_finite() && b.source.camera_index < self.cameras.len()).collect()
         } else {
             Vec::new()
         };
@@ -440,13 +474,40 @@ impl Tracker {
             for confirmed in [true, false] {
                 let rows: Vec<usize> =
                     (0..n_tracks).filter(|&t| !updated[t] && self.live[t].confirmed == confirmed).collect();
-                let outcome = self.claim_boxes(obs.frame, &rows, &boxes, &mut claimed);
+                let outcome = self.claim_boxes(frame, &rows, &boxes, &mut claimed);
                 for (t, three_d) in outcome {
                     updated[t] = true;
                     updated_3d[t] = three_d;
                 }
             }
         }
+        self.counts.claimed_boxes += claimed.len() as u64;
+        Ok(FrameClaims { frame, claimed, updated, updated_3d })
+    }
+
+    /// The second half of a frame begun by [`Self::claim_frame`]: the birds and single views made
+    /// of unclaimed boxes update the tracks still unmatched (3D points first, then each camera's
+    /// pixels), tracks are confirmed, handed over, coast or end, and the birds nobody took start
+    /// tentative tracks. Birds or single views that use a claimed box are ignored.
+    pub fn complete_frame(
+        &mut self,
+        claims: FrameClaims,
+        birds: &[BirdObservation3d],
+        single_view: &[SingleViewObservation],
+    ) -> Result<()> {
+        let FrameClaims { frame, claimed, mut updated, mut updated_3d } = claims;
+        if self.last_frame != Some(frame) || updated.len() != self.live.len() {
+            return Err(Error::Usage(format!("tracker: frame {frame} was completed without being claimed first")));
+        }
+        let cfg = &self.config.clone();
+        let n_tracks = self.live.len();
+        self.counts.observations_3d += birds.len() as u64;
+        self.counts.observations_single_view += single_view.len() as u64;
+        self.counts.rejected_non_finite += (birds.iter().filter(|b| !b.is_finite()).count()
+            + single_view.iter().filter(|s| !s.is_finite()).count()) as u64;
+        let birds: Vec<_> = birds.iter().filter(|b| b.is_finite() && b.n_views >= 2).collect();
+        let singles: Vec<_> =
+            single_view.iter().filter(|s| s.is_finite() && s.source.camera_index < self.cameras.len()).collect();
         let unclaimed = |sources: &[BoxRef]| sources.iter().all(|s| !claimed.contains(s));
         let birds: Vec<_> = birds.into_iter().filter(|b| unclaimed(&b.sources)).collect();
         let singles: Vec<_> = singles.into_iter().filter(|s| unclaimed(&[s.source])).collect();
@@ -492,7 +553,7 @@ impl Tracker {
                 track.well_seen |= bird.n_views >= cfg.confirm_min_views as usize;
                 self.counts.used_3d += 1;
                 track.points.push(TrackPoint {
-                    frame: obs.frame,
+                    frame,
                     position_m: track.filter.position(),
                     velocity_m_per_s: track.filter.velocity(),
                     n_views: bird.n_views as u32,
@@ -538,7 +599,7 @@ impl Tracker {
                 if let Some(residual) = residual {
                     if track.filter.update_pixel(camera, &in_cam[p.col].pixel, cfg.pixel_std_px) {
                         let ray = in_cam[p.col];
-                        track.last_ray = Some((obs.frame, ray.ray_origin_m, ray.ray_direction));
+                        track.last_ray = Some((frame, ray.ray_origin_m, ray.ray_direction));
                         single_residuals[t].push(residual);
                         single_observed[t]
                             .push(Observed::Pixel { camera_index: ray.source.camera_index, pixel: ray.pixel });
@@ -554,7 +615,7 @@ impl Tracker {
             updated[t] = true;
             let track = &mut self.live[t];
             track.points.push(TrackPoint {
-                frame: obs.frame,
+                frame,
                 position_m: track.filter.position(),
                 velocity_m_per_s: track.filter.velocity(),
                 n_views: residuals.len() as u32,
@@ -575,7 +636,7 @@ impl Tracker {
                 track.perched_at_last_update = track.filter.perched_probability();
                 if !track.confirmed && track.hits >= cfg.confirm_hits && track.well_seen {
                     track.confirmed = true;
-                    track.at_confirmation = Some((obs.frame, track.filter.combined().clone()));
+                    track.at_confirmation = Some((frame, track.filter.combined().clone()));
                     just_confirmed.push(t);
                 }
             }
@@ -624,7 +685,7 @@ impl Tracker {
             self.live.push(LiveTrack {
                 fragment_id: id,
                 points: vec![TrackPoint {
-                    frame: obs.frame,
+                    frame,
                     position_m: bird.position_m,
                     velocity_m_per_s: filter.velocity(),
                     n_views: bird.n_views as u32,
@@ -633,7 +694,7 @@ impl Tracker {
                     observed: vec![Observed::point(bird.position_m, cfg.position_std_m)],
                 }],
                 last_update: filter.combined().clone(),
-                at_confirmation: confirmed.then(|| (obs.frame, filter.combined().clone())),
+                at_confirmation: confirmed.then(|| (frame, filter.combined().clone())),
                 perched_at_last_update: filter.perched_probability(),
                 filter,
                 confirmed,

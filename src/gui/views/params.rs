@@ -349,6 +349,12 @@ fn tracking_ui(ui: &mut Ui, config: &mut EngineConfig) -> bool {
         &mut t.claim_boxes,
         "tracks take the boxes their predictions project onto in each camera and are triangulated from them; only unexplained boxes start tracks",
     );
+    changed |= flag(
+        ui,
+        "SIFT on claimed boxes too",
+        &mut t.sift_claimed_boxes,
+        "off: a run runs SIFT only on the boxes no track claimed (claimed ones update only their track; the centre fill-in still pairs them across views), several times faster; on: on every box, so the run's match statistics cover all of them",
+    );
     changed |= number(
         ui,
         "merged box: tracks inside",

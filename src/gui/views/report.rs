@@ -118,6 +118,15 @@ pub fn report_ui(ui: &mut egui::Ui, input: &ReportInput<'_>) -> Option<i64> {
     clicked
 }
 
+/// Why a run's SIFT match statistics cover only some boxes.
+pub fn claimed_boxes_note(described: u64, boxes: u64) -> String {
+    let pct = if boxes > 0 { 100.0 * described as f64 / boxes as f64 } else { 0.0 };
+    format!(
+        "SIFT matches of {described} of {boxes} boxes ({pct:.1} %): the others were claimed by tracks first; \
+         turn on 'SIFT on claimed boxes too' (Parameters, Tracking) to match every box"
+    )
+}
+
 fn pairs_ui(ui: &mut egui::Ui, summary: &Value) {
     use egui_plot::{Bar, BarChart, Legend, Plot};
     ui.strong("Matching and rejection per camera pair");
@@ -131,6 +140,13 @@ fn pairs_ui(ui: &mut egui::Ui, summary: &Value) {
         return;
     }
     let all = summary.pointer("/matching/all_pairs").cloned().unwrap_or(Value::Null);
+    let boxes = summary.pointer("/matching/boxes").and_then(Value::as_u64);
+    let described = summary.pointer("/matching/described_boxes").and_then(Value::as_u64);
+    if let (Some(boxes), Some(described)) = (boxes, described) {
+        if described > 0 && described < boxes {
+            ui.label(RichText::new(claimed_boxes_note(described, boxes)).weak());
+        }
+    }
     if number(&all, "counts/initial") == Some(0.0) {
         ui.label(
             RichText::new(
