@@ -455,6 +455,10 @@ fn the_memory_sampler_records_a_sample_every_n_frames() {
     let rows = aviary::track::read_trajectories(&curve.run_dir.join("trajectories.csv")).unwrap();
     assert!(!rows.is_empty());
     assert_eq!(curve.trajectory_points, rows.len());
+    assert_eq!(curve.observed_points, rows.iter().filter(|r| r.n_views.unwrap_or(0) > 0).count());
+    assert!(curve.observed_points > 0 && curve.observed_points <= curve.trajectory_points);
+    let per_point = std::mem::size_of::<aviary::track::TrackPoint>() as f64;
+    assert!(curve.trajectory_mib() * 1024.0 * 1024.0 > per_point * rows.len() as f64);
     let csv = dir.path().join("memory.csv");
     curve.write_csv(&csv).unwrap();
     let text = std::fs::read_to_string(&csv).unwrap();
@@ -478,8 +482,14 @@ fn memory_growth_is_measured_from_the_end_of_warm_up() {
         let frame = 1000 + 500 * k;
         samples.push(RssSample { frame, rss_mib: 100.0 + 2.0 * (frame - 1000) as f64 / 1000.0 });
     }
-    let curve =
-        MemoryCurve { run_dir: "run".into(), frames: [0, 6000], samples, peak_rss_mib: None, trajectory_points: 0 };
+    let curve = MemoryCurve {
+        run_dir: "run".into(),
+        frames: [0, 6000],
+        samples,
+        peak_rss_mib: None,
+        trajectory_points: 0,
+        observed_points: 0,
+    };
     let g = curve.growth(900).unwrap();
     assert_eq!((g.warmup_frame, g.end_frame), (1000, 6000));
     assert!((g.warmup_rss_mib - 100.0).abs() < 1e-12 && (g.end_rss_mib - 110.0).abs() < 1e-12);

@@ -57,13 +57,20 @@ pub struct MemoryCurve {
     /// Points of the trajectories the run wrote: the engine keeps every one until the run ends
     /// (gap closing and the ID-switch scan need whole tracks), so resident memory grows with them.
     pub trajectory_points: usize,
+    /// Of them, the points with an observation (not coasted or bridged): each also keeps what
+    /// updated it, for the offline smoother.
+    pub observed_points: usize,
 }
 
 impl MemoryCurve {
-    /// What the trajectory points take in memory, MiB (`trajectory_points` ×
-    /// `size_of::<TrackPoint>()`, without the vectors' spare capacity): the growth a run must show.
+    /// What the trajectory points take in memory, MiB: `trajectory_points` ×
+    /// `size_of::<TrackPoint>()`, plus one observation on the heap for each observed point
+    /// (`size_of::<Observed>()` and the allocator's 16 bytes; a single-view point with several
+    /// pixels keeps more), without the vectors' spare capacity: the growth a run must show.
     pub fn trajectory_mib(&self) -> f64 {
-        (self.trajectory_points * std::mem::size_of::<crate::track::TrackPoint>()) as f64 / (1024.0 * 1024.0)
+        let point = std::mem::size_of::<crate::track::TrackPoint>();
+        let observation = std::mem::size_of::<crate::track::Observed>() + 16;
+        (self.trajectory_points * point + self.observed_points * observation) as f64 / (1024.0 * 1024.0)
     }
 }
 
@@ -143,13 +150,14 @@ pub fn memory_curve(
     let never = AtomicBool::new(false);
     let outcome = run_engine(project, frames, out, &mut progress, &never)?;
     let peak_rss_mib = peak_rss_mib();
-    let trajectory_points = crate::track::read_trajectories(&RunLayout::new(&outcome.dir).trajectories)?.len();
+    let rows = crate::track::read_trajectories(&RunLayout::new(&outcome.dir).trajectories)?;
     Ok(MemoryCurve {
         run_dir: outcome.dir,
         frames: [outcome.frames.start, outcome.frames.end],
         samples,
         peak_rss_mib,
-        trajectory_points,
+        trajectory_points: rows.len(),
+        observed_points: rows.iter().filter(|r| r.n_views.unwrap_or(0) > 0).count(),
     })
 }
 
@@ -196,8 +204,10 @@ pub fn run(args: MemoryArgs) -> anyhow::Result<()> {
         csv.display()
     );
     println!(
-        "the run keeps {} trajectory points until it ends: {:.1} MiB of the growth is theirs",
+        "the run keeps {} trajectory points ({} of them with the observation the smoother needs) until it ends: \
+         ≈ {:.1} MiB of the growth is theirs",
         curve.trajectory_points,
+        curve.observed_points,
         curve.trajectory_mib()
     );
     match growth {
