@@ -67,6 +67,15 @@ pub fn run_opened(
         if let Some(p) = matching.all_pairs.precision {
             println!("  match precision {p:.4}, recall {:.4}", matching.all_pairs.recall.unwrap_or(0.0));
         }
+        if matching.described_boxes > 0 && matching.described_boxes < matching.boxes {
+            println!(
+                "  SIFT on {} of {} boxes ({:.1} %): the others were claimed by tracks first \
+                 (tracking.sift_claimed_boxes = true describes every box)",
+                matching.described_boxes,
+                matching.boxes,
+                100.0 * matching.described_boxes as f64 / matching.boxes as f64
+            );
+        }
         if let Some(e) = &outcome.evaluation {
             println!(
                 "  vs ground truth: IDF1 {:.4}  HOTA {:.4}  MOTA {:.4}  ID switches {}  3D RMSE {:.2} cm",
