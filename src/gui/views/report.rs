@@ -118,13 +118,11 @@ pub fn report_ui(ui: &mut egui::Ui, input: &ReportInput<'_>) -> Option<i64> {
     clicked
 }
 
-/// Why a run's SIFT match statistics cover only some boxes.
+/// The line above the pair table when a run's SIFT statistics cover only some boxes (its
+/// tooltip says why).
 pub fn claimed_boxes_note(described: u64, boxes: u64) -> String {
     let pct = if boxes > 0 { 100.0 * described as f64 / boxes as f64 } else { 0.0 };
-    format!(
-        "SIFT matches of {described} of {boxes} boxes ({pct:.1} %): the others were claimed by tracks first; \
-         turn on 'SIFT on claimed boxes too' (Parameters, Tracking) to match every box"
-    )
+    format!("SIFT on {described} of {boxes} boxes ({pct:.1} %), the rest claimed by tracks")
 }
 
 fn pairs_ui(ui: &mut egui::Ui, summary: &Value) {
@@ -144,7 +142,11 @@ fn pairs_ui(ui: &mut egui::Ui, summary: &Value) {
     let described = summary.pointer("/matching/described_boxes").and_then(Value::as_u64);
     if let (Some(boxes), Some(described)) = (boxes, described) {
         if described > 0 && described < boxes {
-            ui.label(RichText::new(claimed_boxes_note(described, boxes)).weak());
+            ui.label(RichText::new(claimed_boxes_note(described, boxes)).weak()).on_hover_text(
+                "The other boxes were claimed by tracks first: a claimed box updates only its track, so SIFT was not \
+                 run on it (the centre fill-in still paired it across views). Turn on 'SIFT on claimed boxes too' \
+                 (Parameters, Tracking) and run again to match every box.",
+            );
         }
     }
     if number(&all, "counts/initial") == Some(0.0) {
