@@ -323,8 +323,9 @@ pub struct TrackingConfig {
     /// as it pairs any box SIFT left without a correspondence, so a box no track claimed is still
     /// recognised as another view of a claimed bird; the run's match statistics (`summary.json`,
     /// `frame_stats.csv`) then count the SIFT matches of the unclaimed boxes only. On: SIFT on
-    /// every box, as `aviary match` and the app's match view do for a frame alone. The box-centre
-    /// fast path runs no SIFT either way.
+    /// every box, as `aviary match` and the app's match view do for a frame alone; so does a run
+    /// with `matching.centre_fill_in` off (a claimed box would then not be paired at all). The
+    /// box-centre fast path runs no SIFT either way.
     pub sift_claimed_boxes: bool,
     /// Power spectral density of the white jerk driving the constant-acceleration model, m²/s⁵.
     /// Default 3000 (σ ≈ 300 m/s³ of jerk per frame at 30 fps): a bird leaving a perch reaches

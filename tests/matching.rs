@@ -447,19 +447,25 @@ fn boxes_left_out_as_claimed_get_no_sift_and_are_still_paired_by_their_centres()
 fn a_run_describes_only_the_boxes_no_track_claimed_and_follows_the_birds_as_well() {
     use std::sync::atomic::AtomicBool;
     let dir = tempdir();
-    let run = |sift_claimed: bool| {
+    let run_with = |sift_claimed: bool, centre_fill_in: bool| {
         let mut project = aviary::project::Project::open(synthetic_project()).unwrap();
         assert!(!project.spec.params.tracking.sift_claimed_boxes, "off by default");
         project.spec.params.tracking.sift_claimed_boxes = sift_claimed;
-        let out = dir.path().join(format!("run-{sift_claimed}"));
+        project.spec.params.matching.centre_fill_in = centre_fill_in;
+        let out = dir.path().join(format!("run-{sift_claimed}-{centre_fill_in}"));
         let outcome =
             aviary::pipeline::run::run_engine(&project, None, Some(out.clone()), &mut |_| {}, &AtomicBool::new(false))
                 .unwrap();
         let rows = aviary::track::read_trajectories(&aviary::project::layout::RunLayout::new(&out).trajectories);
         (outcome, rows.unwrap().len())
     };
+    let run = |sift_claimed: bool| run_with(sift_claimed, true);
     let (every, every_rows) = run(true);
     let (unclaimed, unclaimed_rows) = run(false);
+    // Without the centre fill-in nothing would pair a claimed box with the other views: SIFT
+    // then describes every box.
+    let (no_fill_in, _) = run_with(false, false);
+    assert_eq!(no_fill_in.matching.described_boxes, no_fill_in.matching.boxes);
     let m = (&every.matching, &unclaimed.matching);
     eprintln!(
         "SIFT on every box: {} of {} described, {} putative matches, {every_rows} rows; on unclaimed ones: {} of {}, {} matches, {unclaimed_rows} rows",

@@ -155,10 +155,10 @@ pub fn box_observations(boxes: &[Vec<Detection>]) -> Vec<BoxObservation> {
 
 /// One frame through the engine and the tracker as a run drives them: the live tracks first claim
 /// the boxes their predictions project onto ([`Tracker::claim_frame`]); then, unless
-/// `tracking.sift_claimed_boxes` is on (or claiming is off), SIFT describes only the other boxes
-/// ([`Pipeline::process_unclaimed`]), and the frame's birds and single views complete the
-/// tracker's frame. `times` gets the stages' thread-CPU time (the tracker's in
-/// `tracking_secs`) when given.
+/// `tracking.sift_claimed_boxes` is on (or claiming or `matching.centre_fill_in` is off), SIFT
+/// describes only the other boxes ([`Pipeline::process_unclaimed`]), and the frame's birds and
+/// single views complete the tracker's frame. `times` gets the stages' thread-CPU time (the
+/// tracker's in `tracking_secs`) when given.
 pub fn track_frame(
     pipeline: &mut Pipeline,
     tracker: &mut Tracker,
@@ -170,8 +170,10 @@ pub fn track_frame(
     let mut lap = crate::bench::Lap::start(times.is_some());
     let claims = tracker.claim_frame(frame as i64, &box_observations(&pipeline.frame_boxes(frame)))?;
     let mut tracking_secs = lap.take();
+    // Without the centre fill-in a claimed box without keypoints could not be paired with the
+    // other views at all: SIFT then describes every box.
     let tracking = &pipeline.config.tracking;
-    let skip = tracking.claim_boxes && !tracking.sift_claimed_boxes;
+    let skip = tracking.claim_boxes && !tracking.sift_claimed_boxes && pipeline.config.matching.centre_fill_in;
     let is_claimed = |c: usize, b: usize| claims.is_claimed(c, b);
     let claimed: Option<&(dyn Fn(usize, usize) -> bool + Sync)> = skip.then_some(&is_claimed);
     let result = pipeline.process_unclaimed(frame, images, claimed, times.as_deref_mut())?;
