@@ -686,6 +686,44 @@ fn tracks_follow_their_birds_from_the_boxes_they_claim() {
     assert!(r.hota.HOTA >= 0.9, "{text}");
     assert!(r.paper.id_switches_per_minute <= 4.0, "{text}");
     assert!(r.rmse_m.unwrap() <= 0.01, "{text}");
+
+    // The frame in two halves, as a run drives it (`Tracker::claim_frame`, then
+    // `complete_frame`): once tracks are confirmed they claim nearly every bird's box, and
+    // hardly any random box, which a run then leaves out of SIFT.
+    let mut tracker = aviary::track::Tracker::new(&TrackingConfig::default(), FPS, scene.cameras.clone()).unwrap();
+    let (mut bird_boxes, mut bird_claimed, mut clutter, mut clutter_claimed) = (0usize, 0usize, 0usize, 0usize);
+    for obs in &scene.frames {
+        let claims = tracker.claim_frame(obs.frame, &obs.boxes).unwrap();
+        if obs.frame >= 10 {
+            for b in &obs.boxes {
+                let camera = &scene.cameras[b.source.camera_index];
+                let near_bird = scene
+                    .positions
+                    .iter()
+                    .any(|path| camera.project(&path[obs.frame as usize]).is_some_and(|q| (q - b.pixel).norm() < 8.0));
+                let claimed = claims.is_claimed(b.source.camera_index, b.source.box_index);
+                if near_bird {
+                    bird_boxes += 1;
+                    bird_claimed += usize::from(claimed);
+                } else {
+                    clutter += 1;
+                    clutter_claimed += usize::from(claimed);
+                }
+            }
+        }
+        tracker.complete_frame(claims, &obs.birds, &obs.single_view).unwrap();
+    }
+    let halves = tracker.finish();
+    assert_eq!(halves.rows(), result.rows(), "the two halves are what step does");
+    eprintln!("claimed {bird_claimed} of {bird_boxes} bird boxes, {clutter_claimed} of {clutter} random ones");
+    assert!(bird_claimed as f64 >= 0.97 * bird_boxes as f64, "{bird_claimed} of {bird_boxes}");
+    assert!(clutter > 1000 && (clutter_claimed as f64) < 0.1 * clutter as f64, "{clutter_claimed} of {clutter}");
+    // A frame's claims complete only that frame of that tracker.
+    let mut other = aviary::track::Tracker::new(&TrackingConfig::default(), FPS, scene.cameras.clone()).unwrap();
+    let mut first = aviary::track::Tracker::new(&TrackingConfig::default(), FPS, scene.cameras.clone()).unwrap();
+    let claims = first.claim_frame(0, &scene.frames[0].boxes).unwrap();
+    let err = other.complete_frame(claims, &[], &[]).unwrap_err().to_string();
+    assert!(err.contains("frame 0") && err.contains("claimed"), "{err}");
 }
 
 /// One bird perched for 2 s, flying a curve at about 3 m/s for 1.5 s (hidden for 10 frames in

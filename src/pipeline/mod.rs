@@ -581,7 +581,8 @@ pub struct StatsAccumulator {
 impl StatsAccumulator {
     pub fn add(&mut self, pipeline: &Pipeline, result: &FrameResult) {
         self.stats.frames += 1;
-        self.stats.boxes += result.boxes.iter().map(Vec::len).sum::<usize>();
+        let involved = result.boxes.iter().enumerate().filter(|(c, _)| pipeline.involved[*c]);
+        self.stats.boxes += involved.map(|(_, b)| b.len()).sum::<usize>();
         self.stats.described_boxes += result.described_boxes;
         for (c, k) in result.keypoints.iter().enumerate().filter(|(c, _)| pipeline.involved[*c]) {
             self.stats.keypoints.entry(pipeline.camera_names[c].clone()).or_default().add(*k as f64);

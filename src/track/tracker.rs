@@ -140,15 +140,6 @@ impl FrameClaims {
     pub fn is_claimed(&self, camera_index: usize, box_index: usize) -> bool {
         self.claimed.contains(&BoxRef { camera_index, box_index })
     }
-
-    /// Boxes claimed or set aside.
-    pub fn len(&self) -> usize {
-        self.claimed.len()
-    }
-
-    pub fn is_empty(&self) -> bool {
-        self.claimed.is_empty()
-    }
 }
 
 /// The online multi-bird tracker.
