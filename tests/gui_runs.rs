@@ -187,6 +187,44 @@ fn cancelling_a_run_from_the_panel_keeps_the_ui_responsive_and_writes_nothing() 
     assert!(!h.get_by_label("Start run").accesskit_node().is_disabled());
 }
 
+/// Closing the window while a run goes on asks first (nothing unsaved, but the run would be
+/// lost): "Keep working" leaves it running; "Stop and close" cancels it, and the window closes
+/// once it has stopped, with nothing written.
+#[test]
+fn closing_while_a_run_goes_on_asks_then_stops_it_before_closing() {
+    let dir = synthetic_detections_project(3, 20, 30.0);
+    let mut h = open(dir.path(), [1400.0, 900.0]);
+    press(&mut h, "Runs & tracks");
+    press(&mut h, "Box centres only (fast: no SIFT, no video decoding)");
+    press(&mut h, "Start run");
+    wait_until(&mut h, "progress of the run", |a| match &a.session.as_ref().unwrap().run_status {
+        RunStatus::Running { frames_done, .. } => *frames_done >= 2,
+        other => panic!("the run ended before the window was closed: {other:?}"),
+    });
+    assert!(!h.state().is_dirty());
+    let close = |h: &mut crate::gui::AppHarness| {
+        h.input_mut().viewports.entry(egui::ViewportId::ROOT).or_default().events.push(egui::ViewportEvent::Close);
+        h.step();
+        h.step();
+    };
+    close(&mut h);
+    h.get_by_label("Stop what is running and close?");
+    h.get_by_label_contains("a run, at frame");
+    assert!(!h.state().closing());
+    press(&mut h, "Keep working");
+    assert!(h.query_by_label("Stop what is running and close?").is_none());
+    assert!(run_status(&h).is_running(), "{:?}", run_status(&h));
+    close(&mut h);
+    press(&mut h, "Stop and close");
+    wait_until(&mut h, "the stopped run", |a| !a.session.as_ref().unwrap().run_status.is_running());
+    h.run_steps(2);
+    assert!(matches!(run_status(&h), RunStatus::Cancelled), "{:?}", run_status(&h));
+    assert!(h.state().closing(), "the window closes once the run has stopped");
+    let runs = dir.path().join("runs");
+    let left: Vec<_> = std::fs::read_dir(&runs).map(|d| d.flatten().map(|e| e.path()).collect()).unwrap_or_default();
+    assert!(left.is_empty(), "nothing written under runs/: {left:?}");
+}
+
 #[test]
 fn a_review_correction_and_a_reviewed_mark_survive_a_crash_through_the_autosave() {
     let dir = synthetic_detections_project(5, 10, 4.0);

@@ -91,6 +91,10 @@ pub struct AviaryApp {
     close_dialog: bool,
     close_after_save: bool,
     allow_close: bool,
+    /// Closing waits for the long jobs asked to stop ("Stop and close").
+    close_when_stopped: bool,
+    /// The dialog asking whether to stop the long jobs and close.
+    jobs_dialog: bool,
     scrubber: ScrubberState,
     landmark_panel: LandmarkPanelState,
     calibration_panel: CalibrationPanelState,
@@ -156,6 +160,8 @@ impl AviaryApp {
             close_dialog: false,
             close_after_save: false,
             allow_close: false,
+            close_when_stopped: false,
+            jobs_dialog: false,
             scrubber: ScrubberState::default(),
             landmark_panel: LandmarkPanelState::default(),
             calibration_panel: CalibrationPanelState::default(),
@@ -428,8 +434,9 @@ impl AviaryApp {
                 }
                 self.status = format!("saved {}", root.display());
                 if self.close_after_save {
-                    self.allow_close = true;
-                    ctx.send_viewport_cmd(egui::ViewportCommand::Close);
+                    // Closes once the long jobs (if any) have stopped.
+                    self.stop_jobs();
+                    self.close_when_stopped = true;
                 }
             }
             Event::Autosaved { .. } => {}
@@ -2358,10 +2365,59 @@ impl AviaryApp {
                 None => {}
             }
         }
+        if self.jobs_dialog {
+            let jobs = self.running_jobs();
+            let mut choice = None;
+            let mut close_now = false;
+            egui::Modal::new(egui::Id::unique("aviary-close-jobs")).show(ctx, |ui| {
+                ui.heading("Stop what is running and close?");
+                for job in &jobs {
+                    ui.label(format!("• {job}"));
+                }
+                let waiting = self.close_when_stopped;
+                if waiting {
+                    ui.label("Asked to stop; the app closes as soon as they have.");
+                }
+                ui.horizontal(|ui| {
+                    if ui.button("Stop and close").clicked() {
+                        choice = Some(true);
+                    }
+                    if waiting && ui.button("Close now").clicked() {
+                        close_now = true;
+                    }
+                    if ui.button(if waiting { "Don't close" } else { "Keep working" }).clicked() {
+                        choice = Some(false);
+                    }
+                });
+            });
+            if close_now {
+                self.jobs_dialog = false;
+                self.allow_close = true;
+                ctx.send_viewport_cmd(egui::ViewportCommand::Close);
+            }
+            match choice {
+                Some(true) => {
+                    self.jobs_dialog = false;
+                    self.stop_jobs();
+                    self.close_when_stopped = true;
+                    self.status = "stopping, then closing…".into();
+                }
+                Some(false) => {
+                    self.jobs_dialog = false;
+                    self.close_when_stopped = false;
+                }
+                None if jobs.is_empty() => self.jobs_dialog = false,
+                None => {}
+            }
+        }
         if self.close_dialog {
+            let jobs = self.running_jobs();
             let mut choice = None;
             egui::Modal::new(egui::Id::unique("aviary-close")).show(ctx, |ui| {
                 ui.heading("Save changes before closing?");
+                for job in &jobs {
+                    ui.label(format!("Closing also stops {job}."));
+                }
                 ui.horizontal(|ui| {
                     if ui.button("Save and close").clicked() {
                         choice = Some(0);
@@ -2387,8 +2443,8 @@ impl AviaryApp {
                             self.say(format!("{e:#}"));
                         }
                     }
-                    self.allow_close = true;
-                    ctx.send_viewport_cmd(egui::ViewportCommand::Close);
+                    self.stop_jobs();
+                    self.close_when_stopped = true;
                 }
                 Some(_) => self.close_dialog = false,
                 None => {}
@@ -2438,12 +2494,61 @@ impl AviaryApp {
     }
 
     fn close_request(&mut self, ctx: &egui::Context) {
+        if self.close_when_stopped && self.running_jobs().is_empty() {
+            self.close_when_stopped = false;
+            self.allow_close = true;
+            ctx.send_viewport_cmd(egui::ViewportCommand::Close);
+            return;
+        }
         if !ctx.input(|i| i.viewport().close_requested()) || self.allow_close {
             return;
         }
         if self.is_dirty() {
             ctx.send_viewport_cmd(egui::ViewportCommand::CancelClose);
             self.close_dialog = true;
+        } else if !self.running_jobs().is_empty() {
+            ctx.send_viewport_cmd(egui::ViewportCommand::CancelClose);
+            self.jobs_dialog = true;
+        }
+    }
+
+    /// Whether the app has let its window close (after the questions closing asks).
+    pub fn closing(&self) -> bool {
+        self.allow_close
+    }
+
+    /// The long jobs closing the app would stop, in words (empty when none runs).
+    pub fn running_jobs(&self) -> Vec<String> {
+        let Some(s) = &self.session else { return Vec::new() };
+        let mut jobs = Vec::new();
+        if let RunStatus::Running { frames_done, frames_total, .. } = &s.run_status {
+            jobs.push(format!("a run, at frame {frames_done} of {frames_total} (a stopped run writes nothing)"));
+        }
+        if let DetectStatus::Running { camera, frames_done, frames_total, .. } = &s.detect_status {
+            jobs.push(format!(
+                "box detection of {camera}, at frame {frames_done} of {frames_total} (the frames detected so far are kept)"
+            ));
+        }
+        if let Some(p) = &s.proxy_job {
+            jobs.push(format!(
+                "the seeking proxy of {}, at frame {} of {} (made again next time)",
+                p.camera, p.done, p.total
+            ));
+        }
+        jobs
+    }
+
+    /// Asks every long job to stop at its next frame.
+    fn stop_jobs(&mut self) {
+        let Some(s) = &self.session else { return };
+        if let RunStatus::Running { cancel, .. } = &s.run_status {
+            cancel.store(true, std::sync::atomic::Ordering::Relaxed);
+        }
+        if let DetectStatus::Running { cancel, .. } = &s.detect_status {
+            cancel.store(true, std::sync::atomic::Ordering::Relaxed);
+        }
+        if let Some(p) = &s.proxy_job {
+            p.cancel.store(true, std::sync::atomic::Ordering::Relaxed);
         }
     }
 
