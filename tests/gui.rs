@@ -394,16 +394,11 @@ fn closing_with_unsaved_changes_asks_and_saves() {
     press(&mut h, "Add");
     assert!(h.state().is_dirty());
     // The window's close button.
-    let close = |h: &mut AppHarness| {
-        h.input_mut().viewports.entry(egui::ViewportId::ROOT).or_default().events.push(egui::ViewportEvent::Close);
-        h.step();
-        h.step();
-    };
-    close(&mut h);
+    close_window(&mut h);
     h.get_by_label("Save changes before closing?");
     press(&mut h, "Cancel");
     assert!(h.query_by_label("Save changes before closing?").is_none());
-    close(&mut h);
+    close_window(&mut h);
     press(&mut h, "Save and close");
     wait_idle(&mut h);
     assert!(!h.state().is_dirty());
@@ -1431,6 +1426,13 @@ fn the_3d_view_orbits_zooms_picks_a_track_and_reprojects_it_onto_every_camera() 
     click_at(&mut h, empty);
     h.step();
     assert!(h.state().session.as_ref().unwrap().selected_tracks.is_empty());
+}
+
+/// The window's close button, and two frames for the app to answer it.
+pub(crate) fn close_window(h: &mut AppHarness) {
+    h.input_mut().viewports.entry(egui::ViewportId::ROOT).or_default().events.push(egui::ViewportEvent::Close);
+    h.step();
+    h.step();
 }
 
 pub(crate) fn press_key(h: &mut AppHarness, key: egui::Key) {

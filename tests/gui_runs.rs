@@ -4,8 +4,8 @@
 //! the real encl4 footage from detecting boxes in the Run panel to a run's review and report.
 
 use crate::gui::{
-    corrections_of, encl4_copy, open, open_and_run, press, press_key, run_state, synthetic_detections_project,
-    wait_until,
+    close_window, corrections_of, encl4_copy, open, open_and_run, press, press_key, run_state,
+    synthetic_detections_project, wait_until,
 };
 use aviary::detect::run::{detect_project, DetectRequest};
 use aviary::detect::{DetectOptions, DetectionTable};
@@ -137,14 +137,20 @@ fn encl4_boxes_detected_from_the_run_panel_then_a_run_of_the_calibrated_pair_ope
     h.get_by_label_contains("GoPro3,GoPro5");
 }
 
-#[test]
-fn cancelling_a_run_from_the_panel_keeps_the_ui_responsive_and_writes_nothing() {
-    // 30 s of 20 birds: 900 frames, long enough to still be running when Cancel is pressed.
+/// A box-centre run from the Run panel of a 30 s scene of 20 birds (900 frames: long enough to
+/// still be running while a test cancels it or closes the window).
+fn start_a_long_fast_run() -> (tempfile::TempDir, crate::gui::AppHarness) {
     let dir = synthetic_detections_project(3, 20, 30.0);
     let mut h = open(dir.path(), [1400.0, 900.0]);
     press(&mut h, "Runs & tracks");
     press(&mut h, "Box centres only (fast: no SIFT, no video decoding)");
     press(&mut h, "Start run");
+    (dir, h)
+}
+
+#[test]
+fn cancelling_a_run_from_the_panel_keeps_the_ui_responsive_and_writes_nothing() {
+    let (dir, mut h) = start_a_long_fast_run();
     assert!(run_status(&h).is_running());
     h.get_by_label("You can keep working while it runs.");
     // The UI thread keeps drawing frames while the worker runs: it sees the progress move.
@@ -192,29 +198,20 @@ fn cancelling_a_run_from_the_panel_keeps_the_ui_responsive_and_writes_nothing() 
 /// once it has stopped, with nothing written.
 #[test]
 fn closing_while_a_run_goes_on_asks_then_stops_it_before_closing() {
-    let dir = synthetic_detections_project(3, 20, 30.0);
-    let mut h = open(dir.path(), [1400.0, 900.0]);
-    press(&mut h, "Runs & tracks");
-    press(&mut h, "Box centres only (fast: no SIFT, no video decoding)");
-    press(&mut h, "Start run");
+    let (dir, mut h) = start_a_long_fast_run();
     wait_until(&mut h, "progress of the run", |a| match &a.session.as_ref().unwrap().run_status {
         RunStatus::Running { frames_done, .. } => *frames_done >= 2,
         other => panic!("the run ended before the window was closed: {other:?}"),
     });
     assert!(!h.state().is_dirty());
-    let close = |h: &mut crate::gui::AppHarness| {
-        h.input_mut().viewports.entry(egui::ViewportId::ROOT).or_default().events.push(egui::ViewportEvent::Close);
-        h.step();
-        h.step();
-    };
-    close(&mut h);
+    close_window(&mut h);
     h.get_by_label("Stop what is running and close?");
     h.get_by_label_contains("a run, at frame");
     assert!(!h.state().closing());
     press(&mut h, "Keep working");
     assert!(h.query_by_label("Stop what is running and close?").is_none());
     assert!(run_status(&h).is_running(), "{:?}", run_status(&h));
-    close(&mut h);
+    close_window(&mut h);
     press(&mut h, "Stop and close");
     wait_until(&mut h, "the stopped run", |a| !a.session.as_ref().unwrap().run_status.is_running());
     h.run_steps(2);
