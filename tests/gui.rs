@@ -464,6 +464,23 @@ fn visible(cam: &Camera, p: &Point3<f64>) -> Option<[f64; 2]> {
     cam.contains(&q).then_some([q.x, q.y])
 }
 
+/// Cameras whose sources are folders of frames seek in their images: the Project panel says so
+/// instead of "video", and neither it nor the status line asks for a seeking proxy for them.
+#[test]
+fn frame_folder_cameras_seek_in_their_images_and_need_no_proxy() {
+    let dir = tempdir();
+    rig_project(dir.path());
+    let mut h = open(dir.path(), [1100.0, 700.0]);
+    h.state_mut().state.mode = aviary::gui::state::Mode::Project;
+    wait_until(&mut h, "frames", |a| a.frames_ready());
+    h.run_steps(2);
+    let s = h.state().session.as_ref().unwrap();
+    assert!(s.cameras.iter().all(|c| c.info().is_some_and(|i| i.frame_folder)), "two frame folders");
+    assert_eq!(h.query_all_by_label("images").count(), 2);
+    assert_eq!(h.query_all_by_label("video").count(), 0);
+    assert!(!h.state().status.contains("Make seeking proxies"), "{}", h.state().status);
+}
+
 /// A two-camera project of the enclosure rig: frame folders showing the true wireframe, the
 /// true intrinsics with no pose, the enclosure corners and their exact projections as clicks.
 fn rig_project(root: &Path) -> Vec<Camera> {

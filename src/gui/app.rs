@@ -386,7 +386,7 @@ impl AviaryApp {
                         let lacking: Vec<&str> = s
                             .cameras
                             .iter()
-                            .filter(|c| c.proxy.is_none() && c.info().is_some_and(|i| !i.path.is_dir()))
+                            .filter(|c| c.proxy.is_none() && c.info().is_some_and(|i| !i.frame_folder))
                             .map(|c| c.name.as_str())
                             .collect();
                         if !lacking.is_empty() {

@@ -89,6 +89,7 @@ impl FfmpegVideo {
             fps: raw.fps,
             width: raw.width.max(0) as u32,
             height: raw.height.max(0) as u32,
+            frame_folder: false,
         };
         Ok(Self { info, handle })
     }

@@ -21,6 +21,8 @@ pub struct SourceInfo {
     pub fps: f64,
     pub width: u32,
     pub height: u32,
+    /// A folder of frames or a frame pattern (each frame its own image file), not a video.
+    pub frame_folder: bool,
 }
 
 /// A source of frames addressed by index (BGR, 8-bit, as OpenCV decodes). An implementation
@@ -246,6 +248,7 @@ impl VideoFile {
             fps,
             width: width as u32,
             height: height as u32,
+            frame_folder: false,
         };
         Ok(Self { info, capture, next_index: 0 })
     }
@@ -417,6 +420,7 @@ impl FrameFolder {
             fps: 0.0,
             width: first.cols() as u32,
             height: first.rows() as u32,
+            frame_folder: true,
         };
         Ok(Self { info, files })
     }

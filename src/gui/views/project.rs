@@ -33,6 +33,11 @@ pub enum ProjectAction {
     SetSeekInProxies(bool),
 }
 
+/// Whether camera `i`'s source is a folder of frames (known once it was opened).
+fn frame_folder(input: &ProjectPanelInput<'_>, i: usize) -> bool {
+    matches!(input.sources.get(i), Some(Some(Ok(info))) if info.frame_folder)
+}
+
 /// Seeking proxies: make them (with progress and Cancel) and choose whether the views show them.
 fn proxies_ui(ui: &mut Ui, input: &ProjectPanelInput<'_>, actions: &mut Vec<ProjectAction>) {
     ui.label(RichText::new("Seeking proxies").strong());
@@ -60,14 +65,16 @@ fn proxies_ui(ui: &mut Ui, input: &ProjectPanelInput<'_>, actions: &mut Vec<Proj
             });
         }
         None => {
-            let missing = input.proxies.iter().filter(|p| p.is_none()).count();
+            // Frame folders need none (every frame is its own image).
+            let videos: Vec<usize> = (0..input.proxies.len()).filter(|&i| !frame_folder(input, i)).collect();
+            let missing = videos.iter().filter(|&&i| input.proxies[i].is_none()).count();
             let hover = if !input.seek_in_proxies {
                 "encode the proxies the cameras lack (the views show the videos while the setting below is off)"
                     .to_string()
             } else if missing == 0 {
-                "every camera has its proxy".to_string()
+                "every camera with a video has its proxy".to_string()
             } else {
-                format!("encode the proxies the cameras lack ({missing} of {})", input.proxies.len())
+                format!("encode the proxies the cameras lack ({missing} of {} videos)", videos.len())
             };
             if ui.button("Make seeking proxies").on_hover_text(hover).clicked() {
                 actions.push(ProjectAction::MakeProxies);
@@ -126,6 +133,12 @@ pub fn project_panel_ui(ui: &mut Ui, input: &ProjectPanelInput<'_>) -> Vec<Proje
             }
             ui.label(input.detections.get(i).copied().unwrap_or(0).to_string());
             match input.proxies.get(i).copied().flatten() {
+                None if frame_folder(input, i) => {
+                    ui.label("images").on_hover_text(format!(
+                        "{} is a folder of frames: each frame is its own image, so any frame is read at once (no proxy needed)",
+                        cam.name
+                    ));
+                }
                 Some(proxy) => {
                     ui.colored_label(Color32::LIGHT_GREEN, "proxy").on_hover_text(format!(
                         "{} shows its seeking proxy {} (the engine reads the video itself)",
