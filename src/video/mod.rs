@@ -88,7 +88,7 @@ pub fn open_camera_for_pipeline(
 /// shim can open; `None` for frame folders and patterns, missing files and files it cannot open
 /// (the callers then use OpenCV's reader, whose error the user sees when neither can).
 fn open_with_shim(path: &Path, threads: usize) -> Option<FfmpegVideo> {
-    if path.to_string_lossy().contains('%') || path.is_dir() || !path.exists() {
+    if is_frame_folder(path) || !path.exists() {
         return None;
     }
     FfmpegVideo::open(path, threads).ok()
@@ -188,6 +188,12 @@ pub fn open_camera(project: &Project, camera: &CameraSpec) -> Result<Box<dyn Fra
         }
         other => other,
     })
+}
+
+/// Whether a source path names a folder of frames or a frame pattern (`frames/%06d.jpg`), not a
+/// video file.
+pub(crate) fn is_frame_folder(path: &Path) -> bool {
+    path.is_dir() || path.to_string_lossy().contains('%')
 }
 
 /// Opens a video file, a frame folder, or a printf-style frame pattern (`dir/%06d.jpg`).

@@ -147,11 +147,6 @@ fn source_stamp(source: &Path) -> Result<(u64, u64)> {
     Ok((meta.len(), modified))
 }
 
-/// A folder of frames or a frame pattern (`frames/%06d.jpg`), which needs no proxy.
-fn is_frame_folder(source: &Path) -> bool {
-    source.is_dir() || source.to_string_lossy().contains('%')
-}
-
 /// What [`make_proxy`] made.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ProxyReport {
@@ -172,7 +167,7 @@ pub fn make_proxy(
     progress: &mut dyn FnMut(usize, usize),
     cancel: &AtomicBool,
 ) -> Result<Option<ProxyReport>> {
-    if is_frame_folder(source) {
+    if super::is_frame_folder(source) {
         return Err(Error::video(source, "a frame folder needs no proxy: each frame is read on its own"));
     }
     let original = FfmpegVideo::open(source, 1)?;
@@ -249,20 +244,12 @@ fn encode(
     let s = ProxySettings::default();
     let gop = s.gop_frames.to_string();
     let crf = s.crf.to_string();
-    let mut args: Vec<std::ffi::OsString> = Vec::new();
-    for a in ["-nostdin", "-hide_banner", "-v", "error", "-nostats", "-progress", "pipe:1", "-y", "-i"] {
-        args.push(a.into());
-    }
+    let flags = |list: &[&str]| list.iter().map(std::ffi::OsString::from).collect::<Vec<_>>();
+    let mut args = flags(&["-nostdin", "-hide_banner", "-v", "error", "-nostats", "-progress", "pipe:1", "-y", "-i"]);
     args.push(source.into());
-    for a in ["-map", "0:v:0", "-an", "-sn", "-dn", "-c:v", "libx264", "-preset", &s.preset, "-tune", "fastdecode"] {
-        args.push(a.into());
-    }
-    for a in ["-g", &gop, "-keyint_min", &gop, "-sc_threshold", "0", "-bf", "0", "-crf", &crf] {
-        args.push(a.into());
-    }
-    for a in ["-fps_mode", "passthrough", "-f", "mp4"] {
-        args.push(a.into());
-    }
+    args.extend(flags(&["-map", "0:v:0", "-an", "-sn", "-dn", "-c:v", "libx264", "-preset", &s.preset]));
+    args.extend(flags(&["-tune", "fastdecode", "-g", &gop, "-keyint_min", &gop, "-sc_threshold", "0", "-bf", "0"]));
+    args.extend(flags(&["-crf", &crf, "-fps_mode", "passthrough", "-f", "mp4"]));
     args.push(out.into());
     // At a lower priority (`nice`, which execs ffmpeg in its place), so that the app's views and
     // other work stay responsive while a long video encodes; plain ffmpeg where there is no nice.
@@ -381,7 +368,7 @@ pub fn make_project_proxies(
             break;
         }
         let source = project.resolve(&camera.source);
-        if is_frame_folder(&source) {
+        if super::is_frame_folder(&source) {
             done.push((camera.name.clone(), ProxyOutcome::FrameFolder));
             continue;
         }
