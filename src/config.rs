@@ -258,6 +258,19 @@ pub struct MatchingConfig {
     /// MOTA 0.868 → 0.948, 8 ID switches both, 3D RMSE 2.48 → 2.36 cm; 4 s demo IDF1
     /// 0.860 → 0.947, MOTA 0.843 → 0.974 (the box-centre fast path: 0.968 / 0.976).
     pub centre_fill_in: bool,
+    /// In a run, SIFT also on the boxes no box of another view could pair with. A SIFT
+    /// correspondence (and the centre fill-in) needs the two boxes' centres within
+    /// `centre_max_sampson_px` of each other's epipolar lines; a box with no such partner in any
+    /// camera pair whose frames are at hand (a false detection, a bird only one camera sees, a
+    /// box cut by a frame's edge) can pair with nothing, so its SIFT matches would be voted down.
+    /// Off (the default), such boxes get no keypoints in a run or in `aviary bench`; their
+    /// descriptors then no longer compete in the other boxes' ratio tests, so a match among
+    /// pairable boxes is found as before or, where an unpairable box held the nearest or
+    /// second-nearest descriptor, a match may be found that was not (only where a view is left
+    /// with a single descriptor can no ratio be tested). On: SIFT on them too, as `aviary match`
+    /// and the app's match view always do. Needs the epipolar rule and a calibrated pair (without
+    /// them every box counts as pairable).
+    pub sift_unpairable_boxes: bool,
 }
 
 impl Default for MatchingConfig {
@@ -275,6 +288,7 @@ impl Default for MatchingConfig {
             centre_max_sampson_px: 4.0,
             association_max_residual_px: 4.0,
             centre_fill_in: true,
+            sift_unpairable_boxes: false,
         }
     }
 }

@@ -188,6 +188,7 @@ fn the_benchmark_report_adds_up() {
         decoding: aviary::video::PipelineDecoding::Grey,
         full_only: false,
         sift_claimed_boxes: false,
+        sift_unpairable_boxes: false,
     };
     let r = aviary::bench::run(project, &options).unwrap();
     assert_eq!(r.decoding, aviary::video::PipelineDecoding::Grey);

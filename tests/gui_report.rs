@@ -49,11 +49,14 @@ fn a_run_writes_per_frame_match_fates_that_add_up_to_its_summary() {
         summary["matching"]["keypoints"].as_object().unwrap().values().map(|k| k["mean"].as_f64().unwrap()).sum();
     let per_frame = rows.iter().map(|r| r.keypoints as f64).sum::<f64>() / rows.len() as f64;
     assert!((per_frame - mean_sum).abs() < 1e-9, "{per_frame} vs {mean_sum}");
-    // Frame 0 (no tracks yet, so SIFT on every box) as the engine's own per-frame processing
-    // finds it; in the later frames the run described only the boxes no track had claimed.
+    // Frame 0 (no tracks yet, so SIFT on every box some box of another view could pair with) as
+    // the engine's own per-frame processing finds it; in the later frames the run described only
+    // the boxes no track had claimed.
     let mut pipeline = Pipeline::new(&project, None).unwrap();
     let images = FrameReader::open(&project).unwrap().read(0).unwrap();
-    let result = pipeline.process(0, &images).unwrap();
+    let unpairable = pipeline.unpairable_boxes(&pipeline.frame_boxes(0), &images);
+    let skip = |c: usize, b: usize| unpairable[c][b];
+    let result = pipeline.process_unclaimed(0, &images, Some(&skip), None).unwrap();
     let mut fates = aviary::matching::stats::MatchStats::default();
     for p in &result.pairs {
         fates.add(&aviary::matching::stats::pair_stats(p, &|_, _| None));
@@ -64,8 +67,8 @@ fn a_run_writes_per_frame_match_fates_that_add_up_to_its_summary() {
     );
     assert_eq!(rows[0].keypoints, result.keypoints.iter().sum::<usize>());
     assert!(rows[1].keypoints < rows[0].keypoints, "claimed boxes are not described: {rows:?}");
-    let (boxes, described) =
-        (summary["matching"]["boxes"].as_u64().unwrap(), summary["matching"]["described_boxes"].as_u64().unwrap());
+    let count = |key: &str| summary["matching"][key].as_u64().unwrap() as usize;
+    let (boxes, described, unpairable) = (count("boxes"), count("described_boxes"), count("unpairable_boxes"));
     assert!(described < boxes, "{described} of {boxes}");
     // The plotted series are those shares, in percent.
     let (_, all_rules, _) = FRAME_SERIES[0];
@@ -87,7 +90,7 @@ fn a_run_writes_per_frame_match_fates_that_add_up_to_its_summary() {
     assert_eq!(h.query_all_by_label_contains("no SIFT matches in this run").count(), 0);
     h.get_by_label("Keypoints per frame, by camera");
     // The pair table says why it counts only some boxes, and how to count them all.
-    h.get_by_label(&aviary::gui::views::report::claimed_boxes_note(described, boxes));
+    h.get_by_label(&aviary::matching::stats::sift_boxes_note(boxes, described, unpairable));
     let keypoints = summary["matching"]["keypoints"].as_object().unwrap();
     for (camera, k) in keypoints {
         assert!(h.query_all_by_label(camera).count() >= 1, "{camera} in the keypoint table");

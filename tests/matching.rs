@@ -440,6 +440,110 @@ fn boxes_left_out_as_claimed_get_no_sift_and_are_still_paired_by_their_centres()
     assert_eq!((none.pairs, none.birds, none.described_boxes), (alone.pairs, alone.birds, n_all));
 }
 
+/// A box that no box of another view could pair with (`Pipeline::unpairable_boxes`: no centre
+/// within `centre_max_sampson_px` of its epipolar lines in any pair) gets no SIFT in a run. Truth
+/// is the synthetic detector's plus false boxes placed at random: most false boxes are
+/// unpairable, a bird's box seen in other views rarely (a merged or cut box in the others).
+/// Leaving them out loses no SIFT match between the other boxes (their descriptors only competed
+/// in the ratio test), so every box pair keeps at least its votes.
+#[test]
+fn boxes_no_other_view_could_pair_with_get_no_sift_and_lose_no_match() {
+    use aviary::pipeline::{FrameReader, Pipeline};
+    let project = aviary::project::Project::open(synthetic_project()).unwrap();
+    let config = project.spec.params.matching.clone();
+    assert!(!config.sift_unpairable_boxes, "off by default");
+    let mut reader = FrameReader::open(&project).unwrap();
+    let mut pipeline = Pipeline::new(&project, None).unwrap();
+    let (mut false_boxes, mut false_unpairable, mut seen_twice, mut seen_twice_unpairable) = (0, 0, 0, 0);
+    let (mut kept_matches, mut skipped_boxes) = (0, 0);
+    let mut rng = Rng::new(17);
+    for frame in [1, 3, 5, 7] {
+        let images = reader.read(frame).unwrap();
+        // Two false detections per camera at random places (the truth file knows none of them).
+        for c in 0..pipeline.camera_names.len() {
+            let f = pipeline.camera_frame(c, frame).unwrap();
+            let (x, y) = (rng.range(100.0, 1800.0), rng.range(100.0, 950.0));
+            let fake = Detection { xmin: x, ymin: y, xmax: x + 40.0, ymax: y + 30.0, confidence: 0.5 };
+            let (x, y) = (rng.range(100.0, 1800.0), rng.range(100.0, 950.0));
+            let other = Detection { xmin: x, ymin: y, xmax: x + 30.0, ymax: y + 40.0, confidence: 0.5 };
+            pipeline.detections[c].frames.entry(f).or_default().extend([fake, other]);
+        }
+        let boxes = pipeline.frame_boxes(frame);
+        let unpairable = pipeline.unpairable_boxes(&boxes, &images);
+        // The definition, box by box: no plausible partner in any pair.
+        for (c, row) in unpairable.iter().enumerate() {
+            assert_eq!(row.len(), boxes[c].len());
+            for (b, &u) in row.iter().enumerate() {
+                let partner = pipeline.pairs.iter().any(|p| {
+                    let epi = p.epipolar.as_ref().unwrap();
+                    let near = |a: &Detection, o: &Detection| {
+                        epi.sampson_px(a.centre_px(), o.centre_px()) <= config.centre_max_sampson_px
+                    };
+                    (p.camera_a == c && boxes[p.camera_b].iter().any(|o| near(&boxes[c][b], o)))
+                        || (p.camera_b == c && boxes[p.camera_a].iter().any(|o| near(o, &boxes[c][b])))
+                });
+                assert_eq!(u, !partner, "frame {frame} camera {c} box {b}");
+                let birds = pipeline.truth_of(frame, c, b).unwrap();
+                if birds.is_empty() {
+                    false_boxes += 1;
+                    false_unpairable += usize::from(u);
+                }
+                let in_other_views = |bird: u32| {
+                    (0..boxes.len()).any(|o| {
+                        o != c && (0..boxes[o].len()).any(|i| pipeline.truth_of(frame, o, i).unwrap().contains(&bird))
+                    })
+                };
+                if birds.len() == 1 && in_other_views(birds[0]) {
+                    seen_twice += 1;
+                    seen_twice_unpairable += usize::from(u);
+                }
+            }
+        }
+        let skip = |c: usize, b: usize| unpairable[c][b];
+        let left_out = pipeline.process_unclaimed(frame, &images, Some(&skip), None).unwrap();
+        let all = pipeline.process(frame, &images).unwrap();
+        let n_unpairable: usize = unpairable.iter().map(|r| r.iter().filter(|&&u| u).count()).sum();
+        let n_all: usize = boxes.iter().map(Vec::len).sum();
+        assert_eq!(left_out.described_boxes, n_all - n_unpairable);
+        skipped_boxes += n_unpairable;
+        for (got, want) in left_out.pairs.iter().zip(&all.pairs) {
+            let (ca, cb) = (got.camera_a, got.camera_b);
+            assert!(!got.matches.iter().any(|m| skip(ca, m.box_a) || skip(cb, m.box_b)), "no keypoint on them");
+            // A match is its two keypoints (SIFT runs on each box's crop alone, so the pairable
+            // boxes' keypoints are the same either way).
+            let key = |m: &ViewMatch| (m.box_a, m.box_b, m.a_px.map(f64::to_bits), m.b_px.map(f64::to_bits));
+            let found: std::collections::HashSet<_> = got.matches.iter().map(key).collect();
+            for m in want.matches.iter().filter(|m| !skip(ca, m.box_a) && !skip(cb, m.box_b)) {
+                assert!(found.contains(&key(m)), "frame {frame} pair {ca},{cb}: {m:?} lost");
+                kept_matches += 1;
+            }
+            let votes = |p: &PairMatches| -> std::collections::HashMap<(usize, usize), usize> {
+                let mut v = std::collections::HashMap::new();
+                let passed = |f: MatchFate| matches!(f, MatchFate::Kept | MatchFate::RejectedCluster);
+                for m in p.matches.iter().filter(|m| passed(m.fate)) {
+                    *v.entry((m.box_a, m.box_b)).or_default() += 1;
+                }
+                v
+            };
+            let (v_got, v_want) = (votes(got), votes(want));
+            for (pair, n) in v_want.iter().filter(|((a, b), _)| !skip(ca, *a) && !skip(cb, *b)) {
+                assert!(v_got.get(pair).copied().unwrap_or(0) >= *n, "frame {frame} pair {ca},{cb} boxes {pair:?}");
+            }
+        }
+    }
+    eprintln!(
+        "false boxes {false_unpairable} of {false_boxes} unpairable; birds seen in other views {seen_twice_unpairable} of {seen_twice}; \
+         {skipped_boxes} boxes skipped, {kept_matches} matches between the others all found"
+    );
+    assert!(false_boxes >= 40 && skipped_boxes >= 20, "a scene with boxes to leave out");
+    // With five cameras a false box often lies near some epipolar line by chance; still it is
+    // far likelier to be unpairable than a bird's box.
+    assert!(false_unpairable * 2 > false_boxes, "most false boxes cannot pair");
+    assert!(false_unpairable * seen_twice > 10 * seen_twice_unpairable * false_boxes);
+    assert!(seen_twice_unpairable * 20 < seen_twice, "birds seen by other cameras pair (merged or cut boxes aside)");
+    assert!(kept_matches > 100);
+}
+
 /// A run runs SIFT only on the boxes its live tracks did not claim (`tracking.sift_claimed_boxes`
 /// off, the default): few after the first frame, since a claimed box updates only its track. The
 /// birds are followed as well as with SIFT on every box.
@@ -447,25 +551,39 @@ fn boxes_left_out_as_claimed_get_no_sift_and_are_still_paired_by_their_centres()
 fn a_run_describes_only_the_boxes_no_track_claimed_and_follows_the_birds_as_well() {
     use std::sync::atomic::AtomicBool;
     let dir = tempdir();
-    let run_with = |sift_claimed: bool, centre_fill_in: bool| {
+    let run_with = |sift_claimed: bool, sift_unpairable: bool, centre_fill_in: bool| {
         let mut project = aviary::project::Project::open(synthetic_project()).unwrap();
         assert!(!project.spec.params.tracking.sift_claimed_boxes, "off by default");
         project.spec.params.tracking.sift_claimed_boxes = sift_claimed;
+        project.spec.params.matching.sift_unpairable_boxes = sift_unpairable;
         project.spec.params.matching.centre_fill_in = centre_fill_in;
-        let out = dir.path().join(format!("run-{sift_claimed}-{centre_fill_in}"));
+        let out = dir.path().join(format!("run-{sift_claimed}-{sift_unpairable}-{centre_fill_in}"));
         let outcome =
             aviary::pipeline::run::run_engine(&project, None, Some(out.clone()), &mut |_| {}, &AtomicBool::new(false))
                 .unwrap();
         let rows = aviary::track::read_trajectories(&aviary::project::layout::RunLayout::new(&out).trajectories);
         (outcome, rows.unwrap().len())
     };
-    let run = |sift_claimed: bool| run_with(sift_claimed, true);
+    let run = |sift_claimed: bool| run_with(sift_claimed, true, true);
     let (every, every_rows) = run(true);
     let (unclaimed, unclaimed_rows) = run(false);
     // Without the centre fill-in nothing would pair a claimed box with the other views: SIFT
-    // then describes every box.
-    let (no_fill_in, _) = run_with(false, false);
-    assert_eq!(no_fill_in.matching.described_boxes, no_fill_in.matching.boxes);
+    // then describes every box but those no box of another view could pair with.
+    let (no_fill_in, _) = run_with(false, false, false);
+    let n = &no_fill_in.matching;
+    assert_eq!(n.described_boxes + n.unpairable_boxes, n.boxes);
+    assert!(n.unpairable_boxes > 0);
+    // The default leaves those out as well, and the birds are followed the same.
+    let (default, default_rows) = run_with(false, false, true);
+    let d = &default.matching;
+    assert!(d.unpairable_boxes > 0 && d.described_boxes + d.unpairable_boxes <= unclaimed.matching.described_boxes);
+    let (e_unclaimed, e_default) = (unclaimed.evaluation.as_ref().unwrap(), default.evaluation.as_ref().unwrap());
+    eprintln!(
+        "unpairable left out: {} of {} boxes described, {} unpairable, {default_rows} rows (IDF1 {:.4}, MOTA {:.4})",
+        d.described_boxes, d.boxes, d.unpairable_boxes, e_default.identity.idf1, e_default.motmetrics.mota
+    );
+    assert!(e_default.identity.idf1 >= e_unclaimed.identity.idf1 - 0.01);
+    assert!(e_default.motmetrics.mota >= e_unclaimed.motmetrics.mota - 0.01);
     let m = (&every.matching, &unclaimed.matching);
     eprintln!(
         "SIFT on every box: {} of {} described, {} putative matches, {every_rows} rows; on unclaimed ones: {} of {}, {} matches, {unclaimed_rows} rows",

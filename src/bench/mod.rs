@@ -98,6 +98,8 @@ pub struct BenchOptions {
     pub full_only: bool,
     /// SIFT on the boxes live tracks claimed too (`tracking.sift_claimed_boxes`).
     pub sift_claimed_boxes: bool,
+    /// SIFT on the boxes no other view's box could pair with too (`matching.sift_unpairable_boxes`).
+    pub sift_unpairable_boxes: bool,
 }
 
 /// How the benchmark decodes: as `aviary run` does (read-ahead threads) or inline on the calling
@@ -148,6 +150,7 @@ impl Default for BenchOptions {
             decoding: PipelineDecoding::default(),
             full_only: false,
             sift_claimed_boxes: false,
+            sift_unpairable_boxes: false,
         }
     }
 }
@@ -254,6 +257,7 @@ pub fn run(mut project: Project, options: &BenchOptions) -> Result<BenchReport> 
     }
     project.spec.params.matching.box_centre_association = false;
     project.spec.params.tracking.sift_claimed_boxes |= options.sift_claimed_boxes;
+    project.spec.params.matching.sift_unpairable_boxes |= options.sift_unpairable_boxes;
     let opened = Instant::now();
     let mut pipeline = Pipeline::new(&project, None)?;
     let reader = FrameReader::open(&project)?;

@@ -59,6 +59,10 @@ pub struct BenchArgs {
     /// over every box.
     #[arg(long)]
     pub sift_claimed_boxes: bool,
+    /// SIFT also on the boxes no box of another view could pair with
+    /// (`matching.sift_unpairable_boxes`; a run leaves them out by default).
+    #[arg(long)]
+    pub sift_unpairable_boxes: bool,
     /// Skip the pipeline phases (only seeks / Voronoi).
     #[arg(long)]
     pub no_pipeline: bool,
@@ -113,6 +117,7 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
             decoding: args.decoding,
             full_only: args.full_only,
             sift_claimed_boxes: args.sift_claimed_boxes,
+            sift_unpairable_boxes: args.sift_unpairable_boxes,
         };
         Some(crate::bench::run(project.clone(), &options)?)
     };
@@ -277,12 +282,12 @@ fn print_pipeline(r: &BenchReport) {
         if r.tracking { format!("{:.3}", s.tracking) } else { "(not run)".into() }
     );
     let (ran, reused) = (r.stage_totals.sift_crops, r.stage_totals.reused_crops);
-    let (boxes, described) = (r.matching.boxes, r.matching.described_boxes);
+    let m = &r.matching;
     println!(
-        "  boxes SIFT described in the full run: {described} of {boxes} ({:.1} %){}",
-        100.0 * described as f64 / boxes.max(1) as f64,
-        if described < boxes {
-            "; the others were claimed by tracks first (--sift-claimed-boxes describes them too)"
+        "  full run: {}{}",
+        crate::matching::stats::sift_boxes_note(m.boxes, m.described_boxes, m.unpairable_boxes),
+        if m.described_boxes < m.boxes {
+            " (--sift-claimed-boxes and --sift-unpairable-boxes describe them too)"
         } else {
             ""
         }

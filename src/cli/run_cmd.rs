@@ -69,11 +69,14 @@ pub fn run_opened(
         }
         if matching.described_boxes > 0 && matching.described_boxes < matching.boxes {
             println!(
-                "  SIFT on {} of {} boxes ({:.1} %): the others were claimed by tracks first \
-                 (tracking.sift_claimed_boxes = true describes every box)",
-                matching.described_boxes,
-                matching.boxes,
-                100.0 * matching.described_boxes as f64 / matching.boxes as f64
+                "  {} (unpairable: no box in another view within matching.centre_max_sampson_px of its \
+                 epipolar line; tracking.sift_claimed_boxes and matching.sift_unpairable_boxes = true \
+                 describe them)",
+                crate::matching::stats::sift_boxes_note(
+                    matching.boxes,
+                    matching.described_boxes,
+                    matching.unpairable_boxes
+                )
             );
         }
         if let Some(e) = &outcome.evaluation {

@@ -105,7 +105,12 @@ impl Camera {
 
     /// Projects a world point to distorted pixels; `None` when it is behind the camera.
     pub fn project(&self, point_in_world: &Point3<f64>) -> Option<Point2<f64>> {
-        let pc = self.point_in_camera(point_in_world);
+        self.project_rotated(&self.camera_from_world_rotation(), point_in_world)
+    }
+
+    /// [`Self::project`] with the camera's rotation matrix already built (the same pixels).
+    fn project_rotated(&self, rotation: &Matrix3<f64>, point_in_world: &Point3<f64>) -> Option<Point2<f64>> {
+        let pc = rotation * point_in_world.coords + self.tvec;
         if pc.z <= 1e-9 {
             return None;
         }
@@ -116,12 +121,13 @@ impl Camera {
     /// pixels per metre; `None` when a nearby point does not project.
     pub fn projection_jacobian(&self, point_in_world: &Point3<f64>) -> Option<Matrix2x3<f64>> {
         let step = 1e-4;
+        let rotation = self.camera_from_world_rotation();
         let mut jac = Matrix2x3::zeros();
         for axis in 0..3 {
             let (mut plus, mut minus) = (*point_in_world, *point_in_world);
             plus[axis] += step;
             minus[axis] -= step;
-            let (a, b) = (self.project(&plus)?, self.project(&minus)?);
+            let (a, b) = (self.project_rotated(&rotation, &plus)?, self.project_rotated(&rotation, &minus)?);
             jac.set_column(axis, &((a - b) / (2.0 * step)));
         }
         Some(jac)

@@ -103,6 +103,24 @@ impl Epipolar {
     pub fn sampson_px(&self, a_px: [f64; 2], b_px: [f64; 2]) -> f64 {
         let ua = self.camera_a.undistort_pixel(&Point2::new(a_px[0], a_px[1]));
         let ub = self.camera_b.undistort_pixel(&Point2::new(b_px[0], b_px[1]));
+        self.sampson_undistorted_px(ua, ub)
+    }
+
+    /// Sampson distance of every pair of two lists of pixels (distorted; each undistorted once,
+    /// so it costs |a| + |b| undistortions instead of 2 · |a| · |b|), `[i][j]` for `a[i]`, `b[j]`:
+    /// the same values as [`Self::sampson_px`].
+    pub fn sampson_matrix_px(&self, a_px: &[[f64; 2]], b_px: &[[f64; 2]]) -> Vec<Vec<f64>> {
+        let ub: Vec<Point2<f64>> =
+            b_px.iter().map(|p| self.camera_b.undistort_pixel(&Point2::new(p[0], p[1]))).collect();
+        a_px.iter()
+            .map(|p| {
+                let ua = self.camera_a.undistort_pixel(&Point2::new(p[0], p[1]));
+                ub.iter().map(|ub| self.sampson_undistorted_px(ua, *ub)).collect()
+            })
+            .collect()
+    }
+
+    fn sampson_undistorted_px(&self, ua: Point2<f64>, ub: Point2<f64>) -> f64 {
         let xa = Vector3::new(ua.x, ua.y, 1.0);
         let xb = Vector3::new(ub.x, ub.y, 1.0);
         let fxa = self.f * xa;
@@ -258,6 +276,24 @@ impl PairContext {
         }
     }
 
+    /// [`Self::plausible_pair`] of every box of A with every box of B, `[a][b]` (each box centre
+    /// undistorted once).
+    pub fn plausible_pairs(
+        &self,
+        boxes_a: &[Detection],
+        boxes_b: &[Detection],
+        config: &MatchingConfig,
+    ) -> Vec<Vec<bool>> {
+        match (&self.epipolar, config.epipolar_rule) {
+            (Some(e), true) => e
+                .sampson_matrix_px(&centres(boxes_a), &centres(boxes_b))
+                .into_iter()
+                .map(|row| row.into_iter().map(|s| s <= config.centre_max_sampson_px).collect())
+                .collect(),
+            _ => vec![vec![true; boxes_b.len()]; boxes_a.len()],
+        }
+    }
+
     /// Whether two boxes can show the same bird: their centres lie within
     /// `centre_max_sampson_px` of each other's epipolar line (always true when uncalibrated or
     /// when the epipolar rule is off).
@@ -278,13 +314,14 @@ impl PairContext {
     ) -> PairMatches {
         let mut scores = vec![vec![0i64; boxes_b.len()]; boxes_a.len()];
         if let Some(epi) = &self.epipolar {
+            let sampson = epi.sampson_matrix_px(&centres(boxes_a), &centres(boxes_b));
             for (i, a) in boxes_a.iter().enumerate() {
                 for (j, b) in boxes_b.iter().enumerate() {
                     let (ca, cb) = (a.centre_px(), b.centre_px());
                     if config.landmark_rule && !self.same_landmark(ca, cb) {
                         continue;
                     }
-                    let s = epi.sampson_px(ca, cb);
+                    let s = sampson[i][j];
                     if s <= config.centre_max_sampson_px {
                         scores[i][j] = ((config.centre_max_sampson_px - s) * 1000.0) as i64 + 1;
                     }
@@ -337,4 +374,8 @@ pub fn vote(
         .filter(|(a, b)| votes[*a][*b] as usize >= min_votes.max(1))
         .map(|(a, b)| BoxCorrespondence { box_a: a, box_b: b, votes: votes[a][b] as usize })
         .collect()
+}
+
+fn centres(boxes: &[Detection]) -> Vec<[f64; 2]> {
+    boxes.iter().map(Detection::centre_px).collect()
 }

@@ -175,14 +175,36 @@ pub fn observation_stats(obs: &[BirdObservation], bird: BoxTruth<'_>) -> Observa
     s
 }
 
+/// How many of a run's boxes SIFT described and why the others were left out, for `aviary
+/// run`, `aviary bench` and the app's Report tab: "SIFT on 180 of 9248 boxes (1.9 %): 9000
+/// claimed by tracks, 68 unpairable". `unpairable`: boxes no box of another view could pair with
+/// (`matching.sift_unpairable_boxes`); the rest of those not described were claimed by tracks.
+pub fn sift_boxes_note(boxes: usize, described: usize, unpairable: usize) -> String {
+    let pct = if boxes > 0 { 100.0 * described as f64 / boxes as f64 } else { 0.0 };
+    let claimed = boxes.saturating_sub(described + unpairable);
+    let mut why = Vec::new();
+    if claimed > 0 {
+        why.push(format!("{claimed} claimed by tracks"));
+    }
+    if unpairable > 0 {
+        why.push(format!("{unpairable} unpairable"));
+    }
+    let why = if why.is_empty() { String::new() } else { format!(": {}", why.join(", ")) };
+    format!("SIFT on {described} of {boxes} boxes ({pct:.1} %){why}")
+}
+
 /// Statistics of a whole run of `aviary match`.
 #[derive(Debug, Clone, PartialEq, Serialize, Default)]
 pub struct RunMatchStats {
     pub frames: usize,
     /// Detection boxes of the frames, and those SIFT described (in a run, the ones no track had
-    /// claimed, unless `tracking.sift_claimed_boxes`; none on the box-centre fast path).
+    /// claimed, unless `tracking.sift_claimed_boxes`, and that a box of another view could pair
+    /// with, unless `matching.sift_unpairable_boxes`; none on the box-centre fast path).
     pub boxes: usize,
     pub described_boxes: usize,
+    /// Boxes left out of SIFT because no box of another view could pair with them (those a track
+    /// claimed as well are counted as claimed).
+    pub unpairable_boxes: usize,
     /// Keypoints per frame, by camera name.
     pub keypoints: BTreeMap<String, Summary>,
     /// Per pair "A,B".

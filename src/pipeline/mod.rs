@@ -87,6 +87,10 @@ pub struct FrameResult {
     /// Boxes SIFT described: every box of the cameras in a pair, or in a run those no track had
     /// claimed ([`Pipeline::process_unclaimed`]); none on the box-centre fast path.
     pub described_boxes: usize,
+    /// Boxes a run left to no SIFT because no box of another view could pair with them
+    /// ([`Pipeline::unpairable_boxes`], `matching.sift_unpairable_boxes` off), not counting
+    /// those also claimed by a track.
+    pub unpairable_boxes: usize,
 }
 
 /// Static state of a run: cameras, detections, landmark/epipolar context of each pair.
@@ -430,7 +434,47 @@ impl Pipeline {
             t.triangulation_secs += lap.take();
             t.frames += 1;
         }
-        Ok(FrameResult { frame, keypoints, pairs, observations, birds, singles, boxes, described_boxes })
+        Ok(FrameResult {
+            frame,
+            keypoints,
+            pairs,
+            observations,
+            birds,
+            singles,
+            boxes,
+            described_boxes,
+            unpairable_boxes: 0,
+        })
+    }
+
+    /// Which of a frame's `boxes` no box of another view could pair with (`[camera][box]`): in
+    /// every camera pair whose two frames are at hand in `images`, no box of the other camera
+    /// is a plausible partner ([`PairContext::plausible_pair`]: centres within
+    /// `matching.centre_max_sampson_px` of each other's epipolar lines). SIFT correspondences
+    /// need such a partner and so does the centre fill-in, so a run leaves these boxes out of SIFT
+    /// unless `matching.sift_unpairable_boxes`. A box of a camera in no pair is never counted (it
+    /// is not described anyway); with the epipolar rule off or a pair uncalibrated, every box of
+    /// that pair is plausible.
+    pub fn unpairable_boxes(&self, boxes: &[Vec<Detection>], images: &[Option<Mat>]) -> Vec<Vec<bool>> {
+        let at_hand = |c: usize| images.get(c).is_some_and(|m| m.is_some());
+        let mut pairable: Vec<Vec<bool>> =
+            boxes.iter().enumerate().map(|(c, b)| vec![!(self.involved[c] && at_hand(c)); b.len()]).collect();
+        for ctx in &self.pairs {
+            let (ca, cb) = (ctx.camera_a, ctx.camera_b);
+            if !at_hand(ca) || !at_hand(cb) {
+                continue;
+            }
+            let plausible = ctx.plausible_pairs(&boxes[ca], &boxes[cb], &self.config.matching);
+            for (i, row) in plausible.iter().enumerate() {
+                for (j, &p) in row.iter().enumerate() {
+                    if p {
+                        pairable[ca][i] = true;
+                        pairable[cb][j] = true;
+                    }
+                }
+            }
+        }
+        pairable.into_iter().map(|row| row.into_iter().map(|p| !p).collect()).collect()
     }
 
     /// `pairs` with, in each pair, the boxes without a SIFT correspondence paired by their
@@ -584,6 +628,7 @@ impl StatsAccumulator {
         let involved = result.boxes.iter().enumerate().filter(|(c, _)| pipeline.involved[*c]);
         self.stats.boxes += involved.map(|(_, b)| b.len()).sum::<usize>();
         self.stats.described_boxes += result.described_boxes;
+        self.stats.unpairable_boxes += result.unpairable_boxes;
         for (c, k) in result.keypoints.iter().enumerate().filter(|(c, _)| pipeline.involved[*c]) {
             self.stats.keypoints.entry(pipeline.camera_names[c].clone()).or_default().add(*k as f64);
         }

@@ -154,11 +154,13 @@ pub fn box_observations(boxes: &[Vec<Detection>]) -> Vec<BoxObservation> {
 }
 
 /// One frame through the engine and the tracker as a run drives them: the live tracks first claim
-/// the boxes their predictions project onto ([`Tracker::claim_frame`]); then, unless
-/// `tracking.sift_claimed_boxes` is on (or claiming or `matching.centre_fill_in` is off), SIFT
-/// describes only the other boxes ([`Pipeline::process_unclaimed`]), and the frame's birds and
-/// single views complete the tracker's frame. `times` gets the stages' thread-CPU time (the
-/// tracker's in `tracking_secs`) when given.
+/// the boxes their predictions project onto ([`Tracker::claim_frame`]); then SIFT describes only
+/// the boxes that can still change something ([`Pipeline::process_unclaimed`]): not those a track
+/// claimed (unless `tracking.sift_claimed_boxes` is on, or claiming or `matching.centre_fill_in`
+/// is off) and not those no box of another view could pair with ([`Pipeline::unpairable_boxes`],
+/// unless `matching.sift_unpairable_boxes`). The frame's birds and single views then complete the
+/// tracker's frame. `times` gets the stages' thread-CPU time (the tracker's in `tracking_secs`)
+/// when given.
 pub fn track_frame(
     pipeline: &mut Pipeline,
     tracker: &mut Tracker,
@@ -168,15 +170,29 @@ pub fn track_frame(
     mut times: Option<&mut super::StageTimes>,
 ) -> Result<FrameResult> {
     let mut lap = crate::bench::Lap::start(times.is_some());
-    let claims = tracker.claim_frame(frame as i64, &box_observations(&pipeline.frame_boxes(frame)))?;
+    let boxes = pipeline.frame_boxes(frame);
+    let claims = tracker.claim_frame(frame as i64, &box_observations(&boxes))?;
     let mut tracking_secs = lap.take();
     // Without the centre fill-in a claimed box without keypoints could not be paired with the
     // other views at all: SIFT then describes every box.
+    let matching = &pipeline.config.matching;
     let tracking = &pipeline.config.tracking;
-    let skip = tracking.claim_boxes && !tracking.sift_claimed_boxes && pipeline.config.matching.centre_fill_in;
-    let is_claimed = |c: usize, b: usize| claims.is_claimed(c, b);
-    let claimed: Option<&(dyn Fn(usize, usize) -> bool + Sync)> = skip.then_some(&is_claimed);
-    let result = pipeline.process_unclaimed(frame, images, claimed, times.as_deref_mut())?;
+    let skip_claimed = tracking.claim_boxes && !tracking.sift_claimed_boxes && matching.centre_fill_in;
+    let unpairable = if matching.box_centre_association || matching.sift_unpairable_boxes {
+        Vec::new()
+    } else {
+        pipeline.unpairable_boxes(&boxes, images)
+    };
+    let is_unpairable = |c: usize, b: usize| unpairable.get(c).and_then(|row| row.get(b)).copied().unwrap_or(false);
+    let is_claimed = |c: usize, b: usize| skip_claimed && claims.is_claimed(c, b);
+    let unpairable_boxes = (0..boxes.len())
+        .map(|c| (0..boxes[c].len()).filter(|&b| is_unpairable(c, b) && !is_claimed(c, b)).count())
+        .sum();
+    let skip = |c: usize, b: usize| is_claimed(c, b) || is_unpairable(c, b);
+    let skipped: Option<&(dyn Fn(usize, usize) -> bool + Sync)> =
+        (skip_claimed || unpairable_boxes > 0).then_some(&skip);
+    let mut result = pipeline.process_unclaimed(frame, images, skipped, times.as_deref_mut())?;
+    result.unpairable_boxes = unpairable_boxes;
     let mut lap = crate::bench::Lap::start(times.is_some());
     let obs = observations(&result, cameras);
     tracker.complete_frame(claims, &obs.birds, &obs.single_view)?;

@@ -314,6 +314,12 @@ fn matching_ui(ui: &mut Ui, config: &mut EngineConfig) -> bool {
         &mut m.centre_fill_in,
         "SIFT path: boxes SIFT left unpaired are also paired by their centres, after every SIFT correspondence",
     );
+    changed |= flag(
+        ui,
+        "SIFT on unpairable boxes too",
+        &mut m.sift_unpairable_boxes,
+        "off: a run runs no SIFT on a box that no box of another view could pair with (none within the box-centre max Sampson of its epipolar line: a false detection, a bird one camera sees); on: on those too",
+    );
     changed |= number(
         ui,
         "box-centre max Sampson",

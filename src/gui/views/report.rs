@@ -120,11 +120,6 @@ pub fn report_ui(ui: &mut egui::Ui, input: &ReportInput<'_>) -> Option<i64> {
 
 /// The line above the pair table when a run's SIFT statistics cover only some boxes (its
 /// tooltip says why).
-pub fn claimed_boxes_note(described: u64, boxes: u64) -> String {
-    let pct = if boxes > 0 { 100.0 * described as f64 / boxes as f64 } else { 0.0 };
-    format!("SIFT on {described} of {boxes} boxes ({pct:.1} %), the rest claimed by tracks")
-}
-
 fn pairs_ui(ui: &mut egui::Ui, summary: &Value) {
     use egui_plot::{Bar, BarChart, Legend, Plot};
     ui.strong("Matching and rejection per camera pair");
@@ -140,12 +135,16 @@ fn pairs_ui(ui: &mut egui::Ui, summary: &Value) {
     let all = summary.pointer("/matching/all_pairs").cloned().unwrap_or(Value::Null);
     let boxes = summary.pointer("/matching/boxes").and_then(Value::as_u64);
     let described = summary.pointer("/matching/described_boxes").and_then(Value::as_u64);
+    let unpairable = summary.pointer("/matching/unpairable_boxes").and_then(Value::as_u64).unwrap_or(0);
     if let (Some(boxes), Some(described)) = (boxes, described) {
         if described > 0 && described < boxes {
-            ui.label(RichText::new(claimed_boxes_note(described, boxes)).weak()).on_hover_text(
-                "The other boxes were claimed by tracks first: a claimed box updates only its track, so SIFT was not \
-                 run on it (the centre fill-in still paired it across views). Turn on 'SIFT on claimed boxes too' \
-                 (Parameters, Tracking) and run again to match every box.",
+            let note = crate::matching::stats::sift_boxes_note(boxes as usize, described as usize, unpairable as usize);
+            ui.label(RichText::new(note).weak()).on_hover_text(
+                "SIFT was not run on every box. A box claimed by a track updates only its track (the centre \
+                 fill-in still pairs it across views); an unpairable box has no box in another view within \
+                 the box-centre Sampson distance of its epipolar line, so nothing could pair with it. Turn on \
+                 'SIFT on claimed boxes too' (Parameters, Tracking) or 'SIFT on unpairable boxes too' \
+                 (Parameters, Matching) and run again to match every box.",
             );
         }
     }
