@@ -36,6 +36,10 @@ fn encl4_boxes_detected_from_the_run_panel_then_a_run_of_the_calibrated_pair_ope
     for c in &mut project.spec.cameras {
         c.in_runs = c.name == "GoPro3" || c.name == "GoPro5";
     }
+    // The two views' boxes (a nest box, branches in the wind) lie on none of each other's
+    // epipolar lines: by default a run would leave every one of them out of SIFT as unpairable.
+    // Here SIFT describes them, to show the matches' fates of real footage.
+    project.spec.params.matching.sift_unpairable_boxes = true;
     project.save().unwrap();
     // What the engine's background subtraction finds in GoPro5, written nowhere.
     let request = DetectRequest {
@@ -114,6 +118,7 @@ fn encl4_boxes_detected_from_the_run_panel_then_a_run_of_the_calibrated_pair_ope
     let pair = &run.summary["matching"]["pairs"]["GoPro3,GoPro5"]["counts"];
     let count = |k: &str| pair[k].as_u64().unwrap_or_else(|| panic!("{k} in {pair}"));
     assert!(count("initial") > 0, "SIFT matched the two real views: {pair}");
+    assert_eq!(run.summary["matching"]["unpairable_boxes"], 0);
     let fates = ["kept", "rejected_landmark", "rejected_epipolar", "rejected_both", "rejected_cluster"];
     assert_eq!(fates.iter().map(|k| count(k)).sum::<u64>(), count("initial"), "every match has one fate: {pair}");
     assert_eq!(run.frame_stats.len(), 100);
@@ -135,6 +140,43 @@ fn encl4_boxes_detected_from_the_run_panel_then_a_run_of_the_calibrated_pair_ope
     }
     press(&mut h, "Report");
     h.get_by_label_contains("GoPro3,GoPro5");
+
+    // By default (the parameter back off, an undoable edit) the run leaves the unpairable boxes
+    // out of SIFT and says so.
+    let s = h.state_mut().session.as_mut().unwrap();
+    let before = Box::new(s.doc.project.spec.params.clone());
+    let mut after = before.clone();
+    after.matching.sift_unpairable_boxes = false;
+    assert!(s.apply(aviary::gui::document::Edit::SetParams { before, after }, 0.0));
+    let first_run = run.layout.trajectories.clone();
+    press(&mut h, "Runs & tracks");
+    press(&mut h, "Start run");
+    wait_until(&mut h, "the second run's results", |a| {
+        a.session.as_ref().and_then(|s| s.run.as_ref()).is_some_and(|r| r.layout.trajectories != first_run)
+    });
+    h.step();
+    let second = run_state(&h).clone();
+    let m = &second.summary["matching"];
+    let n = |k: &str| m[k].as_u64().unwrap();
+    assert!(n("unpairable_boxes") * 2 >= n("boxes"), "most boxes of these views are unpairable: {m}");
+    assert!(n("described_boxes") + n("unpairable_boxes") <= n("boxes"));
+    assert!(m["all_pairs"]["counts"]["initial"].as_u64().unwrap() < count("initial"));
+    // The Report tab (still open) gives the count and why it holds no SIFT matches; the lanes
+    // say why the run found no tracks.
+    let note = aviary::matching::stats::sift_boxes_note(
+        n("boxes") as usize,
+        n("described_boxes") as usize,
+        n("unpairable_boxes") as usize,
+    );
+    h.get_by_label(&note);
+    if n("described_boxes") == 0 {
+        h.get_by_label_contains("no box was left that a box of another view could pair with");
+    }
+    if second.tracks.is_empty() {
+        h.state_mut().timeline_tab = aviary::gui::app::TimelineTab::Lanes;
+        h.run_steps(2);
+        h.get_by_label_contains("have no box in another view near their epipolar line");
+    }
 }
 
 /// A box-centre run from the Run panel of a 30 s scene of 20 birds (900 frames: long enough to

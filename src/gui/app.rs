@@ -2661,6 +2661,16 @@ fn no_tracks_message(summary: &serde_json::Value) -> String {
              shows the rejections per pair."
         );
     }
+    let (boxes, unpairable) = (count("/matching/boxes"), count("/matching/unpairable_boxes"));
+    if unpairable > 0 && unpairable * 2 >= boxes {
+        return format!(
+            "This run found no tracks: {unpairable} of the {boxes} boxes have no box in another view near their \
+             epipolar line, so no box could be seen as the same bird in two views. Check that the cameras see the \
+             same birds in these frames, their boxes (Detections overlay) and the calibration (Calibration mode \
+             shows its reprojection); a looser 'box-centre max Sampson' (Parameters, Matching) suits a rough \
+             calibration."
+        );
+    }
     "This run found no tracks: too few frames or detections. Run more frames, or check the detections (Project \
      mode) and the calibration."
         .into()

@@ -137,7 +137,7 @@ fn pairs_ui(ui: &mut egui::Ui, summary: &Value) {
     let described = summary.pointer("/matching/described_boxes").and_then(Value::as_u64);
     let unpairable = summary.pointer("/matching/unpairable_boxes").and_then(Value::as_u64).unwrap_or(0);
     if let (Some(boxes), Some(described)) = (boxes, described) {
-        if described > 0 && described < boxes {
+        if described < boxes && (described > 0 || unpairable > 0) {
             let note = crate::matching::stats::sift_boxes_note(boxes as usize, described as usize, unpairable as usize);
             ui.label(RichText::new(note).weak()).on_hover_text(
                 "SIFT was not run on every box. A box claimed by a track updates only its track (the centre \
@@ -147,6 +147,17 @@ fn pairs_ui(ui: &mut egui::Ui, summary: &Value) {
                  (Parameters, Matching) and run again to match every box.",
             );
         }
+    }
+    if number(&all, "counts/initial") == Some(0.0) && described.is_some_and(|d| d > 0) {
+        ui.label(RichText::new("SIFT described boxes but matched none across views in this run").weak());
+        return;
+    }
+    if number(&all, "counts/initial") == Some(0.0) && unpairable > 0 {
+        ui.label(
+            RichText::new("no SIFT matches in this run: no box was left that a box of another view could pair with")
+                .weak(),
+        );
+        return;
     }
     if number(&all, "counts/initial") == Some(0.0) {
         ui.label(
