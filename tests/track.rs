@@ -1136,3 +1136,39 @@ fn a_stray_point_near_a_neighbour_turns_a_track_less_with_the_robust_update() {
     let (plain, robust) = (vertical_speed(&far, 0.0), vertical_speed(&far, k));
     assert_eq!(plain, robust, "a metre from the neighbour the update is the plain one");
 }
+
+/// The tracker gates every box of a camera against each track's prediction projected into that
+/// camera once (`ImmFilter::pixel_gates`); the innovation it gives a pixel is exactly what the
+/// per-pixel `innovation_pixel` gives, for both modes of a filter that has moved and been
+/// updated, in both lens models.
+#[test]
+fn a_prediction_projected_once_gates_pixels_exactly_as_projecting_it_per_pixel() {
+    use aviary::track::imm::{ImmFilter, ModeModels};
+    for model in [LensModel::Standard, LensModel::Fisheye] {
+        let cameras = enclosure_rig(model);
+        let models = ModeModels::new(1.0 / 30.0, 3000.0, Some((0.003, 4.0, 2.0)));
+        let mut filter = ImmFilter::new(&Point3::new(1.0, 2.0, 1.2), 0.02, 1.0, 5.0, &models);
+        for step in 0..5 {
+            filter.predict(&models);
+            let observed = Point3::new(1.0 + 0.03 * step as f64, 2.0, 1.2 - 0.01 * step as f64);
+            assert!(filter.update_3d(&observed, 0.02));
+        }
+        filter.predict(&models);
+        let mut rng = Rng::new(3);
+        let mut compared = 0;
+        for camera in &cameras {
+            let gates = filter.pixel_gates(camera, 6.0).expect("the bird is in front of every camera");
+            assert_eq!(gates.len(), 2, "a perched and a moving mode");
+            let centre = camera.project(&filter.position()).unwrap();
+            for _ in 0..20 {
+                let pixel = centre + nalgebra::Vector2::new(rng.range(-60.0, 60.0), rng.range(-60.0, 60.0));
+                let direct = filter.innovation_pixel(camera, &pixel, 6.0).unwrap();
+                assert_eq!(filter.innovation_gated(&gates, &pixel), Some(direct), "{} {pixel}", camera.name);
+                compared += 1;
+            }
+            let nan = Point2::new(f64::NAN, 1.0);
+            assert_eq!(filter.innovation_gated(&gates, &nan), None);
+        }
+        assert_eq!(compared, 20 * cameras.len());
+    }
+}

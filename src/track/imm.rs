@@ -183,6 +183,14 @@ impl ImmFilter {
             return innovation(&self.modes[0]);
         }
         let per_mode: Vec<Innovation> = self.modes.iter().map(&innovation).collect::<Option<_>>()?;
+        self.mix(&per_mode)
+    }
+
+    /// The mixture of the modes' innovations (one per mode, in order).
+    fn mix(&self, per_mode: &[Innovation]) -> Option<Innovation> {
+        if let [one] = per_mode {
+            return Some(*one);
+        }
         let best = per_mode.iter().min_by(|a, b| a.mahalanobis_sq.total_cmp(&b.mahalanobis_sq))?;
         let terms: Vec<f64> =
             per_mode.iter().zip(&self.probabilities).map(|(inn, &p)| p.max(1e-300).ln() - 0.5 * inn.cost()).collect();
@@ -212,6 +220,18 @@ impl ImmFilter {
 
     pub fn innovation_pixel(&self, camera: &Camera, pixel: &Point2<f64>, std_px: f64) -> Option<Innovation> {
         self.mixture(|m| m.innovation_pixel(camera, pixel, std_px))
+    }
+
+    /// Each mode's [`Kalman3d::pixel_gate`] in one camera, for gating many pixels of it
+    /// ([`Self::innovation_gated`]); `None` when a mode's prediction does not project.
+    pub fn pixel_gates(&self, camera: &Camera, std_px: f64) -> Option<Vec<super::kalman::PixelGate>> {
+        self.modes.iter().map(|m| m.pixel_gate(camera, std_px)).collect()
+    }
+
+    /// [`Self::innovation_pixel`] of a pixel from the camera's gates (the same values).
+    pub fn innovation_gated(&self, gates: &[super::kalman::PixelGate], pixel: &Point2<f64>) -> Option<Innovation> {
+        let per_mode: Vec<Innovation> = gates.iter().map(|g| g.innovation(pixel)).collect::<Option<_>>()?;
+        self.mix(&per_mode)
     }
 
     /// Updates every mode and re-weighs them by their likelihoods; false (state unchanged) when

@@ -84,6 +84,31 @@ impl Innovation {
     }
 }
 
+/// A prediction projected into one camera with its innovation covariance `S` (see
+/// [`Kalman3d::pixel_gate`]).
+#[derive(Debug, Clone)]
+pub struct PixelGate {
+    pub predicted: Point2<f64>,
+    chol: nalgebra::Cholesky<f64, nalgebra::U2>,
+    ln_det: f64,
+}
+
+impl PixelGate {
+    /// Gating quantities of a pixel of the camera (finite pixels only).
+    pub fn innovation(&self, pixel: &Point2<f64>) -> Option<Innovation> {
+        if !pixel.coords.iter().all(|v| v.is_finite()) {
+            return None;
+        }
+        let residual: Vector2<f64> = pixel - self.predicted;
+        let d2 = residual.dot(&self.chol.solve(&residual));
+        (d2.is_finite() && self.ln_det.is_finite()).then_some(Innovation {
+            mahalanobis_sq: d2,
+            ln_det: self.ln_det,
+            distance: residual.norm(),
+        })
+    }
+}
+
 /// One bird's filter.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Kalman3d {
@@ -206,17 +231,17 @@ impl Kalman3d {
         if !pixel.coords.iter().all(|v| v.is_finite()) {
             return None;
         }
+        self.pixel_gate(camera, std_px)?.innovation(pixel)
+    }
+
+    /// The prediction as one camera sees it, for gating many pixels of that camera: its
+    /// projection and innovation covariance, computed once ([`PixelGate::innovation`] gives what
+    /// [`Self::innovation_pixel`] gives).
+    pub fn pixel_gate(&self, camera: &Camera, std_px: f64) -> Option<PixelGate> {
         let (q, jac) = self.projection(camera)?;
-        let residual: Vector2<f64> = pixel - q;
         let s = jac * self.position_covariance() * jac.transpose() + Matrix2::identity() * std_px * std_px;
         let chol = s.cholesky()?;
-        let d2 = residual.dot(&chol.solve(&residual));
-        let ln_det = s.determinant().ln();
-        (d2.is_finite() && ln_det.is_finite()).then_some(Innovation {
-            mahalanobis_sq: d2,
-            ln_det,
-            distance: residual.norm(),
-        })
+        Some(PixelGate { predicted: q, chol, ln_det: s.determinant().ln() })
     }
 
     /// Extended Kalman update with one camera's pixel. Returns false (state unchanged) when it

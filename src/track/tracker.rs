@@ -264,14 +264,18 @@ impl Tracker {
                 continue;
             }
             let (origin, _) = camera.ray_in_world(&boxes[in_cam[0]].pixel);
+            // Each track's prediction projected into this camera once, each box's ray once.
+            let gates: Vec<_> =
+                rows.iter().map(|&t| self.live[t].filter.pixel_gates(camera, cfg.pixel_std_px)).collect();
+            let mut directions = vec![None; in_cam.len()];
             let costs = CostMatrix::from_fn(rows.len(), in_cam.len(), |i, k| {
                 let track = &self.live[rows[i]];
                 let b = boxes[in_cam[k]];
-                let inn = track.filter.innovation_pixel(camera, &b.pixel, cfg.pixel_std_px)?;
+                let inn = track.filter.innovation_gated(gates[i].as_ref()?, &b.pixel)?;
                 if inn.mahalanobis_sq > cfg.gate_chi2_2d {
                     return None;
                 }
-                let (_, direction) = camera.ray_in_world(&b.pixel);
+                let direction = *directions[k].get_or_insert_with(|| camera.ray_in_world(&b.pixel).1);
                 let to_ray = (track.filter.position() - origin).cross(&direction).norm();
                 (to_ray <= cfg.max_single_view_ray_distance_m).then_some(match cfg.assignment {
                     AssignmentMethod::Hungarian => inn.cost(),
@@ -431,15 +435,21 @@ impl Tracker {
             // A box around the predictions of several tracks is (most likely) a merged box of
             // birds close together: its centre lies between them and would pull each track
             // towards the others, so it updates no track (and starts none).
+            // The confirmed tracks' predictions, projected once into each camera.
+            let projected: Vec<Vec<nalgebra::Point2<f64>>> = self
+                .cameras
+                .iter()
+                .map(|camera| {
+                    self.live
+                        .iter()
+                        .filter(|t| t.confirmed)
+                        .filter_map(|t| camera.project(&t.filter.position()))
+                        .collect()
+                })
+                .collect();
             for b in &boxes {
-                let camera = &self.cameras[b.source.camera_index];
-                let inside: Vec<_> = self
-                    .live
-                    .iter()
-                    .filter(|t| t.confirmed)
-                    .filter_map(|t| camera.project(&t.filter.position()))
-                    .filter(|q| b.contains(q))
-                    .collect();
+                let inside: Vec<_> =
+                    projected[b.source.camera_index].iter().filter(|q| b.contains(q)).copied().collect();
                 // With `shared_box_nearest`, a prediction counts only when this box is also the
                 // nearest box to it: two birds close together but seen as two boxes are not merged.
                 let inside = if cfg.shared_box_nearest {
