@@ -109,7 +109,7 @@ impl Camera {
     }
 
     /// [`Self::project`] with the camera's rotation matrix already built (the same pixels).
-    fn project_rotated(&self, rotation: &Matrix3<f64>, point_in_world: &Point3<f64>) -> Option<Point2<f64>> {
+    pub fn project_rotated(&self, rotation: &Matrix3<f64>, point_in_world: &Point3<f64>) -> Option<Point2<f64>> {
         let pc = rotation * point_in_world.coords + self.tvec;
         if pc.z <= 1e-9 {
             return None;

@@ -31,17 +31,42 @@ pub struct Triangulated {
     pub mean_residual_px: f64,
 }
 
+/// A view with what every step needs of it computed once: its undistorted normalised
+/// coordinates and its camera's rotation (a consensus triangulation looks at each view once per
+/// pair and a refinement projects through it at every iteration).
+#[derive(Clone, Copy)]
+struct Prepared<'a> {
+    view: ViewObservation<'a>,
+    normalized: nalgebra::Vector2<f64>,
+    rotation: nalgebra::Matrix3<f64>,
+}
+
+fn prepare<'a>(views: &[ViewObservation<'a>]) -> Vec<Prepared<'a>> {
+    views
+        .iter()
+        .map(|v| Prepared {
+            view: *v,
+            normalized: v.camera.normalized_from_pixel(&v.pixel),
+            rotation: v.camera.camera_from_world_rotation(),
+        })
+        .collect()
+}
+
 /// Linear triangulation (DLT) of normalised, undistorted observations. Returns `None` when the
 /// system is degenerate or the point lands at infinity.
 pub fn dlt(views: &[ViewObservation<'_>]) -> Option<Point3<f64>> {
+    dlt_prepared(&prepare(views))
+}
+
+fn dlt_prepared(views: &[Prepared<'_>]) -> Option<Point3<f64>> {
     if views.len() < 2 {
         return None;
     }
     let mut a = DMatrix::<f64>::zeros(2 * views.len(), 4);
     for (i, v) in views.iter().enumerate() {
-        let xn = v.camera.normalized_from_pixel(&v.pixel);
-        let r = v.camera.camera_from_world_rotation();
-        let t = v.camera.tvec;
+        let xn = v.normalized;
+        let r = v.rotation;
+        let t = v.view.camera.tvec;
         let row = |k: usize| [r[(k, 0)], r[(k, 1)], r[(k, 2)], t[k]];
         let (p1, p2, p3) = (row(0), row(1), row(2));
         for c in 0..4 {
@@ -66,30 +91,30 @@ pub fn dlt(views: &[ViewObservation<'_>]) -> Option<Point3<f64>> {
     p.coords.iter().all(|v| v.is_finite()).then_some(p)
 }
 
-fn residuals(views: &[ViewObservation<'_>], p: &Point3<f64>) -> Vec<f64> {
+fn residuals(views: &[Prepared<'_>], p: &Point3<f64>) -> Vec<f64> {
     views
         .iter()
-        .map(|v| match v.camera.project(p) {
-            Some(q) => (q - v.pixel).norm(),
+        .map(|v| match v.view.camera.project_rotated(&v.rotation, p) {
+            Some(q) => (q - v.view.pixel).norm(),
             None => f64::INFINITY,
         })
         .collect()
 }
 
-fn refine(views: &[ViewObservation<'_>], start: Point3<f64>) -> Point3<f64> {
+fn refine(views: &[Prepared<'_>], start: Point3<f64>) -> Point3<f64> {
     let sol = lsq::minimize(
         start.coords.as_slice(),
         |p, out| {
             let p = Point3::new(p[0], p[1], p[2]);
             for v in views {
-                let pc = v.camera.point_in_camera(&p);
+                let pc = v.rotation * p.coords + v.view.camera.tvec;
                 let q = if pc.z > 1e-9 {
-                    v.camera.pixel_from_normalized(&nalgebra::Vector2::new(pc.x / pc.z, pc.y / pc.z))
+                    v.view.camera.pixel_from_normalized(&nalgebra::Vector2::new(pc.x / pc.z, pc.y / pc.z))
                 } else {
                     Point2::new(f64::NAN, f64::NAN)
                 };
-                out.push(q.x - v.pixel.x);
-                out.push(q.y - v.pixel.y);
+                out.push(q.x - v.view.pixel.x);
+                out.push(q.y - v.view.pixel.y);
             }
         },
         50,
@@ -140,11 +165,12 @@ pub fn triangulate_consensus(views: &[ViewObservation<'_>], config: &Triangulati
     if views.len() <= 2 {
         return triangulate(views, config).filter(|t| t.residuals_px.iter().all(|r| *r <= config.max_view_residual_px));
     }
+    let views = prepare(views);
     let mut best: Option<(usize, f64, Vec<usize>)> = None;
     for i in 0..views.len() {
         for j in i + 1..views.len() {
-            let Some(p) = dlt(&[views[i], views[j]]) else { continue };
-            let res = residuals(views, &p);
+            let Some(p) = dlt_prepared(&[views[i], views[j]]) else { continue };
+            let res = residuals(&views, &p);
             if res[i] > config.max_view_residual_px || res[j] > config.max_view_residual_px {
                 continue;
             }
@@ -160,12 +186,12 @@ pub fn triangulate_consensus(views: &[ViewObservation<'_>], config: &Triangulati
         }
     }
     let (_, _, inliers) = best?;
-    let chosen: Vec<ViewObservation<'_>> = inliers.iter().map(|&k| views[k]).collect();
-    let mut tri = triangulate(&chosen, config)?;
+    let chosen: Vec<Prepared<'_>> = inliers.iter().map(|&k| views[k]).collect();
+    let mut tri = triangulate_prepared(chosen, config)?;
     if tri.residuals_px.iter().any(|r| *r > config.max_view_residual_px) {
         return None;
     }
-    let outside = (0..views.len()).filter(|k| !inliers.contains(k)).map(|k| views[k].camera_index);
+    let outside = (0..views.len()).filter(|k| !inliers.contains(k)).map(|k| views[k].view.camera_index);
     tri.rejected_views.splice(0..0, outside);
     Some(tri)
 }
@@ -175,27 +201,31 @@ pub fn triangulate_consensus(views: &[ViewObservation<'_>], config: &Triangulati
 /// point re-estimated. Returns `None` when fewer than two usable views remain, the point lies
 /// behind a camera, or the rays are nearly parallel.
 pub fn triangulate(views: &[ViewObservation<'_>], config: &TriangulationConfig) -> Option<Triangulated> {
-    let mut active: Vec<ViewObservation<'_>> = views.to_vec();
+    triangulate_prepared(prepare(views), config)
+}
+
+fn triangulate_prepared(mut active: Vec<Prepared<'_>>, config: &TriangulationConfig) -> Option<Triangulated> {
     let mut rejected = Vec::new();
     loop {
-        let mut p = dlt(&active)?;
+        let mut p = dlt_prepared(&active)?;
         if config.refine {
             p = refine(&active, p);
         }
         let res = residuals(&active, &p);
         let (worst, worst_res) = res.iter().enumerate().max_by(|a, b| a.1.total_cmp(b.1)).map(|(i, r)| (i, *r))?;
         if worst_res > config.max_view_residual_px && active.len() > 2 {
-            rejected.push(active[worst].camera_index);
+            rejected.push(active[worst].view.camera_index);
             active.remove(worst);
             continue;
         }
-        if !worst_res.is_finite() || max_ray_angle_deg(&active, &p) < config.min_ray_angle_deg {
+        let used: Vec<ViewObservation<'_>> = active.iter().map(|v| v.view).collect();
+        if !worst_res.is_finite() || max_ray_angle_deg(&used, &p) < config.min_ray_angle_deg {
             return None;
         }
         let mean = res.iter().sum::<f64>() / res.len() as f64;
         return Some(Triangulated {
             point_in_world: [p.x, p.y, p.z],
-            used_views: active.iter().map(|v| v.camera_index).collect(),
+            used_views: used.iter().map(|v| v.camera_index).collect(),
             residuals_px: res,
             rejected_views: rejected,
             mean_residual_px: mean,
