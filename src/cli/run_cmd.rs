@@ -67,7 +67,8 @@ pub fn run_opened(
         if let Some(p) = matching.all_pairs.precision {
             println!("  match precision {p:.4}, recall {:.4}", matching.all_pairs.recall.unwrap_or(0.0));
         }
-        if matching.described_boxes > 0 && matching.described_boxes < matching.boxes {
+        let (described, unpairable) = (matching.described_boxes, matching.unpairable_boxes);
+        if described < matching.boxes && (described > 0 || unpairable > 0) {
             println!(
                 "  {} (unpairable: no box in another view within matching.centre_max_sampson_px of its \
                  epipolar line; tracking.sift_claimed_boxes and matching.sift_unpairable_boxes = true \

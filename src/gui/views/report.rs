@@ -118,8 +118,6 @@ pub fn report_ui(ui: &mut egui::Ui, input: &ReportInput<'_>) -> Option<i64> {
     clicked
 }
 
-/// The line above the pair table when a run's SIFT statistics cover only some boxes (its
-/// tooltip says why).
 fn pairs_ui(ui: &mut egui::Ui, summary: &Value) {
     use egui_plot::{Bar, BarChart, Legend, Plot};
     ui.strong("Matching and rejection per camera pair");
