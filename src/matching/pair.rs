@@ -110,14 +110,16 @@ impl Epipolar {
     /// so it costs |a| + |b| undistortions instead of 2 · |a| · |b|), `[i][j]` for `a[i]`, `b[j]`:
     /// the same values as [`Self::sampson_px`].
     pub fn sampson_matrix_px(&self, a_px: &[[f64; 2]], b_px: &[[f64; 2]]) -> Vec<Vec<f64>> {
-        let ub: Vec<Point2<f64>> =
-            b_px.iter().map(|p| self.camera_b.undistort_pixel(&Point2::new(p[0], p[1]))).collect();
-        a_px.iter()
-            .map(|p| {
-                let ua = self.camera_a.undistort_pixel(&Point2::new(p[0], p[1]));
-                ub.iter().map(|ub| self.sampson_undistorted_px(ua, *ub)).collect()
-            })
-            .collect()
+        let ua = undistorted(&self.camera_a, a_px);
+        let ub = undistorted(&self.camera_b, b_px);
+        self.sampson_matrix_undistorted_px(&ua, &ub)
+    }
+
+    /// [`Self::sampson_matrix_px`] of pixels already undistorted by their cameras
+    /// (`Camera::undistort_pixel`), as a caller that pairs one camera's pixels with several
+    /// others has them.
+    pub fn sampson_matrix_undistorted_px(&self, ua: &[Point2<f64>], ub: &[Point2<f64>]) -> Vec<Vec<f64>> {
+        ua.iter().map(|a| ub.iter().map(|b| self.sampson_undistorted_px(*a, *b)).collect()).collect()
     }
 
     fn sampson_undistorted_px(&self, ua: Point2<f64>, ub: Point2<f64>) -> f64 {
@@ -284,9 +286,20 @@ impl PairContext {
         boxes_b: &[Detection],
         config: &MatchingConfig,
     ) -> Vec<Vec<bool>> {
+        self.plausible_pairs_with(boxes_a, boxes_b, None, config)
+    }
+
+    /// [`Self::plausible_pairs`], given the box centres undistorted by the pair's cameras when the
+    /// caller has them (`undistorted`: A's, B's; the same results).
+    pub fn plausible_pairs_with(
+        &self,
+        boxes_a: &[Detection],
+        boxes_b: &[Detection],
+        undistorted: Option<UndistortedPair<'_>>,
+        config: &MatchingConfig,
+    ) -> Vec<Vec<bool>> {
         match (&self.epipolar, config.epipolar_rule) {
-            (Some(e), true) => e
-                .sampson_matrix_px(&centres(boxes_a), &centres(boxes_b))
+            (Some(e), true) => sampson_of_centres(e, boxes_a, boxes_b, undistorted)
                 .into_iter()
                 .map(|row| row.into_iter().map(|s| s <= config.centre_max_sampson_px).collect())
                 .collect(),
@@ -312,9 +325,21 @@ impl PairContext {
         boxes_b: &[Detection],
         config: &MatchingConfig,
     ) -> PairMatches {
+        self.associate_centres_with(boxes_a, boxes_b, None, config)
+    }
+
+    /// [`Self::associate_centres`], given the box centres undistorted by the pair's cameras when
+    /// the caller has them (`undistorted`: A's, B's; the same result).
+    pub fn associate_centres_with(
+        &self,
+        boxes_a: &[Detection],
+        boxes_b: &[Detection],
+        undistorted: Option<UndistortedPair<'_>>,
+        config: &MatchingConfig,
+    ) -> PairMatches {
         let mut scores = vec![vec![0i64; boxes_b.len()]; boxes_a.len()];
         if let Some(epi) = &self.epipolar {
-            let sampson = epi.sampson_matrix_px(&centres(boxes_a), &centres(boxes_b));
+            let sampson = sampson_of_centres(epi, boxes_a, boxes_b, undistorted);
             for (i, a) in boxes_a.iter().enumerate() {
                 for (j, b) in boxes_b.iter().enumerate() {
                     let (ca, cb) = (a.centre_px(), b.centre_px());
@@ -376,6 +401,28 @@ pub fn vote(
         .collect()
 }
 
-fn centres(boxes: &[Detection]) -> Vec<[f64; 2]> {
+/// The box centres of a pair's two cameras, undistorted by them (A's, B's).
+pub type UndistortedPair<'a> = (&'a [Point2<f64>], &'a [Point2<f64>]);
+
+/// A camera's pixels undistorted (`Camera::undistort_pixel`).
+pub fn undistorted(camera: &Camera, px: &[[f64; 2]]) -> Vec<Point2<f64>> {
+    px.iter().map(|p| camera.undistort_pixel(&Point2::new(p[0], p[1]))).collect()
+}
+
+/// Sampson distances of two lists of boxes' centres, from the undistorted centres when given.
+fn sampson_of_centres(
+    epi: &Epipolar,
+    boxes_a: &[Detection],
+    boxes_b: &[Detection],
+    undistorted: Option<UndistortedPair<'_>>,
+) -> Vec<Vec<f64>> {
+    match undistorted {
+        Some((ua, ub)) => epi.sampson_matrix_undistorted_px(ua, ub),
+        None => epi.sampson_matrix_px(&centres(boxes_a), &centres(boxes_b)),
+    }
+}
+
+/// The centres of boxes, pixels.
+pub fn centres(boxes: &[Detection]) -> Vec<[f64; 2]> {
     boxes.iter().map(Detection::centre_px).collect()
 }

@@ -268,8 +268,11 @@ impl Pipeline {
         let mut keypoints = vec![0; n];
         if self.config.matching.box_centre_association {
             let mut lap = crate::bench::Lap::start(timed);
+            let undistorted = self.undistorted_centres(&boxes);
             for ctx in &self.pairs {
-                pairs.push(ctx.associate_centres(&boxes[ctx.camera_a], &boxes[ctx.camera_b], &self.config.matching));
+                let (a, b) = (ctx.camera_a, ctx.camera_b);
+                let both = undistorted[a].as_deref().zip(undistorted[b].as_deref());
+                pairs.push(ctx.associate_centres_with(&boxes[a], &boxes[b], both, &self.config.matching));
             }
             if let Some(t) = times.as_deref_mut() {
                 t.clustering_secs += lap.take();
@@ -457,6 +460,7 @@ impl Pipeline {
     /// that pair is plausible.
     pub fn unpairable_boxes(&self, boxes: &[Vec<Detection>], images: &[Option<Mat>]) -> Vec<Vec<bool>> {
         let at_hand = |c: usize| images.get(c).is_some_and(|m| m.is_some());
+        let undistorted = self.undistorted_centres(boxes);
         let mut pairable: Vec<Vec<bool>> =
             boxes.iter().enumerate().map(|(c, b)| vec![!(self.involved[c] && at_hand(c)); b.len()]).collect();
         for ctx in &self.pairs {
@@ -464,7 +468,8 @@ impl Pipeline {
             if !at_hand(ca) || !at_hand(cb) {
                 continue;
             }
-            let plausible = ctx.plausible_pairs(&boxes[ca], &boxes[cb], &self.config.matching);
+            let both = undistorted[ca].as_deref().zip(undistorted[cb].as_deref());
+            let plausible = ctx.plausible_pairs_with(&boxes[ca], &boxes[cb], both, &self.config.matching);
             for (i, row) in plausible.iter().enumerate() {
                 for (j, &p) in row.iter().enumerate() {
                     if p {
@@ -477,10 +482,25 @@ impl Pipeline {
         pairable.into_iter().map(|row| row.into_iter().map(|p| !p).collect()).collect()
     }
 
+    /// Each calibrated camera's box centres undistorted once for the frame (`None` for a camera
+    /// without calibration): every camera pair's Sampson distances start from them.
+    fn undistorted_centres(&self, boxes: &[Vec<Detection>]) -> Vec<Option<Vec<nalgebra::Point2<f64>>>> {
+        boxes
+            .iter()
+            .zip(&self.cameras)
+            .zip(&self.involved)
+            .map(|((b, camera), &involved)| {
+                let camera = camera.as_ref().filter(|_| involved)?;
+                Some(crate::matching::pair::undistorted(camera, &crate::matching::pair::centres(b)))
+            })
+            .collect()
+    }
+
     /// `pairs` with, in each pair, the boxes without a SIFT correspondence paired by their
     /// centres (`MatchingConfig::centre_fill_in`); those correspondences carry no votes, so the
     /// association takes them after every SIFT one.
     fn with_centre_fill_in(&self, pairs: &[PairMatches], boxes: &[Vec<Detection>]) -> Vec<PairMatches> {
+        let undistorted = self.undistorted_centres(boxes);
         pairs
             .iter()
             .zip(&self.pairs)
@@ -492,8 +512,13 @@ impl Pipeline {
                 let free_b = free(ctx.camera_b, &|i| m.correspondences.iter().any(|c| c.box_b == i));
                 let sub_a: Vec<Detection> = free_a.iter().map(|&i| boxes[ctx.camera_a][i]).collect();
                 let sub_b: Vec<Detection> = free_b.iter().map(|&i| boxes[ctx.camera_b][i]).collect();
+                let pick = |camera: usize, free: &[usize]| -> Option<Vec<nalgebra::Point2<f64>>> {
+                    undistorted[camera].as_ref().map(|u| free.iter().map(|&i| u[i]).collect())
+                };
+                let (ua, ub) = (pick(ctx.camera_a, &free_a), pick(ctx.camera_b, &free_b));
+                let both = ua.as_deref().zip(ub.as_deref());
                 let mut out = m.clone();
-                for c in ctx.associate_centres(&sub_a, &sub_b, &self.config.matching).correspondences {
+                for c in ctx.associate_centres_with(&sub_a, &sub_b, both, &self.config.matching).correspondences {
                     out.correspondences.push(BoxCorrespondence {
                         box_a: free_a[c.box_a],
                         box_b: free_b[c.box_b],
