@@ -278,20 +278,10 @@ impl PairContext {
         }
     }
 
-    /// [`Self::plausible_pair`] of every box of A with every box of B, `[a][b]` (each box centre
-    /// undistorted once).
+    /// [`Self::plausible_pair`] of every box of A with every box of B, `[a][b]`, from the box
+    /// centres undistorted by the pair's cameras when the caller has them (`undistorted`: A's,
+    /// B's), else undistorting each centre once here (the same results).
     pub fn plausible_pairs(
-        &self,
-        boxes_a: &[Detection],
-        boxes_b: &[Detection],
-        config: &MatchingConfig,
-    ) -> Vec<Vec<bool>> {
-        self.plausible_pairs_with(boxes_a, boxes_b, None, config)
-    }
-
-    /// [`Self::plausible_pairs`], given the box centres undistorted by the pair's cameras when the
-    /// caller has them (`undistorted`: A's, B's; the same results).
-    pub fn plausible_pairs_with(
         &self,
         boxes_a: &[Detection],
         boxes_b: &[Detection],

@@ -469,7 +469,7 @@ impl Pipeline {
                 continue;
             }
             let both = undistorted[ca].as_deref().zip(undistorted[cb].as_deref());
-            let plausible = ctx.plausible_pairs_with(&boxes[ca], &boxes[cb], both, &self.config.matching);
+            let plausible = ctx.plausible_pairs(&boxes[ca], &boxes[cb], both, &self.config.matching);
             for (i, row) in plausible.iter().enumerate() {
                 for (j, &p) in row.iter().enumerate() {
                     if p {
