@@ -499,6 +499,14 @@ pub struct TrackingConfig {
     /// it as well as before (a perched bird's boxes are averaged over its whole stay). Changes
     /// only the positions and velocities written. Default on.
     pub smooth_trajectories: bool,
+    /// Memory of a run: a live track keeps its last this many frames in memory and writes the
+    /// older ones to a temporary file (`track::spill`) whenever it holds twice as many, and an
+    /// ended track keeps only the frames gap closing needs, so a run's memory stays flat however
+    /// long it is; the finish reads each trajectory back once. The trajectories are bit for bit
+    /// those of a run keeping everything in memory. 0: keep every point in memory. Default 300
+    /// (10 s at 30 fps); raised to `perched_max_coast_frames`, `max_coast_frames` and
+    /// `gap_close_max_overlap_frames` (+ 2) when one is longer.
+    pub memory_tail_frames: u32,
     /// ID-switch candidates: two tracks closer than this form an encounter, metres. Default 0.12.
     pub switch_close_distance_m: f64,
     /// ID-switch candidates: a track moving faster than this between two rows jumped, m/s.
@@ -563,6 +571,7 @@ impl Default for TrackingConfig {
             encounter_merge_gap_frames: 3,
             encounter_swap_margin: 20.0,
             smooth_trajectories: true,
+            memory_tail_frames: 300,
             triangulated_view_std_px: 3.0,
             switch_close_distance_m: 0.12,
             switch_weak_evidence_frames: 5,

@@ -530,12 +530,30 @@ fn live_tracks_stay_bounded_and_single_views_carry_a_track_through_a_long_gap() 
     // tracks than birds (tentative clutter is dropped, ended tracks leave).
     let scene = make_scene(5, 120.0, 20, DEFAULT_DEGRADATION);
     let mut tracker = Tracker::new(&TrackingConfig::default(), FPS, scene.cameras.clone()).unwrap();
-    let mut most = 0;
+    let (mut most, mut most_points) = (0, 0);
     for obs in &scene.frames {
         tracker.step(obs).unwrap();
         most = most.max(tracker.live_tracks());
+        most_points = most_points.max(tracker.points_in_memory());
     }
     assert!(most <= 30, "{most} live tracks");
+    // …and of each only its last frames (`memory_tail_frames`, 300 by default: a live track
+    // holds at most twice that, an ended one 42 for gap closing); the rest waits on disk, and
+    // the finish gives exactly the trajectories of a tracker that kept every point in memory.
+    assert!(tracker.spilled_bytes() > 0);
+    let spilled = tracker.finish().unwrap();
+    let bound = most * 600 + spilled.summary.counts.fragments as usize * 42;
+    assert!(most_points <= bound, "{most_points} points in memory, more than {bound}");
+    let in_memory = TrackingConfig { memory_tail_frames: 0, ..TrackingConfig::default() };
+    let mut all = Tracker::new(&in_memory, FPS, scene.cameras.clone()).unwrap();
+    for obs in &scene.frames {
+        all.step(obs).unwrap();
+    }
+    assert_eq!(all.spilled_bytes(), 0);
+    let all = all.finish().unwrap();
+    assert_eq!(spilled, all, "spilled and in-memory runs differ");
+    let points: usize = all.trajectories.iter().map(|t| t.points.len()).sum();
+    assert!(points > 3 * most_points, "{points} points written, {most_points} at most in memory");
 
     // One bird, flying slowly, seen by one camera only for 40 frames (longer than it may coast):
     // with the 2D evidence it stays one track, and the single-view rows stay within 5 cm.
@@ -713,7 +731,7 @@ fn tracks_follow_their_birds_from_the_boxes_they_claim() {
         }
         tracker.complete_frame(claims, &obs.birds, &obs.single_view).unwrap();
     }
-    let halves = tracker.finish();
+    let halves = tracker.finish().unwrap();
     assert_eq!(halves.rows(), result.rows(), "the two halves are what step does");
     eprintln!("claimed {bird_claimed} of {bird_boxes} bird boxes, {clutter_claimed} of {clutter} random ones");
     assert!(bird_claimed as f64 >= 0.97 * bird_boxes as f64, "{bird_claimed} of {bird_boxes}");
@@ -824,8 +842,9 @@ fn smoothing_uses_the_frames_after_each_point_and_lowers_the_error() {
 /// start a metre away is not linked, and without the overlap nothing is.
 #[test]
 fn gap_closing_links_a_track_that_went_on_after_its_bird_was_taken_up_again() {
-    use aviary::track::gap_closing::{close_gaps, Fragment};
+    use aviary::track::gap_closing::Fragment;
     use aviary::track::kalman::Kalman3d;
+    use aviary::track::spill::PointSpill;
     use aviary::track::{PointSource, TrackPoint};
     let fps = 30.0;
     // The bird flies along x at 3 m/s, 1.5 m up.
@@ -858,6 +877,7 @@ fn gap_closing_links_a_track_that_went_on_after_its_bird_was_taken_up_again() {
     let last = old.last().unwrap().clone();
     let old = Fragment {
         fragment_id: 0,
+        spilled: Default::default(),
         hits: 49,
         end_filter: filter(last.position_m, last.velocity_m_per_s),
         start_frame_filter: (2, filter(truth(2), velocity)),
@@ -866,12 +886,23 @@ fn gap_closing_links_a_track_that_went_on_after_its_bird_was_taken_up_again() {
     // Fragment 1 takes the bird up at frame 44 (confirmed at 46).
     let young = |id: u64, offset: Vector3<f64>| Fragment {
         fragment_id: id,
+        spilled: Default::default(),
         hits: 57,
         end_filter: filter(truth(100) + offset, velocity),
         start_frame_filter: (46, filter(truth(46) + offset, velocity)),
         points: (44..=100).map(|f| point(f, truth(f) + offset, velocity, PointSource::Triangulated)).collect(),
     };
     let cfg = |overlap: u32| TrackingConfig { gap_close_max_overlap_frames: overlap, ..TrackingConfig::default() };
+    let close_gaps = |fragments: Vec<Fragment>, cfg: &TrackingConfig, fps: f64| {
+        let mut tracks = Vec::new();
+        let spill = PointSpill::default();
+        let links = aviary::track::gap_closing::close_gaps(fragments, cfg, fps, &spill, |t| {
+            tracks.push(t);
+            Ok(())
+        })
+        .unwrap();
+        (tracks, links)
+    };
 
     let (tracks, links) = close_gaps(vec![old.clone(), young(1, Vector3::zeros())], &cfg(30), fps);
     assert_eq!(tracks.len(), 1, "one trajectory");
@@ -885,6 +916,23 @@ fn gap_closing_links_a_track_that_went_on_after_its_bird_was_taken_up_again() {
         assert_ne!(p.source, PointSource::SingleView, "frame {}: the stray frames are dropped", p.frame);
     }
     assert!(tracks[0].points[41..44].iter().all(|p| p.source == PointSource::Bridged));
+
+    // The same with most of each fragment's points in a spill, as the tracker leaves them.
+    let spill = PointSpill::default();
+    let spilled = |mut f: Fragment, keep: usize| {
+        let first: Vec<TrackPoint> = f.points.drain(..f.points.len() - keep).collect();
+        spill.write(first, &mut f.spilled).unwrap();
+        f
+    };
+    let mut from_spill = Vec::new();
+    let fragments = vec![spilled(old.clone(), 42), spilled(young(1, Vector3::zeros()), 10)];
+    assert_eq!(fragments[1].len(), 57);
+    let spill_links = aviary::track::gap_closing::close_gaps(fragments, &cfg(30), fps, &spill, |t| {
+        from_spill.push(t);
+        Ok(())
+    })
+    .unwrap();
+    assert_eq!((from_spill, spill_links), (tracks.clone(), links.clone()));
 
     // A start a metre to the side is another bird: not linked.
     let (tracks, links) = close_gaps(vec![old.clone(), young(1, Vector3::new(0.0, 1.0, 0.0))], &cfg(30), fps);

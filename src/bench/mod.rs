@@ -369,7 +369,7 @@ pub fn run(mut project: Project, options: &BenchOptions) -> Result<BenchReport> 
             }
         }
         if let Some(t) = tracker {
-            std::hint::black_box(t.finish());
+            std::hint::black_box(t.finish()?);
         }
         matching = stats.finish(&pipeline);
         PhaseTiming::new(t0.elapsed().as_secs_f64(), process_cpu_secs() - c0, range.len(), n_cams)

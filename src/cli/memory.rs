@@ -54,8 +54,9 @@ pub struct MemoryCurve {
     pub samples: Vec<RssSample>,
     /// Peak resident memory of the process (`VmHWM`) when the run ended, MiB.
     pub peak_rss_mib: Option<f64>,
-    /// Points of the trajectories the run wrote: the engine keeps every one until the run ends
-    /// (gap closing and the ID-switch scan need whole tracks), so resident memory grows with them.
+    /// Points of the trajectories the run wrote. With `tracking.memory_tail_frames` 0 the engine
+    /// keeps every one in memory until the run ends, so resident memory grows with them; by
+    /// default only each track's last frames are in memory, the rest in a temporary file.
     pub trajectory_points: usize,
     /// Of them, the points with an observation (not coasted or bridged): each also keeps what
     /// updated it, for the offline smoother.
@@ -203,13 +204,26 @@ pub fn run(args: MemoryArgs) -> anyhow::Result<()> {
         curve.samples.len(),
         csv.display()
     );
-    println!(
-        "the run keeps {} trajectory points ({} of them with the observation the smoother needs) until it ends: \
-         ≈ {:.1} MiB of the growth is theirs",
-        curve.trajectory_points,
-        curve.observed_points,
-        curve.trajectory_mib()
-    );
+    let tail = project.spec.params.tracking.memory_tail_frames;
+    if tail > 0 {
+        println!(
+            "the run wrote {} trajectory points ({} of them with the observation the smoother needs), ≈ {:.1} MiB; \
+             it kept only each track's last {} or more frames in memory (tracking.memory_tail_frames) and the \
+             rest in a temporary file until the finish",
+            curve.trajectory_points,
+            curve.observed_points,
+            curve.trajectory_mib(),
+            tail
+        );
+    } else {
+        println!(
+            "the run keeps {} trajectory points ({} of them with the observation the smoother needs) until it \
+             ends (tracking.memory_tail_frames = 0): ≈ {:.1} MiB of the growth is theirs",
+            curve.trajectory_points,
+            curve.observed_points,
+            curve.trajectory_mib()
+        );
+    }
     match growth {
         Some(g) => println!(
             "resident memory: {:.1} MiB at frame {} (after warm-up), {:.1} MiB at frame {} (end), growth {:+.1} MiB \

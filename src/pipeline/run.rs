@@ -340,7 +340,7 @@ pub fn run_engine(
         stats.add(&pipeline, &result);
         progress(RunProgress { frames_done: done + 1, frames_total: total });
     }
-    let tracking = tracker.finish();
+    let tracking = tracker.finish()?;
     let frame_stats = std::mem::take(&mut stats.frames);
     let matching = stats.finish(&pipeline);
     std::fs::create_dir_all(&run.dir).map_err(|source| Error::Write { path: run.dir.clone(), source })?;

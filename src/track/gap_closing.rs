@@ -23,8 +23,10 @@
 
 use super::assignment::{min_cost_assignment, CostMatrix};
 use super::kalman::Kalman3d;
+use super::spill::{PointSpill, Spilled};
 use super::{PointSource, TrackPoint, Trajectory};
 use crate::config::TrackingConfig;
+use crate::Result;
 use nalgebra::{Matrix3, Point3, Vector3};
 use serde::{Deserialize, Serialize};
 
@@ -32,7 +34,9 @@ use serde::{Deserialize, Serialize};
 #[derive(Debug, Clone, PartialEq)]
 pub struct Fragment {
     pub fragment_id: u64,
-    /// Consecutive frames, ending with an update.
+    /// Its first points, in the tracker's spill (none when it kept them in memory).
+    pub spilled: Spilled,
+    /// Consecutive frames (after the spilled ones), ending with an update.
     pub points: Vec<TrackPoint>,
     pub hits: u32,
     /// The filter after its last update.
@@ -55,6 +59,22 @@ pub struct GapLink {
     pub implied_speed_m_per_s: f64,
 }
 
+impl Fragment {
+    /// Its number of points, spilled and in memory.
+    pub fn len(&self) -> usize {
+        self.spilled.points + self.points.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    /// Its first point.
+    pub fn first_point(&self) -> Option<&TrackPoint> {
+        self.spilled.first.as_ref().or(self.points.first())
+    }
+}
+
 struct Candidate {
     mahalanobis_sq: f64,
     cost: f64,
@@ -65,11 +85,12 @@ struct Candidate {
 }
 
 fn link_candidate(a: &Fragment, b: &Fragment, cfg: &TrackingConfig, fps: f64) -> Option<Candidate> {
-    let start = b.points.first()?;
+    let start = b.first_point()?;
     let last = a.points.last()?;
-    // The end: the last update before `b` starts (all of `a` when it ends before).
+    // The end: the last update before `b` starts (all of `a` when it ends before). A spilled
+    // fragment keeps enough of its last frames in memory for every end this can choose.
     let kept = if last.frame < start.frame {
-        a.points.len()
+        a.len()
     } else {
         if last.frame - start.frame + 1 > cfg.gap_close_max_overlap_frames as i64 {
             return None;
@@ -80,12 +101,12 @@ fn link_candidate(a: &Fragment, b: &Fragment, cfg: &TrackingConfig, fps: f64) ->
         if start.frame - a.points[i].frame > cfg.max_coast_frames as i64 {
             return None;
         }
-        i + 1
+        a.spilled.points + i + 1
     };
-    let end = &a.points[kept - 1];
+    let end = &a.points[kept - 1 - a.spilled.points];
     // After an update the filter's position and velocity are the point's; an earlier end keeps
     // the last filter's covariance (an overlapping tail was pulled, not observed better).
-    let end_filter = if kept == a.points.len() {
+    let end_filter = if kept == a.len() {
         a.end_filter.clone()
     } else {
         let mut k = a.end_filter.clone();
@@ -177,11 +198,19 @@ pub fn interpolate_unobserved(trajectory: &mut Trajectory, fps: f64) {
     }
 }
 
-/// Links fragments into trajectories (with `track_id` = index in the returned list) and returns
-/// the links made. With `gap_close_max_secs` = 0 every fragment is its own trajectory.
-pub fn close_gaps(mut fragments: Vec<Fragment>, cfg: &TrackingConfig, fps: f64) -> (Vec<Trajectory>, Vec<GapLink>) {
-    fragments.retain(|f| !f.points.is_empty());
-    fragments.sort_by_key(|f| (f.points[0].frame, f.fragment_id));
+/// Links fragments into trajectories and hands each to `each` as soon as it is assembled (its
+/// spilled points read back from `spill`), numbered 0, 1, … (`track_id`) in the order of their
+/// first fragment's start; returns the links made. With `gap_close_max_secs` = 0 every fragment
+/// is its own trajectory.
+pub fn close_gaps(
+    mut fragments: Vec<Fragment>,
+    cfg: &TrackingConfig,
+    fps: f64,
+    spill: &PointSpill,
+    mut each: impl FnMut(Trajectory) -> Result<()>,
+) -> Result<Vec<GapLink>> {
+    fragments.retain(|f| !f.is_empty());
+    fragments.sort_by_key(|f| (f.first_point().map(|p| p.frame), f.fragment_id));
     let n = fragments.len();
     let mut next: Vec<Option<(usize, Candidate)>> = (0..n).map(|_| None).collect();
     let mut has_prev = vec![false; n];
@@ -198,26 +227,30 @@ pub fn close_gaps(mut fragments: Vec<Fragment>, cfg: &TrackingConfig, fps: f64) 
             }
         }
     }
-    let mut trajectories = Vec::new();
+    let mut next_id = 0u64;
     let mut links = Vec::new();
     let mut used = vec![false; n];
     for head in 0..n {
         if has_prev[head] || used[head] {
             continue;
         }
-        let track_id = trajectories.len() as u64;
+        let track_id = next_id;
+        next_id += 1;
         let mut points: Vec<TrackPoint> = Vec::new();
         let mut cur = head;
         loop {
             used[cur] = true;
             let base = points.len();
-            points.extend(fragments[cur].points.iter().cloned());
+            let fragment = &mut fragments[cur];
+            spill.read(&fragment.spilled, &mut points)?;
+            fragment.spilled = Spilled::default();
+            points.append(&mut fragment.points);
             let Some((nxt, cand)) = next[cur].take() else {
                 break;
             };
             points.truncate(base + cand.kept);
-            let end = points.last().cloned().expect("fragment has points");
-            let start = &fragments[nxt].points[0];
+            let Some(end) = points.last().cloned() else { break };
+            let Some(start) = fragments[nxt].first_point() else { break };
             let start_velocity = fragments[nxt].start_frame_filter.1.velocity();
             let span = (start.frame - end.frame) as f64 / fps;
             for f in end.frame + 1..start.frame {
@@ -244,7 +277,7 @@ pub fn close_gaps(mut fragments: Vec<Fragment>, cfg: &TrackingConfig, fps: f64) 
             });
             cur = nxt;
         }
-        trajectories.push(Trajectory { track_id, points });
+        each(Trajectory { track_id, points })?;
     }
-    (trajectories, links)
+    Ok(links)
 }

@@ -18,7 +18,9 @@
 //! ([`switches`]).
 //! [`output`] writes and reads `trajectories.csv` and `id_switch_candidates.csv`.
 //!
-//! Memory: the online tracker holds only live tracks; what grows is the output trajectories.
+//! Memory: the online tracker holds only live tracks and, of each, its last frames
+//! (`tracking.memory_tail_frames`); older points wait on disk ([`spill`]) for the finish, which
+//! reads one trajectory back at a time.
 
 pub mod assignment;
 pub mod corrections;
@@ -28,6 +30,7 @@ pub mod imm;
 pub mod kalman;
 pub mod output;
 pub mod smoothing;
+pub mod spill;
 pub mod switches;
 pub mod tracker;
 

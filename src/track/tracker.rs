@@ -11,6 +11,7 @@ use super::assignment::{greedy_assignment, min_cost_assignment, CostMatrix};
 use super::gap_closing::{close_gaps, Fragment, GapLink};
 use super::imm::{ImmFilter, ModeModels};
 use super::kalman::Kalman3d;
+use super::spill::{PointSpill, Spilled};
 use super::switches::{find_candidates, group_into_events, IdSwitchCandidate};
 use super::{
     BirdObservation3d, BoxObservation, BoxRef, FrameObservations, Observed, PointSource, SingleViewObservation,
@@ -42,6 +43,10 @@ struct LiveTrack {
     last_update_3d: bool,
     /// The last single-view ray that updated the track: (frame, origin, unit direction).
     last_ray: Option<(i64, nalgebra::Point3<f64>, nalgebra::Vector3<f64>)>,
+    /// The track's first frame (its first point may be in the spill).
+    first_frame: i64,
+    /// Its older points, in the spill ([`spill`](super::spill)); `points` follow them.
+    spilled: Spilled,
     points: Vec<TrackPoint>,
     /// The filter after the last update (gap closing extrapolates from it).
     last_update: Kalman3d,
@@ -50,18 +55,55 @@ struct LiveTrack {
 }
 
 impl LiveTrack {
-    fn into_fragment(mut self) -> Fragment {
-        while self.points.last().is_some_and(|p| p.source == PointSource::Coasted) {
-            self.points.pop();
+    /// Moves all but the last `keep` points to the spill once more than twice as many are in
+    /// memory (`keep` 0: never).
+    fn spill_old(&mut self, spill: &PointSpill, keep: usize) -> Result<()> {
+        if keep == 0 || self.points.len() <= 2 * keep {
+            return Ok(());
         }
-        let start = self.at_confirmation.unwrap_or_else(|| (self.points[0].frame, self.last_update.clone()));
-        Fragment {
+        let old: Vec<TrackPoint> = self.points.drain(..self.points.len() - keep).collect();
+        spill.write(old, &mut self.spilled)
+    }
+
+    /// Reads the spilled points back in front of the ones in memory.
+    fn unspill(&mut self, spill: &PointSpill) -> Result<()> {
+        if self.spilled.segments.is_empty() {
+            return Ok(());
+        }
+        let mut all = Vec::with_capacity(self.spilled.points + self.points.len());
+        spill.read(&self.spilled, &mut all)?;
+        all.append(&mut self.points);
+        self.points = all;
+        self.spilled = Spilled::default();
+        Ok(())
+    }
+
+    /// The ended track as a fragment for gap closing, with all but its last `link_tail` points
+    /// in the spill (`link_tail` 0: all in memory).
+    fn into_fragment(mut self, spill: &PointSpill, link_tail: usize) -> Result<Fragment> {
+        loop {
+            while self.points.last().is_some_and(|p| p.source == PointSource::Coasted) {
+                self.points.pop();
+            }
+            // Coasted for longer than the frames kept in memory: the rest is in the spill.
+            if !self.points.is_empty() || self.spilled.segments.is_empty() {
+                break;
+            }
+            self.unspill(spill)?;
+        }
+        if link_tail > 0 && self.points.len() > link_tail {
+            let old: Vec<TrackPoint> = self.points.drain(..self.points.len() - link_tail).collect();
+            spill.write(old, &mut self.spilled)?;
+        }
+        let start = self.at_confirmation.unwrap_or_else(|| (self.first_frame, self.last_update.clone()));
+        Ok(Fragment {
             fragment_id: self.fragment_id,
+            spilled: self.spilled,
             points: self.points,
             hits: self.hits,
             end_filter: self.last_update,
             start_frame_filter: start,
-        }
+        })
     }
 }
 
@@ -154,6 +196,8 @@ pub struct Tracker {
     live: Vec<LiveTrack>,
     finished: Vec<Fragment>,
     next_fragment_id: u64,
+    /// Where the live tracks' older points and the ended tracks' points wait for the finish.
+    spill: PointSpill,
     first_frame: Option<i64>,
     last_frame: Option<i64>,
     counts: TrackingCounts,
@@ -227,6 +271,7 @@ impl Tracker {
             live: Vec::new(),
             finished: Vec::new(),
             next_fragment_id: 0,
+            spill: PointSpill::default(),
             first_frame: None,
             last_frame: None,
             counts: TrackingCounts::default(),
@@ -388,6 +433,18 @@ impl Tracker {
         self.live.len()
     }
 
+    /// Track points held in memory now: the live tracks' last frames and what the ended ones
+    /// keep for gap closing (the rest is in the spill, see `tracking.memory_tail_frames`).
+    pub fn points_in_memory(&self) -> usize {
+        self.live.iter().map(|t| t.points.len()).sum::<usize>()
+            + self.finished.iter().map(|f| f.points.len()).sum::<usize>()
+    }
+
+    /// Bytes of track points written to the spill so far.
+    pub fn spilled_bytes(&self) -> u64 {
+        self.spill.bytes()
+    }
+
     /// Processes one frame. Frames must come in increasing order; skipped frame numbers count as
     /// frames without observations. The same as [`Self::claim_frame`] with the frame's boxes, then
     /// [`Self::complete_frame`] with its birds and single views.
@@ -411,7 +468,7 @@ impl Tracker {
             }
             for skipped in last + 1..frame {
                 self.advance(skipped);
-                self.finish_frame(&[]);
+                self.finish_frame(&[])?;
             }
         } else {
             self.first_frame = Some(frame);
@@ -642,7 +699,7 @@ impl Tracker {
                 }
             }
         }
-        let handed = self.hand_over(&just_confirmed, &updated_3d);
+        let handed = self.hand_over(&just_confirmed, &updated_3d)?;
         if !handed.is_empty() {
             for &(_, w) in &handed {
                 updated[w] = true;
@@ -669,7 +726,7 @@ impl Tracker {
             }
         }
         let updated_now = updated;
-        self.finish_frame(&updated_now);
+        self.finish_frame(&updated_now)?;
         for bird in births {
             let filter = ImmFilter::new(
                 &bird.position_m,
@@ -685,6 +742,8 @@ impl Tracker {
             let confirmed = self.config.confirm_hits <= 1 && well_seen;
             self.live.push(LiveTrack {
                 fragment_id: id,
+                first_frame: frame,
+                spilled: Spilled::default(),
                 points: vec![TrackPoint {
                     frame,
                     position_m: bird.position_m,
@@ -716,16 +775,16 @@ impl Tracker {
     /// its position passes the older track's Mahalanobis gate, the older track takes it over:
     /// the new track's filter and frames replace the older track's since the new one began.
     /// Returns (absorbed track, the track that took it over) index pairs.
-    fn hand_over(&mut self, just_confirmed: &[usize], updated_3d: &[bool]) -> Vec<(usize, usize)> {
+    fn hand_over(&mut self, just_confirmed: &[usize], updated_3d: &[bool]) -> Result<Vec<(usize, usize)>> {
         let cfg = &self.config;
         let mut absorbed = Vec::new();
         let mut taken = vec![false; self.live.len()];
         for &n in just_confirmed {
             let position = self.live[n].filter.position();
-            let first_frame = self.live[n].points[0].frame;
+            let first_frame = self.live[n].first_frame;
             let best = (0..self.live.len())
                 .filter(|&w| w != n && !taken[w] && self.live[w].confirmed && !updated_3d[w])
-                .filter(|&w| self.live[w].points.first().is_some_and(|p| p.frame < first_frame))
+                .filter(|&w| self.live[w].first_frame < first_frame)
                 .filter_map(|w| {
                     let inn = self.live[w].filter.innovation_3d(&position, cfg.position_std_m)?;
                     (inn.mahalanobis_sq <= cfg.gate_chi2_3d).then_some((w, inn.cost()))
@@ -733,8 +792,13 @@ impl Tracker {
                 .min_by(|a, b| a.1.total_cmp(&b.1));
             let Some((w, _)) = best else { continue };
             taken[w] = true;
-            let newer = self.live[n].clone();
+            let mut newer = self.live[n].clone();
+            newer.unspill(&self.spill)?;
             let older = &mut self.live[w];
+            // The frames it gives up are in memory unless the newer track is older than them.
+            if older.points.first().is_some_and(|p| p.frame >= first_frame) {
+                older.unspill(&self.spill)?;
+            }
             older.points.retain(|p| p.frame < first_frame);
             older.points.extend(newer.points);
             older.filter = newer.filter.clone();
@@ -746,7 +810,7 @@ impl Tracker {
             absorbed.push((n, w));
             self.counts.hand_overs += 1;
         }
-        absorbed
+        Ok(absorbed)
     }
 
     /// Predicts every live track one frame on; a coasting track's acceleration decays first.
@@ -761,7 +825,7 @@ impl Tracker {
     }
 
     /// Misses for the tracks not updated (all of them when `updated` is empty): coast, drop or end.
-    fn finish_frame(&mut self, updated: &[bool]) {
+    fn finish_frame(&mut self, updated: &[bool]) -> Result<()> {
         let frame = self.last_frame.unwrap_or(0);
         let cfg = &self.config;
         let mut keep = Vec::with_capacity(self.live.len());
@@ -778,7 +842,7 @@ impl Tracker {
                 }
             } else if track.misses > coast_limit(cfg, track.perched_at_last_update) {
                 self.counts.fragments += 1;
-                self.finished.push(track.into_fragment());
+                self.finished.push(track.into_fragment(&self.spill, link_tail(cfg))?);
                 continue;
             }
             let coasted_frame = track.points.last().map(|p| p.frame + 1).unwrap_or(frame);
@@ -793,30 +857,61 @@ impl Tracker {
             });
             keep.push(track);
         }
+        for track in &mut keep {
+            track.spill_old(&self.spill, memory_tail(cfg))?;
+        }
         self.live = keep;
+        Ok(())
     }
 
-    /// Ends every track, closes gaps, numbers the tracks and lists ID-switch candidates.
-    pub fn finish(mut self) -> TrackingResult {
+    /// Ends every track, closes gaps, numbers the tracks and lists ID-switch candidates. Each
+    /// trajectory is assembled (its spilled points read back), bridged, smoothed and stripped
+    /// of the observations only the smoother needs before the next is assembled, so the finish
+    /// holds the written trajectories and one trajectory's observations (with encounter
+    /// resolution on, every trajectory's until it is done). Fails only when the spill cannot be
+    /// read back.
+    pub fn finish(mut self) -> Result<TrackingResult> {
+        let cfg = self.config.clone();
         for track in std::mem::take(&mut self.live) {
             if track.confirmed {
                 self.counts.fragments += 1;
-                self.finished.push(track.into_fragment());
+                self.finished.push(track.into_fragment(&self.spill, link_tail(&cfg))?);
             }
         }
-        let cfg = &self.config;
-        let (mut trajectories, mut links) = close_gaps(std::mem::take(&mut self.finished), cfg, self.fps);
-        for t in &mut trajectories {
-            super::gap_closing::interpolate_unobserved(t, self.fps);
+        let models = ModeModels::from_config(&cfg, self.fps, cfg.jerk_psd_m2_per_s5);
+        let encounters = cfg.encounter_distance_m > 0.0;
+        let (fps, cameras) = (self.fps, &self.cameras);
+        let finish_points = |t: &mut Trajectory| {
+            if cfg.smooth_trajectories {
+                super::smoothing::smooth_trajectory(t, &cfg, &models, cameras);
+            }
+            for p in &mut t.points {
+                p.observed = Vec::new();
+            }
+        };
+        let mut trajectories = Vec::new();
+        let mut dropped = 0;
+        let mut links = close_gaps(std::mem::take(&mut self.finished), &cfg, fps, &self.spill, |mut t| {
+            super::gap_closing::interpolate_unobserved(&mut t, fps);
+            if t.points.is_empty() {
+                return Ok(());
+            }
+            if t.hits() < cfg.min_track_hits as usize {
+                dropped += 1;
+                return Ok(());
+            }
+            // Encounter resolution needs the unsmoothed trajectories side by side.
+            if !encounters {
+                finish_points(&mut t);
+            }
+            trajectories.push(t);
+            Ok(())
+        })?;
+        if encounters {
+            super::encounters::resolve_encounters(&mut trajectories, &cfg, fps);
+            trajectories.iter_mut().for_each(finish_points);
         }
-        trajectories.retain(|t| !t.points.is_empty());
-        let before = trajectories.len();
-        trajectories.retain(|t| t.hits() >= cfg.min_track_hits as usize);
-        let dropped = before - trajectories.len();
-        super::encounters::resolve_encounters(&mut trajectories, cfg, self.fps);
-        if cfg.smooth_trajectories {
-            super::smoothing::smooth_trajectories(&mut trajectories, cfg, self.fps, &self.cameras);
-        }
+        let cfg = &cfg;
         trajectories.sort_by_key(|t| (t.first_frame(), t.last_frame(), t.track_id));
         let mut renumber = std::collections::HashMap::new();
         for (i, t) in trajectories.iter_mut().enumerate() {
@@ -858,7 +953,7 @@ impl Tracker {
             id_switch_events: crate::track::switches::review_events(&candidates).len(),
             reprojection: ReprojectionStats::from_values(&reproj),
         };
-        TrackingResult { trajectories, links, id_switch_candidates: candidates, summary }
+        Ok(TrackingResult { trajectories, links, id_switch_candidates: candidates, summary })
     }
 }
 
@@ -876,6 +971,26 @@ fn triangulated_covariance(
         r += point_covariance(&used, &Point3::from(tri.point_in_world), cfg.triangulated_view_std_px)?;
     }
     Some(r)
+}
+
+/// Points a live track keeps in memory (0: all; see `memory_tail_frames`): never fewer than
+/// a fragment ending needs ([`link_tail`]) or than it may coast, plus two.
+fn memory_tail(cfg: &TrackingConfig) -> usize {
+    if cfg.memory_tail_frames == 0 {
+        return 0;
+    }
+    let coast = cfg.perched_max_coast_frames.max(cfg.max_coast_frames) as usize + 2;
+    (cfg.memory_tail_frames as usize).max(coast).max(link_tail(cfg))
+}
+
+/// Points an ended track keeps in memory for gap closing (0: all): a link from a track that
+/// overlaps a later one starts at most `max_coast_frames` before that one, which starts at most
+/// `gap_close_max_overlap_frames` before this one's end (frames are consecutive).
+fn link_tail(cfg: &TrackingConfig) -> usize {
+    if cfg.memory_tail_frames == 0 {
+        return 0;
+    }
+    (cfg.gap_close_max_overlap_frames + cfg.max_coast_frames) as usize + 2
 }
 
 /// How many missed frames in a row a confirmed track may coast: longer for a perched bird (it
@@ -899,5 +1014,5 @@ pub fn track_frames<'a>(
     for f in frames {
         tracker.step(f)?;
     }
-    Ok(tracker.finish())
+    tracker.finish()
 }

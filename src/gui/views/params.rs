@@ -655,6 +655,14 @@ fn tracking_ui(ui: &mut Ui, config: &mut EngineConfig) -> bool {
     );
     changed |= number(
         ui,
+        "frames kept in memory",
+        &mut t.memory_tail_frames,
+        0..=1_000_000,
+        "frames",
+        "a live track keeps its last this many frames in memory and the older ones in a temporary file, so a long run's memory stays flat (the same trajectories); 0 = all in memory",
+    );
+    changed |= number(
+        ui,
         "ID-switch encounter distance",
         &mut t.switch_close_distance_m,
         0.0..=10.0,
