@@ -500,12 +500,13 @@ pub struct TrackingConfig {
     /// only the positions and velocities written. Default on.
     pub smooth_trajectories: bool,
     /// Memory of a run: a live track keeps its last this many frames in memory and writes the
-    /// older ones to a temporary file (`track::spill`) whenever it holds twice as many, and an
+    /// older ones to a temporary file (`track::spill`: unlinked, in the folder that holds the run
+    /// folder, ≈ 170 bytes a point) whenever it holds twice as many, and an
     /// ended track keeps only the frames gap closing needs, so a run's memory stays flat however
     /// long it is; the finish reads each trajectory back once. The trajectories are bit for bit
     /// those of a run keeping everything in memory. 0: keep every point in memory. Default 300
-    /// (10 s at 30 fps); raised to `perched_max_coast_frames`, `max_coast_frames` and
-    /// `gap_close_max_overlap_frames` (+ 2) when one is longer.
+    /// (10 s at 30 fps); never fewer than `perched_max_coast_frames` or `max_coast_frames` + 2,
+    /// nor than an ended track keeps (`gap_close_max_overlap_frames` + `max_coast_frames` + 2).
     pub memory_tail_frames: u32,
     /// ID-switch candidates: two tracks closer than this form an encounter, metres. Default 0.12.
     pub switch_close_distance_m: f64,

@@ -313,6 +313,10 @@ pub fn run_engine(
         .with_triangulation(&project.spec.params.triangulation);
     let run_dir = out.unwrap_or_else(|| layout.runs_dir.join(run_id()));
     let run = RunLayout::new(&run_dir);
+    // The tracks' older points wait beside the run folder (an unlinked file, gone with the run).
+    if let Some(parent) = run_dir.parent().filter(|p| !p.as_os_str().is_empty()) {
+        tracker = tracker.with_spill_dir(parent);
+    }
     let mut stats = StatsAccumulator::default();
     let total = range.len();
     progress(RunProgress { frames_done: 0, frames_total: total });

@@ -8,10 +8,13 @@
 //! one [`Segment`], and a fragment ending keeps only what gap closing needs in memory. The
 //! offline finish reads each trajectory's segments back once, one trajectory at a time.
 //!
-//! The file is created on the first write (`tempfile::tempfile`: unlinked at once, so the
-//! operating system removes it when the run ends, even after a crash) and holds each point
-//! exactly (little-endian `f64`s: the trajectories are bit for bit those of a run that keeps
-//! every point in memory).
+//! The file is created on the first write, in the folder given ([`PointSpill::in_dir`]: a run
+//! puts it beside its run folder, in the project's `runs/`, so that it lands on the disk the
+//! results go to and not on a `/tmp` that may live in memory) or else the system's temporary
+//! folder; it is unlinked at once (`tempfile::tempfile_in`), so the operating system removes it
+//! when the run ends, even after a crash. It holds each point exactly (little-endian `f64`s:
+//! the trajectories are bit for bit those of a run that keeps every point in memory), ≈ 170
+//! bytes a point: ≈ 31 MB for 5 minutes of 20 birds.
 
 use super::{Observed, PointSource, TrackPoint};
 use crate::{Error, Result};
@@ -51,6 +54,8 @@ impl Spilled {
 
 #[derive(Debug, Default)]
 struct Inner {
+    /// Where the file is made (the system's temporary folder when `None`).
+    dir: Option<PathBuf>,
     file: Option<std::fs::File>,
     len: u64,
 }
@@ -61,14 +66,18 @@ pub struct PointSpill {
     inner: Arc<Mutex<Inner>>,
 }
 
-fn spill_error(source: std::io::Error) -> Error {
-    Error::Write {
-        path: PathBuf::from("the tracker's temporary point file (in the system's temporary folder)"),
-        source,
-    }
+fn spill_error(dir: Option<&PathBuf>, source: std::io::Error) -> Error {
+    let path = dir.cloned().unwrap_or_else(std::env::temp_dir).join("(the tracker's unlinked temporary point file)");
+    Error::Write { path, source }
 }
 
 impl PointSpill {
+    /// A spill whose file will be made in `dir` (created if missing).
+    pub fn in_dir(dir: impl Into<PathBuf>) -> Self {
+        let inner = Inner { dir: Some(dir.into()), ..Inner::default() };
+        Self { inner: Arc::new(Mutex::new(inner)) }
+    }
+
     /// Moves `points` to the spill, recorded in `spilled`.
     pub fn write(&self, points: Vec<TrackPoint>, spilled: &mut Spilled) -> Result<()> {
         let Some(first) = points.first() else { return Ok(()) };
@@ -78,11 +87,15 @@ impl PointSpill {
         }
         let mut inner = self.inner.lock().unwrap_or_else(|e| e.into_inner());
         if inner.file.is_none() {
-            inner.file = Some(tempfile::tempfile().map_err(spill_error)?);
+            let file = match &inner.dir {
+                Some(dir) => std::fs::create_dir_all(dir).and_then(|_| tempfile::tempfile_in(dir)),
+                None => tempfile::tempfile(),
+            };
+            inner.file = Some(file.map_err(|e| spill_error(inner.dir.as_ref(), e))?);
         }
         let offset = inner.len;
         if let Some(file) = &inner.file {
-            file.write_all_at(&buf, offset).map_err(spill_error)?;
+            file.write_all_at(&buf, offset).map_err(|e| spill_error(inner.dir.as_ref(), e))?;
         }
         inner.len += buf.len() as u64;
         spilled.push(Segment { offset, bytes: buf.len() as u64, points: points.len() }, first);
@@ -95,13 +108,14 @@ impl PointSpill {
             return Ok(());
         }
         let inner = self.inner.lock().unwrap_or_else(|e| e.into_inner());
+        let dir = inner.dir.as_ref();
         let read_error =
-            |message: &str| spill_error(std::io::Error::new(std::io::ErrorKind::InvalidData, message.to_string()));
+            |message: &str| spill_error(dir, std::io::Error::new(std::io::ErrorKind::InvalidData, message.to_string()));
         let file = inner.file.as_ref().ok_or_else(|| read_error("points were spilled but the file is gone"))?;
         out.reserve(spilled.points);
         for s in &spilled.segments {
             let mut buf = vec![0u8; s.bytes as usize];
-            file.read_exact_at(&mut buf, s.offset).map_err(spill_error)?;
+            file.read_exact_at(&mut buf, s.offset).map_err(|e| spill_error(dir, e))?;
             let mut r = Reader { buf: &buf, at: 0 };
             for _ in 0..s.points {
                 out.push(decode(&mut r).ok_or_else(|| read_error("a spilled point could not be read back"))?);
@@ -269,5 +283,21 @@ mod tests {
         assert_eq!(back.len(), 11);
         assert_eq!(&back[1..], &a[..10]);
         assert!(spill.bytes() > 0);
+
+        // In a folder of its own choosing, created if missing, and unlinked at once.
+        let dir = tempfile::tempdir().unwrap();
+        let spill = PointSpill::in_dir(dir.path().join("runs"));
+        let mut s = Spilled::default();
+        spill.write(a.clone(), &mut s).unwrap();
+        assert!(dir.path().join("runs").is_dir());
+        assert_eq!(std::fs::read_dir(dir.path().join("runs")).unwrap().count(), 0, "no file left to see");
+        let mut back = Vec::new();
+        spill.read(&s, &mut back).unwrap();
+        assert_eq!(back, a);
+        // A folder that cannot be made is an error naming it.
+        let blocked = dir.path().join("a-file");
+        std::fs::write(&blocked, b"x").unwrap();
+        let err = PointSpill::in_dir(blocked.join("runs")).write(a, &mut Spilled::default()).unwrap_err();
+        assert!(err.to_string().contains("a-file"), "{err}");
     }
 }

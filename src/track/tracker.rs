@@ -278,6 +278,13 @@ impl Tracker {
         })
     }
 
+    /// Makes the file that holds the tracks' older points (`tracking.memory_tail_frames`) in
+    /// `dir` instead of the system's temporary folder (call before the first frame).
+    pub fn with_spill_dir(mut self, dir: impl Into<std::path::PathBuf>) -> Self {
+        self.spill = PointSpill::in_dir(dir);
+        self
+    }
+
     /// Uses the project's triangulation settings for the boxes tracks claim (the defaults
     /// otherwise).
     pub fn with_triangulation(mut self, config: &TriangulationConfig) -> Self {
