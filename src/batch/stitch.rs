@@ -393,12 +393,7 @@ pub fn stitch(dir: &Path, options: StitchOptions) -> anyhow::Result<StitchReport
         .tempdir_in(&layout.dir)
         .map_err(|source| Error::Write { path: layout.dir.clone(), source })?;
     let run = RunLayout::new(temp.path());
-    let rows = crate::track::output::trajectory_rows(&trajectories);
-    if rows.is_empty() {
-        write_atomic(&run.trajectories, b"frame,track_id,x,y,z,vx,vy,vz,n_views,reproj_px\n")?;
-    } else {
-        write_csv(&run.trajectories, &rows)?;
-    }
+    crate::track::output::write_trajectories(&run.trajectories, &trajectories)?;
     write_switch_candidates(&run.id_switch_candidates, &candidates)?;
     write_tracks_2d(&project, &run, &trajectories)?;
     // Per-frame match statistics: each chunk's rows of the frames it owns (frame matching does not
@@ -459,8 +454,8 @@ pub fn stitch(dir: &Path, options: StitchOptions) -> anyhow::Result<StitchReport
         },
         tracking: StitchedTracking {
             tracks: trajectories.len(),
-            rows: rows.len(),
-            unobserved_rows: rows.iter().filter(|r| r.n_views == 0).count(),
+            rows: trajectories.iter().map(|t| t.points.len()).sum(),
+            unobserved_rows: trajectories.iter().flat_map(|t| &t.points).filter(|p| p.n_views == 0).count(),
             mean_track_secs: if secs.is_empty() { 0.0 } else { secs.iter().sum::<f64>() / secs.len() as f64 },
             longest_track_secs: secs.iter().copied().fold(0.0, f64::max),
             id_switch_candidates: candidates.len(),

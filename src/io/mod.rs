@@ -11,6 +11,12 @@ use std::path::Path;
 /// its temporary behind unlocked; the next write of the same target deletes such leftovers, so
 /// crashes never pile up `.NAME.*.tmp` files (a temporary still locked by a live writer is kept).
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
+    write_atomic_with(path, |w| w.write_all(bytes))
+}
+
+/// [`write_atomic`] of what `write` writes (buffered), for content too large to hold in memory
+/// first; `write` may be called again if the first temporary file vanished before its rename.
+pub fn write_atomic_with(path: &Path, mut write: impl FnMut(&mut dyn Write) -> std::io::Result<()>) -> Result<()> {
     let err = |source| Error::Write { path: path.to_path_buf(), source };
     let dir = match path.parent() {
         Some(p) if !p.as_os_str().is_empty() => p,
@@ -26,7 +32,11 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
         attempt += 1;
         let mut tmp = tempfile::Builder::new().prefix(&prefix).suffix(".tmp").tempfile_in(dir).map_err(err)?;
         lock_exclusive(tmp.as_file(), true).map_err(err)?;
-        tmp.write_all(bytes).map_err(err)?;
+        {
+            let mut buffered = std::io::BufWriter::with_capacity(1 << 16, tmp.as_file_mut());
+            write(&mut buffered).map_err(err)?;
+            buffered.flush().map_err(err)?;
+        }
         tmp.as_file().sync_all().map_err(err)?;
         match tmp.persist(path) {
             Ok(_) => break,
@@ -161,6 +171,25 @@ fn csv_error_in(path: &Path, e: &csv::Error, header: &[String]) -> Error {
 }
 
 /// Serialises rows as CSV (with header) and writes the file atomically.
+/// Writes `header` and then the rows `rows()` yields as CSV, atomically and without holding the
+/// text in memory (`rows` may be called again, see [`write_atomic_with`]). `header` must name
+/// the rows' fields in order; it is written even when there are no rows.
+pub fn write_csv_streamed<T: serde::Serialize, I: IntoIterator<Item = T>>(
+    path: &Path,
+    header: &str,
+    mut rows: impl FnMut() -> I,
+) -> Result<()> {
+    write_atomic_with(path, |w| {
+        w.write_all(header.as_bytes())?;
+        w.write_all(b"\n")?;
+        let mut writer = csv::WriterBuilder::new().has_headers(false).from_writer(w);
+        for row in rows() {
+            writer.serialize(row).map_err(|e| std::io::Error::other(e.to_string()))?;
+        }
+        writer.flush()
+    })
+}
+
 pub fn write_csv<T: serde::Serialize>(path: &Path, rows: &[T]) -> Result<()> {
     let mut writer = csv::Writer::from_writer(Vec::new());
     for row in rows {

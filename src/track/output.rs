@@ -6,7 +6,7 @@
 //! whose errors name the file, line and column.
 
 use super::tracker::TrackingResult;
-use super::{IdSwitchCandidate, Trajectory};
+use super::{IdSwitchCandidate, TrackPoint, Trajectory};
 use crate::io::{read_text, write_atomic, write_csv};
 use crate::project::layout::RunLayout;
 use crate::{Error, Result};
@@ -17,25 +17,43 @@ use std::path::Path;
 
 /// Rows of `trajectories.csv` for `trajectories`, sorted by frame then track.
 pub fn trajectory_rows(trajectories: &[Trajectory]) -> Vec<TrajectoryRow> {
-    let mut rows: Vec<TrajectoryRow> = trajectories
+    points_by_frame(trajectories).map(|(id, p)| TrajectoryRow::new(id, p)).collect()
+}
+
+const TRAJECTORIES_HEADER: &str = "frame,track_id,x,y,z,vx,vy,vz,n_views,reproj_px";
+
+/// Writes `trajectories.csv` for `trajectories` (atomically, row by row: no copy of the table
+/// or its text is held in memory); just the header when there are none.
+pub fn write_trajectories(path: &Path, trajectories: &[Trajectory]) -> Result<()> {
+    crate::io::write_csv_streamed(path, TRAJECTORIES_HEADER, || {
+        points_by_frame(trajectories).map(|(id, p)| TrajectoryRow::new(id, p))
+    })
+}
+
+/// Every point of `trajectories` with its track id, by frame, then track (then the order of
+/// `trajectories` and of each one's points: a stable sort's order). Merges the trajectories
+/// when each one's frames increase, as the tracker's do; sorts a list of references otherwise.
+pub fn points_by_frame(trajectories: &[Trajectory]) -> Box<dyn Iterator<Item = (u64, &TrackPoint)> + '_> {
+    use std::cmp::Reverse;
+    if !trajectories.iter().all(|t| t.points.windows(2).all(|w| w[0].frame < w[1].frame)) {
+        let mut all: Vec<(u64, &TrackPoint)> =
+            trajectories.iter().flat_map(|t| t.points.iter().map(move |p| (t.track_id, p))).collect();
+        all.sort_by_key(|(id, p)| (p.frame, *id));
+        return Box::new(all.into_iter());
+    }
+    let mut heap: std::collections::BinaryHeap<Reverse<(i64, u64, usize, usize)>> = trajectories
         .iter()
-        .flat_map(|t| {
-            t.points.iter().map(move |p| TrajectoryRow {
-                frame: p.frame,
-                track_id: t.track_id,
-                x: p.position_m.x,
-                y: p.position_m.y,
-                z: p.position_m.z,
-                vx: p.velocity_m_per_s.x,
-                vy: p.velocity_m_per_s.y,
-                vz: p.velocity_m_per_s.z,
-                n_views: p.n_views,
-                reproj_px: p.reproj_px,
-            })
-        })
+        .enumerate()
+        .filter_map(|(i, t)| t.points.first().map(|p| Reverse((p.frame, t.track_id, i, 0))))
         .collect();
-    rows.sort_by_key(|r| (r.frame, r.track_id));
-    rows
+    Box::new(std::iter::from_fn(move || {
+        let Reverse((_, id, i, k)) = heap.pop()?;
+        let points = &trajectories[i].points;
+        if let Some(next) = points.get(k + 1) {
+            heap.push(Reverse((next.frame, id, i, k + 1)));
+        }
+        Some((id, &points[k]))
+    }))
 }
 
 #[derive(Serialize)]
@@ -47,27 +65,19 @@ struct Tracks2dRow {
 }
 
 /// Writes `tracks_2d/<camera>.csv` (`frame,track_id,x_px,y_px`) for each camera: the 3D track
-/// points projected into it, those inside the image.
+/// points projected into it, those inside the image (row by row, as [`write_trajectories`]).
 pub fn write_tracks_2d<'a>(
     run: &RunLayout,
     trajectories: &[Trajectory],
     cameras: impl IntoIterator<Item = &'a crate::geometry::Camera>,
 ) -> Result<()> {
     for cam in cameras {
-        let mut rows = Vec::new();
-        for t in trajectories {
-            for p in &t.points {
-                if let Some(q) = cam.project(&p.position_m).filter(|q| cam.contains(q)) {
-                    rows.push(Tracks2dRow { frame: p.frame, track_id: t.track_id, x_px: q.x, y_px: q.y });
-                }
-            }
-        }
-        rows.sort_by(|a, b| a.frame.cmp(&b.frame).then(a.track_id.cmp(&b.track_id)));
-        if rows.is_empty() {
-            write_atomic(&run.tracks_2d(&cam.name), b"frame,track_id,x_px,y_px\n")?;
-        } else {
-            write_csv(&run.tracks_2d(&cam.name), &rows)?;
-        }
+        crate::io::write_csv_streamed(&run.tracks_2d(&cam.name), "frame,track_id,x_px,y_px", || {
+            points_by_frame(trajectories).filter_map(|(track_id, p)| {
+                let q = cam.project(&p.position_m).filter(|q| cam.contains(q))?;
+                Some(Tracks2dRow { frame: p.frame, track_id, x_px: q.x, y_px: q.y })
+            })
+        })?;
     }
     Ok(())
 }
@@ -87,6 +97,23 @@ pub struct TrajectoryRow {
     pub reproj_px: Option<f64>,
 }
 
+impl TrajectoryRow {
+    fn new(track_id: u64, p: &TrackPoint) -> Self {
+        TrajectoryRow {
+            frame: p.frame,
+            track_id,
+            x: p.position_m.x,
+            y: p.position_m.y,
+            z: p.position_m.z,
+            vx: p.velocity_m_per_s.x,
+            vy: p.velocity_m_per_s.y,
+            vz: p.velocity_m_per_s.z,
+            n_views: p.n_views,
+            reproj_px: p.reproj_px,
+        }
+    }
+}
+
 impl TrackingResult {
     /// Rows of `trajectories.csv`, sorted by frame then track.
     pub fn rows(&self) -> Vec<TrajectoryRow> {
@@ -96,12 +123,7 @@ impl TrackingResult {
     /// Writes trajectories, ID-switch candidates and the summary into a run folder (atomically);
     /// a run without tracks (too few frames) still gets the trajectories' header.
     pub fn write(&self, run: &RunLayout) -> Result<()> {
-        let rows = self.rows();
-        if rows.is_empty() {
-            write_atomic(&run.trajectories, b"frame,track_id,x,y,z,vx,vy,vz,n_views,reproj_px\n")?;
-        } else {
-            write_csv(&run.trajectories, &rows)?;
-        }
+        write_trajectories(&run.trajectories, &self.trajectories)?;
         write_switch_candidates(&run.id_switch_candidates, &self.id_switch_candidates)?;
         let json = serde_json::to_vec_pretty(&self.summary)
             .map_err(|e| Error::Write { path: run.summary.clone(), source: std::io::Error::other(e.to_string()) })?;

@@ -895,6 +895,7 @@ impl Tracker {
             for p in &mut t.points {
                 p.observed = Vec::new();
             }
+            t.points.shrink_to_fit();
         };
         let mut trajectories = Vec::new();
         let mut dropped = 0;
