@@ -68,19 +68,6 @@ fn base_project() -> &'static Path {
     })
 }
 
-fn copy_dir(from: &Path, to: &Path) {
-    std::fs::create_dir_all(to).unwrap();
-    for entry in std::fs::read_dir(from).unwrap() {
-        let entry = entry.unwrap();
-        let target = to.join(entry.file_name());
-        if entry.file_type().unwrap().is_dir() {
-            copy_dir(&entry.path(), &target);
-        } else {
-            std::fs::copy(entry.path(), target).unwrap();
-        }
-    }
-}
-
 /// Every file under `dir` with its bytes.
 fn snapshot(dir: &Path) -> BTreeMap<PathBuf, Vec<u8>> {
     let mut out = BTreeMap::new();
@@ -138,7 +125,7 @@ fn every_row_of_the_bad_input_catalogue_fails_cleanly_with_its_message() {
         assert!(!case.fragments.is_empty() && !case.command.is_empty(), "{case:?}");
         let dir = tempdir();
         let project = dir.path().join("p");
-        copy_dir(base_project(), &project);
+        crate::common::copy_dir(base_project(), &project);
         apply(case, &project);
         let before = snapshot(dir.path());
         let args: Vec<String> = case

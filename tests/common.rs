@@ -28,6 +28,20 @@ pub fn tempdir() -> tempfile::TempDir {
 /// An empty folder for a fixture the tests of one run share, `target/tmp/fixtures/<name>`:
 /// emptied at the first use in each run, so fixtures neither pile up (a static is never dropped,
 /// so a shared `TempDir` would stay behind) nor carry over from an earlier run.
+/// Copies the folder `from` (recursively) into `to`.
+pub fn copy_dir(from: &std::path::Path, to: &std::path::Path) {
+    std::fs::create_dir_all(to).unwrap();
+    for entry in std::fs::read_dir(from).unwrap() {
+        let entry = entry.unwrap();
+        let target = to.join(entry.file_name());
+        if entry.file_type().unwrap().is_dir() {
+            copy_dir(&entry.path(), &target);
+        } else {
+            std::fs::copy(entry.path(), target).unwrap();
+        }
+    }
+}
+
 pub fn fixture_dir(name: &str) -> std::path::PathBuf {
     let dir = std::path::PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("fixtures").join(name);
     let _ = std::fs::remove_dir_all(&dir);

@@ -99,7 +99,11 @@ fn settle(h: &mut AppHarness) {
 #[test]
 fn the_match_view_shows_the_engines_matches_and_follows_parameters_and_frames() {
     let root = synthetic_video_project();
-    let mut h = open(root, [1300.0, 800.0]);
+    // Its parameter edits leave a recovery copy in the project a few seconds later: in a copy of
+    // its own, so the other tests that open the shared project are not asked to restore it.
+    let copy = crate::common::tempdir();
+    crate::common::copy_dir(root, copy.path());
+    let mut h = open(copy.path(), [1300.0, 800.0]);
     press(&mut h, "Matches");
     assert_eq!(h.state().state.mode, Mode::Matches);
     h.get_by_label("Choose two cameras.");
