@@ -1207,6 +1207,61 @@ fn smoke_test_the_binary_in_a_real_window_under_xvfb() {
     );
 }
 
+/// `aviary gui --play`: the real window plays encl4's five clips from the first frame to the
+/// last, samples its resident memory every 30 frames into the CSV, and exits.
+#[test]
+fn the_binary_plays_a_project_through_in_a_real_window_and_samples_its_memory() {
+    let has_xvfb = std::process::Command::new("sh")
+        .args(["-c", "command -v xvfb-run"])
+        .output()
+        .map(|o| o.status.success())
+        .unwrap_or(false);
+    if !has_xvfb {
+        eprintln!("SKIPPED the_binary_plays_a_project_through…: xvfb-run is not installed (apt-get install xvfb xauth mesa-vulkan-drivers)");
+        return;
+    }
+    let dir = tempdir();
+    let csv = dir.path().join("rss.csv");
+    let runtime = dir.path().join("xdg");
+    std::fs::create_dir_all(&runtime).unwrap();
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::PermissionsExt;
+        std::fs::set_permissions(&runtime, std::fs::Permissions::from_mode(0o700)).unwrap();
+    }
+    let project = repo().join("projects/encl4");
+    let output = std::process::Command::new("xvfb-run")
+        .args(["-a", "-s", "-screen 0 1600x1000x24"])
+        .arg(env!("CARGO_BIN_EXE_aviary"))
+        .arg("gui")
+        .arg(&project)
+        .arg("--play")
+        .arg("--rss-csv")
+        .arg(&csv)
+        .env("XDG_RUNTIME_DIR", &runtime)
+        .env("AVIARY_CONFIG_DIR", dir.path().join("config"))
+        .output()
+        .expect("run xvfb-run");
+    let log = format!("{}\n{}", String::from_utf8_lossy(&output.stdout), String::from_utf8_lossy(&output.stderr));
+    assert!(output.status.success(), "the app did not exit cleanly:\n{log}");
+    // encl4's clips have 100 frames: played to frame 99, one sample every 30 frames played.
+    assert!(log.contains("played frames 0..100"), "{log}");
+    let text = std::fs::read_to_string(&csv).unwrap_or_else(|e| panic!("no memory CSV ({e}):\n{log}"));
+    let mut lines = text.lines();
+    assert_eq!(lines.next(), Some("frame,rss_mib"));
+    let samples: Vec<(usize, f64)> = lines
+        .map(|l| {
+            let (f, m) = l.split_once(',').unwrap();
+            (f.parse().unwrap(), m.parse().unwrap())
+        })
+        .collect();
+    assert_eq!(samples.len(), 4, "{text}");
+    for (k, (frame, mib)) in samples.iter().enumerate() {
+        assert!((30 * k..30 * k + 30).contains(frame), "sample {k} at frame {frame}: {text}");
+        assert!(*mib > 10.0 && mib.is_finite(), "{text}");
+    }
+}
+
 // ---------------------------------------------------------------------------------------------
 // Runs, trajectories, ID-switch review
 

@@ -37,6 +37,14 @@ pub enum Command {
         /// Smoke test: exit after drawing N frames once the project's frames are shown.
         #[arg(long, value_name = "N")]
         exit_after_frames: Option<u64>,
+        /// Smoke test of playback: once the frames are shown, play the project from its first
+        /// frame to its last (at the videos' rate, as the Play button does), then exit.
+        #[arg(long)]
+        play: bool,
+        /// With --play: write the app's resident memory (VmRSS) every 30 frames shown to this
+        /// CSV (`frame,rss_mib`), a benchmark of memory over a long playback.
+        #[arg(long, value_name = "PATH", requires = "play")]
+        rss_csv: Option<PathBuf>,
     },
     /// Create a new project folder, optionally with cameras.
     New {
@@ -128,9 +136,9 @@ pub enum Command {
 /// Runs a parsed command line.
 pub fn run(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
-        None => open_gui(None, None, None),
-        Some(Command::Gui { project, screenshot, exit_after_frames }) => {
-            open_gui(project, screenshot, exit_after_frames)
+        None => open_gui(None, None, None, None),
+        Some(Command::Gui { project, screenshot, exit_after_frames, play, rss_csv }) => {
+            open_gui(project, screenshot, exit_after_frames, play.then_some(rss_csv))
         }
         Some(Command::New { dir, name, cameras }) => project_cmd::new_project(&dir, name, &cameras),
         Some(Command::Check { project, count_frames, json }) => project_cmd::check(&project, count_frames, json),
@@ -164,14 +172,24 @@ fn open_gui(
     project: Option<PathBuf>,
     screenshot: Option<PathBuf>,
     exit_after_frames: Option<u64>,
+    play: Option<Option<PathBuf>>,
 ) -> anyhow::Result<()> {
-    let smoke = (screenshot.is_some() || exit_after_frames.is_some())
-        .then(|| crate::gui::SmokeTest { screenshot, exit_after_frames: exit_after_frames.unwrap_or(10) });
+    let smoke =
+        (screenshot.is_some() || exit_after_frames.is_some() || play.is_some()).then(|| crate::gui::SmokeTest {
+            screenshot,
+            exit_after_frames: exit_after_frames.unwrap_or(if play.is_some() { u64::MAX } else { 10 }),
+            play: play.map(|rss_csv| crate::gui::PlaySmoke { rss_csv }),
+        });
     crate::gui::run(crate::gui::GuiOptions { project, smoke })
 }
 
 #[cfg(not(feature = "gui"))]
-fn open_gui(_project: Option<PathBuf>, _screenshot: Option<PathBuf>, _exit: Option<u64>) -> anyhow::Result<()> {
+fn open_gui(
+    _project: Option<PathBuf>,
+    _screenshot: Option<PathBuf>,
+    _exit: Option<u64>,
+    _play: Option<Option<PathBuf>>,
+) -> anyhow::Result<()> {
     Err(crate::Error::Usage(
         "this aviary was built without the desktop app (feature 'gui'); use its commands, see `aviary --help`".into(),
     )

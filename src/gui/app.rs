@@ -54,13 +54,29 @@ pub struct SmokeTest {
     pub screenshot: Option<PathBuf>,
     /// Frames to draw once the project's first frames are shown (or at once without a project).
     pub exit_after_frames: u64,
+    /// Play the project through once the frames are shown, then exit.
+    pub play: Option<PlaySmoke>,
 }
+
+/// A smoke test of playback (`aviary gui --play`).
+#[derive(Debug, Clone, Default)]
+pub struct PlaySmoke {
+    /// Where to write `frame,rss_mib` every [`PLAY_RSS_EVERY`] frames played.
+    pub rss_csv: Option<PathBuf>,
+}
+
+/// How often a playback smoke test samples resident memory, in project frames shown.
+pub const PLAY_RSS_EVERY: usize = 30;
 
 struct SmokeRun {
     options: SmokeTest,
     started: std::time::Instant,
     frames_after_ready: u64,
     shot: Option<crossbeam_channel::Receiver<Arc<egui::ColorImage>>>,
+    /// Playback: whether it was started, and (frame, MiB) samples so far.
+    play_started: bool,
+    play_done: bool,
+    rss: Vec<(usize, f64)>,
 }
 
 /// How long a smoke test waits for the project's frames before giving up on them.
@@ -184,7 +200,15 @@ impl AviaryApp {
     /// Renders a few frames, optionally takes a screenshot, then closes the window.
     pub fn set_smoke_test(&mut self, options: SmokeTest) {
         self.allow_close = true;
-        self.smoke = Some(SmokeRun { options, started: std::time::Instant::now(), frames_after_ready: 0, shot: None });
+        self.smoke = Some(SmokeRun {
+            options,
+            started: std::time::Instant::now(),
+            frames_after_ready: 0,
+            shot: None,
+            play_started: false,
+            play_done: false,
+            rss: Vec::new(),
+        });
     }
 
     // ---- Entry points (also used by tests) ----
@@ -2562,10 +2586,54 @@ impl AviaryApp {
             // No project: ready at once (unless one is being opened).
             None => !self.status.starts_with("opening") || waited > SMOKE_READY_TIMEOUT_SECS,
         };
-        if !ready {
+        // (Once playing, the frame shown changes all the time.)
+        if !ready && !run.play_started {
             return;
         }
         run.frames_after_ready += 1;
+        if let (Some(play), Some(s)) = (&run.options.play, &mut self.session) {
+            if !run.play_started {
+                run.play_started = true;
+                s.frame = 0;
+                s.playing = true;
+            }
+            let due = run.rss.last().map_or(0, |l| l.0 - l.0 % PLAY_RSS_EVERY + PLAY_RSS_EVERY);
+            if s.frame >= due {
+                if let Some(mib) = crate::bench::rss_mib() {
+                    run.rss.push((s.frame, mib));
+                }
+            }
+            let at_end = !s.playing && s.frame + 1 >= s.frame_count() && s.frames_ready();
+            if !at_end || run.play_done {
+                return;
+            }
+            run.play_done = true;
+            if let Some(path) = &play.rss_csv {
+                let mut text = String::from("frame,rss_mib\n");
+                for (f, mib) in &run.rss {
+                    text.push_str(&format!("{f},{mib:.3}\n"));
+                }
+                match crate::io::write_atomic(path, text.as_bytes()) {
+                    Ok(()) => eprintln!("{} memory samples written to {}", run.rss.len(), path.display()),
+                    Err(e) => eprintln!("error: {e:#}"),
+                }
+            }
+            if let (Some(first), Some(last)) = (run.rss.first(), run.rss.last()) {
+                eprintln!(
+                    "played frames 0..{}: resident memory {:.1} MiB at frame {}, {:.1} MiB at frame {}",
+                    s.frame_count(),
+                    first.1,
+                    first.0,
+                    last.1,
+                    last.0
+                );
+            }
+            if run.options.screenshot.is_none() {
+                ctx.send_viewport_cmd(egui::ViewportCommand::Close);
+                return;
+            }
+            run.frames_after_ready = run.options.exit_after_frames.max(1);
+        }
         if let Some(rx) = &run.shot {
             if let Ok(image) = rx.try_recv() {
                 if let Some(path) = &run.options.screenshot {
