@@ -1208,7 +1208,8 @@ fn smoke_test_the_binary_in_a_real_window_under_xvfb() {
 }
 
 /// `aviary gui --play`: the real window plays encl4's five clips from the first frame to the
-/// last, samples its resident memory every 30 frames into the CSV, and exits.
+/// last, samples its resident memory every 30 frames into the CSV, takes the screenshot asked
+/// for at the last frame, and exits.
 #[test]
 fn the_binary_plays_a_project_through_in_a_real_window_and_samples_its_memory() {
     let has_xvfb = std::process::Command::new("sh")
@@ -1238,6 +1239,8 @@ fn the_binary_plays_a_project_through_in_a_real_window_and_samples_its_memory() 
         .arg("--play")
         .arg("--rss-csv")
         .arg(&csv)
+        .arg("--screenshot")
+        .arg(dir.path().join("last.png"))
         .env("XDG_RUNTIME_DIR", &runtime)
         .env("AVIARY_CONFIG_DIR", dir.path().join("config"))
         .output()
@@ -1260,6 +1263,9 @@ fn the_binary_plays_a_project_through_in_a_real_window_and_samples_its_memory() 
         assert!((30 * k..30 * k + 30).contains(frame), "sample {k} at frame {frame}: {text}");
         assert!(*mib > 10.0 && mib.is_finite(), "{text}");
     }
+    let image = image::open(dir.path().join("last.png")).unwrap_or_else(|e| panic!("no screenshot ({e}):\n{log}"));
+    let [w, h] = aviary::gui::WINDOW_SIZE;
+    assert_eq!((image.width(), image.height()), (w as u32, h as u32));
 }
 
 // ---------------------------------------------------------------------------------------------

@@ -38,7 +38,8 @@ pub enum Command {
         #[arg(long, value_name = "N")]
         exit_after_frames: Option<u64>,
         /// Smoke test of playback: once the frames are shown, play the project from its first
-        /// frame to its last (at the videos' rate, as the Play button does), then exit.
+        /// frame to its last (at the videos' rate, as the Play button does), then exit (after
+        /// the screenshot, with --screenshot; --exit-after-frames does not apply).
         #[arg(long)]
         play: bool,
         /// With --play: write the app's resident memory (VmRSS) every 30 frames shown to this

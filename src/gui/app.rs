@@ -2590,8 +2590,8 @@ impl AviaryApp {
         if !ready && !run.play_started {
             return;
         }
-        run.frames_after_ready += 1;
-        if let (Some(play), Some(s)) = (&run.options.play, &mut self.session) {
+        run.frames_after_ready = run.frames_after_ready.saturating_add(1);
+        if let (Some(_), Some(s)) = (&run.options.play, &mut self.session) {
             if !run.play_started {
                 run.play_started = true;
                 s.frame = 0;
@@ -2604,9 +2604,11 @@ impl AviaryApp {
                 }
             }
             let at_end = !s.playing && s.frame + 1 >= s.frame_count() && s.frames_ready();
-            if !at_end || run.play_done {
+            if !at_end {
                 return;
             }
+        }
+        if let (Some(play), Some(s), false) = (&run.options.play, &self.session, run.play_done) {
             run.play_done = true;
             if let Some(path) = &play.rss_csv {
                 let mut text = String::from("frame,rss_mib\n");
@@ -2618,21 +2620,18 @@ impl AviaryApp {
                     Err(e) => eprintln!("error: {e:#}"),
                 }
             }
-            if let (Some(first), Some(last)) = (run.rss.first(), run.rss.last()) {
-                eprintln!(
-                    "played frames 0..{}: resident memory {:.1} MiB at frame {}, {:.1} MiB at frame {}",
-                    s.frame_count(),
-                    first.1,
-                    first.0,
-                    last.1,
-                    last.0
-                );
-            }
+            let memory = match (run.rss.first(), run.rss.last()) {
+                (Some(first), Some(last)) => format!(
+                    ": resident memory {:.1} MiB at frame {}, {:.1} MiB at frame {}",
+                    first.1, first.0, last.1, last.0
+                ),
+                _ => String::new(),
+            };
+            eprintln!("played frames 0..{}{memory}", s.frame_count());
             if run.options.screenshot.is_none() {
                 ctx.send_viewport_cmd(egui::ViewportCommand::Close);
                 return;
             }
-            run.frames_after_ready = run.options.exit_after_frames.max(1);
         }
         if let Some(rx) = &run.shot {
             if let Ok(image) = rx.try_recv() {
@@ -2646,7 +2645,8 @@ impl AviaryApp {
             }
             return;
         }
-        if run.frames_after_ready >= run.options.exit_after_frames.max(1) {
+        // (A played-through project exits once it has reached its last frame.)
+        if run.play_done || run.frames_after_ready >= run.options.exit_after_frames.max(1) {
             if run.options.screenshot.is_some() {
                 let (tx, rx) = crossbeam_channel::bounded(1);
                 let wake = ctx.clone();

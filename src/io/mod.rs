@@ -170,7 +170,6 @@ fn csv_error_in(path: &Path, e: &csv::Error, header: &[String]) -> Error {
     Error::parse(path, location, message)
 }
 
-/// Serialises rows as CSV (with header) and writes the file atomically.
 /// Writes `header` and then the rows `rows()` yields as CSV, atomically and without holding the
 /// text in memory (`rows` may be called again, see [`write_atomic_with`]). `header` must name
 /// the rows' fields in order; it is written even when there are no rows.
@@ -190,6 +189,7 @@ pub fn write_csv_streamed<T: serde::Serialize, I: IntoIterator<Item = T>>(
     })
 }
 
+/// Serialises rows as CSV (with header) and writes the file atomically.
 pub fn write_csv<T: serde::Serialize>(path: &Path, rows: &[T]) -> Result<()> {
     let mut writer = csv::Writer::from_writer(Vec::new());
     for row in rows {
