@@ -1157,20 +1157,20 @@ fn snapshot_calibration_residuals_and_wireframe() {
 // ---------------------------------------------------------------------------------------------
 // The real binary in a real window
 
-#[test]
-fn smoke_test_the_binary_in_a_real_window_under_xvfb() {
+/// Runs `aviary gui ARGS…` in a real window under xvfb-run, with its runtime and configuration
+/// folders in `dir`; returns its exit status and stdout + stderr, or `None` (after saying so)
+/// when xvfb-run is not installed.
+fn gui_under_xvfb(test: &str, dir: &Path, args: &[&std::ffi::OsStr]) -> Option<(std::process::ExitStatus, String)> {
     let has_xvfb = std::process::Command::new("sh")
         .args(["-c", "command -v xvfb-run"])
         .output()
         .map(|o| o.status.success())
         .unwrap_or(false);
     if !has_xvfb {
-        eprintln!("SKIPPED smoke_test_the_binary_in_a_real_window_under_xvfb: xvfb-run is not installed (apt-get install xvfb xauth mesa-vulkan-drivers)");
-        return;
+        eprintln!("SKIPPED {test}: xvfb-run is not installed (apt-get install xvfb xauth mesa-vulkan-drivers)");
+        return None;
     }
-    let dir = tempdir();
-    let shot = dir.path().join("shot.png");
-    let runtime = dir.path().join("xdg");
+    let runtime = dir.join("xdg");
     std::fs::create_dir_all(&runtime).unwrap();
     #[cfg(unix)]
     {
@@ -1181,16 +1181,27 @@ fn smoke_test_the_binary_in_a_real_window_under_xvfb() {
         .args(["-a", "-s", "-screen 0 1600x1000x24"])
         .arg(env!("CARGO_BIN_EXE_aviary"))
         .arg("gui")
-        .arg(repo().join("projects/encl4"))
-        .arg("--screenshot")
-        .arg(&shot)
-        .args(["--exit-after-frames", "5"])
+        .args(args)
         .env("XDG_RUNTIME_DIR", &runtime)
-        .env("AVIARY_CONFIG_DIR", dir.path().join("config"))
+        .env("AVIARY_CONFIG_DIR", dir.join("config"))
         .output()
         .expect("run xvfb-run");
     let log = format!("{}\n{}", String::from_utf8_lossy(&output.stdout), String::from_utf8_lossy(&output.stderr));
-    assert!(output.status.success(), "the app did not exit cleanly:\n{log}");
+    Some((output.status, log))
+}
+
+#[test]
+fn smoke_test_the_binary_in_a_real_window_under_xvfb() {
+    let dir = tempdir();
+    let shot = dir.path().join("shot.png");
+    let project = repo().join("projects/encl4");
+    let args =
+        [project.as_os_str(), "--screenshot".as_ref(), shot.as_os_str(), "--exit-after-frames".as_ref(), "5".as_ref()];
+    let Some((status, log)) = gui_under_xvfb("smoke_test_the_binary_in_a_real_window_under_xvfb", dir.path(), &args)
+    else {
+        return;
+    };
+    assert!(status.success(), "the app did not exit cleanly:\n{log}");
     let image = image::open(&shot).unwrap_or_else(|e| panic!("no screenshot ({e}):\n{log}")).to_rgba8();
     let [w, h] = aviary::gui::WINDOW_SIZE;
     assert_eq!((image.width(), image.height()), (w as u32, h as u32));
@@ -1212,41 +1223,23 @@ fn smoke_test_the_binary_in_a_real_window_under_xvfb() {
 /// for at the last frame, and exits.
 #[test]
 fn the_binary_plays_a_project_through_in_a_real_window_and_samples_its_memory() {
-    let has_xvfb = std::process::Command::new("sh")
-        .args(["-c", "command -v xvfb-run"])
-        .output()
-        .map(|o| o.status.success())
-        .unwrap_or(false);
-    if !has_xvfb {
-        eprintln!("SKIPPED the_binary_plays_a_project_through…: xvfb-run is not installed (apt-get install xvfb xauth mesa-vulkan-drivers)");
-        return;
-    }
     let dir = tempdir();
     let csv = dir.path().join("rss.csv");
-    let runtime = dir.path().join("xdg");
-    std::fs::create_dir_all(&runtime).unwrap();
-    #[cfg(unix)]
-    {
-        use std::os::unix::fs::PermissionsExt;
-        std::fs::set_permissions(&runtime, std::fs::Permissions::from_mode(0o700)).unwrap();
-    }
+    let shot = dir.path().join("last.png");
     let project = repo().join("projects/encl4");
-    let output = std::process::Command::new("xvfb-run")
-        .args(["-a", "-s", "-screen 0 1600x1000x24"])
-        .arg(env!("CARGO_BIN_EXE_aviary"))
-        .arg("gui")
-        .arg(&project)
-        .arg("--play")
-        .arg("--rss-csv")
-        .arg(&csv)
-        .arg("--screenshot")
-        .arg(dir.path().join("last.png"))
-        .env("XDG_RUNTIME_DIR", &runtime)
-        .env("AVIARY_CONFIG_DIR", dir.path().join("config"))
-        .output()
-        .expect("run xvfb-run");
-    let log = format!("{}\n{}", String::from_utf8_lossy(&output.stdout), String::from_utf8_lossy(&output.stderr));
-    assert!(output.status.success(), "the app did not exit cleanly:\n{log}");
+    let args = [
+        project.as_os_str(),
+        "--play".as_ref(),
+        "--rss-csv".as_ref(),
+        csv.as_os_str(),
+        "--screenshot".as_ref(),
+        shot.as_os_str(),
+    ];
+    let test = "the_binary_plays_a_project_through_in_a_real_window_and_samples_its_memory";
+    let Some((status, log)) = gui_under_xvfb(test, dir.path(), &args) else {
+        return;
+    };
+    assert!(status.success(), "the app did not exit cleanly:\n{log}");
     // encl4's clips have 100 frames: played to frame 99, one sample every 30 frames played.
     assert!(log.contains("played frames 0..100"), "{log}");
     let text = std::fs::read_to_string(&csv).unwrap_or_else(|e| panic!("no memory CSV ({e}):\n{log}"));
@@ -1263,7 +1256,7 @@ fn the_binary_plays_a_project_through_in_a_real_window_and_samples_its_memory() 
         assert!((30 * k..30 * k + 30).contains(frame), "sample {k} at frame {frame}: {text}");
         assert!(*mib > 10.0 && mib.is_finite(), "{text}");
     }
-    let image = image::open(dir.path().join("last.png")).unwrap_or_else(|e| panic!("no screenshot ({e}):\n{log}"));
+    let image = image::open(&shot).unwrap_or_else(|e| panic!("no screenshot ({e}):\n{log}"));
     let [w, h] = aviary::gui::WINDOW_SIZE;
     assert_eq!((image.width(), image.height()), (w as u32, h as u32));
 }
