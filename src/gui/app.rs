@@ -76,7 +76,7 @@ struct SmokeRun {
     /// Playback: whether it was started, and (frame, MiB) samples so far.
     play_started: bool,
     play_done: bool,
-    rss: Vec<(usize, f64)>,
+    rss: Vec<crate::bench::RssSample>,
 }
 
 /// How long a smoke test waits for the project's frames before giving up on them.
@@ -2597,10 +2597,10 @@ impl AviaryApp {
                 s.frame = 0;
                 s.playing = true;
             }
-            let due = run.rss.last().map_or(0, |l| l.0 - l.0 % PLAY_RSS_EVERY + PLAY_RSS_EVERY);
+            let due = run.rss.last().map_or(0, |l| l.frame - l.frame % PLAY_RSS_EVERY + PLAY_RSS_EVERY);
             if s.frame >= due {
-                if let Some(mib) = crate::bench::rss_mib() {
-                    run.rss.push((s.frame, mib));
+                if let Some(rss_mib) = crate::bench::rss_mib() {
+                    run.rss.push(crate::bench::RssSample { frame: s.frame, rss_mib });
                 }
             }
             let at_end = !s.playing && s.frame + 1 >= s.frame_count() && s.frames_ready();
@@ -2611,11 +2611,7 @@ impl AviaryApp {
         if let (Some(play), Some(s), false) = (&run.options.play, &self.session, run.play_done) {
             run.play_done = true;
             if let Some(path) = &play.rss_csv {
-                let mut text = String::from("frame,rss_mib\n");
-                for (f, mib) in &run.rss {
-                    text.push_str(&format!("{f},{mib:.3}\n"));
-                }
-                match crate::io::write_atomic(path, text.as_bytes()) {
+                match crate::io::write_csv_streamed(path, "frame,rss_mib", || run.rss.iter().copied()) {
                     Ok(()) => eprintln!("{} memory samples written to {}", run.rss.len(), path.display()),
                     Err(e) => eprintln!("error: {e:#}"),
                 }
@@ -2623,7 +2619,7 @@ impl AviaryApp {
             let memory = match (run.rss.first(), run.rss.last()) {
                 (Some(first), Some(last)) => format!(
                     ": resident memory {:.1} MiB at frame {}, {:.1} MiB at frame {}",
-                    first.1, first.0, last.1, last.0
+                    first.rss_mib, first.frame, last.rss_mib, last.frame
                 ),
                 _ => String::new(),
             };
