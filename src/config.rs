@@ -508,6 +508,29 @@ pub struct TrackingConfig {
     /// (10 s at 30 fps); never fewer than `perched_max_coast_frames` or `max_coast_frames` + 2,
     /// nor than an ended track keeps (`gap_close_max_overlap_frames` + `max_coast_frames` + 2).
     pub memory_tail_frames: u32,
+    /// Identity vote (`track::vote`): after the run, its detections are tracked again in seven
+    /// passes on box centres — backwards in time with the run's settings, and forwards and
+    /// backwards with `robust_update_chi2_3d` 4, with `triangulation.max_view_residual_px` 10
+    /// and with `pixel_std_px` 8 (`track::vote::vote_variants`) — and the run's trajectories
+    /// are relinked wherever most of the eight (the run itself one of them) say a bird goes on
+    /// into another track. Only identities change (every point written is the run's own).
+    /// Costs seven tracking passes (no decoding, no SIFT; two at a time on two cores). On
+    /// eight 300 s synthetic scenes: mean IDF1 0.648 → 0.685, 7 of 8 better, ID switches 392 →
+    /// 422. Default off.
+    pub identity_vote: bool,
+    /// Identity vote: a run's point and a pass's point at most this far apart in a frame follow
+    /// the same bird, metres. Default 0.05 (2.5 × the synthetic aviary's 3D RMSE).
+    pub identity_vote_match_m: f64,
+    /// Identity vote: a pass's track going on into another piece of the run at most this many
+    /// frames after one ends is a vote for that link. Default 90 (3 s at 30 fps).
+    pub identity_vote_window_frames: u32,
+    /// Identity vote: pieces a relink left without a successor and a predecessor are paired
+    /// nearest first when the end of one is at most this far from the start of the other,
+    /// metres. Default 0.3.
+    pub identity_vote_fallback_m: f64,
+    /// Identity vote: a link other than the run's own needs at least this share of all the
+    /// voices (the passes and the run). Default 0.5.
+    pub identity_vote_min_share: f64,
     /// ID-switch candidates: two tracks closer than this form an encounter, metres. Default 0.12.
     pub switch_close_distance_m: f64,
     /// ID-switch candidates: a track moving faster than this between two rows jumped, m/s.
@@ -573,6 +596,11 @@ impl Default for TrackingConfig {
             encounter_swap_margin: 20.0,
             smooth_trajectories: true,
             memory_tail_frames: 300,
+            identity_vote: false,
+            identity_vote_match_m: 0.05,
+            identity_vote_window_frames: 90,
+            identity_vote_fallback_m: 0.3,
+            identity_vote_min_share: 0.5,
             triangulated_view_std_px: 3.0,
             switch_close_distance_m: 0.12,
             switch_weak_evidence_frames: 5,

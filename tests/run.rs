@@ -159,6 +159,67 @@ fn claiming_boxes_the_perched_mode_and_the_nearest_box_rule_each_keep_identities
 }
 
 #[test]
+fn the_identity_vote_relinks_the_run_where_most_passes_disagree_and_keeps_identities_better() {
+    use aviary::pipeline::run::{run_engine, RunProgress};
+    use std::sync::atomic::AtomicBool;
+    let dir = tempdir();
+    let project = dir.path().join("scene");
+    let cfg = aviary::synth::SynthConfig {
+        seed: 3,
+        birds: 20,
+        duration_secs: 20.0,
+        render_video: false,
+        ..Default::default()
+    };
+    aviary::synth::generate(&project, &cfg, &|_| {}).unwrap();
+    let run = |vote: bool| {
+        let mut p = aviary::project::Project::open(&project).unwrap();
+        p.spec.params.matching.box_centre_association = true;
+        p.spec.params.tracking.identity_vote = vote;
+        let out = dir.path().join(format!("run-{vote}"));
+        let mut last = None;
+        run_engine(&p, None, Some(out.clone()), &mut |r| last = Some(r), &AtomicBool::new(false)).unwrap();
+        let summary: serde_json::Value =
+            serde_json::from_slice(&std::fs::read(RunLayout::new(&out).summary).unwrap()).unwrap();
+        let rows = aviary::track::read_trajectories(&RunLayout::new(&out).trajectories).unwrap();
+        (summary, rows, last)
+    };
+    let (plain, plain_rows, plain_progress) = run(false);
+    let (voted, voted_rows, voted_progress) = run(true);
+    // Eleven passes after the run's own, each reporting every frame.
+    assert_eq!(plain_progress, Some(RunProgress { frames_done: 600, frames_total: 600 }));
+    assert_eq!(voted_progress, Some(RunProgress { frames_done: 600 * 12, frames_total: 600 * 12 }));
+    let vote = &voted["tracking"]["vote"];
+    assert_eq!(vote["voters"], 11);
+    assert!(plain["tracking"].get("vote").is_none());
+    // Only identities change: every row written is one of the run's own (or bridges a gap).
+    let key = |r: &aviary::track::output::PointRecord| {
+        (r.frame, r.position_m.x.to_bits(), r.position_m.y.to_bits(), r.position_m.z.to_bits())
+    };
+    let own: std::collections::HashSet<_> = plain_rows.iter().map(key).collect();
+    let new_rows = voted_rows.iter().filter(|r| !own.contains(&key(r))).count();
+    assert!(new_rows <= vote["relinks"].as_u64().unwrap() as usize * 90, "{new_rows} rows not the run's");
+    // Every track's rows are consecutive frames.
+    let mut by_track: std::collections::BTreeMap<u64, Vec<i64>> = Default::default();
+    for r in &voted_rows {
+        by_track.entry(r.id).or_default().push(r.frame);
+    }
+    assert!(by_track.values().all(|f| f.windows(2).all(|w| w[1] == w[0] + 1)));
+    let metrics = |s: &serde_json::Value| {
+        let e = &s["evaluation"];
+        (e["identity"]["idf1"].as_f64().unwrap(), e["motmetrics"]["num_switches"].as_f64().unwrap())
+    };
+    let ((idf1, switches), (idf1_voted, switches_voted)) = (metrics(&plain), metrics(&voted));
+    eprintln!("identity vote {vote}: IDF1 {idf1:.3} -> {idf1_voted:.3}, switches {switches} -> {switches_voted}");
+    // Measured (release and debug alike): IDF1 0.979 -> 0.981, 4 -> 3 switches, one relink. The
+    // vote pays on long runs (eight 300 s scenes: 392 -> 317 switches); on short ones it can cost
+    // (20 s seed 5: 0 -> 2 switches) — README *Tracking*.
+    assert!(vote["relinks"].as_u64().unwrap() >= 1);
+    assert!(idf1_voted > idf1, "IDF1 {idf1} -> {idf1_voted}");
+    assert!(switches_voted < switches, "switches {switches} -> {switches_voted}");
+}
+
+#[test]
 fn the_engine_run_reports_progress_per_frame_and_a_cancel_writes_nothing() {
     use aviary::pipeline::run::{is_cancelled, run_engine, RunProgress};
     use std::sync::atomic::AtomicBool;

@@ -10,12 +10,13 @@ use crate::calib::CalibrationSet;
 use crate::detect::Detection;
 use crate::project::layout::RunLayout;
 use crate::project::Project;
+use crate::track::vote::{vote_variants, VoteVariant, VoterPoints};
 use crate::track::{BirdObservation3d, BoxObservation, BoxRef, FrameObservations, SingleViewObservation, Tracker};
 use crate::{Error, Result};
 use nalgebra::{Point2, Point3};
 use serde::Serialize;
 use std::ops::Range;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
 
 /// How far a run has come.
@@ -167,11 +168,25 @@ pub fn track_frame(
     cameras: &[crate::geometry::Camera],
     frame: usize,
     images: &[Option<opencv::core::Mat>],
+    times: Option<&mut super::StageTimes>,
+) -> Result<FrameResult> {
+    track_frame_as(pipeline, tracker, cameras, frame, frame as i64, images, times)
+}
+
+/// As [`track_frame`], the tracker told the frame is `tracker_frame` (a backward pass of the
+/// identity vote numbers the frames last to first, as the tracker needs them increasing).
+fn track_frame_as(
+    pipeline: &mut Pipeline,
+    tracker: &mut Tracker,
+    cameras: &[crate::geometry::Camera],
+    frame: usize,
+    tracker_frame: i64,
+    images: &[Option<opencv::core::Mat>],
     mut times: Option<&mut super::StageTimes>,
 ) -> Result<FrameResult> {
     let mut lap = crate::bench::Lap::start(times.is_some());
     let boxes = pipeline.frame_boxes(frame);
-    let claims = tracker.claim_frame(frame as i64, &box_observations(&boxes))?;
+    let claims = tracker.claim_frame(tracker_frame, &box_observations(&boxes))?;
     let mut tracking_secs = lap.take();
     // Without the centre fill-in a claimed box without keypoints could not be paired with the
     // other views at all: SIFT then describes every box.
@@ -201,6 +216,108 @@ pub fn track_frame(
         t.tracking_secs += tracking_secs;
     }
     Ok(result)
+}
+
+/// One pass of the identity vote over `range` (see [`crate::track::vote`]): `variant`'s
+/// settings on box centres, the frames in its direction; `tick` hears after every frame.
+fn vote_pass(
+    project: &Project,
+    variant: &VoteVariant,
+    cameras: &[crate::geometry::Camera],
+    range: Range<usize>,
+    spill_dir: Option<&Path>,
+    cancel: &AtomicBool,
+    tick: &dyn Fn(),
+) -> Result<VoterPoints> {
+    let mut project = project.clone();
+    project.spec.params = variant.params.clone();
+    let mut pipeline = Pipeline::new(&project, None)?;
+    let fps = project.spec.cameras.first().map(|c| c.fps).unwrap_or(30.0);
+    let params = &project.spec.params;
+    let mut tracker = Tracker::new(&params.tracking, fps, cameras.to_vec())?.with_triangulation(&params.triangulation);
+    if let Some(dir) = spill_dir {
+        tracker = tracker.with_spill_dir(dir);
+    }
+    // A backward pass numbers frame f as first + last − f.
+    let (first, last) = (range.start as i64, range.end as i64 - 1);
+    let as_tracked = |f: i64| if variant.backward { first + last - f } else { f };
+    let frames: Vec<usize> = if variant.backward { range.rev().collect() } else { range.collect() };
+    for frame in frames {
+        if cancel.load(Ordering::Relaxed) {
+            return Err(Error::Usage(CANCELLED.into()));
+        }
+        track_frame_as(&mut pipeline, &mut tracker, cameras, frame, as_tracked(frame as i64), &[], None)?;
+        tick();
+    }
+    Ok(VoterPoints::new(&tracker.finish()?.trajectories, as_tracked))
+}
+
+/// The identity vote's passes ([`vote_variants`] of the project's parameters), as many at once
+/// as the machine has cores; `progress` hears after every frame of every pass, counting on from
+/// `done`.
+fn vote_passes(
+    project: &Project,
+    cameras: &[crate::geometry::Camera],
+    range: Range<usize>,
+    spill_dir: Option<&Path>,
+    cancel: &AtomicBool,
+    (mut done, total): (usize, usize),
+    progress: &mut dyn FnMut(RunProgress),
+) -> Result<Vec<VoterPoints>> {
+    let variants = vote_variants(&project.spec.params);
+    let workers = std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1).min(variants.len()).max(1);
+    let next = std::sync::atomic::AtomicUsize::new(0);
+    let results: Vec<std::sync::Mutex<Option<Result<VoterPoints>>>> =
+        variants.iter().map(|_| std::sync::Mutex::new(None)).collect();
+    let (tx, rx) = crossbeam_channel::unbounded::<()>();
+    std::thread::scope(|scope| {
+        for _ in 0..workers {
+            let tx = tx.clone();
+            let (next, results, variants, range) = (&next, &results, &variants, range.clone());
+            scope.spawn(move || loop {
+                let i = next.fetch_add(1, Ordering::Relaxed);
+                let Some(variant) = variants.get(i) else { break };
+                let tick = || {
+                    let _ = tx.send(());
+                };
+                let outcome = vote_pass(project, variant, cameras, range.clone(), spill_dir, cancel, &tick);
+                let failed = outcome.is_err();
+                if let Ok(mut slot) = results[i].lock() {
+                    *slot = Some(outcome);
+                }
+                if failed {
+                    break;
+                }
+            });
+        }
+        drop(tx);
+        for () in rx {
+            done += 1;
+            progress(RunProgress { frames_done: done, frames_total: total });
+        }
+    });
+    let mut voters = Vec::with_capacity(variants.len());
+    for (slot, variant) in results.into_iter().zip(&variants) {
+        let outcome = slot.into_inner().ok().flatten();
+        match outcome {
+            Some(Ok(points)) => voters.push(points),
+            Some(Err(e)) if is_cancelled(&e) => return Err(e),
+            Some(Err(e)) => {
+                let direction = if variant.backward { "backward" } else { "forward" };
+                return Err(Error::Usage(format!("identity vote, {direction} pass with {}: {e}", variant.label)));
+            }
+            // A pass never started: another failed first (its error is returned above) or the run was cancelled.
+            None => {
+                if cancel.load(Ordering::Relaxed) {
+                    return Err(Error::Usage(CANCELLED.into()));
+                }
+            }
+        }
+    }
+    if voters.len() < variants.len() {
+        return Err(Error::Usage("identity vote: a pass did not finish".into()));
+    }
+    Ok(voters)
 }
 
 #[derive(Serialize)]
@@ -318,7 +435,10 @@ pub fn run_engine(
         tracker = tracker.with_spill_dir(parent);
     }
     let mut stats = StatsAccumulator::default();
-    let total = range.len();
+    let vote = project.spec.params.tracking.identity_vote;
+    let spill_dir = run_dir.parent().filter(|p| !p.as_os_str().is_empty()).map(Path::to_path_buf);
+    let passes = if vote { vote_variants(&project.spec.params).len() } else { 0 };
+    let total = range.len() * (1 + passes);
     progress(RunProgress { frames_done: 0, frames_total: total });
     let mut reader = reader.map(|r| r.prefetch(range.clone(), crate::pipeline::PREFETCH_DEPTH));
     for (done, frame) in range.clone().enumerate() {
@@ -344,7 +464,12 @@ pub fn run_engine(
         stats.add(&pipeline, &result);
         progress(RunProgress { frames_done: done + 1, frames_total: total });
     }
-    let tracking = tracker.finish()?;
+    let mut tracking = tracker.finish()?;
+    if vote {
+        let done = (range.len(), total);
+        let voters = vote_passes(project, &cameras, range.clone(), spill_dir.as_deref(), cancel, done, progress)?;
+        tracking = tracking.relinked_by_vote(&voters, &project.spec.params.tracking);
+    }
     let frame_stats = std::mem::take(&mut stats.frames);
     let matching = stats.finish(&pipeline);
     std::fs::create_dir_all(&run.dir).map_err(|source| Error::Write { path: run.dir.clone(), source })?;

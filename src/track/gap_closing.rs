@@ -147,7 +147,7 @@ fn link_candidate(a: &Fragment, b: &Fragment, cfg: &TrackingConfig, fps: f64) ->
 }
 
 /// Cubic Hermite position and velocity at `u` ∈ [0, 1] over an interval of `t` seconds.
-fn hermite(
+pub(crate) fn hermite(
     p0: &Point3<f64>,
     v0: &Vector3<f64>,
     p1: &Point3<f64>,

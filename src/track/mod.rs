@@ -33,6 +33,7 @@ pub mod smoothing;
 pub mod spill;
 pub mod switches;
 pub mod tracker;
+pub mod vote;
 
 pub use output::{read_trajectories, TrajectoryRow};
 pub use switches::{IdSwitchCandidate, SwitchKind};

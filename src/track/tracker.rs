@@ -13,6 +13,7 @@ use super::imm::{ImmFilter, ModeModels};
 use super::kalman::Kalman3d;
 use super::spill::{PointSpill, Spilled};
 use super::switches::{find_candidates, group_into_events, IdSwitchCandidate};
+use super::vote::{VoteSummary, VoterPoints};
 use super::{
     BirdObservation3d, BoxObservation, BoxRef, FrameObservations, Observed, PointSource, SingleViewObservation,
     TrackPoint, Trajectory,
@@ -155,6 +156,9 @@ pub struct TrackingSummary {
     pub id_switch_events: usize,
     /// Mean reprojection error of the triangulated rows written.
     pub reprojection: ReprojectionStats,
+    /// What the identity vote did (`tracking.identity_vote`; absent when off).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub vote: Option<VoteSummary>,
 }
 
 /// What a run produces.
@@ -223,6 +227,7 @@ fn check_config(c: &TrackingConfig, fps: f64) -> Result<()> {
         ("tracking.perched_drift_std_m", c.perched_drift_std_m),
         ("tracking.perched_mean_secs", c.perched_mean_secs),
         ("tracking.moving_mean_secs", c.moving_mean_secs),
+        ("tracking.identity_vote_match_m", c.identity_vote_match_m),
     ];
     for (name, v) in positive {
         if !(v.is_finite() && v > 0.0) {
@@ -239,6 +244,7 @@ fn check_config(c: &TrackingConfig, fps: f64) -> Result<()> {
         ("tracking.triangulated_view_std_px", c.triangulated_view_std_px),
         ("tracking.robust_update_chi2_3d", c.robust_update_chi2_3d),
         ("tracking.robust_neighbour_m", c.robust_neighbour_m),
+        ("tracking.identity_vote_fallback_m", c.identity_vote_fallback_m),
     ];
     for (name, v) in non_negative {
         if !(v.is_finite() && v >= 0.0) {
@@ -249,6 +255,12 @@ fn check_config(c: &TrackingConfig, fps: f64) -> Result<()> {
         return Err(Error::Usage(format!(
             "tracking.perched_coast_probability must be between 0 and 1, not {}",
             c.perched_coast_probability
+        )));
+    }
+    if !(0.0..=1.0).contains(&c.identity_vote_min_share) {
+        return Err(Error::Usage(format!(
+            "tracking.identity_vote_min_share must be between 0 and 1, not {}",
+            c.identity_vote_min_share
         )));
     }
     if c.confirm_hits == 0 {
@@ -933,10 +945,28 @@ impl Tracker {
             }
             None => false,
         });
-        let mut candidates = find_candidates(&trajectories, &links, cfg, self.fps);
+        let frames = (self.first_frame, self.last_frame);
+        Ok(TrackingResult::assemble(trajectories, links, cfg, self.fps, frames, self.counts.clone(), dropped, None))
+    }
+}
+
+impl TrackingResult {
+    /// The result of finished trajectories (numbered 1, 2, … in order of first frame) and their
+    /// gap links: ID-switch candidates grouped into events, and the summary.
+    #[allow(clippy::too_many_arguments)]
+    fn assemble(
+        trajectories: Vec<Trajectory>,
+        links: Vec<GapLink>,
+        cfg: &TrackingConfig,
+        fps: f64,
+        (first_frame, last_frame): (Option<i64>, Option<i64>),
+        counts: TrackingCounts,
+        dropped: usize,
+        vote: Option<VoteSummary>,
+    ) -> Self {
+        let mut candidates = find_candidates(&trajectories, &links, cfg, fps);
         group_into_events(&mut candidates, cfg.switch_event_window_frames);
-        let secs: Vec<f64> =
-            trajectories.iter().map(|t| (t.last_frame() - t.first_frame() + 1) as f64 / self.fps).collect();
+        let secs: Vec<f64> = trajectories.iter().map(|t| (t.last_frame() - t.first_frame() + 1) as f64 / fps).collect();
         let count = |s: PointSource| trajectories.iter().flat_map(|t| &t.points).filter(|p| p.source == s).count();
         let reproj: Vec<f64> = trajectories
             .iter()
@@ -946,10 +976,10 @@ impl Tracker {
             .collect();
         let summary = TrackingSummary {
             assignment: cfg.assignment,
-            fps: self.fps,
-            first_frame: self.first_frame,
-            last_frame: self.last_frame,
-            counts: self.counts.clone(),
+            fps,
+            first_frame,
+            last_frame,
+            counts,
             tracks: trajectories.len(),
             gap_links: links.len(),
             dropped_short_tracks: dropped,
@@ -960,8 +990,20 @@ impl Tracker {
             id_switch_candidates: candidates.len(),
             id_switch_events: crate::track::switches::review_events(&candidates).len(),
             reprojection: ReprojectionStats::from_values(&reproj),
+            vote,
         };
-        Ok(TrackingResult { trajectories, links, id_switch_candidates: candidates, summary })
+        TrackingResult { trajectories, links, id_switch_candidates: candidates, summary }
+    }
+
+    /// This result relinked by the identity vote of `voters` ([`super::vote::relink`]): new
+    /// trajectories, their gap links (those whose both sides stayed in one trajectory), and
+    /// candidates and summary recomputed.
+    pub fn relinked_by_vote(self, voters: &[VoterPoints], cfg: &TrackingConfig) -> Self {
+        let fps = self.summary.fps;
+        let (trajectories, links, vote) = super::vote::relink(self.trajectories, self.links, voters, cfg, fps);
+        let s = self.summary;
+        let dropped = s.dropped_short_tracks + vote.dropped_short;
+        Self::assemble(trajectories, links, cfg, fps, (s.first_frame, s.last_frame), s.counts, dropped, Some(vote))
     }
 }
 

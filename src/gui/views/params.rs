@@ -661,6 +661,36 @@ fn tracking_ui(ui: &mut Ui, config: &mut EngineConfig) -> bool {
         "frames",
         "a live track keeps its last this many frames in memory and the older ones in a temporary file, so a long run's memory stays flat (the same trajectories); 0 = all in memory",
     );
+    changed |= flag(
+        ui,
+        "identity vote",
+        &mut t.identity_vote,
+        "offline: track the detections again in 11 passes (backwards in time, and with small changes of the settings) and relink the run's tracks where most passes say a bird goes on into another track; only identities change",
+    );
+    changed |= number(
+        ui,
+        "vote: same bird within",
+        &mut t.identity_vote_match_m,
+        0.0..=10.0,
+        "m",
+        "a run's point and a pass's point this close in a frame follow the same bird",
+    );
+    changed |= number(
+        ui,
+        "vote: link window",
+        &mut t.identity_vote_window_frames,
+        0..=100_000,
+        "frames",
+        "a pass's track going on into another piece of the run within this many frames votes for that link",
+    );
+    changed |= number(
+        ui,
+        "vote: fallback pairing",
+        &mut t.identity_vote_fallback_m,
+        0.0..=10.0,
+        "m",
+        "pieces a relink left alone are paired nearest first when this close",
+    );
     changed |= number(
         ui,
         "ID-switch encounter distance",
