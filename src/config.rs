@@ -508,15 +508,19 @@ pub struct TrackingConfig {
     /// (10 s at 30 fps); never fewer than `perched_max_coast_frames` or `max_coast_frames` + 2,
     /// nor than an ended track keeps (`gap_close_max_overlap_frames` + `max_coast_frames` + 2).
     pub memory_tail_frames: u32,
-    /// Identity vote (`track::vote`): after the run, its detections are tracked again in seven
+    /// Identity vote (`track::vote`): after the run, its detections are tracked again in eleven
     /// passes on box centres — backwards in time with the run's settings, and forwards and
-    /// backwards with `robust_update_chi2_3d` 4, with `triangulation.max_view_residual_px` 10
-    /// and with `pixel_std_px` 8 (`track::vote::vote_variants`) — and the run's trajectories
-    /// are relinked wherever most of the eight (the run itself one of them) say a bird goes on
-    /// into another track. Only identities change (every point written is the run's own).
-    /// Costs seven tracking passes (no decoding, no SIFT; two at a time on two cores). On
-    /// eight 300 s synthetic scenes: mean IDF1 0.648 → 0.685, 7 of 8 better, ID switches 392 →
-    /// 422. Default off.
+    /// backwards with each of `robust_update_chi2_3d` 4, `triangulation.max_view_residual_px`
+    /// 10, `pixel_std_px` 8, `jerk_psd_m2_per_s5` 2000 and `position_std_m` 0.025
+    /// (`track::vote::vote_variants`) — and the run's trajectories are relinked wherever most of
+    /// the twelve voices (the run itself one of them) say a bird goes on into another track.
+    /// Only identities change (every point written is the run's own, gaps between joined pieces
+    /// are bridged).
+    /// Costs eleven tracking passes (no decoding, no SIFT; as many at once as there are cores:
+    /// ≈ 4.5 min of CPU per 5 minutes of 20 birds). On eight 300 s synthetic scenes (20 birds):
+    /// ID switches 392 → 317 and mean IDF1 0.648 → 0.700, every scene better in both; on short
+    /// scenes mixed (20 s seed 5: 0 → 2 switches; 60 s seed 5: 14 → 15; 20 s seed 3: 4 → 3).
+    /// Default off.
     pub identity_vote: bool,
     /// Identity vote: a run's point and a pass's point at most this far apart in a frame follow
     /// the same bird, metres. Default 0.05 (2.5 × the synthetic aviary's 3D RMSE).

@@ -217,6 +217,29 @@ fn the_identity_vote_relinks_the_run_where_most_passes_disagree_and_keeps_identi
     assert!(vote["relinks"].as_u64().unwrap() >= 1);
     assert!(idf1_voted > idf1, "IDF1 {idf1} -> {idf1_voted}");
     assert!(switches_voted < switches, "switches {switches} -> {switches_voted}");
+    // A cancel during the passes stops the run, and nothing is written.
+    let mut p = aviary::project::Project::open(&project).unwrap();
+    p.spec.params.matching.box_centre_association = true;
+    p.spec.params.tracking.identity_vote = true;
+    let cancel = AtomicBool::new(false);
+    let out = dir.path().join("cancelled");
+    let mut seen = 0;
+    let err = run_engine(
+        &p,
+        None,
+        Some(out.clone()),
+        &mut |r| {
+            seen = r.frames_done;
+            if r.frames_done == 900 {
+                cancel.store(true, std::sync::atomic::Ordering::Relaxed);
+            }
+        },
+        &cancel,
+    )
+    .unwrap_err();
+    assert!(aviary::pipeline::run::is_cancelled(&err), "{err}");
+    assert!(seen < 600 * 12, "ran on to frame {seen}");
+    assert!(!out.exists());
 }
 
 #[test]

@@ -64,6 +64,12 @@ pub fn run_opened(
             outcome.id_switch_candidates,
             outcome.id_switch_events
         );
+        if let Some(v) = &outcome.vote {
+            println!(
+                "  identity vote of {} passes: {} of {} pieces relinked ({} by the fallback pairing, {} track tails kept)",
+                v.voters, v.relinks, v.tracklets, v.fallback_links, v.kept_tails
+            );
+        }
         if let Some(p) = matching.all_pairs.precision {
             println!("  match precision {p:.4}, recall {:.4}", matching.all_pairs.recall.unwrap_or(0.0));
         }

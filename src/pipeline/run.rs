@@ -38,6 +38,8 @@ pub struct RunOutcome {
     pub id_switch_events: usize,
     pub matching: crate::matching::RunMatchStats,
     pub evaluation: Option<crate::eval::EvalReport>,
+    /// What the identity vote did (`tracking.identity_vote`).
+    pub vote: Option<crate::track::vote::VoteSummary>,
     /// Damaged or missing video, per camera (also in summary.json as `video_problems`); empty
     /// when every frame of every camera decoded.
     pub video_problems: Vec<VideoProblem>,
@@ -513,6 +515,7 @@ pub fn run_engine(
         tracks: tracking.summary.tracks,
         id_switch_candidates: tracking.id_switch_candidates.len(),
         id_switch_events: tracking.summary.id_switch_events,
+        vote: tracking.summary.vote.clone(),
         matching,
         evaluation,
         video_problems: problems,

@@ -693,6 +693,14 @@ fn tracking_ui(ui: &mut Ui, config: &mut EngineConfig) -> bool {
     );
     changed |= number(
         ui,
+        "vote: share for a relink",
+        &mut t.identity_vote_min_share,
+        0.0..=1.0,
+        "",
+        "a link other than the run's own needs at least this share of all the voices (passes and run)",
+    );
+    changed |= number(
+        ui,
         "ID-switch encounter distance",
         &mut t.switch_close_distance_m,
         0.0..=10.0,
