@@ -3,18 +3,19 @@
 use crate::common::tempdir;
 use aviary::project::layout::RunLayout;
 
+/// A 20 s synthetic aviary of 20 birds without video (simulated detections), made in `dir/scene`.
+fn twenty_second_scene(dir: &std::path::Path, seed: u64) -> std::path::PathBuf {
+    let project = dir.join("scene");
+    let cfg =
+        aviary::synth::SynthConfig { seed, birds: 20, duration_secs: 20.0, render_video: false, ..Default::default() };
+    aviary::synth::generate(&project, &cfg, &|_| {}).unwrap();
+    project
+}
+
 #[test]
 fn a_run_writes_every_output_and_measures_itself_against_truth() {
     let dir = tempdir();
-    let project = dir.path().join("scene");
-    let cfg = aviary::synth::SynthConfig {
-        seed: 5,
-        birds: 20,
-        duration_secs: 20.0,
-        render_video: false,
-        ..Default::default()
-    };
-    aviary::synth::generate(&project, &cfg, &|_| {}).unwrap();
+    let project = twenty_second_scene(dir.path(), 5);
     let out = dir.path().join("run");
     let run_dir = aviary::cli::run_cmd::run_project_fast(&project, None, Some(out.clone())).unwrap();
     assert_eq!(run_dir, out);
@@ -110,15 +111,7 @@ fn a_camera_left_out_of_runs_is_not_needed_and_the_run_says_so() {
 #[test]
 fn claiming_boxes_the_perched_mode_and_the_nearest_box_rule_each_keep_identities_better() {
     let dir = tempdir();
-    let project = dir.path().join("scene");
-    let cfg = aviary::synth::SynthConfig {
-        seed: 3,
-        birds: 20,
-        duration_secs: 20.0,
-        render_video: false,
-        ..Default::default()
-    };
-    aviary::synth::generate(&project, &cfg, &|_| {}).unwrap();
+    let project = twenty_second_scene(dir.path(), 3);
     let metrics = |claim: bool, perched: bool, nearest: bool| {
         let mut p = aviary::project::Project::open(&project).unwrap();
         p.spec.params.matching.box_centre_association = true;
@@ -163,15 +156,7 @@ fn the_identity_vote_relinks_the_run_where_most_passes_disagree_and_keeps_identi
     use aviary::pipeline::run::{run_engine, RunProgress};
     use std::sync::atomic::AtomicBool;
     let dir = tempdir();
-    let project = dir.path().join("scene");
-    let cfg = aviary::synth::SynthConfig {
-        seed: 3,
-        birds: 20,
-        duration_secs: 20.0,
-        render_video: false,
-        ..Default::default()
-    };
-    aviary::synth::generate(&project, &cfg, &|_| {}).unwrap();
+    let project = twenty_second_scene(dir.path(), 3);
     let run = |vote: bool| {
         let mut p = aviary::project::Project::open(&project).unwrap();
         p.spec.params.matching.box_centre_association = true;
