@@ -533,7 +533,10 @@ pub struct TrackingConfig {
     /// metres. Default 0.3.
     pub identity_vote_fallback_m: f64,
     /// Identity vote: a link other than the run's own needs at least this share of all the
-    /// voices (the passes and the run). Default 0.5.
+    /// voices (the passes and the run). Default 0: the most votes win (ties keep the run's own).
+    /// 0.5 gave IDF1 0.711 and 28 switches against 0.730 and 27 on the 300 s seed-11 scene
+    /// (flights apart), and changed none of the short scenes' figures; 0.6 / 0.7 mended none of
+    /// their wrong relinks either.
     pub identity_vote_min_share: f64,
     /// ID-switch candidates: two tracks closer than this form an encounter, metres. Default 0.12.
     pub switch_close_distance_m: f64,
@@ -604,7 +607,7 @@ impl Default for TrackingConfig {
             identity_vote_match_m: 0.05,
             identity_vote_window_frames: 90,
             identity_vote_fallback_m: 0.3,
-            identity_vote_min_share: 0.5,
+            identity_vote_min_share: 0.0,
             triangulated_view_std_px: 3.0,
             switch_close_distance_m: 0.12,
             switch_weak_evidence_frames: 5,

@@ -14,8 +14,8 @@
 //!    within `identity_vote_window_frames` after it ends, that is paired with the same voter
 //!    track — and one from the reference (its own next tracklet, which wins ties);
 //! 4. links are taken greedily, most votes first, each tracklet with one successor and one
-//!    predecessor, a link other than the reference's own only with at least
-//!    `identity_vote_min_share` of all the votes (voters and reference); tracklets a relink left without a successor and a predecessor are paired
+//!    predecessor (a link other than the reference's own only with at least
+//!    `identity_vote_min_share` of all the votes, voters and reference; by default any); tracklets a relink left without a successor and a predecessor are paired
 //!    nearest first within `identity_vote_fallback_m`; a relink that jumps over the rest of
 //!    its own track (the same bird's tail, then another track of it) keeps that tail in
 //!    between;
