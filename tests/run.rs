@@ -157,10 +157,14 @@ fn the_identity_vote_relinks_the_run_where_most_passes_disagree_and_keeps_identi
     use std::sync::atomic::AtomicBool;
     let dir = tempdir();
     let project = twenty_second_scene(dir.path(), 3);
-    let run = |vote: bool| {
+    let opened = |vote: bool| {
         let mut p = aviary::project::Project::open(&project).unwrap();
         p.spec.params.matching.box_centre_association = true;
         p.spec.params.tracking.identity_vote = vote;
+        p
+    };
+    let run = |vote: bool| {
+        let p = opened(vote);
         let out = dir.path().join(format!("run-{vote}"));
         let mut last = None;
         run_engine(&p, None, Some(out.clone()), &mut |r| last = Some(r), &AtomicBool::new(false)).unwrap();
@@ -203,9 +207,7 @@ fn the_identity_vote_relinks_the_run_where_most_passes_disagree_and_keeps_identi
     assert!(idf1_voted > idf1, "IDF1 {idf1} -> {idf1_voted}");
     assert!(switches_voted < switches, "switches {switches} -> {switches_voted}");
     // A cancel during the passes stops the run, and nothing is written.
-    let mut p = aviary::project::Project::open(&project).unwrap();
-    p.spec.params.matching.box_centre_association = true;
-    p.spec.params.tracking.identity_vote = true;
+    let p = opened(true);
     let cancel = AtomicBool::new(false);
     let out = dir.path().join("cancelled");
     let mut seen = 0;

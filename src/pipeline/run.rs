@@ -220,11 +220,28 @@ fn track_frame_as(
     Ok(result)
 }
 
+/// A tracker with `params`' tracking and triangulation settings, its tracks' older points kept in
+/// `spill_dir` (the system's temporary folder when `None`).
+fn new_tracker(
+    params: &crate::config::EngineConfig,
+    fps: f64,
+    cameras: &[crate::geometry::Camera],
+    spill_dir: Option<&Path>,
+) -> Result<Tracker> {
+    let tracker = Tracker::new(&params.tracking, fps, cameras.to_vec())?.with_triangulation(&params.triangulation);
+    Ok(match spill_dir {
+        Some(dir) => tracker.with_spill_dir(dir),
+        None => tracker,
+    })
+}
+
 /// One pass of the identity vote over `range` (see [`crate::track::vote`]): `variant`'s
 /// settings on box centres, the frames in its direction; `tick` hears after every frame.
+#[allow(clippy::too_many_arguments)]
 fn vote_pass(
     project: &Project,
     variant: &VoteVariant,
+    fps: f64,
     cameras: &[crate::geometry::Camera],
     range: Range<usize>,
     spill_dir: Option<&Path>,
@@ -234,12 +251,7 @@ fn vote_pass(
     let mut project = project.clone();
     project.spec.params = variant.params.clone();
     let mut pipeline = Pipeline::new(&project, None)?;
-    let fps = project.spec.cameras.first().map(|c| c.fps).unwrap_or(30.0);
-    let params = &project.spec.params;
-    let mut tracker = Tracker::new(&params.tracking, fps, cameras.to_vec())?.with_triangulation(&params.triangulation);
-    if let Some(dir) = spill_dir {
-        tracker = tracker.with_spill_dir(dir);
-    }
+    let mut tracker = new_tracker(&project.spec.params, fps, cameras, spill_dir)?;
     // A backward pass numbers frame f as first + last − f.
     let (first, last) = (range.start as i64, range.end as i64 - 1);
     let as_tracked = |f: i64| if variant.backward { first + last - f } else { f };
@@ -257,8 +269,10 @@ fn vote_pass(
 /// The identity vote's passes ([`vote_variants`] of the project's parameters), as many at once
 /// as the machine has cores; `progress` hears after every frame of every pass, counting on from
 /// `done`.
+#[allow(clippy::too_many_arguments)]
 fn vote_passes(
     project: &Project,
+    fps: f64,
     cameras: &[crate::geometry::Camera],
     range: Range<usize>,
     spill_dir: Option<&Path>,
@@ -282,7 +296,7 @@ fn vote_passes(
                 let tick = || {
                     let _ = tx.send(());
                 };
-                let outcome = vote_pass(project, variant, cameras, range.clone(), spill_dir, cancel, &tick);
+                let outcome = vote_pass(project, variant, fps, cameras, range.clone(), spill_dir, cancel, &tick);
                 let failed = outcome.is_err();
                 if let Ok(mut slot) = results[i].lock() {
                     *slot = Some(outcome);
@@ -428,17 +442,13 @@ pub fn run_engine(
         return Err(Error::Usage(format!("no frames to run: the project has {available} synchronized frames")));
     }
     let fps = project.spec.cameras.first().map(|c| c.fps).unwrap_or(30.0);
-    let mut tracker = Tracker::new(&project.spec.params.tracking, fps, cameras.clone())?
-        .with_triangulation(&project.spec.params.triangulation);
     let run_dir = out.unwrap_or_else(|| layout.runs_dir.join(run_id()));
     let run = RunLayout::new(&run_dir);
     // The tracks' older points wait beside the run folder (an unlinked file, gone with the run).
-    if let Some(parent) = run_dir.parent().filter(|p| !p.as_os_str().is_empty()) {
-        tracker = tracker.with_spill_dir(parent);
-    }
+    let spill_dir = run_dir.parent().filter(|p| !p.as_os_str().is_empty());
+    let mut tracker = new_tracker(&project.spec.params, fps, &cameras, spill_dir)?;
     let mut stats = StatsAccumulator::default();
     let vote = project.spec.params.tracking.identity_vote;
-    let spill_dir = run_dir.parent().filter(|p| !p.as_os_str().is_empty()).map(Path::to_path_buf);
     let passes = if vote { vote_variants(&project.spec.params).len() } else { 0 };
     let total = range.len() * (1 + passes);
     progress(RunProgress { frames_done: 0, frames_total: total });
@@ -469,7 +479,7 @@ pub fn run_engine(
     let mut tracking = tracker.finish()?;
     if vote {
         let done = (range.len(), total);
-        let voters = vote_passes(project, &cameras, range.clone(), spill_dir.as_deref(), cancel, done, progress)?;
+        let voters = vote_passes(project, fps, &cameras, range.clone(), spill_dir, cancel, done, progress)?;
         tracking = tracking.relinked_by_vote(&voters, &project.spec.params.tracking);
     }
     let frame_stats = std::mem::take(&mut stats.frames);

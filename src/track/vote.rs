@@ -48,9 +48,7 @@ impl VoterPoints {
         let mut out = Self { first_frame: lo, frames: vec![Vec::new(); (hi - lo + 1) as usize] };
         for t in trajectories {
             for p in &t.points {
-                let q = p.position_m;
-                out.frames[(frame_of(p.frame) - lo) as usize]
-                    .push((t.track_id, Point3::new(q.x as f32, q.y as f32, q.z as f32)));
+                out.frames[(frame_of(p.frame) - lo) as usize].push((t.track_id, p.position_m.cast::<f32>()));
             }
         }
         out
@@ -62,15 +60,6 @@ impl VoterPoints {
             return &[];
         }
         self.frames.get(i as usize).map(Vec::as_slice).unwrap_or(&[])
-    }
-
-    /// Points held.
-    pub fn len(&self) -> usize {
-        self.frames.iter().map(Vec::len).sum()
-    }
-
-    pub fn is_empty(&self) -> bool {
-        self.len() == 0
     }
 }
 
@@ -134,8 +123,7 @@ pub fn relink(
             let theirs = voter.at(f);
             let mut pairs: Vec<(f32, usize, usize)> = Vec::new();
             for (k, &(ti, pi)) in here.iter().enumerate() {
-                let q = reference[ti].points[pi].position_m;
-                let q = Point3::new(q.x as f32, q.y as f32, q.z as f32);
+                let q = reference[ti].points[pi].position_m.cast::<f32>();
                 for (j, (_, p)) in theirs.iter().enumerate() {
                     let d = (p - q).norm();
                     if d <= match_m {
@@ -267,28 +255,18 @@ pub fn relink(
         if w == v || pred.contains_key(&w) || tracklets[v].traj == tracklets[u].traj {
             continue;
         }
-        let mut chain = vec![w];
-        while let Some(&n) = succ.get(chain.last().unwrap_or(&w)) {
-            if chain.contains(&n) || chain.len() > tracklets.len() {
-                break;
-            }
-            chain.push(n);
+        // Every link goes to a piece that starts after its source ends, so the chain ends.
+        let (mut e, sv) = (w, start(v, &tracklets));
+        let mut fits = start(w, &tracklets) < sv;
+        while let Some(&n) = succ.get(&e) {
+            e = n;
+            fits &= start(n, &tracklets) < sv;
         }
-        let sv = start(v, &tracklets);
-        if chain.contains(&v) || chain.iter().any(|&c| start(c, &tracklets) >= sv) {
+        if !fits {
             continue;
         }
-        let e = *chain.last().unwrap_or(&w);
-        if succ.contains_key(&e) {
-            continue;
-        }
-        // Cut e where v starts (a trajectory's points are consecutive frames).
-        let overlap = (end(e, &tracklets) - sv + 1).max(0) as usize;
-        let (first, last) = (tracklets[e].first, tracklets[e].last);
-        tracklets[e].last = last - overlap.min(last - first);
-        if end(e, &tracklets) >= sv {
-            continue;
-        }
+        // Cut e where v starts (a trajectory's points are consecutive frames; e starts before v).
+        tracklets[e].last -= (end(e, &tracklets) - sv + 1).max(0) as usize;
         pred.remove(&v);
         succ.insert(u, w);
         pred.insert(w, u);
@@ -306,7 +284,6 @@ pub fn relink(
         let mut points: Vec<TrackPoint> = Vec::new();
         let mut pieces = Vec::new();
         let mut at = Some(head);
-        let mut seen = 0;
         while let Some(i) = at {
             let t = &tracklets[i];
             let piece = &reference[t.traj].points[t.first..=t.last];
@@ -316,8 +293,7 @@ pub fn relink(
             }
             points.extend(piece.iter().cloned());
             pieces.push((reference[t.traj].track_id, start(i, &tracklets), end(i, &tracklets)));
-            seen += 1;
-            at = succ.get(&i).copied().filter(|_| seen <= tracklets.len());
+            at = succ.get(&i).copied();
         }
         let trajectory = Trajectory { track_id: 0, points };
         if trajectory.hits() < cfg.min_track_hits as usize {
