@@ -235,6 +235,45 @@ fn cancelling_a_run_from_the_panel_keeps_the_ui_responsive_and_writes_nothing() 
     assert!(!h.get_by_label("Start run").accesskit_node().is_disabled());
 }
 
+/// With the identity vote on, the Run panel says which stage a run is in once its own tracking
+/// is done (the bar counts the passes' frames too), and so does the question on closing; a
+/// cancel during the passes writes nothing.
+#[test]
+fn the_run_panel_counts_the_identity_votes_passes() {
+    let dir = synthetic_detections_project(3, 20, 30.0);
+    let mut h = open(dir.path(), [1400.0, 900.0]);
+    let s = h.state_mut().session.as_mut().unwrap();
+    let before = Box::new(s.doc.project.spec.params.clone());
+    let mut after = before.clone();
+    after.tracking.identity_vote = true;
+    assert!(s.apply(aviary::gui::document::Edit::SetParams { before, after }, 0.0));
+    press(&mut h, "Runs & tracks");
+    press(&mut h, "Box centres only (fast: no SIFT, no video decoding)");
+    press(&mut h, "Start run");
+    wait_until(&mut h, "the identity vote's passes", |a| match &a.session.as_ref().unwrap().run_status {
+        RunStatus::Running { vote_passes, .. } => vote_passes.is_some(),
+        other => panic!("the run ended before its passes were seen: {other:?}"),
+    });
+    h.run_steps(2);
+    let RunStatus::Running { frames_total, vote_passes: Some((_, passes)), .. } = run_status(&h).clone() else {
+        panic!("{:?}", run_status(&h))
+    };
+    assert_eq!((frames_total, passes), (900 * 12, 11));
+    h.get_by_label_contains("identity vote: ");
+    h.get_by_label_contains(" of 11 passes done (");
+    h.get_by_label_contains(&format!("/{frames_total} frames of run and passes"));
+    close_window(&mut h);
+    h.get_by_label_contains("a run, in its identity vote (");
+    press(&mut h, "Keep working");
+    press(&mut h, "Cancel");
+    wait_until(&mut h, "the cancel", |a| !a.session.as_ref().unwrap().run_status.is_running());
+    h.run_steps(2);
+    assert!(matches!(run_status(&h), RunStatus::Cancelled), "{:?}", run_status(&h));
+    let runs = dir.path().join("runs");
+    let left: Vec<_> = std::fs::read_dir(&runs).map(|d| d.flatten().map(|e| e.path()).collect()).unwrap_or_default();
+    assert!(left.is_empty(), "nothing written under runs/: {left:?}");
+}
+
 /// Closing the window while a run goes on asks first (nothing unsaved, but the run would be
 /// lost): "Keep working" leaves it running; "Stop and close" cancels it, and the window closes
 /// once it has stopped, with nothing written.

@@ -166,18 +166,27 @@ fn the_identity_vote_relinks_the_run_where_most_passes_disagree_and_keeps_identi
     let run = |vote: bool| {
         let p = opened(vote);
         let out = dir.path().join(format!("run-{vote}"));
-        let mut last = None;
-        run_engine(&p, None, Some(out.clone()), &mut |r| last = Some(r), &AtomicBool::new(false)).unwrap();
+        let mut seen: Vec<RunProgress> = Vec::new();
+        run_engine(&p, None, Some(out.clone()), &mut |r| seen.push(r), &AtomicBool::new(false)).unwrap();
         let summary: serde_json::Value =
             serde_json::from_slice(&std::fs::read(RunLayout::new(&out).summary).unwrap()).unwrap();
         let rows = aviary::track::read_trajectories(&RunLayout::new(&out).trajectories).unwrap();
-        (summary, rows, last)
+        (summary, rows, seen)
     };
     let (plain, plain_rows, plain_progress) = run(false);
     let (voted, voted_rows, voted_progress) = run(true);
-    // Eleven passes after the run's own, each reporting every frame.
-    assert_eq!(plain_progress, Some(RunProgress { frames_done: 600, frames_total: 600 }));
-    assert_eq!(voted_progress, Some(RunProgress { frames_done: 600 * 12, frames_total: 600 * 12 }));
+    // Eleven passes after the run's own, each reporting every frame and when it is over.
+    let done = RunProgress { frames_done: 600, frames_total: 600, vote_passes: None };
+    assert_eq!(plain_progress.last(), Some(&done));
+    assert!(plain_progress.iter().all(|p| p.vote_passes.is_none()));
+    let voted_done = RunProgress { frames_done: 600 * 12, frames_total: 600 * 12, vote_passes: Some((11, 11)) };
+    assert_eq!(voted_progress.last(), Some(&voted_done));
+    let first_pass = voted_progress.iter().position(|p| p.vote_passes.is_some()).unwrap();
+    assert_eq!(voted_progress[first_pass - 1].frames_done, 600);
+    assert!(voted_progress[first_pass..].windows(2).all(|w| {
+        let (a, b) = (w[0].vote_passes.unwrap(), w[1].vote_passes.unwrap());
+        b.0 >= a.0 && w[1].frames_done >= w[0].frames_done
+    }));
     let vote = &voted["tracking"]["vote"];
     assert_eq!(vote["voters"], 11);
     assert!(plain["tracking"].get("vote").is_none());
@@ -227,6 +236,33 @@ fn the_identity_vote_relinks_the_run_where_most_passes_disagree_and_keeps_identi
     assert!(aviary::pipeline::run::is_cancelled(&err), "{err}");
     assert!(seen < 600 * 12, "ran on to frame {seen}");
     assert!(!out.exists());
+    // A pass that fails (here: cam1's detections damaged once the run's own tracking is done, so
+    // every pass fails as it opens them) fails the run with an error naming the pass and the
+    // file, and nothing is written.
+    let detections = project.join("detections").join("cam1.csv");
+    let kept = std::fs::read_to_string(&detections).unwrap();
+    let out = dir.path().join("failed");
+    let mut pass_frames = 0;
+    let err = run_engine(
+        &p,
+        Some(0..60),
+        Some(out.clone()),
+        &mut |r| {
+            if r.vote_passes.is_none() && r.frames_done == 60 {
+                std::fs::write(&detections, format!("{kept}12,x,1,2,3,0.9\n")).unwrap();
+            }
+            if r.vote_passes.is_some() {
+                pass_frames = r.frames_done - 60;
+            }
+        },
+        &AtomicBool::new(false),
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(err.contains("identity vote, ") && err.contains("pass with"), "{err}");
+    assert!(err.contains("cam1.csv"), "{err}");
+    assert_eq!(pass_frames, 0, "{err}");
+    assert!(!out.exists());
 }
 
 #[test]
@@ -249,7 +285,7 @@ fn the_engine_run_reports_progress_per_frame_and_a_cancel_writes_nothing() {
     // One report before the first frame, one after each.
     assert_eq!(seen.len(), 16);
     for (k, p) in seen.iter().enumerate() {
-        assert_eq!(*p, RunProgress { frames_done: k, frames_total: 15 });
+        assert_eq!(*p, RunProgress { frames_done: k, frames_total: 15, vote_passes: None });
     }
     let rows = aviary::track::read_trajectories(&RunLayout::new(&out).trajectories).unwrap();
     assert!(rows.iter().all(|r| (5..20).contains(&r.frame)), "rows outside the range");

@@ -43,6 +43,9 @@ pub fn run_opened(
     let mut progress = |p: RunProgress| {
         bar.set_length(p.frames_total as u64);
         bar.set_position(p.frames_done as u64);
+        if let Some((done, passes)) = p.vote_passes {
+            bar.set_message(format!("identity vote, {done} of {passes} passes done"));
+        }
     };
     let never = AtomicBool::new(false);
     let outcome = run_engine(&project, frames, out, &mut progress, &never);

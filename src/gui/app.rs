@@ -531,11 +531,12 @@ impl AviaryApp {
                 }
             }
             Event::RunProgress(p) => {
-                if let Some(RunStatus::Running { frames_done, frames_total, .. }) =
+                if let Some(RunStatus::Running { frames_done, frames_total, vote_passes, .. }) =
                     self.session.as_mut().map(|s| &mut s.run_status)
                 {
                     *frames_done = p.frames_done;
                     *frames_total = p.frames_total;
+                    *vote_passes = p.vote_passes;
                 }
             }
             Event::RunFinished(end) => {
@@ -730,6 +731,7 @@ impl AviaryApp {
         s.run_status = RunStatus::Running {
             frames_done: 0,
             frames_total: frames.len(),
+            vote_passes: None,
             started: std::time::Instant::now(),
             cancel: cancel.clone(),
         };
@@ -2545,8 +2547,15 @@ impl AviaryApp {
     pub fn running_jobs(&self) -> Vec<String> {
         let Some(s) = &self.session else { return Vec::new() };
         let mut jobs = Vec::new();
-        if let RunStatus::Running { frames_done, frames_total, .. } = &s.run_status {
-            jobs.push(format!("a run, at frame {frames_done} of {frames_total} (a stopped run writes nothing)"));
+        if let RunStatus::Running { frames_done, frames_total, vote_passes, .. } = &s.run_status {
+            jobs.push(match vote_passes {
+                Some((done, passes)) => {
+                    format!(
+                        "a run, in its identity vote ({done} of {passes} passes done; a stopped run writes nothing)"
+                    )
+                }
+                None => format!("a run, at frame {frames_done} of {frames_total} (a stopped run writes nothing)"),
+            });
         }
         if let DetectStatus::Running { camera, frames_done, frames_total, .. } = &s.detect_status {
             jobs.push(format!(

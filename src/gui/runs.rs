@@ -286,6 +286,8 @@ pub enum RunStatus {
     Running {
         frames_done: usize,
         frames_total: usize,
+        /// In the identity vote's passes: passes finished, passes.
+        vote_passes: Option<(usize, usize)>,
         started: std::time::Instant,
         cancel: Arc<AtomicBool>,
     },

@@ -1195,14 +1195,14 @@ fn run_batch(
     let manifest = crate::batch::manifest::plan(&project.root, &options, &dir)?;
     let total: usize = manifest.chunks.iter().map(|c| c.core[1] - c.core[0]).sum();
     let mut done = 0;
-    progress(RunProgress { frames_done: 0, frames_total: total });
+    progress(RunProgress { frames_done: 0, frames_total: total, vote_passes: None });
     for chunk in &manifest.chunks {
         if cancel.load(std::sync::atomic::Ordering::Relaxed) {
             return Ok(None);
         }
         run_chunk(&dir, chunk.index, RunChunkOptions::default())?;
         done += chunk.core[1] - chunk.core[0];
-        progress(RunProgress { frames_done: done, frames_total: total });
+        progress(RunProgress { frames_done: done, frames_total: total, vote_passes: None });
     }
     let report = stitch(&dir, StitchOptions { ignore_project_changes: false, allow_missing: false })?;
     report.stitched.map(Some).ok_or_else(|| anyhow::anyhow!("the batch in {} stitched nothing", dir.display()))

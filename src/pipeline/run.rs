@@ -10,7 +10,7 @@ use crate::calib::CalibrationSet;
 use crate::detect::Detection;
 use crate::project::layout::RunLayout;
 use crate::project::Project;
-use crate::track::vote::{vote_variants, VoteVariant, VoterPoints};
+use crate::track::vote::{vote_variants, VoteReference, VoteVariant, VoterLabels};
 use crate::track::{BirdObservation3d, BoxObservation, BoxRef, FrameObservations, SingleViewObservation, Tracker};
 use crate::{Error, Result};
 use nalgebra::{Point2, Point3};
@@ -22,8 +22,12 @@ use std::sync::atomic::{AtomicBool, Ordering};
 /// How far a run has come.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct RunProgress {
+    /// Frames tracked, those of the identity vote's passes included (each pass counts the run's
+    /// frames again).
     pub frames_done: usize,
     pub frames_total: usize,
+    /// In the identity vote's passes (after the run's own tracking): passes finished, passes.
+    pub vote_passes: Option<(usize, usize)>,
 }
 
 /// What a run wrote, for the caller to report.
@@ -236,7 +240,9 @@ fn new_tracker(
 }
 
 /// One pass of the identity vote over `range` (see [`crate::track::vote`]): `variant`'s
-/// settings on box centres, the frames in its direction; `tick` hears after every frame.
+/// settings on box centres, the frames in its direction, paired with the run's points
+/// `reference` as it finishes; `tick` hears after every frame, and the pass stops (as cancelled)
+/// once `stop` says so.
 #[allow(clippy::too_many_arguments)]
 fn vote_pass(
     project: &Project,
@@ -245,9 +251,10 @@ fn vote_pass(
     cameras: &[crate::geometry::Camera],
     range: Range<usize>,
     spill_dir: Option<&Path>,
-    cancel: &AtomicBool,
+    reference: &VoteReference,
+    stop: &dyn Fn() -> bool,
     tick: &dyn Fn(),
-) -> Result<VoterPoints> {
+) -> Result<VoterLabels> {
     let mut project = project.clone();
     project.spec.params = variant.params.clone();
     let mut pipeline = Pipeline::new(&project, None)?;
@@ -257,18 +264,19 @@ fn vote_pass(
     let as_tracked = |f: i64| if variant.backward { first + last - f } else { f };
     let frames: Vec<usize> = if variant.backward { range.rev().collect() } else { range.collect() };
     for frame in frames {
-        if cancel.load(Ordering::Relaxed) {
+        if stop() {
             return Err(Error::Usage(CANCELLED.into()));
         }
         track_frame_as(&mut pipeline, &mut tracker, cameras, frame, as_tracked(frame as i64), &[], None)?;
         tick();
     }
-    Ok(VoterPoints::new(&tracker.finish()?.trajectories, as_tracked))
+    Ok(reference.pair(&tracker.finish()?.trajectories, as_tracked))
 }
 
 /// The identity vote's passes ([`vote_variants`] of the project's parameters), as many at once
-/// as the machine has cores; `progress` hears after every frame of every pass, counting on from
-/// `done`.
+/// as the machine has cores, each paired with the run's points `reference` when it finishes (its
+/// own points are dropped then); `progress` hears after every frame of every pass, counting on
+/// from `done`. A pass that fails stops the others.
 #[allow(clippy::too_many_arguments)]
 fn vote_passes(
     project: &Project,
@@ -276,61 +284,75 @@ fn vote_passes(
     cameras: &[crate::geometry::Camera],
     range: Range<usize>,
     spill_dir: Option<&Path>,
+    reference: &VoteReference,
     cancel: &AtomicBool,
     (mut done, total): (usize, usize),
     progress: &mut dyn FnMut(RunProgress),
-) -> Result<Vec<VoterPoints>> {
+) -> Result<Vec<VoterLabels>> {
     let variants = vote_variants(&project.spec.params);
     let workers = std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1).min(variants.len()).max(1);
     let next = std::sync::atomic::AtomicUsize::new(0);
-    let results: Vec<std::sync::Mutex<Option<Result<VoterPoints>>>> =
+    let failed = AtomicBool::new(false);
+    let results: Vec<std::sync::Mutex<Option<Result<VoterLabels>>>> =
         variants.iter().map(|_| std::sync::Mutex::new(None)).collect();
-    let (tx, rx) = crossbeam_channel::unbounded::<()>();
+    // Per frame of a pass `false`, and `true` once a pass is over.
+    let (tx, rx) = crossbeam_channel::unbounded::<bool>();
     std::thread::scope(|scope| {
         for _ in 0..workers {
             let tx = tx.clone();
-            let (next, results, variants, range) = (&next, &results, &variants, range.clone());
+            let (next, results, variants, range, failed) = (&next, &results, &variants, range.clone(), &failed);
             scope.spawn(move || loop {
+                let stop = || cancel.load(Ordering::Relaxed) || failed.load(Ordering::Relaxed);
+                if stop() {
+                    break;
+                }
                 let i = next.fetch_add(1, Ordering::Relaxed);
                 let Some(variant) = variants.get(i) else { break };
                 let tick = || {
-                    let _ = tx.send(());
+                    let _ = tx.send(false);
                 };
-                let outcome = vote_pass(project, variant, fps, cameras, range.clone(), spill_dir, cancel, &tick);
-                let failed = outcome.is_err();
+                let outcome =
+                    vote_pass(project, variant, fps, cameras, range.clone(), spill_dir, reference, &stop, &tick);
+                let _ = tx.send(true);
+                if outcome.as_ref().is_err_and(|e| !is_cancelled(e)) {
+                    failed.store(true, Ordering::Relaxed);
+                }
                 if let Ok(mut slot) = results[i].lock() {
                     *slot = Some(outcome);
-                }
-                if failed {
-                    break;
                 }
             });
         }
         drop(tx);
-        for () in rx {
-            done += 1;
-            progress(RunProgress { frames_done: done, frames_total: total });
+        let mut passes_done = 0;
+        progress(RunProgress { frames_done: done, frames_total: total, vote_passes: Some((0, variants.len())) });
+        for pass_over in rx {
+            if pass_over {
+                passes_done += 1;
+            } else {
+                done += 1;
+            }
+            let vote_passes = Some((passes_done, variants.len()));
+            progress(RunProgress { frames_done: done, frames_total: total, vote_passes });
         }
     });
+    if cancel.load(Ordering::Relaxed) {
+        return Err(Error::Usage(CANCELLED.into()));
+    }
     let mut voters = Vec::with_capacity(variants.len());
+    let mut unfinished = false;
     for (slot, variant) in results.into_iter().zip(&variants) {
-        let outcome = slot.into_inner().ok().flatten();
-        match outcome {
-            Some(Ok(points)) => voters.push(points),
-            Some(Err(e)) if is_cancelled(&e) => return Err(e),
+        match slot.into_inner().ok().flatten() {
+            Some(Ok(labels)) => voters.push(labels),
+            // Stopped (or never started) because another pass failed: that one's error is returned.
+            Some(Err(e)) if is_cancelled(&e) => unfinished = true,
+            None => unfinished = true,
             Some(Err(e)) => {
                 let direction = if variant.backward { "backward" } else { "forward" };
                 return Err(Error::Usage(format!("identity vote, {direction} pass with {}: {e}", variant.label)));
             }
-            // A pass never started: another failed first (its error is returned above) or the run was cancelled.
-            None => {
-                if cancel.load(Ordering::Relaxed) {
-                    return Err(Error::Usage(CANCELLED.into()));
-                }
-            }
         }
     }
-    if voters.len() < variants.len() {
+    if unfinished {
         return Err(Error::Usage("identity vote: a pass did not finish".into()));
     }
     Ok(voters)
@@ -451,7 +473,7 @@ pub fn run_engine(
     let vote = project.spec.params.tracking.identity_vote;
     let passes = if vote { vote_variants(&project.spec.params).len() } else { 0 };
     let total = range.len() * (1 + passes);
-    progress(RunProgress { frames_done: 0, frames_total: total });
+    progress(RunProgress { frames_done: 0, frames_total: total, vote_passes: None });
     let mut reader = reader.map(|r| r.prefetch(range.clone(), crate::pipeline::PREFETCH_DEPTH));
     for (done, frame) in range.clone().enumerate() {
         if cancel.load(Ordering::Relaxed) {
@@ -474,12 +496,14 @@ pub fn run_engine(
             r.recycle(images);
         }
         stats.add(&pipeline, &result);
-        progress(RunProgress { frames_done: done + 1, frames_total: total });
+        progress(RunProgress { frames_done: done + 1, frames_total: total, vote_passes: None });
     }
     let mut tracking = tracker.finish()?;
     if vote {
         let done = (range.len(), total);
-        let voters = vote_passes(project, fps, &cameras, range.clone(), spill_dir, cancel, done, progress)?;
+        let reference = VoteReference::new(&tracking.trajectories, project.spec.params.tracking.identity_vote_match_m);
+        let voters = vote_passes(project, fps, &cameras, range.clone(), spill_dir, &reference, cancel, done, progress)?;
+        drop(reference);
         tracking = tracking.relinked_by_vote(&voters, &project.spec.params.tracking);
     }
     let frame_stats = std::mem::take(&mut stats.frames);

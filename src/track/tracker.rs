@@ -13,7 +13,7 @@ use super::imm::{ImmFilter, ModeModels};
 use super::kalman::Kalman3d;
 use super::spill::{PointSpill, Spilled};
 use super::switches::{find_candidates, group_into_events, IdSwitchCandidate};
-use super::vote::{VoteSummary, VoterPoints};
+use super::vote::{VoteSummary, VoterLabels};
 use super::{
     BirdObservation3d, BoxObservation, BoxRef, FrameObservations, Observed, PointSource, SingleViewObservation,
     TrackPoint, Trajectory,
@@ -995,10 +995,11 @@ impl TrackingResult {
         TrackingResult { trajectories, links, id_switch_candidates: candidates, summary }
     }
 
-    /// This result relinked by the identity vote of `voters` ([`super::vote::relink`]): new
+    /// This result relinked by the identity vote of `voters` (each paired with these trajectories
+    /// by [`super::vote::VoteReference::pair`]; [`super::vote::relink`]): new
     /// trajectories, their gap links (those whose both sides stayed in one trajectory), and
     /// candidates and summary recomputed.
-    pub fn relinked_by_vote(self, voters: &[VoterPoints], cfg: &TrackingConfig) -> Self {
+    pub fn relinked_by_vote(self, voters: &[VoterLabels], cfg: &TrackingConfig) -> Self {
         let fps = self.summary.fps;
         let (trajectories, links, vote) = super::vote::relink(self.trajectories, self.links, voters, cfg, fps);
         let s = self.summary;

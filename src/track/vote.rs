@@ -32,35 +32,122 @@ use nalgebra::Point3;
 use serde::{Deserialize, Serialize};
 use std::collections::HashMap;
 
-/// One voter's trajectories as the vote needs them: per frame, (track id, position).
+/// The run's points as the vote pairs them with each pass's: positions (as `f32`) in trajectory
+/// order, and per frame the indices of the points at it. Built once; each pass is paired with it
+/// as soon as it finishes ([`Self::pair`]), so only the paired ids are kept, not the passes'
+/// points (4 bytes a point per pass).
 #[derive(Debug, Clone, Default)]
-pub struct VoterPoints {
+pub struct VoteReference {
+    positions: Vec<Point3<f32>>,
     first_frame: i64,
-    frames: Vec<Vec<(u64, Point3<f32>)>>,
+    frames: Vec<Vec<u32>>,
+    match_m: f32,
 }
 
-impl VoterPoints {
-    /// The points of `trajectories`, their frames mapped by `frame_of` (e.g. a backward pass's
-    /// frames back to the run's).
-    pub fn new(trajectories: &[Trajectory], frame_of: impl Fn(i64) -> i64) -> Self {
-        let frames = trajectories.iter().flat_map(|t| t.points.iter().map(|p| frame_of(p.frame)));
-        let (Some(lo), Some(hi)) = (frames.clone().min(), frames.max()) else { return Self::default() };
-        let mut out = Self { first_frame: lo, frames: vec![Vec::new(); (hi - lo + 1) as usize] };
-        for t in trajectories {
-            for p in &t.points {
-                out.frames[(frame_of(p.frame) - lo) as usize].push((t.track_id, p.position_m.cast::<f32>()));
-            }
+/// One pass's vote on the run's points: per point of the reference (in trajectory order), 0 for
+/// none or 1 + the index of the pass track paired with it within `identity_vote_match_m`.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct VoterLabels(Vec<u32>);
+
+impl VoterLabels {
+    fn get(&self, point: usize) -> u32 {
+        self.0.get(point).copied().unwrap_or(0)
+    }
+}
+
+/// Points per frame from a first frame: (index, position) at each frame.
+type ByFrame<T> = (i64, Vec<Vec<(T, Point3<f32>)>>);
+
+/// Per frame of `trajectories` (frames mapped by `frame_of`): (index, position) of each point in
+/// trajectory order; the index is `index_of` (trajectory, point).
+fn points_by_frame<T: Copy>(
+    trajectories: &[Trajectory],
+    frame_of: impl Fn(i64) -> i64,
+    index_of: impl Fn(usize, usize) -> T,
+) -> ByFrame<T> {
+    let frames = trajectories.iter().flat_map(|t| t.points.iter().map(|p| frame_of(p.frame)));
+    let (Some(lo), Some(hi)) = (frames.clone().min(), frames.max()) else { return (0, Vec::new()) };
+    let mut out = vec![Vec::new(); (hi - lo + 1) as usize];
+    for (ti, t) in trajectories.iter().enumerate() {
+        for (pi, p) in t.points.iter().enumerate() {
+            out[(frame_of(p.frame) - lo) as usize].push((index_of(ti, pi), p.position_m.cast::<f32>()));
         }
-        out
+    }
+    (lo, out)
+}
+
+impl VoteReference {
+    /// The points of the run's `trajectories`, to be paired within `match_m` metres.
+    pub fn new(trajectories: &[Trajectory], match_m: f64) -> Self {
+        let offsets = point_offsets(trajectories);
+        let (first_frame, by_frame) = points_by_frame(trajectories, |f| f, |ti, pi| (offsets[ti] + pi) as u32);
+        let mut positions = vec![Point3::origin(); offsets.last().copied().unwrap_or(0)];
+        let frames = by_frame
+            .into_iter()
+            .map(|here| {
+                here.into_iter()
+                    .map(|(g, q)| {
+                        positions[g as usize] = q;
+                        g
+                    })
+                    .collect()
+            })
+            .collect();
+        Self { positions, first_frame, frames, match_m: match_m as f32 }
     }
 
-    fn at(&self, frame: i64) -> &[(u64, Point3<f32>)] {
-        let i = frame - self.first_frame;
-        if i < 0 {
-            return &[];
+    /// Pairs a pass's `trajectories` (frames mapped to the run's by `frame_of`, e.g. a backward
+    /// pass's frames back) with the reference: at every frame, nearest first, each point with at
+    /// most one.
+    pub fn pair(&self, trajectories: &[Trajectory], frame_of: impl Fn(i64) -> i64) -> VoterLabels {
+        let mut labels = vec![0u32; self.positions.len()];
+        // Each pass track's label: 1 + its index among the distinct track ids.
+        let mut ids: HashMap<u64, u32> = HashMap::new();
+        let dense: Vec<u32> = trajectories
+            .iter()
+            .map(|t| {
+                let next = ids.len() as u32 + 1;
+                *ids.entry(t.track_id).or_insert(next)
+            })
+            .collect();
+        let (lo, theirs_by_frame) = points_by_frame(trajectories, frame_of, |ti, _| dense[ti]);
+        let mut pairs: Vec<(f32, usize, usize)> = Vec::new();
+        for (i, here) in self.frames.iter().enumerate() {
+            let at = self.first_frame + i as i64 - lo;
+            let Some(theirs) = usize::try_from(at).ok().and_then(|at| theirs_by_frame.get(at)) else { continue };
+            pairs.clear();
+            for (k, &g) in here.iter().enumerate() {
+                let q = self.positions[g as usize];
+                for (j, (_, p)) in theirs.iter().enumerate() {
+                    let d = (p - q).norm();
+                    if d <= self.match_m {
+                        pairs.push((d, k, j));
+                    }
+                }
+            }
+            pairs.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)).then(a.2.cmp(&b.2)));
+            let (mut used_ref, mut used_voter) = (vec![false; here.len()], vec![false; theirs.len()]);
+            for &(_, k, j) in &pairs {
+                if used_ref[k] || used_voter[j] {
+                    continue;
+                }
+                used_ref[k] = true;
+                used_voter[j] = true;
+                labels[here[k] as usize] = theirs[j].0;
+            }
         }
-        self.frames.get(i as usize).map(Vec::as_slice).unwrap_or(&[])
+        VoterLabels(labels)
     }
+}
+
+/// Where each trajectory's points begin in the flattened order (one more entry: the total).
+fn point_offsets(trajectories: &[Trajectory]) -> Vec<usize> {
+    let mut offsets = Vec::with_capacity(trajectories.len() + 1);
+    offsets.push(0);
+    for t in trajectories {
+        offsets.push(offsets.last().copied().unwrap_or(0) + t.points.len());
+    }
+    offsets
 }
 
 /// What the vote did (`summary.json`, `tracking.vote`).
@@ -89,72 +176,36 @@ struct Tracklet {
     traj: usize,
     first: usize,
     last: usize,
-    /// The voters' track ids paired with it.
-    labels: Vec<Option<u64>>,
+    /// The voters' labels paired with it ([`VoterLabels`]: 0 none).
+    labels: Vec<u32>,
 }
 
 /// Relinks `reference` (trajectories with consecutive frames, as a run writes them) by the
-/// votes of `voters`; returns the new trajectories, numbered 1, 2, … in order of first frame,
-/// and the gap links of `links` (made by gap closing on `reference`) whose two sides stayed in
-/// one trajectory, renumbered.
+/// votes of `voters` (each paired with `reference` by [`VoteReference::pair`]); returns the new
+/// trajectories, numbered 1, 2, … in order of first frame, and the gap links of `links` (made by
+/// gap closing on `reference`) whose two sides stayed in one trajectory, renumbered.
 pub fn relink(
     reference: Vec<Trajectory>,
     links: Vec<GapLink>,
-    voters: &[VoterPoints],
+    voters: &[VoterLabels],
     cfg: &TrackingConfig,
     fps: f64,
 ) -> (Vec<Trajectory>, Vec<GapLink>, VoteSummary) {
-    let match_m = cfg.identity_vote_match_m as f32;
     let window = cfg.identity_vote_window_frames as i64;
-    // 1. Pair reference points with each voter's, frame by frame.
-    let mut by_frame: HashMap<i64, Vec<(usize, usize)>> = HashMap::new();
-    for (ti, t) in reference.iter().enumerate() {
-        for (pi, p) in t.points.iter().enumerate() {
-            by_frame.entry(p.frame).or_default().push((ti, pi));
-        }
-    }
-    let mut labels: Vec<Vec<Vec<Option<u64>>>> =
-        reference.iter().map(|t| vec![vec![None; voters.len()]; t.points.len()]).collect();
-    let mut frames: Vec<i64> = by_frame.keys().copied().collect();
-    frames.sort_unstable();
-    for &f in &frames {
-        let here = &by_frame[&f];
-        for (r, voter) in voters.iter().enumerate() {
-            let theirs = voter.at(f);
-            let mut pairs: Vec<(f32, usize, usize)> = Vec::new();
-            for (k, &(ti, pi)) in here.iter().enumerate() {
-                let q = reference[ti].points[pi].position_m.cast::<f32>();
-                for (j, (_, p)) in theirs.iter().enumerate() {
-                    let d = (p - q).norm();
-                    if d <= match_m {
-                        pairs.push((d, k, j));
-                    }
-                }
-            }
-            pairs.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)).then(a.2.cmp(&b.2)));
-            let (mut used_ref, mut used_voter) = (vec![false; here.len()], vec![false; theirs.len()]);
-            for (_, k, j) in pairs {
-                if used_ref[k] || used_voter[j] {
-                    continue;
-                }
-                used_ref[k] = true;
-                used_voter[j] = true;
-                let (ti, pi) = here[k];
-                labels[ti][pi][r] = Some(theirs[j].0);
-            }
-        }
-    }
-    // 2. Tracklets: runs of equal labels along each reference trajectory.
+    // 1.–2. Tracklets: runs of equal voter labels along each reference trajectory.
+    let offsets = point_offsets(&reference);
     let mut tracklets: Vec<Tracklet> = Vec::new();
     let mut own_next: HashMap<usize, usize> = HashMap::new();
-    for (ti, per_point) in labels.into_iter().enumerate() {
+    for (ti, t) in reference.iter().enumerate() {
         let mut previous: Option<usize> = None;
-        for (pi, point_labels) in per_point.into_iter().enumerate() {
-            if let Some(c) = previous.filter(|&c| tracklets[c].labels == point_labels) {
+        for pi in 0..t.points.len() {
+            let g = offsets[ti] + pi;
+            let point_labels = voters.iter().map(|v| v.get(g));
+            if let Some(c) = previous.filter(|&c| tracklets[c].labels.iter().copied().eq(point_labels.clone())) {
                 tracklets[c].last = pi;
                 continue;
             }
-            tracklets.push(Tracklet { traj: ti, first: pi, last: pi, labels: point_labels });
+            tracklets.push(Tracklet { traj: ti, first: pi, last: pi, labels: point_labels.collect() });
             let id = tracklets.len() - 1;
             if let Some(c) = previous {
                 own_next.insert(c, id);
@@ -165,11 +216,11 @@ pub fn relink(
     let start = |i: usize, tl: &[Tracklet]| reference[tl[i].traj].points[tl[i].first].frame;
     let end = |i: usize, tl: &[Tracklet]| reference[tl[i].traj].points[tl[i].last].frame;
     // 3. Votes: (successor → count), the reference's own successor marked.
-    let mut index: Vec<HashMap<u64, Vec<(i64, usize)>>> = vec![HashMap::new(); voters.len()];
+    let mut index: Vec<HashMap<u32, Vec<(i64, usize)>>> = vec![HashMap::new(); voters.len()];
     for (i, t) in tracklets.iter().enumerate() {
-        for (r, l) in t.labels.iter().enumerate() {
-            if let Some(id) = l {
-                index[r].entry(*id).or_default().push((start(i, &tracklets), i));
+        for (r, &l) in t.labels.iter().enumerate() {
+            if l != 0 {
+                index[r].entry(l).or_default().push((start(i, &tracklets), i));
             }
         }
     }
@@ -183,7 +234,7 @@ pub fn relink(
         }
         let e = end(i, &tracklets);
         for (r, l) in t.labels.iter().enumerate() {
-            let Some(list) = l.and_then(|id| index[r].get(&id)) else { continue };
+            let Some(list) = (*l != 0).then(|| index[r].get(l)).flatten() else { continue };
             let at = list.partition_point(|&(s, _)| s <= e);
             let Some(&(s, mut v)) = list.get(at) else { continue };
             if s - e > window {
@@ -438,6 +489,12 @@ mod tests {
         vec![trajectory(first_id, &[(0, 0..100)]), trajectory(first_id + 1, &[(1, 0..100)])]
     }
 
+    /// Each pass paired with `reference` as a run pairs it (frames as they are).
+    fn paired(reference: &[Trajectory], passes: &[Vec<Trajectory>]) -> Vec<VoterLabels> {
+        let r = VoteReference::new(reference, TrackingConfig::default().identity_vote_match_m);
+        passes.iter().map(|t| r.pair(t, |f| f)).collect()
+    }
+
     /// Which bird each output trajectory follows at each frame (0 or 1), per trajectory.
     fn birds_followed(out: &[Trajectory]) -> Vec<Vec<usize>> {
         out.iter()
@@ -453,8 +510,7 @@ mod tests {
     #[test]
     fn a_swap_most_passes_disagree_with_is_undone() {
         // Three passes against the run and one pass with it.
-        let voters: Vec<VoterPoints> =
-            [right(7), right(20), swapped(30), right(40)].iter().map(|t| VoterPoints::new(t, |f| f)).collect();
+        let voters = paired(&swapped(1), &[right(7), right(20), swapped(30), right(40)]);
         let cfg = TrackingConfig::default();
         let (out, links, summary) = relink(swapped(1), Vec::new(), &voters, &cfg, 30.0);
         assert!(links.is_empty());
@@ -470,15 +526,13 @@ mod tests {
     #[test]
     fn the_run_keeps_its_identities_where_the_passes_are_split_evenly() {
         // Two passes say swapped (the run one of them), two say not: the run's way wins the tie.
-        let voters: Vec<VoterPoints> =
-            [right(7), right(9), swapped(30)].iter().map(|t| VoterPoints::new(t, |f| f)).collect();
+        let voters = paired(&swapped(1), &[right(7), right(9), swapped(30)]);
         let cfg = TrackingConfig::default();
         let (out, _, summary) = relink(swapped(1), Vec::new(), &voters, &cfg, 30.0);
         assert_eq!(birds_followed(&out), vec![vec![0, 1], vec![1, 0]]);
         assert_eq!(summary.relinks, 0);
         // And a run that is right stays right when one pass of three is wrong.
-        let voters: Vec<VoterPoints> =
-            [right(7), swapped(30), right(40)].iter().map(|t| VoterPoints::new(t, |f| f)).collect();
+        let voters = paired(&right(1), &[right(7), swapped(30), right(40)]);
         let (out, _, _) = relink(right(1), Vec::new(), &voters, &cfg, 30.0);
         assert_eq!(birds_followed(&out), vec![vec![0], vec![1]]);
     }
@@ -496,14 +550,30 @@ mod tests {
                 t
             })
             .collect();
-        let voters = vec![
-            VoterPoints::new(&backward, |f| 99 - f),
-            VoterPoints::new(&backward, |f| 99 - f),
-            VoterPoints::new(&backward, |f| 99 - f),
-            VoterPoints::new(&swapped(30), |f| f),
-        ];
+        let r = VoteReference::new(&swapped(1), TrackingConfig::default().identity_vote_match_m);
+        let mut voters = vec![r.pair(&backward, |f| 99 - f); 3];
+        voters.push(r.pair(&swapped(30), |f| f));
+        assert_eq!(voters[0].0.iter().filter(|&&l| l != 0).count(), 200);
+        // Unmapped, the backward pass pairs with nothing but the frames where the birds cross.
+        assert!(r.pair(&backward, |f| f).0.iter().filter(|&&l| l != 0).count() < 20);
         let (out, _, _) = relink(swapped(1), Vec::new(), &voters, &TrackingConfig::default(), 30.0);
         assert_eq!(birds_followed(&out), vec![vec![0], vec![1]]);
+    }
+
+    #[test]
+    fn each_pass_point_pairs_with_the_nearest_run_point_within_the_distance_once() {
+        let t = |id: u64, x: f64| Trajectory { track_id: id, points: vec![point(0, Point3::new(x, 0.0, 1.0))] };
+        // Run points at x = 0 and 0.03; pass points at 0.02 (nearer the second) and 0.5.
+        let reference = vec![t(1, 0.0), t(2, 0.03)];
+        let r = VoteReference::new(&reference, 0.05);
+        let labels = r.pair(&[t(70, 0.5), t(71, 0.02)], |f| f);
+        assert_eq!(labels, VoterLabels(vec![0, 2]));
+        // Two pass points within reach: each run point takes the nearer, one each.
+        let labels = r.pair(&[t(8, 0.035), t(9, -0.01)], |f| f);
+        assert_eq!(labels, VoterLabels(vec![2, 1]));
+        // A pass track id seen twice is one label.
+        let labels = r.pair(&[t(5, 0.0), t(5, 0.03)], |f| f);
+        assert_eq!(labels, VoterLabels(vec![1, 1]));
     }
 
     #[test]
@@ -519,7 +589,7 @@ mod tests {
             mahalanobis_sq: 1.0,
             implied_speed_m_per_s: 1.0,
         };
-        let voters: Vec<VoterPoints> = [right(7), right(9)].iter().map(|t| VoterPoints::new(t, |f| f)).collect();
+        let voters = paired(&reference, &[right(7), right(9)]);
         let (out, links, summary) = relink(reference, vec![link], &voters, &TrackingConfig::default(), 30.0);
         assert_eq!(out.len(), 2);
         let a = &out[0];
