@@ -402,7 +402,7 @@ fn boxes_left_out_as_claimed_get_no_sift_and_are_still_paired_by_their_centres()
     let mut without = Pipeline::new(&project, None).unwrap();
     for (c, k) in kept.iter().enumerate() {
         let f = without.camera_frame(c, frame).unwrap();
-        without.detections[c].frames.insert(f, k.iter().map(|&i| all[c][i]).collect());
+        std::sync::Arc::make_mut(&mut without.detections[c]).frames.insert(f, k.iter().map(|&i| all[c][i]).collect());
     }
     let expected = without.process(frame, &images).unwrap();
     let n_kept: usize = kept.iter().map(Vec::len).sum();
@@ -466,7 +466,7 @@ fn boxes_no_other_view_could_pair_with_get_no_sift_and_lose_no_match() {
             let fake = Detection { xmin: x, ymin: y, xmax: x + 40.0, ymax: y + 30.0, confidence: 0.5 };
             let (x, y) = (rng.range(100.0, 1800.0), rng.range(100.0, 950.0));
             let other = Detection { xmin: x, ymin: y, xmax: x + 30.0, ymax: y + 40.0, confidence: 0.5 };
-            pipeline.detections[c].frames.entry(f).or_default().extend([fake, other]);
+            std::sync::Arc::make_mut(&mut pipeline.detections[c]).frames.entry(f).or_default().extend([fake, other]);
         }
         let boxes = pipeline.frame_boxes(frame);
         let unpairable = pipeline.unpairable_boxes(&boxes, &images);

@@ -236,11 +236,23 @@ fn the_identity_vote_relinks_the_run_where_most_passes_disagree_and_keeps_identi
     assert!(aviary::pipeline::run::is_cancelled(&err), "{err}");
     assert!(seen < 600 * 12, "ran on to frame {seen}");
     assert!(!out.exists());
-    // A pass that fails (here: cam1's detections damaged once the run's own tracking is done, so
-    // every pass fails as it opens them) fails the run with an error naming the pass and the
-    // file, and nothing is written.
+    // The passes track the boxes the run read (held once, not read again); they do read the
+    // landmarks again. A pass that fails (here: the landmarks file damaged once the run's own
+    // tracking is done, so every pass fails as it opens it) fails the run with an error naming the
+    // pass and the file, and nothing is written.
     let detections = project.join("detections").join("cam1.csv");
-    let kept = std::fs::read_to_string(&detections).unwrap();
+    let kept_boxes = std::fs::read_to_string(&detections).unwrap();
+    let out = dir.path().join("boxes-changed");
+    let damage_boxes = |r: RunProgress| {
+        if r.vote_passes.is_none() && r.frames_done == 60 {
+            std::fs::write(&detections, format!("{kept_boxes}12,x,1,2,3,0.9\n")).unwrap();
+        }
+    };
+    let outcome = run_engine(&p, Some(0..60), Some(out.clone()), &mut { damage_boxes }, &AtomicBool::new(false));
+    std::fs::write(&detections, &kept_boxes).unwrap();
+    assert_eq!(outcome.unwrap().vote.map(|v| v.voters), Some(11));
+    let landmarks = project.join("landmarks.csv");
+    let kept = std::fs::read_to_string(&landmarks).unwrap();
     let out = dir.path().join("failed");
     let mut pass_frames = 0;
     let err = run_engine(
@@ -249,7 +261,7 @@ fn the_identity_vote_relinks_the_run_where_most_passes_disagree_and_keeps_identi
         Some(out.clone()),
         &mut |r| {
             if r.vote_passes.is_none() && r.frames_done == 60 {
-                std::fs::write(&detections, format!("{kept}12,x,1,2,3,0.9\n")).unwrap();
+                std::fs::write(&landmarks, format!("{kept}cam1,left-top1,x,2,placed\n")).unwrap();
             }
             if r.vote_passes.is_some() {
                 pass_frames = r.frames_done - 60;
@@ -260,7 +272,7 @@ fn the_identity_vote_relinks_the_run_where_most_passes_disagree_and_keeps_identi
     .unwrap_err()
     .to_string();
     assert!(err.contains("identity vote, ") && err.contains("pass with"), "{err}");
-    assert!(err.contains("cam1.csv"), "{err}");
+    assert!(err.contains("landmarks.csv"), "{err}");
     assert_eq!(pass_frames, 0, "{err}");
     assert!(!out.exists());
 }

@@ -20,6 +20,7 @@ use opencv::core::Mat;
 use rayon::prelude::*;
 use serde::Serialize;
 use std::collections::BTreeMap;
+use std::sync::Arc;
 
 mod prefetch;
 pub use prefetch::{DamagedFrame, PrefetchReader, DEFAULT_DEPTH as PREFETCH_DEPTH};
@@ -93,6 +94,13 @@ pub struct FrameResult {
     pub unpairable_boxes: usize,
 }
 
+/// A run's detection boxes and their truth per camera, loaded once ([`Pipeline::shared_boxes`]).
+#[derive(Debug, Clone, Default)]
+pub struct SharedBoxes {
+    detections: Vec<Arc<DetectionTable>>,
+    truth: Vec<Option<Arc<DetectionTruth>>>,
+}
+
 /// Static state of a run: cameras, detections, landmark/epipolar context of each pair.
 pub struct Pipeline {
     pub config: EngineConfig,
@@ -100,8 +108,9 @@ pub struct Pipeline {
     pub frame_offsets: Vec<i64>,
     /// Calibrated cameras in project order (`None` when a camera has no calibration).
     pub cameras: Vec<Option<Camera>>,
-    pub detections: Vec<DetectionTable>,
-    pub truth: Vec<Option<DetectionTruth>>,
+    /// Per camera (shared with other pipelines of the same run, see [`Pipeline::sharing_boxes`]).
+    pub detections: Vec<Arc<DetectionTable>>,
+    pub truth: Vec<Option<Arc<DetectionTruth>>>,
     pub pairs: Vec<PairContext>,
     extractors: Vec<FeatureExtractor>,
     /// Cameras that take part in at least one pair.
@@ -114,6 +123,30 @@ pub struct Pipeline {
 impl Pipeline {
     /// Loads everything a run needs from the project. `only_pair` limits matching to two cameras.
     pub fn new(project: &Project, only_pair: Option<(usize, usize)>) -> Result<Self> {
+        Self::build(project, only_pair, None)
+    }
+
+    /// As [`Pipeline::new`] for `project` (its parameters), with the detection boxes and their
+    /// truth `other` loaded instead of reading them again: every pipeline of one run sees the
+    /// same boxes, held once (the identity vote's passes). The project must have `other`'s
+    /// cameras.
+    pub fn sharing_boxes(project: &Project, other: &SharedBoxes) -> Result<Self> {
+        if other.detections.len() != project.spec.cameras.len() {
+            return Err(Error::Usage(format!(
+                "a pipeline sharing the boxes of {} cameras was asked for a project with {}",
+                other.detections.len(),
+                project.spec.cameras.len()
+            )));
+        }
+        Self::build(project, None, Some(other))
+    }
+
+    /// The detection boxes and their truth, to share with [`Pipeline::sharing_boxes`].
+    pub fn shared_boxes(&self) -> SharedBoxes {
+        SharedBoxes { detections: self.detections.clone(), truth: self.truth.clone() }
+    }
+
+    fn build(project: &Project, only_pair: Option<(usize, usize)>, shared: Option<&SharedBoxes>) -> Result<Self> {
         let config = project.spec.params.clone();
         let layout = project.layout();
         let calibration =
@@ -136,6 +169,11 @@ impl Pipeline {
                     .push(format!("camera '{}' has no calibration: epipolar checks and 3D points skip it", cam.name));
             }
             cameras.push(calibrated);
+            if let Some(shared) = shared {
+                detections.push(shared.detections[index].clone());
+                truth.push(shared.truth[index].clone());
+                continue;
+            }
             let det_path = layout.detections(&cam.name);
             if !det_path.exists() {
                 if needed {
@@ -145,12 +183,12 @@ impl Pipeline {
                         det_path.display()
                     )));
                 }
-                detections.push(DetectionTable::default());
+                detections.push(Arc::new(DetectionTable::default()));
             } else {
-                detections.push(DetectionTable::load(&det_path)?);
+                detections.push(Arc::new(DetectionTable::load(&det_path)?));
             }
             let truth_path = layout.detections_dir.join(format!("{}_truth.csv", cam.name));
-            truth.push(if truth_path.exists() { Some(DetectionTruth::load(&truth_path)?) } else { None });
+            truth.push(if truth_path.exists() { Some(Arc::new(DetectionTruth::load(&truth_path)?)) } else { None });
         }
         let mut pairs = Vec::new();
         let n = project.spec.cameras.len();

@@ -5,7 +5,7 @@
 //! cancels it between frames. With ground truth in the project (`gt_3d.csv`, as `aviary synth`
 //! writes) the summary also holds the tracking metrics.
 
-use super::{FrameReader, FrameResult, Pipeline, StatsAccumulator};
+use super::{FrameReader, FrameResult, Pipeline, SharedBoxes, StatsAccumulator};
 use crate::calib::CalibrationSet;
 use crate::detect::Detection;
 use crate::project::layout::RunLayout;
@@ -240,9 +240,9 @@ fn new_tracker(
 }
 
 /// One pass of the identity vote over `range` (see [`crate::track::vote`]): `variant`'s
-/// settings on box centres, the frames in its direction, paired with the run's points
-/// `reference` as it finishes; `tick` hears after every frame, and the pass stops (as cancelled)
-/// once `stop` says so.
+/// settings on box centres over the run's boxes `boxes`, the frames in its direction, paired
+/// with the run's points `reference` as it finishes; `tick` hears after every frame, and the
+/// pass stops (as cancelled) once `stop` says so.
 #[allow(clippy::too_many_arguments)]
 fn vote_pass(
     project: &Project,
@@ -251,13 +251,13 @@ fn vote_pass(
     cameras: &[crate::geometry::Camera],
     range: Range<usize>,
     spill_dir: Option<&Path>,
-    reference: &VoteReference,
+    (boxes, reference): (&SharedBoxes, &VoteReference),
     stop: &dyn Fn() -> bool,
     tick: &dyn Fn(),
 ) -> Result<VoterLabels> {
     let mut project = project.clone();
     project.spec.params = variant.params.clone();
-    let mut pipeline = Pipeline::new(&project, None)?;
+    let mut pipeline = Pipeline::sharing_boxes(&project, boxes)?;
     let mut tracker = new_tracker(&project.spec.params, fps, cameras, spill_dir)?;
     // A backward pass numbers frame f as first + last − f.
     let (first, last) = (range.start as i64, range.end as i64 - 1);
@@ -274,8 +274,8 @@ fn vote_pass(
 }
 
 /// The identity vote's passes ([`vote_variants`] of the project's parameters), as many at once
-/// as the machine has cores, each paired with the run's points `reference` when it finishes (its
-/// own points are dropped then); `progress` hears after every frame of every pass, counting on
+/// as the machine has cores, on the run's boxes `boxes` (held once), each paired with the run's
+/// points `reference` when it finishes (its own points are dropped then); `progress` hears after every frame of every pass, counting on
 /// from `done`. A pass that fails stops the others.
 #[allow(clippy::too_many_arguments)]
 fn vote_passes(
@@ -284,7 +284,7 @@ fn vote_passes(
     cameras: &[crate::geometry::Camera],
     range: Range<usize>,
     spill_dir: Option<&Path>,
-    reference: &VoteReference,
+    inputs: (&SharedBoxes, &VoteReference),
     cancel: &AtomicBool,
     (mut done, total): (usize, usize),
     progress: &mut dyn FnMut(RunProgress),
@@ -311,11 +311,13 @@ fn vote_passes(
                 let tick = || {
                     let _ = tx.send(false);
                 };
-                let outcome =
-                    vote_pass(project, variant, fps, cameras, range.clone(), spill_dir, reference, &stop, &tick);
-                let _ = tx.send(true);
-                if outcome.as_ref().is_err_and(|e| !is_cancelled(e)) {
-                    failed.store(true, Ordering::Relaxed);
+                let outcome = vote_pass(project, variant, fps, cameras, range.clone(), spill_dir, inputs, &stop, &tick);
+                match &outcome {
+                    Ok(_) => {
+                        let _ = tx.send(true);
+                    }
+                    Err(e) if !is_cancelled(e) => failed.store(true, Ordering::Relaxed),
+                    Err(_) => {}
                 }
                 if let Ok(mut slot) = results[i].lock() {
                     *slot = Some(outcome);
@@ -502,7 +504,9 @@ pub fn run_engine(
     if vote {
         let done = (range.len(), total);
         let reference = VoteReference::new(&tracking.trajectories, project.spec.params.tracking.identity_vote_match_m);
-        let voters = vote_passes(project, fps, &cameras, range.clone(), spill_dir, &reference, cancel, done, progress)?;
+        let boxes = pipeline.shared_boxes();
+        let inputs = (&boxes, &reference);
+        let voters = vote_passes(project, fps, &cameras, range.clone(), spill_dir, inputs, cancel, done, progress)?;
         drop(reference);
         tracking = tracking.relinked_by_vote(&voters, &project.spec.params.tracking);
     }
