@@ -213,6 +213,17 @@ fn the_identity_vote_relinks_the_run_where_most_passes_disagree_and_keeps_identi
     // vote pays on long runs (eight 300 s scenes: 392 -> 317 switches); on short ones it can cost
     // (20 s seed 5: 0 -> 2 switches) — README *Tracking*.
     assert!(vote["relinks"].as_u64().unwrap() >= 1);
+    // Each identity the vote changed is listed for review, at a frame of the track it names.
+    let candidates = aviary::track::output::read_switch_candidates(
+        &RunLayout::new(&dir.path().join("run-true")).id_switch_candidates,
+    )
+    .unwrap();
+    let relinks: Vec<_> = candidates.iter().filter(|c| c.kind == aviary::track::SwitchKind::VoteRelink).collect();
+    assert!(!relinks.is_empty() && relinks.len() as u64 <= vote["relinks"].as_u64().unwrap(), "{relinks:?}");
+    for c in &relinks {
+        assert!(by_track.get(&c.track_a).is_some_and(|f| f.contains(&c.frame)), "{c:?}");
+        assert!((1.0..=2.0).contains(&c.score) && c.event >= 1, "{c:?}");
+    }
     assert!(idf1_voted > idf1, "IDF1 {idf1} -> {idf1_voted}");
     assert!(switches_voted < switches, "switches {switches} -> {switches_voted}");
     // A cancel during the passes stops the run, and nothing is written.

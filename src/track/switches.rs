@@ -19,6 +19,11 @@
 //!   was that weak it may have drifted onto another bird, or another bird may be what it took up.
 //!   At the first triangulated row after the stretch. Score: 0.1 per row of the stretch, at most
 //!   1.5.
+//! - `vote_relink`: the identity vote (`tracking.identity_vote`, [`super::vote`]) gave a piece of
+//!   a track another identity than the run had: at the piece's first frame, the trajectory that
+//!   now holds it and the one that holds what the run had continued into. Score: 2 − the share
+//!   of the twelve voices that asked for the link (1…2; 2 for a piece joined by the fallback
+//!   pairing, which no pass voted for).
 //!
 //! **Review events.** One identity change usually raises several candidates: a close approach
 //! and a crossing of the same two tracks, the `reacquired` of one of them a few frames later, a
@@ -47,6 +52,7 @@ pub enum SwitchKind {
     TrackStart,
     TrackEnd,
     Reacquired,
+    VoteRelink,
 }
 
 impl SwitchKind {
@@ -60,6 +66,7 @@ impl SwitchKind {
             SwitchKind::TrackStart => "track_start",
             SwitchKind::TrackEnd => "track_end",
             SwitchKind::Reacquired => "reacquired",
+            SwitchKind::VoteRelink => "vote_relink",
         }
     }
 }

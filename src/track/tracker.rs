@@ -946,7 +946,17 @@ impl Tracker {
             None => false,
         });
         let frames = (self.first_frame, self.last_frame);
-        Ok(TrackingResult::assemble(trajectories, links, cfg, self.fps, frames, self.counts.clone(), dropped, None))
+        Ok(TrackingResult::assemble(
+            trajectories,
+            links,
+            Vec::new(),
+            cfg,
+            self.fps,
+            frames,
+            self.counts.clone(),
+            dropped,
+            None,
+        ))
     }
 }
 
@@ -957,6 +967,7 @@ impl TrackingResult {
     fn assemble(
         trajectories: Vec<Trajectory>,
         links: Vec<GapLink>,
+        extra_candidates: Vec<IdSwitchCandidate>,
         cfg: &TrackingConfig,
         fps: f64,
         (first_frame, last_frame): (Option<i64>, Option<i64>),
@@ -965,6 +976,10 @@ impl TrackingResult {
         vote: Option<VoteSummary>,
     ) -> Self {
         let mut candidates = find_candidates(&trajectories, &links, cfg, fps);
+        if !extra_candidates.is_empty() {
+            candidates.extend(extra_candidates);
+            crate::track::switches::sort_worst_first(&mut candidates);
+        }
         group_into_events(&mut candidates, cfg.switch_event_window_frames);
         let secs: Vec<f64> = trajectories.iter().map(|t| (t.last_frame() - t.first_frame() + 1) as f64 / fps).collect();
         let count = |s: PointSource| trajectories.iter().flat_map(|t| &t.points).filter(|p| p.source == s).count();
@@ -1001,10 +1016,12 @@ impl TrackingResult {
     /// candidates and summary recomputed.
     pub fn relinked_by_vote(self, voters: &[VoterLabels], cfg: &TrackingConfig) -> Self {
         let fps = self.summary.fps;
-        let (trajectories, links, vote) = super::vote::relink(self.trajectories, self.links, voters, cfg, fps);
+        let r = super::vote::relink(self.trajectories, self.links, voters, cfg, fps);
         let s = self.summary;
-        let dropped = s.dropped_short_tracks + vote.dropped_short;
-        Self::assemble(trajectories, links, cfg, fps, (s.first_frame, s.last_frame), s.counts, dropped, Some(vote))
+        let dropped = s.dropped_short_tracks + r.summary.dropped_short;
+        let span = (s.first_frame, s.last_frame);
+        let vote = Some(r.summary);
+        Self::assemble(r.trajectories, r.links, r.candidates, cfg, fps, span, s.counts, dropped, vote)
     }
 }
 

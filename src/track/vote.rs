@@ -23,9 +23,12 @@
 //!    interpolation, as gap closing bridges them), and those with fewer than `min_track_hits`
 //!    observations are dropped.
 //!
-//! Only identities change: every point written is one of the reference's.
+//! Only identities change: every point written is one of the reference's. Each change is listed
+//! for review as a `vote_relink` ID-switch candidate (score 2 − the share of the voices for it:
+//! a relink few passes asked for ranks worst).
 
 use super::gap_closing::GapLink;
+use super::switches::{IdSwitchCandidate, SwitchKind};
 use super::{PointSource, TrackPoint, Trajectory};
 use crate::config::TrackingConfig;
 use nalgebra::Point3;
@@ -181,16 +184,15 @@ struct Tracklet {
 }
 
 /// Relinks `reference` (trajectories with consecutive frames, as a run writes them) by the
-/// votes of `voters` (each paired with `reference` by [`VoteReference::pair`]); returns the new
-/// trajectories, numbered 1, 2, … in order of first frame, and the gap links of `links` (made by
-/// gap closing on `reference`) whose two sides stayed in one trajectory, renumbered.
+/// votes of `voters` (each paired with `reference` by [`VoteReference::pair`]); `links` are the
+/// gap links gap closing made on `reference`. See [`Relinked`].
 pub fn relink(
     reference: Vec<Trajectory>,
     links: Vec<GapLink>,
     voters: &[VoterLabels],
     cfg: &TrackingConfig,
     fps: f64,
-) -> (Vec<Trajectory>, Vec<GapLink>, VoteSummary) {
+) -> Relinked {
     let window = cfg.identity_vote_window_frames as i64;
     // 1.–2. Tracklets: runs of equal voter labels along each reference trajectory.
     let offsets = point_offsets(&reference);
@@ -252,7 +254,7 @@ pub fn relink(
     }
     // 4. Links, most votes first (the reference's own first among equals).
     let mut edges: Vec<(u32, bool, usize, usize)> =
-        votes.into_iter().map(|((u, v), c)| (c, own_next.get(&u) == Some(&v), u, v)).collect();
+        votes.iter().map(|(&(u, v), &c)| (c, own_next.get(&u) == Some(&v), u, v)).collect();
     edges.sort_unstable_by(|a, b| b.0.cmp(&a.0).then(b.1.cmp(&a.1)).then(a.2.cmp(&b.2)).then(a.3.cmp(&b.3)));
     let mut succ: HashMap<usize, usize> = HashMap::new();
     let mut pred: HashMap<usize, usize> = HashMap::new();
@@ -323,6 +325,10 @@ pub fn relink(
         pred.insert(w, u);
         succ.insert(e, v);
         pred.insert(v, e);
+        // The link to v is the one voted for u (for review below).
+        if let Some(&c) = votes.get(&(u, v)) {
+            votes.insert((e, v), c);
+        }
         summary.kept_tails += 1;
     }
     summary.relinks = succ.iter().filter(|(u, v)| own_next.get(u) != Some(v)).count();
@@ -374,7 +380,46 @@ pub fn relink(
             })
         })
         .collect();
-    (out.into_iter().map(|(t, _)| t).collect(), links, summary)
+    // Every place the vote changed an identity, for review: the trajectory that now goes on into
+    // the relinked piece, and the one that holds what the run had gone on into.
+    let voices = voters.len() as f64 + 1.0;
+    let old_id = |i: usize, tl: &[Tracklet]| reference[tl[i].traj].track_id;
+    let mut candidates: Vec<IdSwitchCandidate> = succ
+        .iter()
+        .filter(|(u, v)| own_next.get(u) != Some(v))
+        .filter_map(|(&u, &v)| {
+            let frame = start(v, &tracklets);
+            let track_a = new_id(old_id(v, &tracklets), frame)?;
+            let track_b = own_next
+                .get(&u)
+                .and_then(|&w| new_id(old_id(w, &tracklets), start(w, &tracklets)))
+                .filter(|&b| b != track_a);
+            let share = votes.get(&(u, v)).copied().unwrap_or(0) as f64 / voices;
+            Some(IdSwitchCandidate {
+                frame,
+                track_a,
+                track_b,
+                kind: SwitchKind::VoteRelink,
+                score: 2.0 - share,
+                event: 0,
+            })
+        })
+        .collect();
+    candidates.sort_by(|a, b| a.frame.cmp(&b.frame).then(a.track_a.cmp(&b.track_a)));
+    Relinked { trajectories: out.into_iter().map(|(t, _)| t).collect(), links, summary, candidates }
+}
+
+/// What [`relink`] made.
+#[derive(Debug, Clone)]
+pub struct Relinked {
+    /// The new trajectories, numbered 1, 2, … in order of first frame.
+    pub trajectories: Vec<Trajectory>,
+    /// The gap links whose two sides stayed in one trajectory, renumbered.
+    pub links: Vec<GapLink>,
+    pub summary: VoteSummary,
+    /// One `vote_relink` candidate per identity the vote changed, in frame order (not grouped
+    /// into events).
+    pub candidates: Vec<IdSwitchCandidate>,
 }
 
 /// The points bridging the frames strictly between `a` and `b` (none when they are adjacent).
@@ -512,8 +557,16 @@ mod tests {
         // Three passes against the run and one pass with it.
         let voters = paired(&swapped(1), &[right(7), right(20), swapped(30), right(40)]);
         let cfg = TrackingConfig::default();
-        let (out, links, summary) = relink(swapped(1), Vec::new(), &voters, &cfg, 30.0);
+        let Relinked { trajectories: out, links, summary, candidates } =
+            relink(swapped(1), Vec::new(), &voters, &cfg, 30.0);
         assert!(links.is_empty());
+        // Both changes listed for review at the crossing, each naming both trajectories; three
+        // of the five voices asked for each: score 2 − 3/5.
+        assert_eq!(candidates.len(), 2);
+        for c in &candidates {
+            assert_eq!((c.frame, c.kind, c.track_b.is_some()), (50, SwitchKind::VoteRelink, true));
+            assert!((c.score - (2.0 - 3.0 / 5.0)).abs() < 1e-12, "{}", c.score);
+        }
         assert_eq!(out.len(), 2);
         // Each trajectory now follows one bird from first to last frame.
         assert_eq!(birds_followed(&out), vec![vec![0], vec![1]]);
@@ -528,12 +581,13 @@ mod tests {
         // Two passes say swapped (the run one of them), two say not: the run's way wins the tie.
         let voters = paired(&swapped(1), &[right(7), right(9), swapped(30)]);
         let cfg = TrackingConfig::default();
-        let (out, _, summary) = relink(swapped(1), Vec::new(), &voters, &cfg, 30.0);
-        assert_eq!(birds_followed(&out), vec![vec![0, 1], vec![1, 0]]);
-        assert_eq!(summary.relinks, 0);
+        let r = relink(swapped(1), Vec::new(), &voters, &cfg, 30.0);
+        assert_eq!(birds_followed(&r.trajectories), vec![vec![0, 1], vec![1, 0]]);
+        assert_eq!(r.summary.relinks, 0);
+        assert!(r.candidates.is_empty());
         // And a run that is right stays right when one pass of three is wrong.
         let voters = paired(&right(1), &[right(7), swapped(30), right(40)]);
-        let (out, _, _) = relink(right(1), Vec::new(), &voters, &cfg, 30.0);
+        let out = relink(right(1), Vec::new(), &voters, &cfg, 30.0).trajectories;
         assert_eq!(birds_followed(&out), vec![vec![0], vec![1]]);
     }
 
@@ -556,7 +610,7 @@ mod tests {
         assert_eq!(voters[0].0.iter().filter(|&&l| l != 0).count(), 200);
         // Unmapped, the backward pass pairs with nothing but the frames where the birds cross.
         assert!(r.pair(&backward, |f| f).0.iter().filter(|&&l| l != 0).count() < 20);
-        let (out, _, _) = relink(swapped(1), Vec::new(), &voters, &TrackingConfig::default(), 30.0);
+        let out = relink(swapped(1), Vec::new(), &voters, &TrackingConfig::default(), 30.0).trajectories;
         assert_eq!(birds_followed(&out), vec![vec![0], vec![1]]);
     }
 
@@ -590,7 +644,13 @@ mod tests {
             implied_speed_m_per_s: 1.0,
         };
         let voters = paired(&reference, &[right(7), right(9)]);
-        let (out, links, summary) = relink(reference, vec![link], &voters, &TrackingConfig::default(), 30.0);
+        let Relinked { trajectories: out, links, summary, candidates } =
+            relink(reference, vec![link], &voters, &TrackingConfig::default(), 30.0);
+        // The join is listed: at the second piece's first frame, with no other trajectory (the
+        // run had not gone on from the first piece); both passes and not the run asked for it.
+        assert_eq!(candidates.len(), 1);
+        assert_eq!((candidates[0].frame, candidates[0].track_a, candidates[0].track_b), (45, 1, None));
+        assert!((candidates[0].score - (2.0 - 2.0 / 3.0)).abs() < 1e-12);
         assert_eq!(out.len(), 2);
         let a = &out[0];
         assert_eq!((a.first_frame(), a.last_frame(), a.points.len()), (0, 99, 100));
