@@ -1620,6 +1620,11 @@ fn id_switch_review_jumps_to_candidates_swaps_splits_deletes_undoes_saves_and_ex
     press_key(&mut h, egui::Key::H);
     assert!(h.state().show_help);
     h.get_by_label("Keyboard shortcuts: ID-switch review");
+    // It says what every kind of candidate means.
+    for kind in aviary::track::SwitchKind::ALL {
+        h.get_by_label(kind.name());
+        h.get_by_label(kind.description());
+    }
 }
 
 /// R marks the current review event reviewed (the list says so); N and P then skip

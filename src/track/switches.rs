@@ -56,6 +56,36 @@ pub enum SwitchKind {
 }
 
 impl SwitchKind {
+    /// Every kind, in the order the module documentation lists them.
+    pub const ALL: [SwitchKind; 8] = [
+        SwitchKind::CloseApproach,
+        SwitchKind::Crossing,
+        SwitchKind::SpeedJump,
+        SwitchKind::GapLink,
+        SwitchKind::TrackStart,
+        SwitchKind::TrackEnd,
+        SwitchKind::Reacquired,
+        SwitchKind::VoteRelink,
+    ];
+
+    /// What a candidate of this kind means, in a sentence (the review's help).
+    pub fn description(self) -> &'static str {
+        match self {
+            SwitchKind::CloseApproach => "two tracks came within tracking.switch_close_distance_m: they may have exchanged birds",
+            SwitchKind::Crossing => "two tracks came close and left on the other side of each other",
+            SwitchKind::SpeedJump => "a track moved faster between two rows than tracking.max_plausible_speed_m_per_s",
+            SwitchKind::GapLink => "gap closing joined two track fragments across a gap here",
+            SwitchKind::TrackStart => "a track begins after the run's first frame: it may carry a bird another track lost",
+            SwitchKind::TrackEnd => "a track ends before the run's last frame: its bird may go on in another track",
+            SwitchKind::Reacquired => {
+                "a track is triangulated again after rows on at most one view: it may have drifted onto another bird"
+            }
+            SwitchKind::VoteRelink => {
+                "the identity vote gave this piece of a track another identity than the run had (score: 2 − the share of the passes for it)"
+            }
+        }
+    }
+
     /// The kind as `id_switch_candidates.csv` writes it.
     pub fn name(self) -> &'static str {
         match self {
@@ -385,4 +415,22 @@ pub fn review_events(candidates: &[IdSwitchCandidate]) -> Vec<ReviewEvent> {
         }
     }
     out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::SwitchKind;
+
+    #[test]
+    fn every_kind_is_listed_once_and_named_as_the_csv_writes_it() {
+        let names: Vec<&str> = SwitchKind::ALL.iter().map(|k| k.name()).collect();
+        let mut unique = names.clone();
+        unique.sort_unstable();
+        unique.dedup();
+        assert_eq!(unique.len(), names.len(), "{names:?}");
+        for kind in SwitchKind::ALL {
+            assert_eq!(serde_json::to_string(&kind).unwrap(), format!("\"{}\"", kind.name()));
+            assert!(!kind.description().is_empty());
+        }
+    }
 }

@@ -172,12 +172,21 @@ pub fn review_panel_ui(ui: &mut egui::Ui, input: &ReviewInput<'_>) -> Vec<Review
     actions
 }
 
-/// The help panel's content.
+/// The help panel's content: the shortcuts, and what each kind of candidate means.
 pub fn help_ui(ui: &mut egui::Ui) {
     egui::Grid::new("shortcuts").num_columns(2).striped(true).show(ui, |ui| {
         for (key, what) in SHORTCUTS {
             ui.strong(*key);
             ui.label(*what);
+            ui.end_row();
+        }
+    });
+    ui.separator();
+    ui.strong("Kinds of candidates");
+    egui::Grid::new("candidate kinds").num_columns(2).striped(true).show(ui, |ui| {
+        for kind in crate::track::SwitchKind::ALL {
+            ui.monospace(kind.name());
+            ui.label(kind.description());
             ui.end_row();
         }
     });
