@@ -259,9 +259,9 @@ fn the_run_panel_counts_the_identity_votes_passes() {
         panic!("{:?}", run_status(&h))
     };
     assert_eq!((frames_total, passes), (900 * 12, 11));
-    h.get_by_label_contains("identity vote: ");
-    h.get_by_label_contains(" of 11 passes done (");
-    h.get_by_label_contains(&format!("/{frames_total} frames of run and passes"));
+    h.get_by_label_contains("Identity vote: ");
+    h.get_by_label_contains(" of 11 passes done (the bar counts the run's frames and each pass's).");
+    h.get_by_label_contains(&format!("/{frames_total} frames"));
     close_window(&mut h);
     h.get_by_label_contains("a run, in its identity vote (");
     press(&mut h, "Keep working");

@@ -373,14 +373,13 @@ pub fn run_panel_ui(ui: &mut egui::Ui, input: &RunPanelInput<'_>, form: &mut Run
         RunStatus::Running { frames_done, frames_total, vote_passes, .. } => {
             let fraction = if *frames_total > 0 { *frames_done as f32 / *frames_total as f32 } else { 0.0 };
             let eta = input.status.eta_secs().map(|s| format!(", about {} left", format_secs(s))).unwrap_or_default();
-            let text = match vote_passes {
+            if let Some((done, passes)) = vote_passes {
                 // The passes count the run's frames again: say what the bar counts.
-                Some((done, passes)) => format!(
-                    "identity vote: {done} of {passes} passes done ({frames_done}/{frames_total} frames of run and passes){eta}"
-                ),
-                None => format!("{frames_done}/{frames_total} frames{eta}"),
-            };
-            ui.add(egui::ProgressBar::new(fraction).text(text));
+                ui.label(format!(
+                    "Identity vote: {done} of {passes} passes done (the bar counts the run's frames and each pass's)."
+                ));
+            }
+            ui.add(egui::ProgressBar::new(fraction).text(format!("{frames_done}/{frames_total} frames{eta}")));
             ui.label(RichText::new("You can keep working while it runs.").weak());
         }
         RunStatus::Finished(dir) => {
