@@ -453,11 +453,15 @@ fn snapshot_annotation_mode() {
     h.state_mut().session.as_mut().unwrap().set_frame(7);
     h.state_mut().session.as_mut().unwrap().cameras[0].transform =
         Some(ViewTransform { zoom: 1.6, center_px: Pos2::new(150.0, 110.0) });
+    // Frame 7 decoded before anything is drawn on it (a loaded machine may still be decoding).
+    let decoded = |a: &aviary::gui::app::AviaryApp| a.session.as_ref().unwrap().frames_ready();
+    wait_until(&mut h, "frame 7 decoded", decoded);
     h.run_steps(3);
     drag_px(&mut h, [66.0, 62.0], [98.0, 86.0]);
     drag_px(&mut h, [156.0, 100.0], [186.0, 122.0]);
     let away = ui(&h, 200.0, 200.0);
     h.hover_at(away);
+    wait_until(&mut h, "frame 7 still shown", decoded);
     h.run_steps(3);
     h.snapshot("annotate_mode");
 }
