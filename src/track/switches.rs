@@ -81,7 +81,7 @@ impl SwitchKind {
                 "a track is triangulated again after rows on at most one view: it may have drifted onto another bird"
             }
             SwitchKind::VoteRelink => {
-                "the identity vote gave this piece of a track another identity than the run had (score: 2 − the share of the passes for it)"
+                "the identity vote gave this piece of a track another identity than the run had (score: 2 − the share of the 12 voices, run and passes, for it)"
             }
         }
     }
