@@ -1707,6 +1707,82 @@ fn reviewed_events_are_skipped_undoable_saved_and_restored() {
 }
 
 #[test]
+fn the_review_list_shows_one_kind_of_event_and_hides_reviewed_ones() {
+    use aviary::gui::views::review::event_label;
+    use aviary::track::SwitchKind;
+    let dir = synthetic_detections_project(5, 10, 4.0);
+    let mut h = open_and_run(dir.path());
+    let run = run_state(&h).clone();
+    let n = run.events.len();
+    let current = |h: &AppHarness| h.state().session.as_ref().unwrap().review_candidate;
+    // The kind held by the most events but not by all, so that choosing it leaves others out.
+    let of = |k: SwitchKind| (0..n).filter(|&i| run.events[i].kinds.contains(&k)).collect::<Vec<_>>();
+    let kind =
+        SwitchKind::ALL.iter().copied().filter(|&k| !of(k).is_empty() && of(k).len() < n).max_by_key(|&k| of(k).len());
+    let kind = kind.unwrap_or_else(|| panic!("no kind held by some of the {n} events but not all"));
+    let chosen = of(kind);
+    let m = chosen.len();
+    // Every event is listed at first.
+    for e in &run.events {
+        assert!(h.query_by_label(&event_label(e)).is_some(), "listed: {}", event_label(e));
+    }
+    // Choose the kind in the list's menu: only its events are listed.
+    h.get_by_value(&format!("every kind ({n})")).click();
+    h.run();
+    h.get_by_label(&format!("{} ({m})", kind.name())).click();
+    h.run();
+    assert_eq!(h.state().session.as_ref().unwrap().review_filter.kind, Some(kind));
+    for (i, e) in run.events.iter().enumerate() {
+        assert_eq!(h.query_by_label(&event_label(e)).is_some(), chosen.contains(&i), "{}", event_label(e));
+    }
+    // N and P step through that kind's events only, wrapping.
+    press_key(&mut h, egui::Key::N);
+    assert_eq!(current(&h), Some(chosen[0]));
+    press_key(&mut h, egui::Key::N);
+    assert_eq!(current(&h), Some(chosen[1 % m]));
+    press_key(&mut h, egui::Key::P);
+    press_key(&mut h, egui::Key::P);
+    assert_eq!(current(&h), Some(chosen[m - 1]));
+    // Hide reviewed: the event marked reviewed leaves the list, N goes on to the others.
+    press_key(&mut h, egui::Key::R);
+    let done = &run.events[*chosen.last().unwrap()];
+    h.get_by_label(&format!("[reviewed] {}", event_label(done)));
+    h.get_by_label("hide reviewed").click();
+    h.run();
+    assert!(h.query_by_label_contains(&event_label(done)).is_none(), "a reviewed event is hidden");
+    assert!(h.query_by_label(&event_label(&run.events[chosen[0]])).is_some());
+    for &i in &chosen {
+        if i != *chosen.last().unwrap() {
+            h.state_mut().review_action(aviary::gui::views::review::ReviewAction::Jump(i));
+            press_key(&mut h, egui::Key::R);
+        }
+    }
+    h.get_by_label_contains("no event left to show");
+    // All of that kind reviewed: N says so and still walks them.
+    press_key(&mut h, egui::Key::N);
+    assert!(chosen.contains(&current(&h).unwrap()));
+    assert!(
+        h.state().status.starts_with(&format!(
+            "all {} review events with a {} candidate are reviewed",
+            chosen.len(),
+            kind.name()
+        )),
+        "{}",
+        h.state().status
+    );
+    // Back to every kind: the other events are listed again, the reviewed ones still hidden.
+    h.get_by_value(&format!("{} ({m})", kind.name())).click();
+    h.run();
+    h.get_by_label(&format!("every kind ({n})")).click();
+    h.run();
+    let filter = h.state().session.as_ref().unwrap().review_filter;
+    assert_eq!((filter.kind, filter.hide_reviewed), (None, true));
+    for (i, e) in run.events.iter().enumerate() {
+        assert_eq!(h.query_by_label_contains(&event_label(e)).is_some(), !chosen.contains(&i), "{}", event_label(e));
+    }
+}
+
+#[test]
 fn snapshot_tracks_3d_view_lanes_and_review() {
     let dir = tempdir();
     let config = aviary::synth::SynthConfig {

@@ -940,6 +940,15 @@ impl AviaryApp {
         let frame = s.frame as i64;
         let selected: Vec<u64> = s.selected_tracks.iter().copied().collect();
         let correction = match action {
+            ReviewAction::SetFilter(filter) => {
+                s.review_filter = filter;
+                let shown = run.events.iter().filter(|e| filter.kind_matches(e)).count();
+                self.status = match filter.kind {
+                    Some(k) => format!("showing the {shown} review events with a {} candidate", k.name()),
+                    None => format!("showing every kind of review event ({shown})"),
+                };
+                None
+            }
             ReviewAction::Jump(i) => {
                 let n = run.events.len();
                 if let Some(e) = run.events.get(i).cloned() {
@@ -1053,7 +1062,14 @@ impl AviaryApp {
             self.status = "this run has no ID-switch candidates".into();
             return;
         }
-        // The next event in that direction not marked reviewed (any, once all are).
+        // The next event of the chosen kind in that direction not marked reviewed (any of that
+        // kind, once all of them are).
+        let filter = s.review_filter;
+        let of_kind: Vec<i64> = (0..n).filter(|&i| filter.kind_matches(&run.events[i as usize])).collect();
+        if of_kind.is_empty() {
+            self.status = format!("no review event has a {} candidate", filter.kind.map_or("", |k| k.name()));
+            return;
+        }
         let reviewed = s.doc.reviewed.get(&run.layout.dir);
         let is_reviewed = |i: i64| reviewed.is_some_and(|r| r.contains(&run.events[i as usize].key()));
         let start = match s.review_candidate {
@@ -1062,12 +1078,17 @@ impl AviaryApp {
             None => n,
         };
         let step = if delta >= 0 { 1 } else { -1 };
-        let mut candidates = (1..=n).map(|k| (start + step * k).rem_euclid(n));
-        let all_reviewed = (0..n).all(is_reviewed);
+        let mut candidates =
+            (1..=n).map(|k| (start + step * k).rem_euclid(n)).filter(|i| of_kind.binary_search(i).is_ok());
+        let all_reviewed = of_kind.iter().all(|&i| is_reviewed(i));
         let Some(next) = candidates.find(|&i| all_reviewed || !is_reviewed(i)) else { return };
         self.review_action(ReviewAction::Jump(next as usize));
         if all_reviewed {
-            self.status = format!("all {n} review events are reviewed; {}", self.status);
+            let m = of_kind.len();
+            self.status = match filter.kind {
+                None => format!("all {n} review events are reviewed; {}", self.status),
+                Some(k) => format!("all {m} review events with a {} candidate are reviewed; {}", k.name(), self.status),
+            };
         }
     }
 
@@ -1122,6 +1143,7 @@ impl AviaryApp {
                 frame: s.frame as i64,
                 segment_start: s.segment_start,
                 corrections,
+                filter: s.review_filter,
             };
             egui::ScrollArea::vertical().id_salt("review").show(ui, |ui| review_panel_ui(ui, &input)).inner
         });

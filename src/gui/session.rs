@@ -142,6 +142,8 @@ pub struct Session {
     pub view3d_rect: Option<egui::Rect>,
     /// The ID-switch review event under review (index in the run's list of events).
     pub review_candidate: Option<usize>,
+    /// Which review events the list shows (and N / P step through).
+    pub review_filter: super::views::review::ReviewFilter,
     /// Where a segment to delete starts.
     pub segment_start: Option<i64>,
     /// Where the swimlanes were last drawn.
@@ -193,6 +195,7 @@ impl Session {
             orbit: None,
             view3d_rect: None,
             review_candidate: None,
+            review_filter: Default::default(),
             segment_start: None,
             lanes_rect: None,
             annotate: Default::default(),

@@ -8,7 +8,7 @@ use crate::gui::runs::TrackSeries;
 use crate::gui::views::tracks3d::track_color;
 use crate::track::corrections::Correction;
 use crate::track::switches::ReviewEvent;
-use crate::track::IdSwitchCandidate;
+use crate::track::{IdSwitchCandidate, SwitchKind};
 use egui::{Color32, Pos2, Rect, RichText, Sense, Stroke, Vec2};
 use std::collections::BTreeSet;
 
@@ -48,6 +48,34 @@ pub enum ReviewAction {
     ToggleHelp,
     /// Mark the current review event reviewed, or not reviewed again.
     ToggleReviewed,
+    /// Show only some of the events (the list, and N / P).
+    SetFilter(ReviewFilter),
+}
+
+/// Which review events the list shows: those with a candidate of one kind, and whether the ones
+/// marked reviewed are left out. N / P step through the events of the chosen kind.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct ReviewFilter {
+    /// Only events with a candidate of this kind (`None`: every event).
+    pub kind: Option<SwitchKind>,
+    /// Leave the events marked reviewed out of the list.
+    pub hide_reviewed: bool,
+}
+
+impl ReviewFilter {
+    /// Whether an event of these kinds is of the chosen kind.
+    pub fn kind_matches(&self, e: &ReviewEvent) -> bool {
+        self.kind.is_none_or(|k| e.kinds.contains(&k))
+    }
+
+    /// Whether the list shows the event.
+    pub fn shows(&self, e: &ReviewEvent, reviewed: bool) -> bool {
+        self.kind_matches(e) && !(self.hide_reviewed && reviewed)
+    }
+
+    pub fn is_active(&self) -> bool {
+        *self != Self::default()
+    }
 }
 
 pub struct ReviewInput<'a> {
@@ -62,6 +90,7 @@ pub struct ReviewInput<'a> {
     pub frame: i64,
     pub segment_start: Option<i64>,
     pub corrections: &'a [Correction],
+    pub filter: ReviewFilter,
 }
 
 /// Whether the event is marked reviewed.
@@ -102,10 +131,19 @@ pub fn review_panel_ui(ui: &mut egui::Ui, input: &ReviewInput<'_>) -> Vec<Review
         ))
         .weak(),
     );
+    if !input.events.is_empty() {
+        filter_ui(ui, input, &mut actions);
+    }
+    let mut shown = 0;
     egui::ScrollArea::vertical().id_salt("candidates").max_height(180.0).show(ui, |ui| {
         for (i, e) in input.events.iter().enumerate() {
+            let reviewed = is_reviewed(input, e);
+            if !input.filter.shows(e, reviewed) {
+                continue;
+            }
+            shown += 1;
             let selected = input.current_candidate == Some(i);
-            let label = if is_reviewed(input, e) { format!("[reviewed] {}", event_label(e)) } else { event_label(e) };
+            let label = if reviewed { format!("[reviewed] {}", event_label(e)) } else { event_label(e) };
             let response = ui.selectable_label(selected, label).on_hover_text(shortcut("N / P"));
             if selected && response.gained_focus() {
                 response.scroll_to_me(None);
@@ -113,6 +151,9 @@ pub fn review_panel_ui(ui: &mut egui::Ui, input: &ReviewInput<'_>) -> Vec<Review
             if response.clicked() {
                 actions.push(ReviewAction::Jump(i));
             }
+        }
+        if shown == 0 && !input.events.is_empty() {
+            ui.label(RichText::new("no event left to show: change what the list shows above").weak());
         }
     });
     let selected: Vec<u64> = input.selected.iter().copied().collect();
@@ -170,6 +211,36 @@ pub fn review_panel_ui(ui: &mut egui::Ui, input: &ReviewInput<'_>) -> Vec<Review
         }
     });
     actions
+}
+
+/// The list's filter: a kind (with how many events have a candidate of it) and "hide reviewed".
+fn filter_ui(ui: &mut egui::Ui, input: &ReviewInput<'_>, actions: &mut Vec<ReviewAction>) {
+    let mut filter = input.filter;
+    let count = |kind: Option<SwitchKind>| {
+        let f = ReviewFilter { kind, hide_reviewed: false };
+        input.events.iter().filter(|e| f.kind_matches(e)).count()
+    };
+    let name = |kind: Option<SwitchKind>| kind.map_or("every kind", |k| k.name());
+    ui.horizontal(|ui| {
+        ui.label("Show");
+        egui::ComboBox::from_id_salt("review kind filter")
+            .selected_text(format!("{} ({})", name(filter.kind), count(filter.kind)))
+            .show_ui(ui, |ui| {
+                for kind in std::iter::once(None).chain(SwitchKind::ALL.iter().copied().map(Some)) {
+                    let n = count(kind);
+                    if n > 0 || kind.is_none() || kind == filter.kind {
+                        ui.selectable_value(&mut filter.kind, kind, format!("{} ({n})", name(kind)))
+                            .on_hover_text(kind.map_or("every review event", |k| k.description()));
+                    }
+                }
+            })
+            .response
+            .on_hover_text("show only the events with a candidate of one kind; N / P step through those");
+        ui.checkbox(&mut filter.hide_reviewed, "hide reviewed");
+    });
+    if filter != input.filter {
+        actions.push(ReviewAction::SetFilter(filter));
+    }
 }
 
 /// The help panel's content: the shortcuts, and what each kind of candidate means.
