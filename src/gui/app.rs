@@ -2418,6 +2418,9 @@ impl AviaryApp {
             let mut choice = None;
             let mut close_now = false;
             egui::Modal::new(egui::Id::unique("aviary-close-jobs")).show(ctx, |ui| {
+                // A fixed width: the jobs' lines change as they run (frame numbers), and a
+                // modal that grew with them would move its buttons under the pointer.
+                ui.set_width(620.0);
                 ui.heading("Stop what is running and close?");
                 for job in &jobs {
                     ui.label(format!("• {job}"));
@@ -2462,6 +2465,7 @@ impl AviaryApp {
             let jobs = self.running_jobs();
             let mut choice = None;
             egui::Modal::new(egui::Id::unique("aviary-close")).show(ctx, |ui| {
+                ui.set_width(620.0);
                 ui.heading("Save changes before closing?");
                 for job in &jobs {
                     ui.label(format!("Closing also stops {job}."));
