@@ -1732,6 +1732,7 @@ fn the_review_list_shows_one_kind_of_event_and_hides_reviewed_ones() {
     h.get_by_label(&format!("{} ({m})", kind.name())).click();
     h.run();
     assert_eq!(h.state().session.as_ref().unwrap().review_filter.kind, Some(kind));
+    h.get_by_label_contains(&format!("; 0 reviewed, {m} shown."));
     for (i, e) in run.events.iter().enumerate() {
         assert_eq!(h.query_by_label(&event_label(e)).is_some(), chosen.contains(&i), "{}", event_label(e));
     }
@@ -1743,7 +1744,8 @@ fn the_review_list_shows_one_kind_of_event_and_hides_reviewed_ones() {
     press_key(&mut h, egui::Key::P);
     press_key(&mut h, egui::Key::P);
     assert_eq!(current(&h), Some(chosen[m - 1]));
-    // Hide reviewed: the event marked reviewed leaves the list, N goes on to the others.
+    // Hide reviewed: the event marked reviewed leaves the list; once all of the kind are, the list
+    // says so.
     press_key(&mut h, egui::Key::R);
     let done = &run.events[*chosen.last().unwrap()];
     h.get_by_label(&format!("[reviewed] {}", event_label(done)));

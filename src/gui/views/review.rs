@@ -122,9 +122,15 @@ pub fn review_panel_ui(ui: &mut egui::Ui, input: &ReviewInput<'_>) -> Vec<Review
             actions.push(ReviewAction::ToggleHelp);
         }
     });
+    let shown = if input.filter.is_active() {
+        let k = input.events.iter().filter(|e| input.filter.shows(e, is_reviewed(input, e))).count();
+        format!(", {k} shown")
+    } else {
+        String::new()
+    };
     ui.label(
         RichText::new(format!(
-            "{} candidates in {} events, worst first; {} reviewed. Pick one (or press N), check the views and the 3D paths, correct, then mark it reviewed (R).",
+            "{} candidates in {} events, worst first; {} reviewed{shown}. Pick one (or press N), check the views and the 3D paths, correct, then mark it reviewed (R).",
             input.candidates,
             input.events.len(),
             input.events.iter().filter(|e| is_reviewed(input, e)).count()
