@@ -942,7 +942,7 @@ impl AviaryApp {
         let correction = match action {
             ReviewAction::SetFilter(filter) => {
                 s.review_filter = filter;
-                let shown = run.events.iter().filter(|e| filter.kind_matches(e)).count();
+                let shown = filter.of_kind(&run.events).len();
                 self.status = match filter.kind {
                     Some(k) => format!("showing the {shown} review events with a {} candidate", k.name()),
                     None => format!("showing every kind of review event ({shown})"),
@@ -1065,7 +1065,7 @@ impl AviaryApp {
         // The next event of the chosen kind in that direction not marked reviewed (any of that
         // kind, once all of them are).
         let filter = s.review_filter;
-        let of_kind: Vec<i64> = (0..n).filter(|&i| filter.kind_matches(&run.events[i as usize])).collect();
+        let of_kind: Vec<i64> = filter.of_kind(&run.events).into_iter().map(|i| i as i64).collect();
         if of_kind.is_empty() {
             self.status = format!("no review event has a {} candidate", filter.kind.map_or("", |k| k.name()));
             return;

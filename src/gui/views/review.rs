@@ -73,6 +73,11 @@ impl ReviewFilter {
         self.kind_matches(e) && !(self.hide_reviewed && reviewed)
     }
 
+    /// The indices of the events of the chosen kind (reviewed or not), in list order.
+    pub fn of_kind(&self, events: &[ReviewEvent]) -> Vec<usize> {
+        (0..events.len()).filter(|&i| self.kind_matches(&events[i])).collect()
+    }
+
     pub fn is_active(&self) -> bool {
         *self != Self::default()
     }
@@ -222,10 +227,7 @@ pub fn review_panel_ui(ui: &mut egui::Ui, input: &ReviewInput<'_>) -> Vec<Review
 /// The list's filter: a kind (with how many events have a candidate of it) and "hide reviewed".
 fn filter_ui(ui: &mut egui::Ui, input: &ReviewInput<'_>, actions: &mut Vec<ReviewAction>) {
     let mut filter = input.filter;
-    let count = |kind: Option<SwitchKind>| {
-        let f = ReviewFilter { kind, hide_reviewed: false };
-        input.events.iter().filter(|e| f.kind_matches(e)).count()
-    };
+    let count = |kind: Option<SwitchKind>| ReviewFilter { kind, hide_reviewed: false }.of_kind(input.events).len();
     let name = |kind: Option<SwitchKind>| kind.map_or("every kind", |k| k.name());
     ui.horizontal(|ui| {
         ui.label("Show");
