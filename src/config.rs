@@ -538,6 +538,26 @@ pub struct TrackingConfig {
     /// (flights apart), and changed none of the short scenes' figures; 0.6 / 0.7 mended none of
     /// their wrong relinks either.
     pub identity_vote_min_share: f64,
+    /// Identity by leg bands (`track::bands`): when the project has a roster (`birds.csv`:
+    /// `bird_id,band_left,band_right`) and band readings of its detection boxes
+    /// (`detections/<camera>_bands.csv`: `frame,det_index,colour`), each finished trajectory is
+    /// cut where it meets another track and every piece is named after the bird whose bands its
+    /// boxes showed; the written `track_id` is then the roster's `bird_id` (pieces no reading
+    /// names keep an id above the roster's). Default on (does nothing without both files).
+    pub band_identity: bool,
+    /// Band identity: two tracks closer than this meet, and each is cut where they came
+    /// closest, metres. Default 0.25.
+    pub band_cut_distance_m: f64,
+    /// Band identity: a piece is named only when its readings favour one bird over every other
+    /// by at least this log-likelihood, nats. Default 3.
+    pub band_min_margin: f64,
+    /// Band identity: share of readings that name a colour the bird does not wear (a misread or
+    /// a neighbour's band). Default 0.02.
+    pub band_misread_share: f64,
+    /// Band identity: colours the band reader does not report, comma-separated (a bird wearing
+    /// one is known by its other band). Default "white" (on rendered video the reader cannot
+    /// tell a white band from a wing bar).
+    pub band_unreadable_colours: String,
     /// ID-switch candidates: two tracks closer than this form an encounter, metres. Default 0.12.
     pub switch_close_distance_m: f64,
     /// ID-switch candidates: a track moving faster than this between two rows jumped, m/s.
@@ -608,6 +628,11 @@ impl Default for TrackingConfig {
             identity_vote_window_frames: 90,
             identity_vote_fallback_m: 0.3,
             identity_vote_min_share: 0.0,
+            band_identity: true,
+            band_cut_distance_m: 0.25,
+            band_min_margin: 3.0,
+            band_misread_share: 0.02,
+            band_unreadable_colours: "white".into(),
             triangulated_view_std_px: 3.0,
             switch_close_distance_m: 0.12,
             switch_weak_evidence_frames: 5,

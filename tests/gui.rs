@@ -880,7 +880,9 @@ fn the_parameter_panel_edits_every_engine_parameter() {
     });
     h.run_steps(3);
     use egui::accesskit::Role;
-    let fields = h.query_all_by(|n| matches!(n.role(), Role::SpinButton | Role::CheckBox | Role::ComboBox)).count();
+    let fields = h
+        .query_all_by(|n| matches!(n.role(), Role::SpinButton | Role::CheckBox | Role::ComboBox | Role::TextInput))
+        .count();
     drop(h);
     let leaves = toml_leaves(&toml::Value::try_from(aviary::config::EngineConfig::default()).unwrap());
     assert_eq!(

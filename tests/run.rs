@@ -118,6 +118,8 @@ fn claiming_boxes_the_perched_mode_and_the_nearest_box_rule_each_keep_identities
         p.spec.params.tracking.claim_boxes = claim;
         p.spec.params.tracking.perched_mode = perched;
         p.spec.params.tracking.shared_box_nearest = nearest;
+        // The tracker itself is compared here, without naming by bands.
+        p.spec.params.tracking.band_identity = false;
         let out = dir.path().join(format!("run-{claim}-{perched}-{nearest}"));
         aviary::cli::run_cmd::run_opened(p, None, Some(out.clone()), true).unwrap();
         let summary: serde_json::Value =
@@ -149,6 +151,63 @@ fn claiming_boxes_the_perched_mode_and_the_nearest_box_rule_each_keep_identities
     assert!(switches * 2.0 <= switches_no_perch, "switches {switches} vs {switches_no_perch}");
     assert!(idf1 > idf1_no_nearest + 0.02, "IDF1 {idf1} vs {idf1_no_nearest}");
     assert!(switches < switches_no_nearest, "switches {switches} vs {switches_no_nearest}");
+}
+
+/// Leg bands: with the roster (`birds.csv`) and the simulated band reader's readings, every
+/// trajectory is cut where it meets another and each piece is named after the bird its boxes'
+/// bands showed. Checked against truth: named rows lie on the bird of their id, and the naming
+/// mends a poor tracker's identities (box claiming off) as well as keeping a good one's.
+#[test]
+fn band_readings_name_each_track_after_its_bird_and_mend_identities() {
+    let dir = tempdir();
+    let project = twenty_second_scene(dir.path(), 3);
+    let gt = aviary::track::output::read_point_table(&project.join("gt_3d.csv"), "bird_id").unwrap();
+    let truth: std::collections::HashMap<(i64, u64), nalgebra::Point3<f64>> =
+        gt.iter().map(|r| ((r.frame, r.id), r.position_m)).collect();
+    let run = |bands: bool, claim: bool| {
+        let mut p = aviary::project::Project::open(&project).unwrap();
+        p.spec.params.matching.box_centre_association = true;
+        p.spec.params.tracking.band_identity = bands;
+        p.spec.params.tracking.claim_boxes = claim;
+        let out = dir.path().join(format!("run-{bands}-{claim}"));
+        aviary::cli::run_cmd::run_opened(p, None, Some(out.clone()), true).unwrap();
+        let run = RunLayout::new(&out);
+        let summary: serde_json::Value = serde_json::from_slice(&std::fs::read(&run.summary).unwrap()).unwrap();
+        let rows = aviary::track::read_trajectories(&run.trajectories).unwrap();
+        // Rows under a roster id (1..=20) and those of them within 0.1 m of that bird.
+        let named: Vec<_> = rows.iter().filter(|r| (1..=20).contains(&r.id)).collect();
+        let on_bird = named
+            .iter()
+            .filter(|r| truth.get(&(r.frame, r.id)).is_some_and(|t| (r.position_m - t).norm() < 0.1))
+            .count();
+        let e = &summary["evaluation"];
+        let idf1 = e["identity"]["idf1"].as_f64().unwrap();
+        let switches = e["motmetrics"]["num_switches"].as_f64().unwrap();
+        (idf1, switches, named.len() as f64 / rows.len() as f64, on_bird as f64 / named.len().max(1) as f64, summary)
+    };
+    let (idf1, sw, named, on_bird, summary) = run(true, true);
+    let (idf1_plain, sw_plain, _, _, plain) = run(false, true);
+    let (idf1_poor, sw_poor, named_poor, on_bird_poor, _) = run(true, false);
+    let (idf1_poor_plain, sw_poor_plain, _, _, _) = run(false, false);
+    eprintln!(
+        "bands: IDF1 {idf1:.3}, {sw} switches, {named:.3} of rows named, {on_bird:.4} of them on their bird; \
+         without: {idf1_plain:.3}, {sw_plain}; claiming off with bands: {idf1_poor:.3}, {sw_poor}, {named_poor:.3} named, \
+         {on_bird_poor:.4} on their bird; claiming off without: {idf1_poor_plain:.3}, {sw_poor_plain}"
+    );
+    // Measured (seed 3): IDF1 0.981 and 3 switches against 0.979 and 4 without bands; 0.998 of
+    // the rows named, 0.985 of them on their bird.
+    let b = &summary["tracking"]["bands"];
+    assert_eq!(b["roster_birds"].as_u64(), Some(20));
+    assert_eq!(b["indistinguishable"].as_array().map(|a| a.len()), Some(0));
+    assert!(plain["tracking"].get("bands").is_none());
+    assert!(named > 0.9, "{named} of the rows named");
+    assert!(on_bird > 0.98, "{on_bird} of the named rows on their bird");
+    assert!(idf1 >= idf1_plain, "IDF1 {idf1} with bands, {idf1_plain} without");
+    assert!(sw <= sw_plain, "{sw} switches with bands, {sw_plain} without");
+    // Measured: 0.870 of the named rows on their bird, IDF1 0.629 against 0.455 (its tracks
+    // also change birds away from the places where two tracks meet, inside a named piece).
+    assert!(on_bird_poor > 0.8, "claiming off: {on_bird_poor} of the named rows on their bird");
+    assert!(idf1_poor > idf1_poor_plain + 0.1, "claiming off: IDF1 {idf1_poor} with bands, {idf1_poor_plain} without");
 }
 
 #[test]

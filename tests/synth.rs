@@ -434,3 +434,58 @@ fn flights_keep_their_distance_from_other_birds_when_asked() {
         .collect();
     assert!(flew.len() >= 15, "{} birds flew", flew.len());
 }
+
+/// The simulated band reader (`detections/<cam>_bands.csv`) against the truth of its boxes:
+/// readings name colours the box's birds wear at the configured rate, misreads are rare, white
+/// (unreadable) is never reported, and no two birds of the roster show the same readable colours.
+#[test]
+fn the_simulated_band_reader_reads_the_box_birds_colours_at_its_rate() {
+    use aviary::detect::{DetectionTable, DetectionTruth};
+    use aviary::track::bands::{BandReadings, Roster};
+    let dir = crate::common::tempdir();
+    let project = dir.path().join("scene");
+    let cfg = SynthConfig { seed: 7, birds: 20, duration_secs: 20.0, render_video: false, ..SynthConfig::default() };
+    generate(&project, &cfg, &|_| {}).unwrap();
+    let roster = Roster::load(&project.join("birds.csv")).unwrap();
+    assert_eq!(roster.birds.len(), 20);
+    let shows = |id: u32| {
+        let b = roster.birds.iter().find(|b| b.bird_id == id as u64).unwrap();
+        let mut s: Vec<String> = b.bands.iter().filter(|c| c.as_str() != "white").cloned().collect();
+        s.sort();
+        s.dedup();
+        s
+    };
+    let mut sets: Vec<Vec<String>> = (1..=20).map(shows).collect();
+    sets.sort();
+    sets.dedup();
+    assert_eq!(sets.len(), 20, "two birds show the same readable colours");
+    let (mut chances, mut read, mut right, mut wrong, mut boxes) = (0usize, 0usize, 0usize, 0usize, 0usize);
+    for cam in 1..=5 {
+        let det = DetectionTable::load(&project.join(format!("detections/cam{cam}.csv"))).unwrap();
+        let truth = DetectionTruth::load(&project.join(format!("detections/cam{cam}_truth.csv"))).unwrap();
+        let bands = BandReadings::load(&project.join(format!("detections/cam{cam}_bands.csv"))).unwrap();
+        for (&f, dets) in &det.frames {
+            for k in 0..dets.len() {
+                boxes += 1;
+                let mut worn: Vec<String> = truth.birds(f, k).iter().flat_map(|&b| shows(b)).collect();
+                worn.sort();
+                worn.dedup();
+                chances += worn.len();
+                for c in bands.boxes.get(&(f, k)).map(|v| v.as_slice()).unwrap_or(&[]) {
+                    assert_ne!(c, "white", "white was read (frame {f}, box {k})");
+                    read += 1;
+                    if worn.contains(c) {
+                        right += 1;
+                    } else {
+                        wrong += 1;
+                    }
+                }
+            }
+        }
+    }
+    let rate = right as f64 / chances as f64;
+    let misreads = wrong as f64 / boxes as f64;
+    eprintln!("{read} readings: {rate:.4} of {chances} chances, {misreads:.4} misreads per box");
+    assert!((rate - 0.12).abs() < 0.01, "read rate {rate}");
+    assert!((misreads - 0.01).abs() < 0.003, "misreads per box {misreads}");
+}

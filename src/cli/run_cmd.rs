@@ -73,6 +73,26 @@ pub fn run_opened(
                 v.voters, v.relinks, v.tracklets, v.fallback_links, v.kept_tails
             );
         }
+        if let Some(b) = &outcome.bands {
+            println!(
+                "  named by leg bands: {} of {} birds of the roster; {} of {} pieces named by their readings, {} after \
+                 a neighbouring piece, {} unnamed; {:.1} % of the rows under a bird's id",
+                b.birds_named,
+                b.roster_birds,
+                b.named_by_readings,
+                b.pieces,
+                b.named_by_neighbour,
+                b.unnamed,
+                100.0 * b.named_points as f64 / b.points.max(1) as f64
+            );
+            for group in &b.indistinguishable {
+                let ids: Vec<String> = group.iter().map(|i| i.to_string()).collect();
+                println!(
+                    "  warning: birds {} show the same readable band colours: the reader cannot tell them apart",
+                    ids.join(", ")
+                );
+            }
+        }
         if let Some(p) = matching.all_pairs.precision {
             println!("  match precision {p:.4}, recall {:.4}", matching.all_pairs.recall.unwrap_or(0.0));
         }

@@ -44,6 +44,8 @@ pub struct RunOutcome {
     pub evaluation: Option<crate::eval::EvalReport>,
     /// What the identity vote did (`tracking.identity_vote`).
     pub vote: Option<crate::track::vote::VoteSummary>,
+    /// What naming by leg bands did (`tracking.band_identity`, with a roster and readings).
+    pub bands: Option<crate::track::bands::BandSummary>,
     /// Damaged or missing video, per camera (also in summary.json as `video_problems`); empty
     /// when every frame of every camera decoded.
     pub video_problems: Vec<VideoProblem>,
@@ -438,6 +440,8 @@ pub fn run_engine(
     // Every camera has one (checked above), so these are the project's cameras in order.
     let cameras: Vec<_> = project.spec.cameras.iter().filter_map(|c| calibration.camera(&c.name).cloned()).collect();
     let mut pipeline = Pipeline::new(project, None)?;
+    // Read (and checked) before the frames, so that a damaged file stops the run at once.
+    let bands = if project.spec.params.tracking.band_identity { band_readings(project)? } else { None };
     let requested_end = frames.as_ref().map(|f| f.end);
     let (reader, range, available) = open_frames(project, &pipeline, frames)?;
     // A clip shorter than another camera's limits the run: say so rather than stop silently.
@@ -510,6 +514,16 @@ pub fn run_engine(
         drop(reference);
         tracking = tracking.relinked_by_vote(&voters, &project.spec.params.tracking);
     }
+    if let Some((roster, readings)) = bands {
+        let inputs = crate::track::bands::BandInputs {
+            cameras: &cameras,
+            detections: pipeline.detections.iter().map(|d| d.as_ref()).collect(),
+            readings,
+            frame_offsets: pipeline.frame_offsets.clone(),
+            roster: &roster,
+        };
+        tracking = tracking.named_by_bands(&inputs, &project.spec.params.tracking);
+    }
     let frame_stats = std::mem::take(&mut stats.frames);
     let matching = stats.finish(&pipeline);
     std::fs::create_dir_all(&run.dir).map_err(|source| Error::Write { path: run.dir.clone(), source })?;
@@ -554,10 +568,31 @@ pub fn run_engine(
         id_switch_candidates: tracking.id_switch_candidates.len(),
         id_switch_events: tracking.summary.id_switch_events,
         vote: tracking.summary.vote.clone(),
+        bands: tracking.summary.bands.clone(),
         matching,
         evaluation,
         video_problems: problems,
     })
+}
+
+/// The project's roster (`birds.csv`) and its cameras' band readings
+/// (`detections/<camera>_bands.csv`), when it has the roster and at least one camera's readings.
+fn band_readings(
+    project: &Project,
+) -> Result<Option<(crate::track::bands::Roster, Vec<Option<crate::track::bands::BandReadings>>)>> {
+    let layout = project.layout();
+    let roster_path = project.root.join("birds.csv");
+    let paths: Vec<PathBuf> =
+        project.spec.cameras.iter().map(|c| layout.detections_dir.join(format!("{}_bands.csv", c.name))).collect();
+    if !roster_path.exists() || !paths.iter().any(|p| p.exists()) {
+        return Ok(None);
+    }
+    let roster = crate::track::bands::Roster::load(&roster_path)?;
+    let readings = paths
+        .iter()
+        .map(|p| p.exists().then(|| crate::track::bands::BandReadings::load(p)).transpose())
+        .collect::<Result<Vec<_>>>()?;
+    Ok(Some((roster, readings)))
 }
 
 /// A run id from the wall clock: `run-YYYYMMDD-HHMMSS` (UTC).

@@ -308,10 +308,32 @@ pub fn simulate(cfg: &SynthConfig, scene: &Scene) -> Vec<Bird> {
     let mut rng = Rng::stream(cfg.seed, &[0xB1D5]);
     let n = cfg.birds;
     let duration = cfg.duration_secs.max(1.0 / cfg.fps) + 1.0;
-    // Identities: distinct ordered band pairs while they last.
+    // Identities: band pairs in a shuffled order, as a researcher would choose them for the band
+    // reader — leaving out a pair that shows the same readable colours as a bird's before it
+    // (blue–red after red–blue, since the reader does not know the legs apart; white–red after
+    // red–red when white is unreadable) while there are enough; then the rest, in that order.
     let mut pairs: Vec<[usize; 2]> =
         (0..BAND_COLOURS.len()).flat_map(|a| (0..BAND_COLOURS.len()).map(move |b| [a, b])).collect();
     rng.shuffle(&mut pairs);
+    let unreadable: Vec<String> =
+        cfg.detector.band_unreadable_colours.split(',').map(|c| c.trim().to_lowercase()).collect();
+    let shows = |p: &[usize; 2]| {
+        let mut seen: Vec<usize> =
+            p.iter().copied().filter(|&c| !unreadable.iter().any(|u| u == BAND_COLOURS[c].0)).collect();
+        seen.sort_unstable();
+        seen.dedup();
+        seen
+    };
+    let (mut distinct, mut alike): (Vec<[usize; 2]>, Vec<[usize; 2]>) = (Vec::new(), Vec::new());
+    for p in pairs {
+        if distinct.iter().any(|q| shows(q) == shows(&p)) {
+            alike.push(p);
+        } else {
+            distinct.push(p);
+        }
+    }
+    distinct.extend(alike);
+    let pairs = distinct;
     let identities: Vec<BirdIdentity> = (0..n)
         .map(|i| BirdIdentity {
             id: i + 1,

@@ -229,6 +229,16 @@ pub struct DetectorSimConfig {
     pub merge_iou: f64,
     /// …are reported as one merged box with this probability. Default 0.5.
     pub merge_probability: f64,
+    /// The simulated band reader (`detections/<camera>_bands.csv`): probability that a box
+    /// shows each band colour of each bird inside it. Default 0.12, about what reading the
+    /// colours inside the boxes of rendered video gives (see README, *Identity by leg bands*).
+    pub band_read_probability: f64,
+    /// The simulated band reader: probability that a box (a false positive included) also
+    /// shows a colour none of its birds wears, drawn among the readable ones. Default 0.01.
+    pub band_misread_probability: f64,
+    /// The simulated band reader never reports these colours, comma-separated. Default "white"
+    /// (on rendered video a white band looks like the wing bar).
+    pub band_unreadable_colours: String,
 }
 
 impl Default for DetectorSimConfig {
@@ -243,6 +253,9 @@ impl Default for DetectorSimConfig {
             jitter_px: 0.7,
             merge_iou: 0.1,
             merge_probability: 0.5,
+            band_read_probability: 0.12,
+            band_misread_probability: 0.01,
+            band_unreadable_colours: "white".into(),
         }
     }
 }

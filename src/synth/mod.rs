@@ -21,6 +21,7 @@
 //! OUT/gt_2d_<cam>.csv         frame,bird_id,xmin,ymin,xmax,ymax,visible_fraction
 //! OUT/detections/<cam>.csv    frame,xmin,ymin,xmax,ymax,confidence (simulated detector)
 //! OUT/detections/<cam>_truth.csv  frame,det_index,bird_id (empty: false positive)
+//! OUT/detections/<cam>_bands.csv  frame,det_index,colour (the simulated band reader)
 //! OUT/birds.csv               bird_id,band_left,band_right
 //! OUT/synth.toml              the SynthConfig used
 //! ```
@@ -72,6 +73,15 @@ impl Synth {
         }
         if !(config.duration_secs.is_finite() && config.duration_secs > 0.0) {
             return Err(Error::Usage(format!("synth: --seconds must be positive, got {}", config.duration_secs)));
+        }
+        let d = &config.detector;
+        for (name, p) in [
+            ("detector.band_read_probability", d.band_read_probability),
+            ("detector.band_misread_probability", d.band_misread_probability),
+        ] {
+            if !(0.0..=1.0).contains(&p) {
+                return Err(Error::Usage(format!("synth: {name} must be between 0 and 1, got {p}")));
+            }
         }
         if config.birds > u16::MAX as usize - 1 {
             return Err(Error::Usage(format!("synth: at most {} birds", u16::MAX - 1)));
@@ -257,6 +267,34 @@ struct BirdRow {
     band_right: &'static str,
 }
 
+/// The simulated band reader on one detection: each band colour of each bird inside it (once per
+/// colour) with `band_read_probability`, and a colour none of them wears with
+/// `band_misread_probability`; only `readable` colours (indices into [`BAND_COLOURS`]).
+fn read_bands(
+    bird_ids: &[usize],
+    birds: &[Bird],
+    readable: &[usize],
+    cfg: &config::DetectorSimConfig,
+    rng: &mut rng::Rng,
+) -> Vec<String> {
+    let mut worn: Vec<usize> = Vec::new();
+    for id in bird_ids {
+        if let Some(b) = birds.iter().find(|b| b.identity.id == *id) {
+            for &c in &b.identity.bands {
+                if readable.contains(&c) && !worn.contains(&c) {
+                    worn.push(c);
+                }
+            }
+        }
+    }
+    let mut seen: Vec<usize> = worn.iter().copied().filter(|_| rng.chance(cfg.band_read_probability)).collect();
+    let others: Vec<usize> = readable.iter().copied().filter(|c| !worn.contains(c)).collect();
+    if !others.is_empty() && rng.chance(cfg.band_misread_probability) {
+        seen.push(others[rng.below(others.len())]);
+    }
+    seen.into_iter().map(|c| BAND_COLOURS[c].0.to_string()).collect()
+}
+
 fn round(v: f64, decimals: i32) -> f64 {
     let s = 10f64.powi(decimals);
     (v * s).round() / s
@@ -362,10 +400,15 @@ pub fn generate(out_dir: &Path, config: &SynthConfig, progress: &(dyn Fn(&Progre
 
     let project_layout = crate::project::ProjectLayout::new(out_dir, &Default::default());
     let (mut n_det, mut n_fp, mut n_gt) = (0, 0, 0);
+    let unreadable: Vec<String> =
+        config.detector.band_unreadable_colours.split(',').map(|c| c.trim().to_lowercase()).collect();
+    let readable: Vec<usize> =
+        (0..BAND_COLOURS.len()).filter(|&i| !unreadable.iter().any(|u| u == BAND_COLOURS[i].0)).collect();
     for (c, name) in cameras.iter().enumerate() {
         let mut gt2d = Vec::new();
         let mut dets = crate::detect::DetectionTable::default();
         let mut truth = Vec::new();
+        let mut band_readings = crate::track::bands::BandReadings::default();
         for (f, views) in all_views[c].iter().enumerate() {
             let boxes: Vec<TruthBox> = views
                 .iter()
@@ -407,12 +450,21 @@ pub fn generate(out_dir: &Path, config: &SynthConfig, progress: &(dyn Fn(&Progre
                     truth.push(DetectionTruthRow { frame: f, det_index: k, bird_id: Some(*id) });
                 }
             }
+            // The band reader, on a stream of its own (the detections do not depend on it).
+            let mut band_rng = rng::Rng::stream(config.seed, &[0xBA4D5, c as u64, f as u64]);
+            for (k, d) in detections.iter().enumerate() {
+                let seen = read_bands(&d.bird_ids, &synth.birds, &readable, &config.detector, &mut band_rng);
+                if !seen.is_empty() {
+                    band_readings.boxes.insert((f, k), seen);
+                }
+            }
         }
         n_det += dets.frames.values().map(|v| v.len()).sum::<usize>();
         n_gt += gt2d.len();
         write_csv(&out_dir.join(format!("gt_2d_{name}.csv")), &gt2d)?;
         dets.save(&project_layout.detections(name))?;
         write_csv(&project_layout.detections_dir.join(format!("{name}_truth.csv")), &truth)?;
+        band_readings.save(&project_layout.detections_dir.join(format!("{name}_bands.csv")))?;
     }
 
     // Calibration, landmarks, calibration points.

@@ -23,6 +23,7 @@
 //! reads one trajectory back at a time.
 
 pub mod assignment;
+pub mod bands;
 pub mod corrections;
 pub mod encounters;
 pub mod gap_closing;

@@ -12,7 +12,7 @@ use super::gap_closing::{close_gaps, Fragment, GapLink};
 use super::imm::{ImmFilter, ModeModels};
 use super::kalman::Kalman3d;
 use super::spill::{PointSpill, Spilled};
-use super::switches::{find_candidates, group_into_events, IdSwitchCandidate};
+use super::switches::{find_candidates, group_into_events, IdSwitchCandidate, SwitchKind};
 use super::vote::{VoteSummary, VoterLabels};
 use super::{
     BirdObservation3d, BoxObservation, BoxRef, FrameObservations, Observed, PointSource, SingleViewObservation,
@@ -159,6 +159,9 @@ pub struct TrackingSummary {
     /// What the identity vote did (`tracking.identity_vote`; absent when off).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub vote: Option<VoteSummary>,
+    /// What naming by leg bands did (`tracking.band_identity`; absent when not done).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub bands: Option<super::bands::BandSummary>,
 }
 
 /// What a run produces.
@@ -228,6 +231,7 @@ fn check_config(c: &TrackingConfig, fps: f64) -> Result<()> {
         ("tracking.perched_mean_secs", c.perched_mean_secs),
         ("tracking.moving_mean_secs", c.moving_mean_secs),
         ("tracking.identity_vote_match_m", c.identity_vote_match_m),
+        ("tracking.band_cut_distance_m", c.band_cut_distance_m),
     ];
     for (name, v) in positive {
         if !(v.is_finite() && v > 0.0) {
@@ -245,6 +249,7 @@ fn check_config(c: &TrackingConfig, fps: f64) -> Result<()> {
         ("tracking.robust_update_chi2_3d", c.robust_update_chi2_3d),
         ("tracking.robust_neighbour_m", c.robust_neighbour_m),
         ("tracking.identity_vote_fallback_m", c.identity_vote_fallback_m),
+        ("tracking.band_min_margin", c.band_min_margin),
     ];
     for (name, v) in non_negative {
         if !(v.is_finite() && v >= 0.0) {
@@ -261,6 +266,12 @@ fn check_config(c: &TrackingConfig, fps: f64) -> Result<()> {
         return Err(Error::Usage(format!(
             "tracking.identity_vote_min_share must be between 0 and 1, not {}",
             c.identity_vote_min_share
+        )));
+    }
+    if !(c.band_misread_share > 0.0 && c.band_misread_share < 1.0) {
+        return Err(Error::Usage(format!(
+            "tracking.band_misread_share must be between 0 and 1 (both excluded), not {}",
+            c.band_misread_share
         )));
     }
     if c.confirm_hits == 0 {
@@ -1006,6 +1017,7 @@ impl TrackingResult {
             id_switch_events: crate::track::switches::review_events(&candidates).len(),
             reprojection: ReprojectionStats::from_values(&reproj),
             vote,
+            bands: None,
         };
         TrackingResult { trajectories, links, id_switch_candidates: candidates, summary }
     }
@@ -1022,6 +1034,42 @@ impl TrackingResult {
         let span = (s.first_frame, s.last_frame);
         let vote = Some(r.summary);
         Self::assemble(r.trajectories, r.links, r.candidates, cfg, fps, span, s.counts, dropped, vote)
+    }
+}
+
+impl TrackingResult {
+    /// This result with its trajectories named after the roster's birds by their band readings
+    /// ([`super::bands::name_by_bands`]): new trajectories (`track_id` = `bird_id` where named),
+    /// the gap links that stayed inside one of them, candidates and summary recomputed.
+    pub fn named_by_bands(self, inputs: &super::bands::BandInputs<'_>, cfg: &TrackingConfig) -> Self {
+        let fps = self.summary.fps;
+        let named = super::bands::name_by_bands(self.trajectories, self.links, inputs, cfg, fps);
+        // The vote's relinks stay listed for review, under the new ids.
+        let relinks: Vec<IdSwitchCandidate> = self
+            .id_switch_candidates
+            .into_iter()
+            .filter(|c| c.kind == SwitchKind::VoteRelink)
+            .filter_map(|mut c| {
+                c.track_a = named.new_id(c.track_a, c.frame)?;
+                c.track_b = c.track_b.and_then(|b| named.new_id(b, c.frame)).filter(|&b| b != c.track_a);
+                Some(c)
+            })
+            .collect();
+        let s = self.summary;
+        let span = (s.first_frame, s.last_frame);
+        let mut result = Self::assemble(
+            named.trajectories,
+            named.links,
+            relinks,
+            cfg,
+            fps,
+            span,
+            s.counts,
+            s.dropped_short_tracks,
+            s.vote,
+        );
+        result.summary.bands = Some(named.summary);
+        result
     }
 }
 

@@ -423,7 +423,7 @@ pub struct Relinked {
 }
 
 /// The points bridging the frames strictly between `a` and `b` (none when they are adjacent).
-fn bridge_points(a: &TrackPoint, b: &TrackPoint, fps: f64) -> Vec<TrackPoint> {
+pub(super) fn bridge_points(a: &TrackPoint, b: &TrackPoint, fps: f64) -> Vec<TrackPoint> {
     let (f0, f1) = (a.frame, b.frame);
     let span_secs = (f1 - f0) as f64 / fps;
     (f0 + 1..f1)

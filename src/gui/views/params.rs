@@ -61,6 +61,18 @@ pub fn flag(ui: &mut Ui, label: &str, value: &mut bool, help: &str) -> bool {
     changed
 }
 
+/// A short line of text.
+pub fn text(ui: &mut Ui, label: &str, value: &mut String, help: &str) -> bool {
+    let name = ui.label(label).on_hover_text(help);
+    let changed = ui
+        .add(egui::TextEdit::singleline(value).desired_width(140.0))
+        .labelled_by(name.id)
+        .on_hover_text(help)
+        .changed();
+    ui.end_row();
+    changed
+}
+
 /// One of a few values.
 pub fn choice<T: PartialEq + Copy>(ui: &mut Ui, label: &str, value: &mut T, options: &[(T, &str)], help: &str) -> bool {
     let name = ui.label(label).on_hover_text(help);
@@ -698,6 +710,42 @@ fn tracking_ui(ui: &mut Ui, config: &mut EngineConfig) -> bool {
         0.0..=1.0,
         "",
         "a link other than the run's own needs at least this share of all the voices (passes and run)",
+    );
+    changed |= flag(
+        ui,
+        "identity by leg bands",
+        &mut t.band_identity,
+        "offline, when the project has birds.csv (bird_id,band_left,band_right) and band readings (detections/<camera>_bands.csv): cut every track where it meets another and name each piece after the bird whose bands its boxes showed; track ids become the roster's bird ids",
+    );
+    changed |= number(
+        ui,
+        "bands: cut where tracks meet within",
+        &mut t.band_cut_distance_m,
+        0.0..=10.0,
+        "m",
+        "two tracks closer than this meet, and each is cut where they came closest",
+    );
+    changed |= number(
+        ui,
+        "bands: margin to name a piece",
+        &mut t.band_min_margin,
+        0.0..=1000.0,
+        "nats",
+        "a piece is named only when its readings favour one bird over every other by this log-likelihood",
+    );
+    changed |= number(
+        ui,
+        "bands: misread share",
+        &mut t.band_misread_share,
+        0.0001..=0.9999,
+        "",
+        "share of readings that name a colour the bird does not wear",
+    );
+    changed |= text(
+        ui,
+        "bands: unreadable colours",
+        &mut t.band_unreadable_colours,
+        "colours the band reader does not report, comma-separated (a bird wearing one is known by its other band)",
     );
     changed |= number(
         ui,

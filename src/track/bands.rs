@@ -1,0 +1,564 @@
+//! Identity by leg bands: naming finished trajectories after the birds of the project's roster.
+//!
+//! Aviary birds carry a unique combination of coloured leg bands (the paper's sparrows do, and
+//! the synthetic birds carry one band on each leg). A band reader — the simulated one of `aviary
+//! synth`, or one that reads the colours inside each detection box — writes, per camera, which
+//! colours it saw in which box (`detections/<camera>_bands.csv`: `frame,det_index,colour`). The
+//! roster (`birds.csv`: `bird_id,band_left,band_right`) says who wears what.
+//!
+//! After tracking (gap closing, smoothing and the identity vote done), [`name_by_bands`]:
+//! 1. projects every trajectory point into every camera and takes, per camera, the box it falls
+//!    in (the one whose centre is nearest when boxes overlap); a box only one track falls in
+//!    lends that track its readings (a merged box's colours could be either bird's);
+//! 2. cuts each trajectory where it meets another (closer than `band_cut_distance_m`), at the
+//!    frame they came closest — where identities are passed on when they are;
+//! 3. scores each piece against every roster bird: each reading of colour `c` has probability
+//!    `(1 − ε) · n_c / n + ε / R` under a bird wearing `n` readable bands, `n_c` of them `c`
+//!    (ε = `band_misread_share`, R the readable colours) — so a bird seen in red a hundred times
+//!    and never in blue is the red-red bird, not the red-blue one;
+//! 4. names pieces after birds, the most decided first (the log-likelihood margin over the
+//!    next bird at least `band_min_margin`), never two pieces of one bird at the same frame;
+//!    a piece its readings do not decide goes on with the name of the piece before it on the
+//!    same trajectory (or after it) when that bird is free then;
+//! 5. joins each bird's pieces into one trajectory (gaps of up to `gap_close_max_secs` bridged,
+//!    longer ones left as gaps: the bird was not tracked there) whose `track_id` is the
+//!    roster's `bird_id`; pieces no reading names keep ids above the roster's, one per run of
+//!    consecutive unnamed pieces of a trajectory.
+//!
+//! Birds the reader cannot tell apart (the same readable colours, e.g. red–blue and blue–red,
+//! since it does not know the legs apart) are listed in the summary and only named where one of
+//! them is already taken.
+
+use super::gap_closing::GapLink;
+use super::{PointSource, TrackPoint, Trajectory};
+use crate::config::TrackingConfig;
+use crate::detect::DetectionTable;
+use crate::error::{Error, Result};
+use crate::geometry::Camera;
+use crate::io::{read_csv_str, read_text};
+use serde::{Deserialize, Serialize};
+use std::collections::{BTreeMap, HashMap};
+use std::path::Path;
+
+/// One bird of the roster.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RosterBird {
+    pub bird_id: u64,
+    /// Left and right band colours, lower case.
+    pub bands: [String; 2],
+}
+
+/// The project's birds and their bands (`birds.csv`).
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct Roster {
+    pub birds: Vec<RosterBird>,
+}
+
+#[derive(Debug, Deserialize)]
+struct RosterRow {
+    bird_id: u64,
+    band_left: String,
+    band_right: String,
+}
+
+impl Roster {
+    pub fn load(path: &Path) -> Result<Self> {
+        Self::parse(path, &read_text(path)?)
+    }
+
+    /// As [`Roster::load`] on text already read (`path` names it in errors).
+    pub fn parse(path: &Path, text: &str) -> Result<Self> {
+        let rows: Vec<RosterRow> = read_csv_str(path, text)?;
+        let mut birds: Vec<RosterBird> = Vec::new();
+        for (i, r) in rows.into_iter().enumerate() {
+            let line = format!("line {}", i + 2);
+            if r.bird_id == 0 {
+                return Err(Error::parse(path, line, "bird_id must be at least 1"));
+            }
+            if let Some(j) = birds.iter().position(|b| b.bird_id == r.bird_id) {
+                return Err(Error::parse(
+                    path,
+                    line,
+                    format!("bird {} is listed twice (also line {})", r.bird_id, j + 2),
+                ));
+            }
+            let left = r.band_left.trim().to_lowercase();
+            let right = r.band_right.trim().to_lowercase();
+            if left.is_empty() || right.is_empty() {
+                return Err(Error::parse(path, line, format!("bird {} has an empty band colour", r.bird_id)));
+            }
+            birds.push(RosterBird { bird_id: r.bird_id, bands: [left, right] });
+        }
+        if birds.is_empty() {
+            return Err(Error::parse(path, "line 2", "no birds listed (expected bird_id,band_left,band_right rows)"));
+        }
+        Ok(Self { birds })
+    }
+}
+
+/// One camera's band readings: (camera frame, box index) → colours seen in that box.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct BandReadings {
+    pub boxes: HashMap<(usize, usize), Vec<String>>,
+}
+
+#[derive(Debug, Serialize, Deserialize)]
+struct ReadingRow {
+    frame: usize,
+    det_index: usize,
+    colour: String,
+}
+
+impl BandReadings {
+    pub fn load(path: &Path) -> Result<Self> {
+        Self::parse(path, &read_text(path)?)
+    }
+
+    /// As [`BandReadings::load`] on text already read (`path` names it in errors).
+    pub fn parse(path: &Path, text: &str) -> Result<Self> {
+        let rows: Vec<ReadingRow> = read_csv_str(path, text)?;
+        let mut boxes: HashMap<(usize, usize), Vec<String>> = HashMap::new();
+        for (i, r) in rows.into_iter().enumerate() {
+            let colour = r.colour.trim().to_lowercase();
+            if colour.is_empty() {
+                return Err(Error::parse(path, format!("line {}", i + 2), "empty colour"));
+            }
+            let seen = boxes.entry((r.frame, r.det_index)).or_default();
+            if !seen.contains(&colour) {
+                seen.push(colour);
+            }
+        }
+        Ok(Self { boxes })
+    }
+
+    /// Writes `frame,det_index,colour` rows (sorted by frame and box).
+    pub fn save(&self, path: &Path) -> Result<()> {
+        let mut keys: Vec<_> = self.boxes.keys().copied().collect();
+        keys.sort_unstable();
+        let rows: Vec<ReadingRow> = keys
+            .into_iter()
+            .flat_map(|(frame, det_index)| {
+                self.boxes[&(frame, det_index)].iter().map(move |c| ReadingRow { frame, det_index, colour: c.clone() })
+            })
+            .collect();
+        crate::io::write_csv(path, &rows)
+    }
+}
+
+/// What a run's cameras saw of the bands: per camera (project order) its calibrated camera, its
+/// detection boxes, its readings (`None`: no readings file) and its frame offset.
+pub struct BandInputs<'a> {
+    pub cameras: &'a [Camera],
+    pub detections: Vec<&'a DetectionTable>,
+    pub readings: Vec<Option<BandReadings>>,
+    pub frame_offsets: Vec<i64>,
+    pub roster: &'a Roster,
+}
+
+/// What naming by bands did (`summary.json`, `tracking.bands`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct BandSummary {
+    pub roster_birds: usize,
+    /// Trajectory points that took at least one reading.
+    pub points_with_readings: usize,
+    pub points: usize,
+    /// Pieces the trajectories were cut into, named by their own readings, named after the
+    /// piece before or after them, and left unnamed.
+    pub pieces: usize,
+    pub named_by_readings: usize,
+    pub named_by_neighbour: usize,
+    pub unnamed: usize,
+    /// Rows written under a roster bird's id.
+    pub named_points: usize,
+    /// Roster birds with at least one named row.
+    pub birds_named: usize,
+    /// Groups of roster birds the reader cannot tell apart (the same readable colours).
+    pub indistinguishable: Vec<Vec<u64>>,
+}
+
+/// The trajectories renamed after the roster's birds, the gap links that stayed inside one
+/// of them, and what was done.
+pub struct Named {
+    pub trajectories: Vec<Trajectory>,
+    pub links: Vec<GapLink>,
+    pub summary: BandSummary,
+    /// Old track id → its pieces: (first frame, last frame, new id).
+    held: HashMap<u64, Vec<(i64, i64, u64)>>,
+}
+
+impl Named {
+    /// The new id of what was track `old` at `frame` (`None` when no piece of it holds that frame).
+    pub fn new_id(&self, old: u64, frame: i64) -> Option<u64> {
+        self.held.get(&old)?.iter().find(|&&(a, b, _)| (a..=b).contains(&frame)).map(|&(_, _, id)| id)
+    }
+}
+
+/// A piece of a trajectory: points `first..=last` of trajectory `traj`.
+struct Piece {
+    traj: usize,
+    first: usize,
+    last: usize,
+    score: Vec<f64>,
+}
+
+/// Names trajectories after the roster's birds (see the module's text).
+pub fn name_by_bands(
+    trajectories: Vec<Trajectory>,
+    links: Vec<GapLink>,
+    inputs: &BandInputs<'_>,
+    cfg: &TrackingConfig,
+    fps: f64,
+) -> Named {
+    let unreadable: Vec<String> =
+        cfg.band_unreadable_colours.split(',').map(|c| c.trim().to_lowercase()).filter(|c| !c.is_empty()).collect();
+    let readable = |c: &str| !unreadable.iter().any(|u| u == c);
+    // The readable colours: the roster's and any the readings name.
+    let mut colours: Vec<String> = Vec::new();
+    let mut add = |c: &str| {
+        if readable(c) && !colours.iter().any(|k| k == c) {
+            colours.push(c.to_string());
+        }
+    };
+    for b in &inputs.roster.birds {
+        b.bands.iter().for_each(|c| add(c));
+    }
+    for r in inputs.readings.iter().flatten() {
+        r.boxes.values().flatten().for_each(|c| add(c));
+    }
+    let colour_index = |c: &str| colours.iter().position(|k| k == c);
+    // ln P(colour | bird) for every bird and colour.
+    let eps = cfg.band_misread_share;
+    let n_colours = colours.len().max(1) as f64;
+    let log_p: Vec<Vec<f64>> = inputs
+        .roster
+        .birds
+        .iter()
+        .map(|b| {
+            let worn: Vec<usize> = b.bands.iter().filter_map(|c| colour_index(c)).collect();
+            (0..colours.len())
+                .map(|c| {
+                    if worn.is_empty() {
+                        return -n_colours.ln();
+                    }
+                    let n_c = worn.iter().filter(|&&k| k == c).count() as f64;
+                    ((1.0 - eps) * n_c / worn.len() as f64 + eps / n_colours).ln()
+                })
+                .collect()
+        })
+        .collect();
+    let indistinguishable = indistinguishable_groups(inputs.roster, &colours);
+
+    // 1. Readings and the nearest other track, per point.
+    let mut by_frame: BTreeMap<i64, Vec<(usize, usize)>> = BTreeMap::new();
+    for (t, traj) in trajectories.iter().enumerate() {
+        for (i, p) in traj.points.iter().enumerate() {
+            by_frame.entry(p.frame).or_default().push((t, i));
+        }
+    }
+    let mut readings: Vec<Vec<Vec<usize>>> = trajectories.iter().map(|t| vec![Vec::new(); t.points.len()]).collect();
+    let mut nearest: Vec<Vec<f64>> = trajectories.iter().map(|t| vec![f64::INFINITY; t.points.len()]).collect();
+    for (&frame, here) in &by_frame {
+        for (a, &(ta, ia)) in here.iter().enumerate() {
+            for &(tb, ib) in &here[a + 1..] {
+                let d = (trajectories[ta].points[ia].position_m - trajectories[tb].points[ib].position_m).norm();
+                nearest[ta][ia] = nearest[ta][ia].min(d);
+                nearest[tb][ib] = nearest[tb][ib].min(d);
+            }
+        }
+        for (c, cam) in inputs.cameras.iter().enumerate() {
+            let Some(read) = inputs.readings.get(c).and_then(|r| r.as_ref()) else { continue };
+            let Ok(cam_frame) = usize::try_from(frame + inputs.frame_offsets.get(c).copied().unwrap_or(0)) else {
+                continue;
+            };
+            let boxes = inputs.detections[c].frame(cam_frame);
+            if boxes.is_empty() {
+                continue;
+            }
+            let inside: Vec<Option<usize>> = here
+                .iter()
+                .map(|&(t, i)| {
+                    let q = cam.project(&trajectories[t].points[i].position_m).filter(|q| cam.contains(q))?;
+                    boxes
+                        .iter()
+                        .enumerate()
+                        .filter(|(_, b)| q.x >= b.xmin && q.x <= b.xmax && q.y >= b.ymin && q.y <= b.ymax)
+                        .map(|(k, b)| {
+                            (k, (q.x - 0.5 * (b.xmin + b.xmax)).powi(2) + (q.y - 0.5 * (b.ymin + b.ymax)).powi(2))
+                        })
+                        .min_by(|x, y| x.1.total_cmp(&y.1))
+                        .map(|(k, _)| k)
+                })
+                .collect();
+            for (j, &(t, i)) in here.iter().enumerate() {
+                let Some(k) = inside[j] else { continue };
+                if inside.iter().filter(|&&o| o == Some(k)).count() != 1 {
+                    continue;
+                }
+                if let Some(seen) = read.boxes.get(&(cam_frame, k)) {
+                    readings[t][i].extend(seen.iter().filter_map(|s| colour_index(s)));
+                }
+            }
+        }
+    }
+    let points: usize = trajectories.iter().map(|t| t.points.len()).sum();
+    let points_with_readings = readings.iter().flatten().filter(|r| !r.is_empty()).count();
+
+    // 2–3. Pieces and their scores.
+    let mut pieces: Vec<Piece> = Vec::new();
+    for (t, traj) in trajectories.iter().enumerate() {
+        let cuts = cut_points(&nearest[t], cfg.band_cut_distance_m);
+        let mut starts = vec![0];
+        starts.extend(cuts);
+        starts.push(traj.points.len());
+        for w in starts.windows(2) {
+            if w[1] <= w[0] {
+                continue;
+            }
+            let mut score = vec![0.0; inputs.roster.birds.len()];
+            for r in &readings[t][w[0]..w[1]] {
+                for &c in r {
+                    for (b, s) in score.iter_mut().enumerate() {
+                        *s += log_p[b][c];
+                    }
+                }
+            }
+            pieces.push(Piece { traj: t, first: w[0], last: w[1] - 1, score });
+        }
+    }
+    let span = |p: &Piece| (trajectories[p.traj].points[p.first].frame, trajectories[p.traj].points[p.last].frame);
+
+    // 4. Names: the most decided pieces first, one piece per bird and frame.
+    let mut taken: Vec<Vec<(i64, i64)>> = vec![Vec::new(); inputs.roster.birds.len()];
+    let free = |taken: &[Vec<(i64, i64)>], b: usize, (a, z): (i64, i64)| taken[b].iter().all(|&(x, y)| z < x || a > y);
+    let mut name: Vec<Option<usize>> = vec![None; pieces.len()];
+    let mut order: Vec<(usize, f64)> = pieces.iter().enumerate().map(|(i, p)| (i, margin(&p.score))).collect();
+    order.sort_by(|x, y| y.1.total_cmp(&x.1).then(x.0.cmp(&y.0)));
+    for &(i, m) in &order {
+        if m < cfg.band_min_margin {
+            break;
+        }
+        let s = &pieces[i].score;
+        let best = s.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+        let mut ranked: Vec<usize> = (0..s.len()).collect();
+        ranked.sort_by(|&x, &y| s[y].total_cmp(&s[x]));
+        for b in ranked {
+            if s[b] < best - cfg.band_min_margin {
+                break;
+            }
+            if free(&taken, b, span(&pieces[i])) {
+                name[i] = Some(b);
+                taken[b].push(span(&pieces[i]));
+                break;
+            }
+        }
+    }
+    let named_by_readings = name.iter().filter(|n| n.is_some()).count();
+    // Undecided pieces take the name of a neighbouring piece of their trajectory when free:
+    // forwards, then backwards.
+    let mut by_traj: Vec<Vec<usize>> = vec![Vec::new(); trajectories.len()];
+    for (i, p) in pieces.iter().enumerate() {
+        by_traj[p.traj].push(i);
+    }
+    let mut named_by_neighbour = 0;
+    for list in &by_traj {
+        for pass in 0..2 {
+            let seq: Vec<usize> = if pass == 0 { list.clone() } else { list.iter().rev().copied().collect() };
+            for w in seq.windows(2) {
+                let (prev, cur) = (w[0], w[1]);
+                if name[cur].is_some() {
+                    continue;
+                }
+                if let Some(b) = name[prev] {
+                    if free(&taken, b, span(&pieces[cur])) {
+                        name[cur] = Some(b);
+                        taken[b].push(span(&pieces[cur]));
+                        named_by_neighbour += 1;
+                    }
+                }
+            }
+        }
+    }
+
+    // 5. One trajectory per bird; unnamed runs of pieces keep ids of their own.
+    let max_id = inputs.roster.birds.iter().map(|b| b.bird_id).max().unwrap_or(0);
+    let mut groups: BTreeMap<(u8, usize), Vec<usize>> = BTreeMap::new();
+    let mut unnamed_runs = 0usize;
+    for list in &by_traj {
+        let mut in_run = false;
+        for &i in list {
+            match name[i] {
+                Some(b) => {
+                    groups.entry((0, b)).or_default().push(i);
+                    in_run = false;
+                }
+                None => {
+                    if !in_run {
+                        unnamed_runs += 1;
+                        in_run = true;
+                    }
+                    groups.entry((1, unnamed_runs)).or_default().push(i);
+                }
+            }
+        }
+    }
+    let unnamed = name.iter().filter(|n| n.is_none()).count();
+    let bridge_frames = (cfg.gap_close_max_secs * fps).round() as i64;
+    // (new id, trajectory, the old tracks' pieces it holds: old id, first and last frame).
+    type Held = Vec<(u64, i64, i64)>;
+    let mut out: Vec<(Option<u64>, Trajectory, Held)> = Vec::new();
+    for ((kind, key), mut members) in groups {
+        members.sort_by_key(|&i| span(&pieces[i]).0);
+        let mut pts: Vec<TrackPoint> = Vec::new();
+        let mut held = Vec::new();
+        for &i in &members {
+            let p = &pieces[i];
+            let traj = &trajectories[p.traj];
+            let piece = &traj.points[p.first..=p.last];
+            if let (Some(a), Some(b)) = (pts.last(), piece.first()) {
+                if b.frame - a.frame > 1 && b.frame - a.frame <= bridge_frames + 1 {
+                    let bridge = super::vote::bridge_points(a, b, fps);
+                    pts.extend(bridge);
+                }
+            }
+            pts.extend(piece.iter().cloned());
+            held.push((traj.track_id, piece[0].frame, piece[piece.len() - 1].frame));
+        }
+        let id = (kind == 0).then(|| inputs.roster.birds[key].bird_id);
+        out.push((id, Trajectory { track_id: 0, points: pts }, held));
+    }
+    let mut unnamed_out: Vec<usize> = (0..out.len()).filter(|&i| out[i].0.is_none()).collect();
+    unnamed_out.sort_by_key(|&i| (out[i].1.first_frame(), out[i].1.last_frame()));
+    for (k, &i) in unnamed_out.iter().enumerate() {
+        out[i].0 = Some(max_id + 1 + k as u64);
+    }
+    let mut holder: HashMap<u64, Vec<(i64, i64, u64)>> = HashMap::new();
+    let mut named_points = 0;
+    let mut birds_named = 0;
+    let mut result = Vec::with_capacity(out.len());
+    for (id, mut traj, held) in out {
+        let id = id.unwrap_or(0);
+        traj.track_id = id;
+        if id <= max_id {
+            named_points += traj.points.iter().filter(|p| p.source != PointSource::Bridged).count();
+            birds_named += 1;
+        }
+        for (old, a, b) in held {
+            holder.entry(old).or_default().push((a, b, id));
+        }
+        result.push(traj);
+    }
+    result.sort_by_key(|t| t.track_id);
+    let mut named = Named {
+        trajectories: result,
+        links: Vec::new(),
+        summary: BandSummary {
+            roster_birds: inputs.roster.birds.len(),
+            points_with_readings,
+            points,
+            pieces: pieces.len(),
+            named_by_readings,
+            named_by_neighbour,
+            unnamed,
+            named_points,
+            birds_named,
+            indistinguishable,
+        },
+        held: holder,
+    };
+    named.links = links
+        .into_iter()
+        .filter_map(|mut l| {
+            let id = named.new_id(l.track_id, l.end_frame)?;
+            (named.new_id(l.track_id, l.start_frame)? == id).then(|| {
+                l.track_id = id;
+                l
+            })
+        })
+        .collect();
+    named
+}
+
+/// How much more likely the best bird is than the next, nats (0 with fewer than two birds).
+fn margin(score: &[f64]) -> f64 {
+    let mut best = f64::NEG_INFINITY;
+    let mut second = f64::NEG_INFINITY;
+    for &s in score {
+        if s > best {
+            second = best;
+            best = s;
+        } else if s > second {
+            second = s;
+        }
+    }
+    if second.is_finite() {
+        best - second
+    } else {
+        0.0
+    }
+}
+
+/// Where a trajectory is cut: for every run of points closer than `cut_m` to another track
+/// that ends before the trajectory does, the point of the closest approach.
+fn cut_points(nearest: &[f64], cut_m: f64) -> Vec<usize> {
+    let mut cuts = Vec::new();
+    let mut run: Option<(usize, f64)> = None;
+    for (i, &d) in nearest.iter().enumerate() {
+        if d < cut_m {
+            run = match run {
+                Some((k, best)) if best <= d => Some((k, best)),
+                _ => Some((i, d)),
+            };
+        } else if let Some((k, _)) = run.take() {
+            if k > 0 {
+                cuts.push(k);
+            }
+        }
+    }
+    cuts
+}
+
+/// Roster birds whose readings would look alike — the same readable colours, each worn once or
+/// twice (red–red reads as red alone, as white–red does when white is unreadable) — in groups
+/// of two or more.
+fn indistinguishable_groups(roster: &Roster, readable: &[String]) -> Vec<Vec<u64>> {
+    let mut by_set: BTreeMap<Vec<String>, Vec<u64>> = BTreeMap::new();
+    for b in &roster.birds {
+        let mut set: Vec<String> = b.bands.iter().filter(|c| readable.contains(c)).cloned().collect();
+        set.sort();
+        set.dedup();
+        by_set.entry(set).or_default().push(b.bird_id);
+    }
+    by_set.into_values().filter(|g| g.len() > 1).collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn cuts_fall_where_tracks_came_closest() {
+        let d = [1.0, 0.3, 0.2, 0.1, 0.15, 0.4, 1.0, 0.2, 0.22];
+        // The second run lasts to the end: no cut there.
+        assert_eq!(cut_points(&d, 0.25), vec![3]);
+        assert_eq!(cut_points(&[0.1, 0.2, 0.5], 0.25), Vec::<usize>::new());
+    }
+
+    #[test]
+    fn birds_with_the_same_readable_colours_are_grouped() {
+        let bird = |id, l: &str, r: &str| RosterBird { bird_id: id, bands: [l.into(), r.into()] };
+        let roster = Roster {
+            birds: vec![
+                bird(1, "red", "blue"),
+                bird(2, "blue", "red"),
+                bird(3, "white", "green"),
+                bird(4, "green", "green"),
+                bird(5, "red", "red"),
+            ],
+        };
+        let readable: Vec<String> = ["red", "blue", "green"].iter().map(|s| s.to_string()).collect();
+        assert_eq!(indistinguishable_groups(&roster, &readable), vec![vec![1, 2], vec![3, 4]]);
+        let with_white: Vec<String> = ["red", "blue", "green", "white"].iter().map(|s| s.to_string()).collect();
+        assert_eq!(indistinguishable_groups(&roster, &with_white), vec![vec![1, 2]]);
+        assert!((margin(&[1.0, 5.0, 2.0]) - 3.0).abs() < 1e-12);
+    }
+}
