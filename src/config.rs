@@ -549,10 +549,19 @@ pub struct TrackingConfig {
     /// closest, metres. Default 0.25.
     pub band_cut_distance_m: f64,
     /// Band identity: a piece is named only when its readings favour one bird over every other
-    /// by at least this log-likelihood, nats. Default 3.
+    /// by at least this log-likelihood, nats. Default 12 (with the default misread share, about
+    /// four readings more of the bird's colours than of the next bird's): on a rendered 10 s
+    /// scene read by `aviary bands`, 3 nats named a hopping bird after another from a few
+    /// misreads (IDF1 0.949 against 0.997 unnamed); on the eight simulated 300 s scenes 12
+    /// instead of 3 changed 252 switches to 265 and mean IDF1 0.9905 to 0.9904.
     pub band_min_margin: f64,
-    /// Band identity: share of readings that name a colour the bird does not wear (a misread or
-    /// a neighbour's band). Default 0.02.
+    /// Band identity: one camera's readings count for at most this much, nats, in a piece's
+    /// margin between two birds (so a piece is named by one camera only when `band_min_margin`
+    /// is below this). Default 6.
+    pub band_camera_cap: f64,
+    /// Band identity: share of readings that name a colour the bird does not wear (a misread,
+    /// the plumage taken for a band, or a neighbour's band in the box). Default 0.05 (the band
+    /// reader was right in 93.7–98.0 % of its readings per camera on rendered video).
     pub band_misread_share: f64,
     /// Band identity: colours the band reader does not report, comma-separated (a bird wearing
     /// one is known by its other band). Default "white" (on rendered video the reader cannot
@@ -630,8 +639,9 @@ impl Default for TrackingConfig {
             identity_vote_min_share: 0.0,
             band_identity: true,
             band_cut_distance_m: 0.25,
-            band_min_margin: 3.0,
-            band_misread_share: 0.02,
+            band_min_margin: 12.0,
+            band_camera_cap: 6.0,
+            band_misread_share: 0.05,
             band_unreadable_colours: "white".into(),
             triangulated_view_std_px: 3.0,
             switch_close_distance_m: 0.12,
@@ -697,6 +707,76 @@ pub struct DetectorConfig {
     pub kind: DetectorKind,
     pub onnx: OnnxDetectorConfig,
     pub bgsub: BgSubConfig,
+    /// The band reader (`aviary bands`, `detect::bands`).
+    pub bands: BandReaderConfig,
+}
+
+/// A band colour as it looks on the footage.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct BandColour {
+    /// The name `birds.csv` uses (`band_left`, `band_right`), any case.
+    pub name: String,
+    /// Red, green, blue, 0–1.
+    pub rgb: [f64; 3],
+}
+
+impl BandColour {
+    fn new(name: &str, rgb: [f64; 3]) -> Self {
+        Self { name: name.into(), rgb }
+    }
+}
+
+/// Reading leg-band colours inside detection boxes: `[detector.bands]` in project.toml.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct BandReaderConfig {
+    /// The background is the per-pixel median of this many frames spread over the video.
+    /// Default 25.
+    pub background_frames: usize,
+    /// A pixel belongs to the bird when its colour channels differ from the background by more
+    /// than this in sum, grey levels. Default 40.
+    pub foreground_min_diff: f64,
+    /// A pixel shows a band colour within this many degrees of its hue… Default 12.
+    pub hue_tolerance_deg: f64,
+    /// …with at least this share of its saturation… Default 0.9 (on rendered video 0.8 read
+    /// the body's brown as orange now and then: 94 % of the readings right against 97 %).
+    pub min_saturation_share: f64,
+    /// …and this share of its value (brightness). Default 0.5.
+    pub min_value_share: f64,
+    /// A colour is read in a box with at least this many such pixels. Default 2.
+    pub min_pixels: usize,
+    /// Colours never read, comma-separated. Default "white" (as pale as the plumage's wing
+    /// bar: on rendered video 111 of 137 white readings were wrong).
+    pub unreadable: String,
+    /// The band colours as they look on the footage. Defaults: the synthetic aviary's eight
+    /// (red, yellow, green, blue, white, orange, purple, pink, as rendered: the nominal colour
+    /// 25 % greyed and darkened to 0.85).
+    pub colours: Vec<BandColour>,
+}
+
+impl Default for BandReaderConfig {
+    fn default() -> Self {
+        Self {
+            background_frames: 25,
+            foreground_min_diff: 40.0,
+            hue_tolerance_deg: 12.0,
+            min_saturation_share: 0.9,
+            min_value_share: 0.5,
+            min_pixels: 2,
+            unreadable: "white".into(),
+            colours: vec![
+                BandColour::new("red", [0.613, 0.123, 0.123]),
+                BandColour::new("yellow", [0.74, 0.676, 0.198]),
+                BandColour::new("green", [0.131, 0.482, 0.195]),
+                BandColour::new("blue", [0.169, 0.271, 0.666]),
+                BandColour::new("white", [0.816, 0.816, 0.816]),
+                BandColour::new("orange", [0.747, 0.429, 0.142]),
+                BandColour::new("purple", [0.45, 0.195, 0.545]),
+                BandColour::new("pink", [0.8, 0.514, 0.641]),
+            ],
+        }
+    }
 }
 
 /// A YOLO model run through ONNX Runtime.

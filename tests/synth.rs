@@ -489,3 +489,61 @@ fn the_simulated_band_reader_reads_the_box_birds_colours_at_its_rate() {
     assert!((rate - 0.12).abs() < 0.01, "read rate {rate}");
     assert!((misreads - 0.01).abs() < 0.003, "misreads per box {misreads}");
 }
+
+/// The image band reader (`aviary bands`) on rendered 1080p video against the boxes' truth:
+/// nearly every reading is a colour a bird in the box wears. (How often it reads depends on the
+/// clip: its background is the median of frames spread over it, and a bird perched for most of
+/// a clip is part of that background — measured 5.4 % of the chances on this 3 s clip, 11–17 %
+/// per camera on a 10 s one, where the simulated reader assumes 12 %; see README.)
+#[test]
+fn the_band_reader_reads_rendered_leg_bands_mostly_right() {
+    use aviary::detect::DetectionTruth;
+    use aviary::track::bands::{BandReadings, Roster};
+    let dir = crate::common::tempdir();
+    let project = dir.path().join("scene");
+    // 3 s: the reader's background is the median of frames spread over the clip, so a
+    // shorter one holds every bird in its background.
+    let mut cfg = SynthConfig { seed: 11, birds: 20, cameras: 2, duration_secs: 3.0, ..SynthConfig::default() };
+    cfg.bird.min_flight_separation_m = 0.1;
+    generate(&project, &cfg, &|_| {}).unwrap();
+    let simulated = BandReadings::load(&project.join("detections/cam1_bands.csv")).unwrap();
+    let out = Command::new(env!("CARGO_BIN_EXE_aviary")).arg("bands").arg(&project).output().unwrap();
+    let printed = String::from_utf8_lossy(&out.stdout);
+    assert!(out.status.success(), "aviary bands: {}{}", printed, String::from_utf8_lossy(&out.stderr));
+    eprintln!("{printed}");
+    let roster = Roster::load(&project.join("birds.csv")).unwrap();
+    let (mut right, mut wrong, mut chances) = (0usize, 0usize, 0usize);
+    for cam in 1..=2 {
+        let truth = DetectionTruth::load(&project.join(format!("detections/cam{cam}_truth.csv"))).unwrap();
+        let read = BandReadings::load(&project.join(format!("detections/cam{cam}_bands.csv"))).unwrap();
+        for (&f, boxes) in &truth.frames {
+            for (k, ids) in boxes.iter().enumerate() {
+                let mut worn: Vec<String> = ids
+                    .iter()
+                    .flat_map(|&id| roster.birds.iter().find(|b| b.bird_id == id as u64).unwrap().bands.clone())
+                    .filter(|c| c != "white")
+                    .collect();
+                worn.sort();
+                worn.dedup();
+                chances += worn.len();
+                for c in read.boxes.get(&(f, k)).map(|v| v.as_slice()).unwrap_or(&[]) {
+                    assert_ne!(c, "white");
+                    if worn.contains(c) {
+                        right += 1;
+                    } else {
+                        wrong += 1;
+                    }
+                }
+            }
+        }
+    }
+    // The image reader's file replaced the simulated one.
+    assert_ne!(BandReadings::load(&project.join("detections/cam1_bands.csv")).unwrap(), simulated);
+    let precision = right as f64 / (right + wrong).max(1) as f64;
+    let rate = right as f64 / chances.max(1) as f64;
+    eprintln!("{right} right, {wrong} wrong readings: precision {precision:.3}, {rate:.3} of {chances} chances read");
+    // Measured: 316 right, 30 wrong (0.913), 0.054 of 5808 chances.
+    assert!(right >= 150, "{right} right readings");
+    assert!(precision >= 0.88, "precision {precision}");
+    assert!(rate >= 0.03, "read rate {rate}");
+}

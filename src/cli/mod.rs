@@ -1,6 +1,7 @@
 //! The command line: clap arguments → resolved inputs → engine calls. `main` maps errors to exit
 //! codes (1: bad data or a failed step, 2: bad usage).
 
+pub mod bands;
 pub mod batch;
 mod bench;
 pub mod calibrate;
@@ -117,6 +118,9 @@ pub enum Command {
     /// Detect birds in each camera's frames (ONNX YOLO model or background subtraction), or
     /// import another tool's boxes; writes detections/<camera>.csv.
     Detect(detect::DetectArgs),
+    /// Read the leg-band colours inside each detection box; writes detections/<camera>_bands.csv
+    /// (with birds.csv, a run then names its tracks after the birds).
+    Bands(bands::BandsArgs),
     /// Seeking proxies of the videos for the app: copies re-encoded for fast random access
     /// (PROJECT/proxies); the pipeline keeps reading the originals.
     Proxy(proxy::ProxyArgs),
@@ -161,6 +165,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Some(Command::Batch { command }) => batch::run(command),
         Some(Command::Synth(args)) => synth::run(args),
         Some(Command::Detect(args)) => detect::run(args),
+        Some(Command::Bands(args)) => bands::run(args),
         Some(Command::Bench(args)) => bench::run(args),
         Some(Command::Proxy(args)) => proxy::run(args),
         Some(Command::Memory(args)) => memory::run(args),

@@ -2,6 +2,7 @@
 //! `frame,xmin,ymin,xmax,ymax,confidence` (pixels, frame = the camera's own frame index), the
 //! importers of other tools' formats, and the detectors that make boxes from frames.
 
+pub mod bands;
 pub mod bgsub;
 pub mod dataset;
 pub mod import;

@@ -311,7 +311,7 @@ pub fn simulate(cfg: &SynthConfig, scene: &Scene) -> Vec<Bird> {
     // Identities: band pairs in a shuffled order, as a researcher would choose them for the band
     // reader — leaving out a pair that shows the same readable colours as a bird's before it
     // (blue–red after red–blue, since the reader does not know the legs apart; white–red after
-    // red–red when white is unreadable) while there are enough; then the rest, in that order.
+    // red–red when white is unreadable) while there are enough.
     let mut pairs: Vec<[usize; 2]> =
         (0..BAND_COLOURS.len()).flat_map(|a| (0..BAND_COLOURS.len()).map(move |b| [a, b])).collect();
     rng.shuffle(&mut pairs);
@@ -324,16 +324,23 @@ pub fn simulate(cfg: &SynthConfig, scene: &Scene) -> Vec<Bird> {
         seen.dedup();
         seen
     };
-    let (mut distinct, mut alike): (Vec<[usize; 2]>, Vec<[usize; 2]>) = (Vec::new(), Vec::new());
+    // Two readable colours first (a bird showing one colour is only told from another wearing
+    // that colour when the other's second band is seen), then one, then the rest.
+    let mut two: Vec<[usize; 2]> = Vec::new();
+    let mut one: Vec<[usize; 2]> = Vec::new();
+    let mut alike: Vec<[usize; 2]> = Vec::new();
     for p in pairs {
-        if distinct.iter().any(|q| shows(q) == shows(&p)) {
+        if two.iter().chain(&one).any(|q| shows(q) == shows(&p)) {
             alike.push(p);
+        } else if shows(&p).len() == 2 {
+            two.push(p);
         } else {
-            distinct.push(p);
+            one.push(p);
         }
     }
-    distinct.extend(alike);
-    let pairs = distinct;
+    two.extend(one);
+    two.extend(alike);
+    let pairs = two;
     let identities: Vec<BirdIdentity> = (0..n)
         .map(|i| BirdIdentity {
             id: i + 1,

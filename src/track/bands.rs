@@ -12,10 +12,12 @@
 //!    lends that track its readings (a merged box's colours could be either bird's);
 //! 2. cuts each trajectory where it meets another (closer than `band_cut_distance_m`), at the
 //!    frame they came closest — where identities are passed on when they are;
-//! 3. scores each piece against every roster bird: each reading of colour `c` has probability
-//!    `(1 − ε) · n_c / n + ε / R` under a bird wearing `n` readable bands, `n_c` of them `c`
-//!    (ε = `band_misread_share`, R the readable colours) — so a bird seen in red a hundred times
-//!    and never in blue is the red-red bird, not the red-blue one;
+//! 3. scores each piece against every roster bird: each reading scores ln(1 − ε) for a bird
+//!    wearing its colour and ln ε for one that does not (ε = `band_misread_share`); colours not
+//!    seen count for nothing, because a leg can stay hidden from a camera for a whole perch — so
+//!    a bird wearing only red (or red and an unreadable white) is told from a red–blue bird only
+//!    when the other one's blue is seen (birds whose readable colours are the same are listed as
+//!    indistinguishable);
 //! 4. names pieces after birds, the most decided first (the log-likelihood margin over the
 //!    next bird at least `band_min_margin`), never two pieces of one bird at the same frame;
 //!    a piece its readings do not decide goes on with the name of the piece before it on the
@@ -226,23 +228,18 @@ pub fn name_by_bands(
         r.boxes.values().flatten().for_each(|c| add(c));
     }
     let colour_index = |c: &str| colours.iter().position(|k| k == c);
-    // ln P(colour | bird) for every bird and colour.
+    // The score of a reading of each colour for every bird: ln(1 − ε) when the bird wears it,
+    // ln ε when not. Only what is seen counts, not what is not: a leg hidden from a camera for
+    // a whole perch (behind the perch, under the body) must not make a bird look like one
+    // wearing only its other colour.
     let eps = cfg.band_misread_share;
-    let n_colours = colours.len().max(1) as f64;
     let log_p: Vec<Vec<f64>> = inputs
         .roster
         .birds
         .iter()
         .map(|b| {
-            let worn: Vec<usize> = b.bands.iter().filter_map(|c| colour_index(c)).collect();
             (0..colours.len())
-                .map(|c| {
-                    if worn.is_empty() {
-                        return -n_colours.ln();
-                    }
-                    let n_c = worn.iter().filter(|&&k| k == c).count() as f64;
-                    ((1.0 - eps) * n_c / worn.len() as f64 + eps / n_colours).ln()
-                })
+                .map(|c| if b.bands.iter().any(|w| colour_index(w) == Some(c)) { (1.0 - eps).ln() } else { eps.ln() })
                 .collect()
         })
         .collect();
@@ -255,7 +252,8 @@ pub fn name_by_bands(
             by_frame.entry(p.frame).or_default().push((t, i));
         }
     }
-    let mut readings: Vec<Vec<Vec<usize>>> = trajectories.iter().map(|t| vec![Vec::new(); t.points.len()]).collect();
+    let mut readings: Vec<Vec<Vec<(usize, usize)>>> =
+        trajectories.iter().map(|t| vec![Vec::new(); t.points.len()]).collect();
     let mut nearest: Vec<Vec<f64>> = trajectories.iter().map(|t| vec![f64::INFINITY; t.points.len()]).collect();
     for (&frame, here) in &by_frame {
         for (a, &(ta, ia)) in here.iter().enumerate() {
@@ -295,7 +293,7 @@ pub fn name_by_bands(
                     continue;
                 }
                 if let Some(seen) = read.boxes.get(&(cam_frame, k)) {
-                    readings[t][i].extend(seen.iter().filter_map(|s| colour_index(s)));
+                    readings[t][i].extend(seen.iter().filter_map(|s| colour_index(s)).map(|k| (c, k)));
                 }
             }
         }
@@ -314,12 +312,23 @@ pub fn name_by_bands(
             if w[1] <= w[0] {
                 continue;
             }
-            let mut score = vec![0.0; inputs.roster.birds.len()];
+            // Per camera, each bird's score below that camera's best, floored at
+            // −band_camera_cap: one camera alone (a neighbour's band in its boxes, the plumage
+            // read as a colour again and again) cannot decide a piece.
+            let n_birds = inputs.roster.birds.len();
+            let mut per_camera = vec![vec![0.0; n_birds]; inputs.cameras.len()];
             for r in &readings[t][w[0]..w[1]] {
-                for &c in r {
-                    for (b, s) in score.iter_mut().enumerate() {
+                for &(cam, c) in r {
+                    for (b, s) in per_camera[cam].iter_mut().enumerate() {
                         *s += log_p[b][c];
                     }
+                }
+            }
+            let mut score = vec![0.0; n_birds];
+            for cam in &per_camera {
+                let best = cam.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+                for (s, v) in score.iter_mut().zip(cam) {
+                    *s += (v - best).max(-cfg.band_camera_cap);
                 }
             }
             pieces.push(Piece { traj: t, first: w[0], last: w[1] - 1, score });

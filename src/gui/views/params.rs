@@ -735,6 +735,14 @@ fn tracking_ui(ui: &mut Ui, config: &mut EngineConfig) -> bool {
     );
     changed |= number(
         ui,
+        "bands: one camera counts at most",
+        &mut t.band_camera_cap,
+        0.0..=1000.0,
+        "nats",
+        "one camera's readings count for at most this much in a piece's margin, so that one camera alone cannot name a piece",
+    );
+    changed |= number(
+        ui,
         "bands: misread share",
         &mut t.band_misread_share,
         0.0001..=0.9999,
