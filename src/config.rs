@@ -550,15 +550,16 @@ pub struct TrackingConfig {
     pub band_cut_distance_m: f64,
     /// Band identity: a piece is named only when its readings favour one bird over every other
     /// by at least this log-likelihood, nats. Default 12 (with the default misread share, about
-    /// four readings more of the bird's colours than of the next bird's): on a rendered 10 s
-    /// scene read by `aviary bands`, 3 nats named a hopping bird after another from a few
-    /// misreads (IDF1 0.949 against 0.997 unnamed); on the eight simulated 300 s scenes 12
-    /// instead of 3 changed 252 switches to 265 and mean IDF1 0.9905 to 0.9904.
+    /// four readings more of the bird's colours than of the next bird's; see README, *Identity
+    /// by leg bands*, for how the defaults were chosen on the image reader's readings).
     pub band_min_margin: f64,
     /// Band identity: one camera's readings count for at most this much, nats, in a piece's
     /// margin between two birds (so a piece is named by one camera only when `band_min_margin`
-    /// is below this). Default 6.
+    /// is below this). Default 9 (with the default margin, two cameras must agree).
     pub band_camera_cap: f64,
+    /// Band identity: two named pieces at the same time exchange names when their readings
+    /// favour the exchange by at least this, nats; 0 never. Default 3.
+    pub band_swap_margin: f64,
     /// Band identity: share of readings that name a colour the bird does not wear (a misread,
     /// the plumage taken for a band, or a neighbour's band in the box). Default 0.05 (the band
     /// reader was right in 93.7–98.0 % of its readings per camera on rendered video).
@@ -640,7 +641,8 @@ impl Default for TrackingConfig {
             band_identity: true,
             band_cut_distance_m: 0.25,
             band_min_margin: 12.0,
-            band_camera_cap: 6.0,
+            band_camera_cap: 9.0,
+            band_swap_margin: 3.0,
             band_misread_share: 0.05,
             band_unreadable_colours: "white".into(),
             triangulated_view_std_px: 3.0,

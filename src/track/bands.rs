@@ -22,6 +22,9 @@
 //!    next bird at least `band_min_margin`), never two pieces of one bird at the same frame;
 //!    a piece its readings do not decide goes on with the name of the piece before it on the
 //!    same trajectory (or after it) when that bird is free then;
+//!    then two named pieces at the same time exchange names when their readings favour the
+//!    exchange by `band_swap_margin` (the tracker swapped two birds and back, and the pieces in
+//!    between took their names from their neighbours);
 //! 5. joins each bird's pieces into one trajectory (gaps of up to `gap_close_max_secs` bridged,
 //!    longer ones left as gaps: the bird was not tracked there) whose `track_id` is the
 //!    roster's `bird_id`; pieces no reading names keep ids above the roster's, one per run of
@@ -170,6 +173,9 @@ pub struct BandSummary {
     pub named_by_readings: usize,
     pub named_by_neighbour: usize,
     pub unnamed: usize,
+    /// Pairs of pieces whose names were exchanged (`band_swap_margin`).
+    #[serde(default)]
+    pub swapped_pairs: usize,
     /// Rows written under a roster bird's id.
     pub named_points: usize,
     /// Roster birds with at least one named row.
@@ -388,6 +394,51 @@ pub fn name_by_bands(
         }
     }
 
+    // 4b. Two named pieces at the same time exchange names when their readings say so by at
+    // least `band_swap_margin` (less than naming from nothing needs: a piece that took its
+    // name from its neighbour after the tracker swapped two birds and back for a few frames).
+    let mut pairs: Vec<(f64, usize, usize)> = Vec::new();
+    if cfg.band_swap_margin > 0.0 {
+        let mut by_start: Vec<usize> = (0..pieces.len()).filter(|&i| name[i].is_some()).collect();
+        by_start.sort_by_key(|&i| span(&pieces[i]).0);
+        for (k, &i) in by_start.iter().enumerate() {
+            let (_, end_i) = span(&pieces[i]);
+            for &j in &by_start[k + 1..] {
+                if span(&pieces[j]).0 > end_i {
+                    break;
+                }
+                let (Some(a), Some(b)) = (name[i], name[j]) else { continue };
+                let gain = pieces[i].score[b] + pieces[j].score[a] - pieces[i].score[a] - pieces[j].score[b];
+                if a != b && gain >= cfg.band_swap_margin {
+                    pairs.push((gain, i, j));
+                }
+            }
+        }
+    }
+    pairs.sort_by(|x, y| y.0.total_cmp(&x.0).then(x.1.cmp(&y.1)));
+    let mut swapped = 0;
+    for (_, i, j) in pairs {
+        let (Some(a), Some(b)) = (name[i], name[j]) else { continue };
+        let (si, sj) = (span(&pieces[i]), span(&pieces[j]));
+        let drop = |list: &mut Vec<(i64, i64)>, s: (i64, i64)| {
+            if let Some(k) = list.iter().position(|&x| x == s) {
+                list.swap_remove(k);
+            }
+        };
+        drop(&mut taken[a], si);
+        drop(&mut taken[b], sj);
+        if free(&taken, b, si) && free(&taken, a, sj) {
+            name[i] = Some(b);
+            name[j] = Some(a);
+            taken[b].push(si);
+            taken[a].push(sj);
+            swapped += 1;
+        } else {
+            taken[a].push(si);
+            taken[b].push(sj);
+        }
+    }
+
     // 5. One trajectory per bird; unnamed runs of pieces keep ids of their own.
     let max_id = inputs.roster.birds.iter().map(|b| b.bird_id).max().unwrap_or(0);
     let mut groups: BTreeMap<(u8, usize), Vec<usize>> = BTreeMap::new();
@@ -468,6 +519,7 @@ pub fn name_by_bands(
             named_by_readings,
             named_by_neighbour,
             unnamed,
+            swapped_pairs: swapped,
             named_points,
             birds_named,
             indistinguishable,

@@ -743,6 +743,14 @@ fn tracking_ui(ui: &mut Ui, config: &mut EngineConfig) -> bool {
     );
     changed |= number(
         ui,
+        "bands: exchange names by",
+        &mut t.band_swap_margin,
+        0.0..=1000.0,
+        "nats",
+        "two named pieces at the same time exchange names when their readings favour it by this much; 0 never",
+    );
+    changed |= number(
+        ui,
         "bands: misread share",
         &mut t.band_misread_share,
         0.0001..=0.9999,
