@@ -101,6 +101,20 @@ fn assert_matches_single(fx: &Fixture, batch_dir: &Path, label: &str) {
     );
     assert!(broken.is_empty(), "{label}: identities the single run kept but the stitch broke: {broken:?}");
     assert!(kept_single > 0, "{label}: the single run kept no identity across a cut; the check would be empty");
+    // Named by leg bands over the whole span (the synthetic project has a roster and readings):
+    // the stitched rows carry the birds' ids, as the single run's do.
+    let summary: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(RunLayout::new(&stitched).summary).unwrap()).unwrap();
+    assert!(summary["tracking"]["bands"].is_object(), "{label}: no band naming in the stitched summary");
+    let single_at: std::collections::HashMap<(i64, u64), nalgebra::Point3<f64>> =
+        single_rows.iter().map(|r| ((r.frame, r.id), r.position_m)).collect();
+    let same = stitched_rows
+        .iter()
+        .filter(|r| single_at.get(&(r.frame, r.id)).is_some_and(|p| (p - r.position_m).norm() < 0.05))
+        .count();
+    let share = same as f64 / stitched_rows.len() as f64;
+    let _ = writeln!(std::io::stderr(), "{label}: {share:.4} of the stitched rows under the single run's id");
+    assert!(share > 0.95, "{label}: {share} of the stitched rows under the single run's id at the same place");
     // The stitched folder has every file a run has.
     let run = RunLayout::new(&stitched);
     for f in [&run.run_config, &run.trajectories, &run.id_switch_candidates, &run.summary, &run.tracks_2d("cam1")] {

@@ -208,6 +208,9 @@ struct StitchedTracking {
     id_switch_candidates: usize,
     id_switch_events: usize,
     boundary_links: usize,
+    /// What naming by leg bands did over the stitched span (absent when not done).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    bands: Option<crate::track::bands::BandSummary>,
 }
 
 #[derive(Serialize)]
@@ -372,15 +375,25 @@ pub fn stitch(dir: &Path, options: StitchOptions) -> anyhow::Result<StitchReport
         .iter()
         .map(|&g| Trajectory { track_id: final_id[&g], points: std::mem::take(&mut identities[g]) })
         .collect();
+    // Named after the roster's birds over the whole stitched span (each chunk's names were its
+    // own, and linking renumbered them).
+    let (trajectories, named) = name_stitched(&project, trajectories, &cfg.tracking, fps)?;
 
     // ID-switch candidates of the stitched tracks, plus the chunks' gap links in the frames each owns.
     let mut candidates = find_candidates(&trajectories, &[], &cfg.tracking, fps);
     for (k, chunk) in chunks.iter().enumerate() {
-        let remap = |id: u64| global_of[k].get(&id).and_then(|g| final_id.get(g)).copied();
+        let remap = |id: u64, frame: i64| {
+            let id = global_of[k].get(&id).and_then(|g| final_id.get(g)).copied()?;
+            match &named {
+                Some(n) => n.new_id(id, frame),
+                None => Some(id),
+            }
+        };
         for c in &chunk.gap_links {
             let owned = (chunk.spec.core[0] as i64..chunk.spec.core[1] as i64).contains(&c.frame);
-            if let (true, Some(a)) = (owned, remap(c.track_a)) {
-                candidates.push(IdSwitchCandidate { track_a: a, track_b: c.track_b.and_then(remap), ..c.clone() });
+            if let (true, Some(a)) = (owned, remap(c.track_a, c.frame)) {
+                let b = c.track_b.and_then(|b| remap(b, c.frame));
+                candidates.push(IdSwitchCandidate { track_a: a, track_b: b, ..c.clone() });
             }
         }
     }
@@ -461,6 +474,7 @@ pub fn stitch(dir: &Path, options: StitchOptions) -> anyhow::Result<StitchReport
             id_switch_candidates: candidates.len(),
             id_switch_events: crate::track::switches::review_events(&candidates).len(),
             boundary_links: report.boundaries.iter().map(|b| b.links).sum(),
+            bands: named.as_ref().map(|n| n.summary.clone()),
         },
         chunk_matching,
         evaluation,
@@ -484,6 +498,48 @@ pub fn stitch(dir: &Path, options: StitchOptions) -> anyhow::Result<StitchReport
     report.idf1 = summary.evaluation.as_ref().map(|e| e.identity.idf1);
     write_report(&report)?;
     Ok(report)
+}
+
+/// The stitched trajectories named by leg bands ([`crate::track::bands`]) when the project has a
+/// roster and band readings and `tracking.band_identity` is on, with what the naming did (for
+/// the new ids of old ones); as they were otherwise.
+fn name_stitched(
+    project: &crate::project::Project,
+    trajectories: Vec<Trajectory>,
+    cfg: &crate::config::TrackingConfig,
+    fps: f64,
+) -> Result<(Vec<Trajectory>, Option<crate::track::bands::Named>)> {
+    if !cfg.band_identity {
+        return Ok((trajectories, None));
+    }
+    let Some((roster, readings)) = crate::pipeline::run::band_readings(project)? else {
+        return Ok((trajectories, None));
+    };
+    let layout = project.layout();
+    let calibration = if layout.calibration.exists() {
+        CalibrationSet::load(&layout.calibration)?
+    } else {
+        CalibrationSet::default()
+    };
+    let (mut cameras, mut tables, mut kept, mut offsets) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+    for (spec, read) in project.spec.cameras.iter().zip(readings) {
+        let Some(camera) = calibration.camera(&spec.name) else { continue };
+        let path = layout.detections(&spec.name);
+        tables.push(if path.exists() { crate::detect::DetectionTable::load(&path)? } else { Default::default() });
+        cameras.push(camera.clone());
+        kept.push(read);
+        offsets.push(spec.frame_offset);
+    }
+    let inputs = crate::track::bands::BandInputs {
+        cameras: &cameras,
+        detections: tables.iter().collect(),
+        readings: kept,
+        frame_offsets: offsets,
+        roster: &roster,
+    };
+    let mut named = crate::track::bands::name_by_bands(trajectories, Vec::new(), &inputs, cfg, fps);
+    let trajectories = std::mem::take(&mut named.trajectories);
+    Ok((trajectories, Some(named)))
 }
 
 /// Per-camera 2D tracks: the stitched 3D rows projected into each calibrated camera.

@@ -577,7 +577,7 @@ pub fn run_engine(
 
 /// The project's roster (`birds.csv`) and its cameras' band readings
 /// (`detections/<camera>_bands.csv`), when it has the roster and at least one camera's readings.
-fn band_readings(
+pub fn band_readings(
     project: &Project,
 ) -> Result<Option<(crate::track::bands::Roster, Vec<Option<crate::track::bands::BandReadings>>)>> {
     let layout = project.layout();
