@@ -69,7 +69,7 @@ pub fn run(args: BandsArgs) -> anyhow::Result<()> {
     wanted.sort();
     wanted.dedup();
     let config = &project.spec.detector.bands;
-    let unreadable: Vec<String> = config.unreadable.split(',').map(|c| c.trim().to_lowercase()).collect();
+    let unreadable = crate::track::bands::colour_list(&config.unreadable);
     let cameras: Vec<_> =
         project.spec.cameras.iter().filter(|c| args.camera.as_ref().is_none_or(|n| &c.name == n)).collect();
     if cameras.is_empty() {
@@ -88,7 +88,8 @@ pub fn run(args: BandsArgs) -> anyhow::Result<()> {
         let mut source = crate::video::open_camera(&project, cam)?;
         let bar = indicatif::ProgressBar::new(detections.frames.len() as u64);
         bar.set_style(
-            indicatif::ProgressStyle::with_template("{msg} {bar:40} {pos}/{len} frames, eta {eta}").expect("template"),
+            indicatif::ProgressStyle::with_template("{msg} {bar:40} {pos}/{len} frames, eta {eta}")
+                .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
         );
         bar.set_message(format!("bands {}", cam.name));
         let readings =

@@ -60,8 +60,7 @@ impl BandReader {
     /// `wanted` is empty), leaving out `config.unreadable`; a wanted colour the config does not
     /// describe is an error naming it.
     pub fn new(background: Mat, wanted: &[String], config: &BandReaderConfig) -> Result<Self> {
-        let unreadable: Vec<String> =
-            config.unreadable.split(',').map(|c| c.trim().to_lowercase()).filter(|c| !c.is_empty()).collect();
+        let unreadable = crate::track::bands::colour_list(&config.unreadable);
         for w in wanted {
             if !unreadable.contains(w) && !config.colours.iter().any(|c| c.name.eq_ignore_ascii_case(w)) {
                 return Err(Error::Usage(format!(
@@ -146,19 +145,7 @@ pub fn read_camera(
     progress: &mut dyn FnMut(usize, usize),
 ) -> Result<BandReadings> {
     let count = source.info().frame_count;
-    let k = config.background_frames.clamp(1, count.max(1));
-    let picks: Vec<usize> = if k == 1 {
-        vec![count / 2]
-    } else {
-        (0..k).map(|i| ((i as f64) * (count.max(1) - 1) as f64 / (k - 1) as f64).round() as usize).collect()
-    };
-    let mut frames = Vec::with_capacity(k);
-    for i in picks {
-        let f = source.read(i)?;
-        frames.push(if f.is_continuous() { f } else { f.try_clone()? });
-    }
-    let background = crate::detect::bgsub::median_background(&frames)?;
-    drop(frames);
+    let background = crate::detect::bgsub::background_of(source, config.background_frames)?;
     let reader = BandReader::new(background, wanted, config)?;
     let mut out = BandReadings::default();
     let total = detections.frames.len();

@@ -85,22 +85,28 @@ pub fn median_background(frames: &[Mat]) -> Result<Mat> {
     Ok(mat)
 }
 
+/// The median background of `frames` frames spread evenly over `source` (the middle one when 1).
+pub fn background_of(source: &mut dyn FrameSource, frames: usize) -> Result<Mat> {
+    let count = source.info().frame_count;
+    let k = frames.clamp(1, count.max(1));
+    let indices: Vec<usize> = if k == 1 {
+        vec![count / 2]
+    } else {
+        (0..k).map(|i| ((i as f64) * (count - 1) as f64 / (k - 1) as f64).round() as usize).collect()
+    };
+    let mut picked = Vec::with_capacity(k);
+    for i in indices {
+        let f = source.read(i)?;
+        picked.push(if f.is_continuous() { f } else { f.try_clone()? });
+    }
+    median_background(&picked)
+}
+
 impl BgSubDetector {
     /// Builds the background from `config.background_frames` frames spread evenly over `source`.
     pub fn from_source(source: &mut dyn FrameSource, config: &BgSubConfig) -> Result<Self> {
         let count = source.info().frame_count;
-        let k = config.background_frames.clamp(1, count.max(1));
-        let indices: Vec<usize> = if k == 1 {
-            vec![count / 2]
-        } else {
-            (0..k).map(|i| ((i as f64) * (count - 1) as f64 / (k - 1) as f64).round() as usize).collect()
-        };
-        let mut frames = Vec::with_capacity(k);
-        for i in indices {
-            let f = source.read(i)?;
-            frames.push(if f.is_continuous() { f } else { f.try_clone()? });
-        }
-        let background = median_background(&frames)?;
+        let background = background_of(source, config.background_frames)?;
         let fingerprint = format!(
             "bgsub {} ({} frames) {}",
             source.info().path.display(),

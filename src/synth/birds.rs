@@ -315,8 +315,7 @@ pub fn simulate(cfg: &SynthConfig, scene: &Scene) -> Vec<Bird> {
     let mut pairs: Vec<[usize; 2]> =
         (0..BAND_COLOURS.len()).flat_map(|a| (0..BAND_COLOURS.len()).map(move |b| [a, b])).collect();
     rng.shuffle(&mut pairs);
-    let unreadable: Vec<String> =
-        cfg.detector.band_unreadable_colours.split(',').map(|c| c.trim().to_lowercase()).collect();
+    let unreadable = crate::track::bands::colour_list(&cfg.detector.band_unreadable_colours);
     let shows = |p: &[usize; 2]| {
         let mut seen: Vec<usize> =
             p.iter().copied().filter(|&c| !unreadable.iter().any(|u| u == BAND_COLOURS[c].0)).collect();

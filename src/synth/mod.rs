@@ -400,8 +400,7 @@ pub fn generate(out_dir: &Path, config: &SynthConfig, progress: &(dyn Fn(&Progre
 
     let project_layout = crate::project::ProjectLayout::new(out_dir, &Default::default());
     let (mut n_det, mut n_fp, mut n_gt) = (0, 0, 0);
-    let unreadable: Vec<String> =
-        config.detector.band_unreadable_colours.split(',').map(|c| c.trim().to_lowercase()).collect();
+    let unreadable = crate::track::bands::colour_list(&config.detector.band_unreadable_colours);
     let readable: Vec<usize> =
         (0..BAND_COLOURS.len()).filter(|&i| !unreadable.iter().any(|u| u == BAND_COLOURS[i].0)).collect();
     for (c, name) in cameras.iter().enumerate() {

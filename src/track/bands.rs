@@ -45,6 +45,11 @@ use serde::{Deserialize, Serialize};
 use std::collections::{BTreeMap, HashMap};
 use std::path::Path;
 
+/// A comma-separated list of colour names (`"white, Pink"`), trimmed and lower case.
+pub fn colour_list(text: &str) -> Vec<String> {
+    text.split(',').map(|c| c.trim().to_lowercase()).filter(|c| !c.is_empty()).collect()
+}
+
 /// One bird of the roster.
 #[derive(Debug, Clone, PartialEq)]
 pub struct RosterBird {
@@ -217,8 +222,7 @@ pub fn name_by_bands(
     cfg: &TrackingConfig,
     fps: f64,
 ) -> Named {
-    let unreadable: Vec<String> =
-        cfg.band_unreadable_colours.split(',').map(|c| c.trim().to_lowercase()).filter(|c| !c.is_empty()).collect();
+    let unreadable = colour_list(&cfg.band_unreadable_colours);
     let readable = |c: &str| !unreadable.iter().any(|u| u == c);
     // The readable colours: the roster's and any the readings name.
     let mut colours: Vec<String> = Vec::new();
