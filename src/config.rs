@@ -560,6 +560,12 @@ pub struct TrackingConfig {
     /// Band identity: two named pieces at the same time exchange names when their readings
     /// favour the exchange by at least this, nats; 0 never. Default 3.
     pub band_swap_margin: f64,
+    /// Band identity: a piece no reading names takes the name of the one bird whose
+    /// observations stop where it starts and start again where it stops (the tracker lost the
+    /// bird and began a new track for it), when the two ends meet within this distance, metres:
+    /// each side extrapolated with its velocity to the middle of the gap, as gap closing does;
+    /// 0 never. Default 0.25.
+    pub band_fill_gate_m: f64,
     /// Band identity: share of readings that name a colour the bird does not wear (a misread,
     /// the plumage taken for a band, or a neighbour's band in the box). Default 0.05 (the band
     /// reader was right in 93.7–98.0 % of its readings per camera on rendered video).
@@ -643,6 +649,7 @@ impl Default for TrackingConfig {
             band_min_margin: 12.0,
             band_camera_cap: 9.0,
             band_swap_margin: 3.0,
+            band_fill_gate_m: 0.25,
             band_misread_share: 0.05,
             band_unreadable_colours: "white".into(),
             triangulated_view_std_px: 3.0,

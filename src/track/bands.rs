@@ -177,6 +177,9 @@ pub struct BandSummary {
     pub pieces: usize,
     pub named_by_readings: usize,
     pub named_by_neighbour: usize,
+    /// Pieces named because they filled a gap in one bird's observations (`band_fill_gate_m`).
+    #[serde(default)]
+    pub named_by_fill: usize,
     pub unnamed: usize,
     /// Pairs of pieces whose names were exchanged (`band_swap_margin`).
     #[serde(default)]
@@ -345,10 +348,16 @@ pub fn name_by_bands(
         }
     }
     let span = |p: &Piece| (trajectories[p.traj].points[p.first].frame, trajectories[p.traj].points[p.last].frame);
+    let piece_points = |p: &Piece| &trajectories[p.traj].points[p.first..=p.last];
+    // The runs of frames each piece observed its bird in (a coasted or bridged frame is a
+    // guess that an observation of the same bird elsewhere overrides).
+    let observed_runs: Vec<Vec<(i64, i64)>> = pieces.iter().map(|p| observed_runs(piece_points(p))).collect();
 
-    // 4. Names: the most decided pieces first, one piece per bird and frame.
-    let mut taken: Vec<Vec<(i64, i64)>> = vec![Vec::new(); inputs.roster.birds.len()];
-    let free = |taken: &[Vec<(i64, i64)>], b: usize, (a, z): (i64, i64)| taken[b].iter().all(|&(x, y)| z < x || a > y);
+    // 4. Names: the most decided pieces first, never two observations of one bird at a frame.
+    let mut taken: Vec<Vec<usize>> = vec![Vec::new(); inputs.roster.birds.len()];
+    let free = |taken: &[Vec<usize>], b: usize, i: usize| {
+        taken[b].iter().all(|&j| overlap_frames(&observed_runs[i], &observed_runs[j]) == 0)
+    };
     let mut name: Vec<Option<usize>> = vec![None; pieces.len()];
     let mut order: Vec<(usize, f64)> = pieces.iter().enumerate().map(|(i, p)| (i, margin(&p.score))).collect();
     order.sort_by(|x, y| y.1.total_cmp(&x.1).then(x.0.cmp(&y.0)));
@@ -364,9 +373,9 @@ pub fn name_by_bands(
             if s[b] < best - cfg.band_min_margin {
                 break;
             }
-            if free(&taken, b, span(&pieces[i])) {
+            if free(&taken, b, i) {
                 name[i] = Some(b);
-                taken[b].push(span(&pieces[i]));
+                taken[b].push(i);
                 break;
             }
         }
@@ -388,9 +397,9 @@ pub fn name_by_bands(
                     continue;
                 }
                 if let Some(b) = name[prev] {
-                    if free(&taken, b, span(&pieces[cur])) {
+                    if free(&taken, b, cur) {
                         name[cur] = Some(b);
-                        taken[b].push(span(&pieces[cur]));
+                        taken[b].push(cur);
                         named_by_neighbour += 1;
                     }
                 }
@@ -423,25 +432,53 @@ pub fn name_by_bands(
     let mut swapped = 0;
     for (_, i, j) in pairs {
         let (Some(a), Some(b)) = (name[i], name[j]) else { continue };
-        let (si, sj) = (span(&pieces[i]), span(&pieces[j]));
-        let drop = |list: &mut Vec<(i64, i64)>, s: (i64, i64)| {
-            if let Some(k) = list.iter().position(|&x| x == s) {
-                list.swap_remove(k);
-            }
-        };
-        drop(&mut taken[a], si);
-        drop(&mut taken[b], sj);
-        if free(&taken, b, si) && free(&taken, a, sj) {
+        taken[a].retain(|&k| k != i);
+        taken[b].retain(|&k| k != j);
+        if free(&taken, b, i) && free(&taken, a, j) {
             name[i] = Some(b);
             name[j] = Some(a);
-            taken[b].push(si);
-            taken[a].push(sj);
+            taken[b].push(i);
+            taken[a].push(j);
             swapped += 1;
         } else {
-            taken[a].push(si);
-            taken[b].push(sj);
+            taken[a].push(i);
+            taken[b].push(j);
         }
     }
+
+    // 4c. A piece still unnamed that fills a gap in one bird's observations — that bird's
+    // observations stop where it starts and start again where it stops, the ends meeting
+    // within `band_fill_gate_m` — is that bird (the tracker lost it and began a new track,
+    // too short for its readings to name). Only when exactly one bird fits, and its readings
+    // do not rule that bird out; the best fits first, each while it still fits.
+    let mut filled = vec![false; pieces.len()];
+    if cfg.band_fill_gate_m > 0.0 {
+        let fit = |taken: &[Vec<usize>], u: usize, b: usize| -> Option<f64> {
+            let best = pieces[u].score.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+            if pieces[u].score[b] < best - cfg.band_min_margin {
+                return None;
+            }
+            fill_fit(u, &taken[b], &pieces, &observed_runs, &piece_points, cfg, fps)
+        };
+        let mut choices: Vec<(f64, usize, usize)> = Vec::new();
+        for u in (0..pieces.len()).filter(|&u| name[u].is_none() && !observed_runs[u].is_empty()) {
+            let fits: Vec<(f64, usize)> =
+                (0..inputs.roster.birds.len()).filter_map(|b| fit(&taken, u, b).map(|c| (c, b))).collect();
+            if let [(c, b)] = fits[..] {
+                choices.push((c, u, b));
+            }
+        }
+        choices.sort_by(|x, y| x.0.total_cmp(&y.0).then(x.1.cmp(&y.1)));
+        for (_, u, b) in choices {
+            // Still a fit with what the bird took since.
+            if fit(&taken, u, b).is_some() {
+                name[u] = Some(b);
+                taken[b].push(u);
+                filled[u] = true;
+            }
+        }
+    }
+    let named_by_fill = filled.iter().filter(|&&f| f).count();
 
     // 5. One trajectory per bird; unnamed runs of pieces keep ids of their own.
     let max_id = inputs.roster.birds.iter().map(|b| b.bird_id).max().unwrap_or(0);
@@ -472,20 +509,29 @@ pub fn name_by_bands(
     let mut out: Vec<(Option<u64>, Trajectory, Held)> = Vec::new();
     for ((kind, key), mut members) in groups {
         members.sort_by_key(|&i| span(&pieces[i]).0);
-        let mut pts: Vec<TrackPoint> = Vec::new();
+        // Per frame the best of the bird's pieces there: an observation before a guess, a
+        // piece named by its readings or neighbours before one that filled a gap.
+        let mut at: BTreeMap<i64, (u8, bool, &TrackPoint)> = BTreeMap::new();
         let mut held = Vec::new();
         for &i in &members {
-            let p = &pieces[i];
-            let traj = &trajectories[p.traj];
-            let piece = &traj.points[p.first..=p.last];
-            if let (Some(a), Some(b)) = (pts.last(), piece.first()) {
-                if b.frame - a.frame > 1 && b.frame - a.frame <= bridge_frames + 1 {
-                    let bridge = super::vote::bridge_points(a, b, fps);
+            let piece = piece_points(&pieces[i]);
+            for p in piece {
+                let rank = (source_rank(p.source), filled[i]);
+                if at.get(&p.frame).is_none_or(|&(r, f, _)| rank < (r, f)) {
+                    at.insert(p.frame, (rank.0, rank.1, p));
+                }
+            }
+            held.push((trajectories[pieces[i].traj].track_id, piece[0].frame, piece[piece.len() - 1].frame));
+        }
+        let mut pts: Vec<TrackPoint> = Vec::with_capacity(at.len());
+        for (_, (_, _, p)) in at {
+            if let Some(a) = pts.last() {
+                if p.frame - a.frame > 1 && p.frame - a.frame <= bridge_frames + 1 {
+                    let bridge = super::vote::bridge_points(a, p, fps);
                     pts.extend(bridge);
                 }
             }
-            pts.extend(piece.iter().cloned());
-            held.push((traj.track_id, piece[0].frame, piece[piece.len() - 1].frame));
+            pts.push(p.clone());
         }
         let id = (kind == 0).then(|| inputs.roster.birds[key].bird_id);
         out.push((id, Trajectory { track_id: 0, points: pts }, held));
@@ -522,6 +568,7 @@ pub fn name_by_bands(
             pieces: pieces.len(),
             named_by_readings,
             named_by_neighbour,
+            named_by_fill,
             unnamed,
             swapped_pairs: swapped,
             named_points,
@@ -541,6 +588,110 @@ pub fn name_by_bands(
         })
         .collect();
     named
+}
+
+/// Runs of consecutive frames with an observation (triangulated or single-view).
+fn observed_runs(points: &[TrackPoint]) -> Vec<(i64, i64)> {
+    let mut runs: Vec<(i64, i64)> = Vec::new();
+    for p in points.iter().filter(|p| source_rank(p.source) == 0) {
+        match runs.last_mut() {
+            Some(r) if r.1 + 1 == p.frame => r.1 = p.frame,
+            _ => runs.push((p.frame, p.frame)),
+        }
+    }
+    runs
+}
+
+/// 0 for an observation, 1 for a coasted prediction, 2 for a bridged frame.
+fn source_rank(s: PointSource) -> u8 {
+    match s {
+        PointSource::Triangulated | PointSource::SingleView => 0,
+        PointSource::Coasted => 1,
+        PointSource::Bridged => 2,
+    }
+}
+
+/// Frames two sorted lists of runs have in common.
+fn overlap_frames(a: &[(i64, i64)], b: &[(i64, i64)]) -> i64 {
+    let (mut i, mut j, mut n) = (0, 0, 0);
+    while i < a.len() && j < b.len() {
+        let (lo, hi) = (a[i].0.max(b[j].0), a[i].1.min(b[j].1));
+        if lo <= hi {
+            n += hi - lo + 1;
+        }
+        if a[i].1 < b[j].1 {
+            i += 1;
+        } else {
+            j += 1;
+        }
+    }
+    n
+}
+
+/// How well piece `u` fills a gap in the observations of the bird holding pieces `held`: the
+/// smaller mismatch of its two ends with the bird's observations before and after (metres, see
+/// `band_fill_gate_m`), or `None` when it does not fit — the bird observed during more than
+/// `gap_close_max_overlap_frames` of its frames, or no end within `gap_close_max_secs`, the
+/// gate and `gap_close_max_speed_m_per_s`.
+fn fill_fit<'t>(
+    u: usize,
+    held: &[usize],
+    pieces: &[Piece],
+    runs: &[Vec<(i64, i64)>],
+    points: &impl Fn(&Piece) -> &'t [TrackPoint],
+    cfg: &TrackingConfig,
+    fps: f64,
+) -> Option<f64> {
+    let mine = points(&pieces[u]);
+    let at = |pts: &'t [TrackPoint], f: i64| -> Option<&'t TrackPoint> {
+        let p = pts.get(usize::try_from(f - pts.first()?.frame).ok()?)?;
+        (p.frame == f && source_rank(p.source) == 0).then_some(p)
+    };
+    // Frames the bird is observed in during the piece: few (the bird's own observations are
+    // kept there).
+    let shared: i64 = held.iter().map(|&j| overlap_frames(&runs[u], &runs[j])).sum();
+    if shared > cfg.gap_close_max_overlap_frames as i64 {
+        return None;
+    }
+    let own =
+        |p: &&TrackPoint| source_rank(p.source) == 0 && held.iter().all(|&j| at(points(&pieces[j]), p.frame).is_none());
+    let first = mine.iter().find(own)?;
+    let last = mine.iter().rev().find(own)?;
+    // The bird's last observation before the piece's own first one and its first after the last.
+    let mut before: Option<&TrackPoint> = None;
+    let mut after: Option<&TrackPoint> = None;
+    for &j in held {
+        let theirs = points(&pieces[j]);
+        if let Some(&(_, end)) = runs[j].iter().rev().find(|r| r.1 < first.frame) {
+            if before.is_none_or(|b| end > b.frame) {
+                before = at(theirs, end);
+            }
+        }
+        if let Some(&(start, _)) = runs[j].iter().find(|r| r.0 > last.frame) {
+            if after.is_none_or(|a| start < a.frame) {
+                after = at(theirs, start);
+            }
+        }
+    }
+    let mismatch = |a: &TrackPoint, b: &TrackPoint| -> Option<f64> {
+        let dt = (b.frame - a.frame) as f64 / fps;
+        if dt > cfg.gap_close_max_secs {
+            return None;
+        }
+        if (b.position_m - a.position_m).norm() / dt > cfg.gap_close_max_speed_m_per_s {
+            return Some(f64::INFINITY);
+        }
+        let r = (b.position_m - b.velocity_m_per_s * (dt / 2.0)) - (a.position_m + a.velocity_m_per_s * (dt / 2.0));
+        Some(r.norm())
+    };
+    let ends: Vec<f64> = [before.and_then(|b| mismatch(b, first)), after.and_then(|a| mismatch(last, a))]
+        .into_iter()
+        .flatten()
+        .collect();
+    // One end that meets is enough: a new track often starts on a stray observation and
+    // only then finds the bird.
+    let best = ends.iter().copied().fold(f64::INFINITY, f64::min);
+    (best <= cfg.band_fill_gate_m).then_some(best)
 }
 
 /// How much more likely the best bird is than the next, nats (0 with fewer than two birds).

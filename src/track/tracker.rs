@@ -252,6 +252,7 @@ fn check_config(c: &TrackingConfig, fps: f64) -> Result<()> {
         ("tracking.band_min_margin", c.band_min_margin),
         ("tracking.band_camera_cap", c.band_camera_cap),
         ("tracking.band_swap_margin", c.band_swap_margin),
+        ("tracking.band_fill_gate_m", c.band_fill_gate_m),
     ];
     for (name, v) in non_negative {
         if !(v.is_finite() && v >= 0.0) {

@@ -751,6 +751,14 @@ fn tracking_ui(ui: &mut Ui, config: &mut EngineConfig) -> bool {
     );
     changed |= number(
         ui,
+        "bands: carry a bird on within",
+        &mut t.band_fill_gate_m,
+        0.0..=10.0,
+        "m",
+        "a piece no reading names takes the name of the one bird whose observations stop where it starts and start again where it stops, when the ends meet within this distance; 0 never",
+    );
+    changed |= number(
+        ui,
         "bands: misread share",
         &mut t.band_misread_share,
         0.0001..=0.9999,
