@@ -325,25 +325,7 @@ pub fn name_by_bands(
             if w[1] <= w[0] {
                 continue;
             }
-            // Per camera, each bird's score below that camera's best, floored at
-            // −band_camera_cap: one camera alone (a neighbour's band in its boxes, the plumage
-            // read as a colour again and again) cannot decide a piece.
-            let n_birds = inputs.roster.birds.len();
-            let mut per_camera = vec![vec![0.0; n_birds]; inputs.cameras.len()];
-            for r in &readings[t][w[0]..w[1]] {
-                for &(cam, c) in r {
-                    for (b, s) in per_camera[cam].iter_mut().enumerate() {
-                        *s += log_p[b][c];
-                    }
-                }
-            }
-            let mut score = vec![0.0; n_birds];
-            for cam in &per_camera {
-                let best = cam.iter().copied().fold(f64::NEG_INFINITY, f64::max);
-                for (s, v) in score.iter_mut().zip(cam) {
-                    *s += (v - best).max(-cfg.band_camera_cap);
-                }
-            }
+            let score = piece_score(&readings[t][w[0]..w[1]], &log_p, inputs.cameras.len(), cfg.band_camera_cap);
             pieces.push(Piece { traj: t, first: w[0], last: w[1] - 1, score });
         }
     }
@@ -351,7 +333,7 @@ pub fn name_by_bands(
     let piece_points = |p: &Piece| &trajectories[p.traj].points[p.first..=p.last];
     // The runs of frames each piece observed its bird in (a coasted or bridged frame is a
     // guess that an observation of the same bird elsewhere overrides).
-    let observed_runs: Vec<Vec<(i64, i64)>> = pieces.iter().map(|p| observed_runs(piece_points(p))).collect();
+    let mut observed_runs: Vec<Vec<(i64, i64)>> = pieces.iter().map(|p| observation_runs(piece_points(p))).collect();
 
     // 4. Names: the most decided pieces first, never two observations of one bird at a frame.
     let mut taken: Vec<Vec<usize>> = vec![Vec::new(); inputs.roster.birds.len()];
@@ -446,36 +428,70 @@ pub fn name_by_bands(
         }
     }
 
-    // 4c. A piece still unnamed that fills a gap in one bird's observations — that bird's
-    // observations stop where it starts and start again where it stops, the ends meeting
-    // within `band_fill_gate_m` — is that bird (the tracker lost it and began a new track,
-    // too short for its readings to name). Only when exactly one bird fits, and its readings
-    // do not rule that bird out; the best fits first, each while it still fits.
+    // 4c. Unnamed pieces that fill a gap in one bird's observations take its name
+    // (`fill_gaps`).
     let mut filled = vec![false; pieces.len()];
     if cfg.band_fill_gate_m > 0.0 {
-        let fit = |taken: &[Vec<usize>], u: usize, b: usize| -> Option<f64> {
-            let best = pieces[u].score.iter().copied().fold(f64::NEG_INFINITY, f64::max);
-            if pieces[u].score[b] < best - cfg.band_min_margin {
-                return None;
+        let mut naming = Naming { name: &mut name, taken: &mut taken, filled: &mut filled };
+        fill_gaps(&pieces, &observed_runs, &piece_points, &mut naming, cfg, fps);
+        // 4d. A piece still unnamed beside which a bird's observations stop or start again
+        // (within the gate) is cut there — the tracker handed it from one lost bird to another
+        // without the two tracks meeting — and its parts fill gaps again.
+        let mut split = false;
+        for u in 0..pieces.len() {
+            if naming.name[u].is_some() {
+                continue;
             }
-            fill_fit(u, &taken[b], &pieces, &observed_runs, &piece_points, cfg, fps)
-        };
-        let mut choices: Vec<(f64, usize, usize)> = Vec::new();
-        for u in (0..pieces.len()).filter(|&u| name[u].is_none() && !observed_runs[u].is_empty()) {
-            let fits: Vec<(f64, usize)> =
-                (0..inputs.roster.birds.len()).filter_map(|b| fit(&taken, u, b).map(|c| (c, b))).collect();
-            if let [(c, b)] = fits[..] {
-                choices.push((c, u, b));
+            let mine = piece_points(&pieces[u]);
+            let (a, z) = span(&pieces[u]);
+            let near = |f: i64, q: &TrackPoint| {
+                mine.get(usize::try_from(f - a).unwrap_or(usize::MAX))
+                    .is_some_and(|p| (p.position_m - q.position_m).norm() <= cfg.band_fill_gate_m)
+            };
+            let mut cuts: Vec<i64> = Vec::new();
+            for held in naming.taken.iter() {
+                for &j in held {
+                    let theirs = piece_points(&pieces[j]);
+                    let point = |f: i64| theirs.get(usize::try_from(f - theirs[0].frame).ok()?);
+                    for &(start, end) in &observed_runs[j] {
+                        if start > a + 2 && start < z - 1 && point(start).is_some_and(|q| near(start, q)) {
+                            cuts.push(start);
+                        }
+                        if end > a + 1 && end < z - 2 && point(end).is_some_and(|q| near(end + 1, q)) {
+                            cuts.push(end + 1);
+                        }
+                    }
+                }
+            }
+            cuts.sort_unstable();
+            cuts.dedup_by(|x, y| *x - *y < 3);
+            if cuts.is_empty() {
+                continue;
+            }
+            split = true;
+            let (t, first, last) = (pieces[u].traj, pieces[u].first, pieces[u].last);
+            let mut bounds: Vec<usize> = vec![first];
+            bounds.extend(cuts.iter().map(|&f| first + (f - a) as usize));
+            bounds.push(last + 1);
+            let at = by_traj[t].iter().position(|&k| k == u).unwrap_or(by_traj[t].len());
+            for (k, w) in bounds.windows(2).enumerate() {
+                let score = piece_score(&readings[t][w[0]..w[1]], &log_p, inputs.cameras.len(), cfg.band_camera_cap);
+                let part = Piece { traj: t, first: w[0], last: w[1] - 1, score };
+                let runs = observation_runs(piece_points(&part));
+                if k == 0 {
+                    pieces[u] = part;
+                    observed_runs[u] = runs;
+                } else {
+                    by_traj[t].insert(at + k, pieces.len());
+                    pieces.push(part);
+                    observed_runs.push(runs);
+                    naming.name.push(None);
+                    naming.filled.push(false);
+                }
             }
         }
-        choices.sort_by(|x, y| x.0.total_cmp(&y.0).then(x.1.cmp(&y.1)));
-        for (_, u, b) in choices {
-            // Still a fit with what the bird took since.
-            if fit(&taken, u, b).is_some() {
-                name[u] = Some(b);
-                taken[b].push(u);
-                filled[u] = true;
-            }
+        if split {
+            fill_gaps(&pieces, &observed_runs, &piece_points, &mut naming, cfg, fps);
         }
     }
     let named_by_fill = filled.iter().filter(|&&f| f).count();
@@ -590,8 +606,81 @@ pub fn name_by_bands(
     named
 }
 
+/// A piece's score against every bird from its points' readings (camera, colour index): per
+/// camera, each bird's score below that camera's best, floored at −`cap` — one camera alone (a
+/// neighbour's band in its boxes, the plumage read as a colour again and again) cannot decide
+/// a piece.
+fn piece_score(readings: &[Vec<(usize, usize)>], log_p: &[Vec<f64>], n_cameras: usize, cap: f64) -> Vec<f64> {
+    let n_birds = log_p.len();
+    let mut per_camera = vec![vec![0.0; n_birds]; n_cameras];
+    for r in readings {
+        for &(cam, c) in r {
+            for (b, s) in per_camera[cam].iter_mut().enumerate() {
+                *s += log_p[b][c];
+            }
+        }
+    }
+    let mut score = vec![0.0; n_birds];
+    for cam in &per_camera {
+        let best = cam.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+        for (s, v) in score.iter_mut().zip(cam) {
+            *s += (v - best).max(-cap);
+        }
+    }
+    score
+}
+
+/// The names given so far: per piece its bird and whether it filled a gap; per bird its pieces.
+struct Naming<'a> {
+    name: &'a mut Vec<Option<usize>>,
+    taken: &'a mut Vec<Vec<usize>>,
+    filled: &'a mut Vec<bool>,
+}
+
+/// Step 4c: unnamed pieces that fill a gap in one bird's observations — that bird's
+/// observations stop where the piece starts and start again where it stops, the ends meeting
+/// within `band_fill_gate_m` — are that bird (the tracker lost it and began a new track, too
+/// short for its readings to name). Only when no other bird fits nearly as well (by the gate),
+/// and the piece's readings do not rule that bird out; the best fits first, each while it
+/// still fits.
+fn fill_gaps<'t>(
+    pieces: &[Piece],
+    runs: &[Vec<(i64, i64)>],
+    points: &impl Fn(&Piece) -> &'t [TrackPoint],
+    naming: &mut Naming<'_>,
+    cfg: &TrackingConfig,
+    fps: f64,
+) {
+    let fit = |taken: &[Vec<usize>], u: usize, b: usize| -> Option<f64> {
+        let best = pieces[u].score.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+        if pieces[u].score[b] < best - cfg.band_min_margin {
+            return None;
+        }
+        fill_fit(u, &taken[b], pieces, runs, points, cfg, fps)
+    };
+    let mut choices: Vec<(f64, usize, usize)> = Vec::new();
+    for u in (0..pieces.len()).filter(|&u| naming.name[u].is_none() && !runs[u].is_empty()) {
+        let fits: Vec<(f64, usize)> =
+            (0..naming.taken.len()).filter_map(|b| fit(naming.taken, u, b).map(|c| (c, b))).collect();
+        let best = fits.iter().copied().min_by(|x, y| x.0.total_cmp(&y.0));
+        if let Some((c, b)) = best {
+            if fits.iter().all(|&(o, k)| k == b || o >= c + cfg.band_fill_gate_m) {
+                choices.push((c, u, b));
+            }
+        }
+    }
+    choices.sort_by(|x, y| x.0.total_cmp(&y.0).then(x.1.cmp(&y.1)));
+    for (_, u, b) in choices {
+        if fit(naming.taken, u, b).is_some() {
+            naming.name[u] = Some(b);
+            naming.taken[b].push(u);
+            naming.filled[u] = true;
+        }
+    }
+}
+
 /// Runs of consecutive frames with an observation (triangulated or single-view).
-fn observed_runs(points: &[TrackPoint]) -> Vec<(i64, i64)> {
+fn observation_runs(points: &[TrackPoint]) -> Vec<(i64, i64)> {
     let mut runs: Vec<(i64, i64)> = Vec::new();
     for p in points.iter().filter(|p| source_rank(p.source) == 0) {
         match runs.last_mut() {
@@ -629,10 +718,10 @@ fn overlap_frames(a: &[(i64, i64)], b: &[(i64, i64)]) -> i64 {
 }
 
 /// How well piece `u` fills a gap in the observations of the bird holding pieces `held`: the
-/// smaller mismatch of its two ends with the bird's observations before and after (metres, see
-/// `band_fill_gate_m`), or `None` when it does not fit — the bird observed during more than
-/// `gap_close_max_overlap_frames` of its frames, or no end within `gap_close_max_secs`, the
-/// gate and `gap_close_max_speed_m_per_s`.
+/// mismatches of its two ends with the bird's observations before and after (metres, see
+/// `band_fill_gate_m`) added, or `None` when it does not fit — the bird observed during more
+/// than `gap_close_max_overlap_frames` of its frames, or no end within `gap_close_max_secs`,
+/// the gate and `gap_close_max_speed_m_per_s`.
 fn fill_fit<'t>(
     u: usize,
     held: &[usize],
@@ -684,14 +773,13 @@ fn fill_fit<'t>(
         let r = (b.position_m - b.velocity_m_per_s * (dt / 2.0)) - (a.position_m + a.velocity_m_per_s * (dt / 2.0));
         Some(r.norm())
     };
-    let ends: Vec<f64> = [before.and_then(|b| mismatch(b, first)), after.and_then(|a| mismatch(last, a))]
-        .into_iter()
-        .flatten()
-        .collect();
-    // One end that meets is enough: a new track often starts on a stray observation and
-    // only then finds the bird.
-    let best = ends.iter().copied().fold(f64::INFINITY, f64::min);
-    (best <= cfg.band_fill_gate_m).then_some(best)
+    let ends = [before.and_then(|b| mismatch(b, first)), after.and_then(|a| mismatch(last, a))];
+    // One end that meets is enough (a new track often starts on a stray observation and only
+    // then finds the bird); the cost counts both, each at most twice the gate, an end the
+    // bird has none within reach of as the gate.
+    let gate = cfg.band_fill_gate_m;
+    let best = ends.iter().flatten().copied().fold(f64::INFINITY, f64::min);
+    (best <= gate).then(|| ends.iter().map(|e| e.map_or(gate, |m| m.min(2.0 * gate))).sum())
 }
 
 /// How much more likely the best bird is than the next, nats (0 with fewer than two birds).
