@@ -204,7 +204,7 @@ fn band_readings_name_each_track_after_its_bird_and_mend_identities() {
     assert!(on_bird > 0.98, "{on_bird} of the named rows on their bird");
     assert!(idf1 >= idf1_plain, "IDF1 {idf1} with bands, {idf1_plain} without");
     assert!(sw <= sw_plain, "{sw} switches with bands, {sw_plain} without");
-    // Measured: 0.896 of the named rows on their bird, IDF1 0.671 against 0.455 (its tracks
+    // Measured: 0.909 of the named rows on their bird, IDF1 0.760 against 0.455 (its tracks
     // also change birds away from the places where two tracks meet, inside a named piece).
     assert!(on_bird_poor > 0.8, "claiming off: {on_bird_poor} of the named rows on their bird");
     assert!(idf1_poor > idf1_poor_plain + 0.1, "claiming off: IDF1 {idf1_poor} with bands, {idf1_poor_plain} without");
@@ -220,6 +220,9 @@ fn the_identity_vote_relinks_the_run_where_most_passes_disagree_and_keeps_identi
         let mut p = aviary::project::Project::open(&project).unwrap();
         p.spec.params.matching.box_centre_association = true;
         p.spec.params.tracking.identity_vote = vote;
+        // The vote alone: naming by leg bands (on by default, and the scene has readings)
+        // would mend most of what the vote mends (see the band test below).
+        p.spec.params.tracking.band_identity = false;
         p
     };
     let run = |vote: bool| {

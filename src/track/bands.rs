@@ -865,4 +865,132 @@ mod tests {
         assert_eq!(indistinguishable_groups(&roster, &with_white), vec![vec![1, 2]]);
         assert!((margin(&[1.0, 5.0, 2.0]) - 3.0).abs() < 1e-12);
     }
+
+    /// Two birds perched 10 cm apart at 5 m in front of two identical cameras; each bird's box
+    /// is read (its two colours) in frames 0–29 and 85–99 only.
+    struct Scene {
+        cameras: Vec<Camera>,
+        detections: DetectionTable,
+        readings: BandReadings,
+        roster: Roster,
+    }
+
+    const BIRD_X: [f64; 2] = [-0.05, 0.05];
+
+    fn scene() -> Scene {
+        let k = nalgebra::Matrix3::new(1000.0, 0.0, 960.0, 0.0, 1000.0, 540.0, 0.0, 0.0, 1.0);
+        let cameras = vec![Camera::new("a", 1920, 1080, k), Camera::new("b", 1920, 1080, k)];
+        let mut detections = DetectionTable { frames: BTreeMap::new() };
+        let mut readings = BandReadings { boxes: HashMap::new() };
+        let colours = [["red", "blue"], ["green", "yellow"]];
+        for f in 0..100usize {
+            let boxes = BIRD_X
+                .iter()
+                .map(|&x| {
+                    let u = 960.0 + 1000.0 * x / 5.0;
+                    crate::detect::Detection { xmin: u - 8.0, ymin: 532.0, xmax: u + 8.0, ymax: 548.0, confidence: 0.9 }
+                })
+                .collect();
+            detections.frames.insert(f, boxes);
+            if f < 30 || f >= 85 {
+                for (k, c) in colours.iter().enumerate() {
+                    readings.boxes.insert((f, k), c.iter().map(|s| s.to_string()).collect());
+                }
+            }
+        }
+        let bird = |id, c: [&str; 2]| RosterBird { bird_id: id, bands: [c[0].into(), c[1].into()] };
+        let roster = Roster { birds: vec![bird(1, colours[0]), bird(2, colours[1])] };
+        Scene { cameras, detections, readings, roster }
+    }
+
+    /// A trajectory following `bird(frame)` (0 or 1, or 2 for 1 m off to the side) over `frames`.
+    fn track(id: u64, frames: std::ops::RangeInclusive<i64>, bird: impl Fn(i64) -> usize) -> Trajectory {
+        let points = frames
+            .map(|f| {
+                let x = BIRD_X.get(bird(f)).copied().unwrap_or(1.0);
+                TrackPoint {
+                    frame: f,
+                    position_m: nalgebra::Point3::new(x, 0.0, 5.0),
+                    velocity_m_per_s: nalgebra::Vector3::zeros(),
+                    n_views: 2,
+                    reproj_px: Some(0.5),
+                    source: PointSource::Triangulated,
+                    observed: Vec::new(),
+                }
+            })
+            .collect();
+        Trajectory { track_id: id, points }
+    }
+
+    fn name(s: &Scene, trajectories: Vec<Trajectory>) -> Named {
+        let inputs = BandInputs {
+            cameras: &s.cameras,
+            detections: vec![&s.detections, &s.detections],
+            readings: vec![Some(s.readings.clone()), Some(s.readings.clone())],
+            frame_offsets: vec![0, 0],
+            roster: &s.roster,
+        };
+        name_by_bands(trajectories, Vec::new(), &inputs, &TrackingConfig::default(), 30.0)
+    }
+
+    /// Which bird (index into BIRD_X) each output row of `id` sits on, per frame.
+    fn on(named: &Named, id: u64) -> Vec<(i64, usize)> {
+        let t = named.trajectories.iter().find(|t| t.track_id == id).expect("a trajectory with that id");
+        t.points
+            .iter()
+            .map(|p| (p.frame, BIRD_X.iter().position(|&x| (x - p.position_m.x).abs() < 1e-9).unwrap_or(2)))
+            .collect()
+    }
+
+    #[test]
+    fn a_piece_without_readings_that_carries_a_bird_across_its_gap_takes_its_name() {
+        let s = scene();
+        // Bird 0 lost at frame 40 and found again at 70 by a third track no reading names.
+        let tracks =
+            vec![track(1, 0..=39, |_| 0), track(2, 40..=69, |_| 0), track(3, 70..=99, |_| 0), track(4, 0..=99, |_| 1)];
+        let named = name(&s, tracks.clone());
+        assert_eq!(named.summary.named_by_fill, 1);
+        assert_eq!(named.trajectories.iter().map(|t| t.track_id).collect::<Vec<_>>(), vec![1, 2]);
+        assert_eq!(on(&named, 1), (0..100).map(|f| (f, 0)).collect::<Vec<_>>());
+        assert!(named.trajectories[0].points.iter().all(|p| p.source == PointSource::Triangulated));
+
+        // One that starts and ends a metre from the bird's ends is not it.
+        let mut far = tracks.clone();
+        far[1] = track(2, 40..=69, |_| 2);
+        let named = name(&s, far);
+        assert_eq!(named.summary.named_by_fill, 0);
+        assert_eq!(named.trajectories.iter().map(|t| t.track_id).collect::<Vec<_>>(), vec![1, 2, 3]);
+
+        // Off, the gap is bridged and the piece keeps an id of its own.
+        let cfg = TrackingConfig { band_fill_gate_m: 0.0, ..TrackingConfig::default() };
+        let inputs = BandInputs {
+            cameras: &s.cameras,
+            detections: vec![&s.detections, &s.detections],
+            readings: vec![Some(s.readings.clone()), Some(s.readings.clone())],
+            frame_offsets: vec![0, 0],
+            roster: &s.roster,
+        };
+        let named = name_by_bands(tracks, Vec::new(), &inputs, &cfg, 30.0);
+        assert_eq!(named.summary.named_by_fill, 0);
+        assert_eq!(named.trajectories.iter().map(|t| t.track_id).collect::<Vec<_>>(), vec![1, 2, 3]);
+    }
+
+    #[test]
+    fn a_piece_handed_from_one_lost_bird_to_another_is_cut_and_each_part_named() {
+        let s = scene();
+        // Bird 0 is lost over 40–59 and bird 1 over 60–79; one unread track follows bird 0
+        // over 40–59 and bird 1 over 60–79.
+        let tracks = vec![
+            track(1, 0..=39, |_| 0),
+            track(2, 40..=79, |f| usize::from(f >= 60)),
+            track(3, 60..=99, |_| 0),
+            track(4, 0..=59, |_| 1),
+            track(5, 80..=99, |_| 1),
+        ];
+        let named = name(&s, tracks);
+        assert_eq!(named.summary.named_by_fill, 2);
+        assert_eq!(named.trajectories.iter().map(|t| t.track_id).collect::<Vec<_>>(), vec![1, 2]);
+        assert_eq!(on(&named, 1), (0..100).map(|f| (f, 0)).collect::<Vec<_>>());
+        assert_eq!(on(&named, 2), (0..100).map(|f| (f, 1)).collect::<Vec<_>>());
+    }
 }
