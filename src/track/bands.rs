@@ -746,6 +746,10 @@ fn fill_fit<'t>(
         |p: &&TrackPoint| source_rank(p.source) == 0 && held.iter().all(|&j| at(points(&pieces[j]), p.frame).is_none());
     let first = mine.iter().find(own)?;
     let last = mine.iter().rev().find(own)?;
+    // A frame or two of the bird's coasting is not a gap the tracker lost it in.
+    if last.frame - first.frame < 2 {
+        return None;
+    }
     // The bird's last observation before the piece's own first one and its first after the last.
     let mut before: Option<&TrackPoint> = None;
     let mut after: Option<&TrackPoint> = None;
