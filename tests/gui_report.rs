@@ -156,6 +156,13 @@ fn the_report_tab_shows_the_corrected_metrics_next_to_the_engines() {
     }
     h.get_by_label("Corrections made in the ID-switch review (left panel) are scored here too.");
     assert_eq!(h.query_all_by_label("corrected").count(), 0);
+    // The synthetic aviary's birds wear leg bands: what naming by them did is shown.
+    let bands = &run.summary["tracking"]["bands"];
+    let named = format!("{} of 10", bands["birds_named"].as_u64().expect("the run named its tracks by leg bands"));
+    h.get_by_label("Leg bands");
+    h.get_by_label("birds named");
+    h.get_by_label(&named);
+    h.get_by_label("filling a gap");
     // A swap at the worst two-track candidate: the corrected column appears with its numbers.
     let c = run.candidates.iter().find(|c| c.track_b.is_some()).expect("a two-track candidate").clone();
     h.state_mut().session.as_mut().unwrap().set_frame(c.frame);

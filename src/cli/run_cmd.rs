@@ -76,12 +76,13 @@ pub fn run_opened(
         if let Some(b) = &outcome.bands {
             println!(
                 "  named by leg bands: {} of {} birds of the roster; {} of {} pieces named by their readings, {} after \
-                 a neighbouring piece, {} unnamed; {:.1} % of the rows under a bird's id",
+                 a neighbouring piece, {} filling a gap in a bird's track, {} unnamed; {:.1} % of the rows under a bird's id",
                 b.birds_named,
                 b.roster_birds,
                 b.named_by_readings,
                 b.pieces,
                 b.named_by_neighbour,
+                b.named_by_fill,
                 b.unnamed,
                 100.0 * b.named_points as f64 / b.points.max(1) as f64
             );

@@ -896,7 +896,7 @@ mod tests {
                 })
                 .collect();
             detections.frames.insert(f, boxes);
-            if f < 30 || f >= 85 {
+            if !(30..85).contains(&f) {
                 for (k, c) in colours.iter().enumerate() {
                     readings.boxes.insert((f, k), c.iter().map(|s| s.to_string()).collect());
                 }

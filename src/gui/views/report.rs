@@ -102,6 +102,10 @@ pub fn report_ui(ui: &mut egui::Ui, input: &ReportInput<'_>) -> Option<i64> {
         ui.horizontal_top(|ui| {
             ui.vertical(|ui| tracking_ui(ui, input.summary));
             ui.separator();
+            if let Some(bands) = input.summary.pointer("/tracking/bands") {
+                ui.vertical(|ui| bands_ui(ui, bands));
+                ui.separator();
+            }
             ui.vertical(|ui| ground_truth_ui(ui, input));
             ui.separator();
             ui.vertical(|ui| reprojection_ui(ui, input.rows));
@@ -245,6 +249,54 @@ fn tracking_ui(ui: &mut egui::Ui, summary: &Value) {
             ui.end_row();
         }
     });
+}
+
+/// What naming by leg bands did (`tracking.bands` of `summary.json`).
+fn bands_ui(ui: &mut egui::Ui, bands: &Value) {
+    let count = |key: &str| bands.get(key).and_then(Value::as_u64).unwrap_or(0);
+    ui.strong("Leg bands").on_hover_text(
+        "tracks named after the roster's birds (birds.csv) from the band readings of their boxes; \
+         Parameters › Tracking › bands",
+    );
+    egui::Grid::new("bands-table").striped(true).num_columns(2).show(ui, |ui| {
+        let rows = [
+            (
+                "birds named",
+                format!("{} of {}", count("birds_named"), count("roster_birds")),
+                "roster birds with rows under their id",
+            ),
+            (
+                "rows under a bird's id",
+                percent(Some(count("named_points") as f64 / count("points").max(1) as f64)),
+                "share of the trajectory rows written under a roster bird's id",
+            ),
+            ("pieces", count("pieces").to_string(), "the tracks cut where they meet another track"),
+            ("named by readings", count("named_by_readings").to_string(), "pieces whose own band readings named them"),
+            (
+                "named after a neighbour",
+                count("named_by_neighbour").to_string(),
+                "pieces that took the name of the piece before or after them",
+            ),
+            (
+                "filling a gap",
+                count("named_by_fill").to_string(),
+                "pieces that carried a bird across a gap in its own track",
+            ),
+            ("unnamed", count("unnamed").to_string(), "pieces written under ids above the roster's"),
+        ];
+        for (label, value, tip) in rows {
+            ui.label(label).on_hover_text(tip);
+            ui.label(value);
+            ui.end_row();
+        }
+    });
+    for group in bands.get("indistinguishable").and_then(Value::as_array).into_iter().flatten() {
+        let ids: Vec<String> = group.as_array().into_iter().flatten().map(|i| i.to_string()).collect();
+        ui.colored_label(
+            super::runs::WARNING,
+            format!("birds {} show the same readable colours: not told apart", ids.join(", ")),
+        );
+    }
 }
 
 fn ground_truth_ui(ui: &mut egui::Ui, input: &ReportInput<'_>) {

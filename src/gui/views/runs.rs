@@ -247,8 +247,9 @@ pub fn format_secs(secs: f64) -> String {
     }
 }
 
-/// The colour of the Run panel's warnings (what keeps a run from starting).
-const WARNING: Color32 = Color32::from_rgb(255, 170, 60);
+/// The colour of the panels' warnings (what keeps a run from starting, birds the band reader
+/// cannot tell apart).
+pub const WARNING: Color32 = Color32::from_rgb(255, 170, 60);
 
 pub fn run_panel_ui(ui: &mut egui::Ui, input: &RunPanelInput<'_>, form: &mut RunForm) -> Vec<RunAction> {
     let mut actions = Vec::new();
