@@ -927,6 +927,10 @@ mod tests {
     }
 
     fn name(s: &Scene, trajectories: Vec<Trajectory>) -> Named {
+        name_with(s, trajectories, &TrackingConfig::default())
+    }
+
+    fn name_with(s: &Scene, trajectories: Vec<Trajectory>, cfg: &TrackingConfig) -> Named {
         let inputs = BandInputs {
             cameras: &s.cameras,
             detections: vec![&s.detections, &s.detections],
@@ -934,7 +938,7 @@ mod tests {
             frame_offsets: vec![0, 0],
             roster: &s.roster,
         };
-        name_by_bands(trajectories, Vec::new(), &inputs, &TrackingConfig::default(), 30.0)
+        name_by_bands(trajectories, Vec::new(), &inputs, cfg, 30.0)
     }
 
     /// Which bird (index into BIRD_X) each output row of `id` sits on, per frame.
@@ -967,14 +971,7 @@ mod tests {
 
         // Off, the gap is bridged and the piece keeps an id of its own.
         let cfg = TrackingConfig { band_fill_gate_m: 0.0, ..TrackingConfig::default() };
-        let inputs = BandInputs {
-            cameras: &s.cameras,
-            detections: vec![&s.detections, &s.detections],
-            readings: vec![Some(s.readings.clone()), Some(s.readings.clone())],
-            frame_offsets: vec![0, 0],
-            roster: &s.roster,
-        };
-        let named = name_by_bands(tracks, Vec::new(), &inputs, &cfg, 30.0);
+        let named = name_with(&s, tracks, &cfg);
         assert_eq!(named.summary.named_by_fill, 0);
         assert_eq!(named.trajectories.iter().map(|t| t.track_id).collect::<Vec<_>>(), vec![1, 2, 3]);
     }
