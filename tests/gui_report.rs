@@ -159,7 +159,7 @@ fn the_report_tab_shows_the_corrected_metrics_next_to_the_engines() {
     // The synthetic aviary's birds wear leg bands: what naming by them did is shown.
     let bands = &run.summary["tracking"]["bands"];
     let named = format!("{} of 10", bands["birds_named"].as_u64().expect("the run named its tracks by leg bands"));
-    h.get_by_label("Leg bands");
+    assert_eq!(h.query_all_by_label("Leg bands").count(), 2, "the Run panel's row and the report's column");
     h.get_by_label("birds named");
     h.get_by_label(&named);
     h.get_by_label("filling a gap");

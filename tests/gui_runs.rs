@@ -1,7 +1,8 @@
 //! Runs in the app beyond the happy path: cancelling a run from the Run panel (the UI keeps
 //! drawing and answering while the worker runs, reports the cancel, and nothing is written),
-//! crash recovery of the ID-switch review's corrections (autosaved, offered and restored), and
-//! the real encl4 footage from detecting boxes in the Run panel to a run's review and report.
+//! crash recovery of the ID-switch review's corrections (autosaved, offered and restored),
+//! the real encl4 footage from detecting boxes in the Run panel to a run's review and report,
+//! and reading leg bands from the Run panel.
 
 use crate::gui::{
     close_window, corrections_of, encl4_copy, open, open_and_run, press, press_key, run_state,
@@ -411,4 +412,51 @@ fn boxes_imported_from_the_run_panel_are_the_engines_import_and_a_bad_file_is_re
     );
     assert!(loaded(&h).as_ref() == Some(&expected), "the camera keeps its boxes");
     assert!(DetectionTable::load(&shipped).unwrap() == expected);
+}
+
+/// Leg bands read from the Run panel: without a roster the row says what to add; with one the
+/// reader runs on a worker thread (progress and Cancel in the row) and writes each camera's
+/// readings, the same as the engine's reader gives, and the status line says what it read.
+#[test]
+fn leg_bands_read_from_the_run_panel_are_the_band_readers() {
+    let dir = crate::common::tempdir();
+    let root = dir.path();
+    let config = aviary::synth::SynthConfig {
+        seed: 11,
+        birds: 8,
+        // The reader's background is a median over the clip: birds that sit through a
+        // shorter clip are part of it. Bands are a few pixels: full HD.
+        duration_secs: 1.5,
+        cameras: 2,
+        render_video: true,
+        ..aviary::synth::SynthConfig::default()
+    };
+    crate::common::generate_quick(root, config);
+    // The simulated reader's files go: the app's reader writes its own.
+    for cam in ["cam1", "cam2"] {
+        std::fs::remove_file(root.join(format!("detections/{cam}_bands.csv"))).unwrap();
+    }
+    std::fs::rename(root.join("birds.csv"), root.join("birds.csv.away")).unwrap();
+    let mut h = open(root, [1400.0, 1000.0]);
+    press(&mut h, "Runs & tracks");
+    h.get_by_label_contains("add birds.csv");
+    assert_eq!(h.query_all_by_label("Read leg bands").count(), 0);
+    std::fs::rename(root.join("birds.csv.away"), root.join("birds.csv")).unwrap();
+    h.run_steps(2);
+    press(&mut h, "Read leg bands");
+    assert!(h.state().session.as_ref().unwrap().bands_job.is_some());
+    wait_until(&mut h, "the band reading", |a| a.session.as_ref().unwrap().bands_job.is_none());
+    assert!(h.state().status.starts_with("leg bands read"), "{}", h.state().status);
+    let written: Vec<_> = ["cam1", "cam2"]
+        .iter()
+        .map(|c| aviary::track::bands::BandReadings::load(&root.join(format!("detections/{c}_bands.csv"))).unwrap())
+        .collect();
+    let project = Project::open(root).unwrap();
+    let direct = aviary::detect::bands::read_project_bands(&project, &[], &mut |_, _, _| true).unwrap();
+    assert_eq!(direct.len(), 2);
+    for (d, w) in direct.iter().zip(&written) {
+        assert_eq!(&d.readings, w, "{}", d.camera);
+        assert!(h.state().status.contains(&d.describe()), "{}", h.state().status);
+    }
+    assert!(written.iter().any(|w| !w.boxes.is_empty()), "the reader read some bands");
 }

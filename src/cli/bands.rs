@@ -3,7 +3,7 @@
 //! (with the roster `birds.csv`). With the synthetic aviary's truth beside the project
 //! (`detections/<camera>_truth.csv`) it also says how many readings are right.
 
-use crate::detect::{DetectionTable, DetectionTruth};
+use crate::detect::DetectionTruth;
 use crate::project::Project;
 use crate::track::bands::{BandReadings, Roster};
 use clap::Args;
@@ -57,55 +57,32 @@ fn against_truth(
 pub fn run(args: BandsArgs) -> anyhow::Result<()> {
     let project = Project::open(&args.project)?;
     let layout = project.layout();
-    let roster_path = project.root.join("birds.csv");
-    if !roster_path.exists() {
-        anyhow::bail!(
-            "{}: no roster — list the birds as bird_id,band_left,band_right (one row per bird) before reading bands",
-            roster_path.display()
-        );
-    }
-    let roster = Roster::load(&roster_path)?;
-    let mut wanted: Vec<String> = roster.birds.iter().flat_map(|b| b.bands.iter().cloned()).collect();
-    wanted.sort();
-    wanted.dedup();
-    let config = &project.spec.detector.bands;
-    let unreadable = crate::track::bands::colour_list(&config.unreadable);
-    let cameras: Vec<_> =
-        project.spec.cameras.iter().filter(|c| args.camera.as_ref().is_none_or(|n| &c.name == n)).collect();
-    if cameras.is_empty() {
-        anyhow::bail!("no camera named '{}' in {}", args.camera.unwrap_or_default(), project.root.display());
-    }
-    for cam in cameras {
-        let det_path = layout.detections(&cam.name);
-        if !det_path.exists() {
-            anyhow::bail!(
-                "camera '{}' has no detections yet ({}); run `aviary detect` first",
-                cam.name,
-                det_path.display()
-            );
+    let cameras: Vec<String> = args.camera.into_iter().collect();
+    let bar = indicatif::ProgressBar::new(0);
+    bar.set_style(
+        indicatif::ProgressStyle::with_template("{msg} {bar:40} {pos}/{len} frames, eta {eta}")
+            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+    );
+    let mut current = String::new();
+    let done = crate::detect::bands::read_project_bands(&project, &cameras, &mut |camera, d, total| {
+        if camera != current {
+            current = camera.to_string();
+            bar.reset();
+            bar.set_length(total as u64);
+            bar.set_message(format!("bands {camera}"));
         }
-        let detections = DetectionTable::load(&det_path)?;
-        let mut source = crate::video::open_camera(&project, cam)?;
-        let bar = indicatif::ProgressBar::new(detections.frames.len() as u64);
-        bar.set_style(
-            indicatif::ProgressStyle::with_template("{msg} {bar:40} {pos}/{len} frames, eta {eta}")
-                .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
-        );
-        bar.set_message(format!("bands {}", cam.name));
-        let readings =
-            crate::detect::bands::read_camera(source.as_mut(), &detections, &wanted, config, &mut |d, _| {
-                bar.set_position(d as u64)
-            })?;
-        bar.finish_and_clear();
-        let out = layout.detections_dir.join(format!("{}_bands.csv", cam.name));
-        readings.save(&out)?;
-        let boxes: usize = detections.frames.values().map(|v| v.len()).sum();
-        let n: usize = readings.boxes.values().map(|v| v.len()).sum();
-        print!("{}: {n} readings in {} of {boxes} boxes → {}", cam.name, readings.boxes.len(), out.display());
-        let truth_path = layout.detections_dir.join(format!("{}_truth.csv", cam.name));
+        bar.set_position(d as u64);
+        true
+    })?;
+    bar.finish_and_clear();
+    let roster = Roster::load(&project.root.join("birds.csv"))?;
+    let unreadable = crate::track::bands::colour_list(&project.spec.detector.bands.unreadable);
+    for cam in done {
+        print!("{} → {}", cam.describe(), cam.path.display());
+        let truth_path = layout.detections_dir.join(format!("{}_truth.csv", cam.camera));
         if truth_path.exists() {
             let truth = DetectionTruth::load(&truth_path)?;
-            let (right, wrong, chances) = against_truth(&readings, &truth, &roster, &unreadable);
+            let (right, wrong, chances) = against_truth(&cam.readings, &truth, &roster, &unreadable);
             print!(
                 "; against truth: {right} right, {wrong} wrong ({:.1} % right), {:.1} % of the worn readable colours read",
                 100.0 * right as f64 / (right + wrong).max(1) as f64,

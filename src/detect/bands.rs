@@ -13,12 +13,14 @@
 
 use crate::config::BandReaderConfig;
 use crate::detect::{Detection, DetectionTable};
-use crate::track::bands::BandReadings;
+use crate::project::Project;
+use crate::track::bands::{BandReadings, Roster};
 use crate::video::FrameSource;
 use crate::{Error, Result};
 use opencv::core::{self, Mat, Rect, Vector};
 use opencv::imgproc;
 use opencv::prelude::*;
+use std::path::PathBuf;
 
 /// A band colour in OpenCV's HSV units (hue 0–180, saturation and value 0–255).
 #[derive(Debug, Clone, PartialEq)]
@@ -136,13 +138,14 @@ impl BandReader {
 
 /// Reads every box of `detections` on `source`'s frames (camera frame numbers), the background
 /// built from `config.background_frames` frames spread over the whole source. `progress` hears
-/// (frames done, frames with boxes).
+/// (frames done, frames with boxes) and answers whether to go on; stopped, it returns the error
+/// [`is_band_reading_cancelled`] recognises.
 pub fn read_camera(
     source: &mut dyn FrameSource,
     detections: &DetectionTable,
     wanted: &[String],
     config: &BandReaderConfig,
-    progress: &mut dyn FnMut(usize, usize),
+    progress: &mut dyn FnMut(usize, usize) -> bool,
 ) -> Result<BandReadings> {
     let count = source.info().frame_count;
     let background = crate::detect::bgsub::background_of(source, config.background_frames)?;
@@ -161,9 +164,88 @@ pub fn read_camera(
                 out.boxes.insert((f, k), seen);
             }
         }
-        progress(done + 1, total);
+        if !progress(done + 1, total) {
+            return Err(Error::Usage(BAND_READING_CANCELLED.into()));
+        }
     }
     Ok(out)
+}
+
+/// The message of the error a cancelled band reading returns.
+pub const BAND_READING_CANCELLED: &str = "reading leg bands was cancelled (cameras finished before are kept)";
+
+/// Whether an error is the one a cancelled band reading returns.
+pub fn is_band_reading_cancelled(error: &Error) -> bool {
+    matches!(error, Error::Usage(m) if m == BAND_READING_CANCELLED)
+}
+
+/// What reading one camera's boxes gave (and wrote).
+#[derive(Debug, Clone, PartialEq)]
+pub struct CameraBands {
+    pub camera: String,
+    /// `detections/<camera>_bands.csv`, written.
+    pub path: PathBuf,
+    pub readings: BandReadings,
+    /// Boxes in the camera's detections.
+    pub boxes: usize,
+}
+
+impl CameraBands {
+    /// "cam1: 412 readings in 380 of 5200 boxes".
+    pub fn describe(&self) -> String {
+        let n: usize = self.readings.boxes.values().map(|v| v.len()).sum();
+        format!("{}: {n} readings in {} of {} boxes", self.camera, self.readings.boxes.len(), self.boxes)
+    }
+}
+
+/// Reads the leg bands in every box of each of `cameras` (all when empty) on the project's
+/// video and writes `detections/<camera>_bands.csv` (atomically) after each camera. Needs the
+/// roster (`birds.csv`: the colours to look for) and each camera's detections. `progress` hears
+/// (camera, frames done, frames with boxes) and answers whether to go on.
+pub fn read_project_bands(
+    project: &Project,
+    cameras: &[String],
+    progress: &mut dyn FnMut(&str, usize, usize) -> bool,
+) -> Result<Vec<CameraBands>> {
+    let roster_path = project.root.join("birds.csv");
+    if !roster_path.exists() {
+        return Err(Error::Usage(format!(
+            "{}: no roster — list the birds as bird_id,band_left,band_right (one row per bird) before reading bands",
+            roster_path.display()
+        )));
+    }
+    let roster = Roster::load(&roster_path)?;
+    let mut wanted: Vec<String> = roster.birds.iter().flat_map(|b| b.bands.iter().cloned()).collect();
+    wanted.sort();
+    wanted.dedup();
+    let layout = project.layout();
+    let mut done = Vec::new();
+    for name in cameras {
+        if project.spec.cameras.iter().all(|c| &c.name != name) {
+            return Err(Error::Usage(format!("no camera named '{name}' in {}", project.root.display())));
+        }
+    }
+    for cam in project.spec.cameras.iter().filter(|c| cameras.is_empty() || cameras.contains(&c.name)) {
+        let det_path = layout.detections(&cam.name);
+        if !det_path.exists() {
+            return Err(Error::Usage(format!(
+                "camera '{}' has no detections yet ({}): detect boxes first",
+                cam.name,
+                det_path.display()
+            )));
+        }
+        let detections = DetectionTable::load(&det_path)?;
+        let mut source = crate::video::open_camera(project, cam)?;
+        let readings =
+            read_camera(source.as_mut(), &detections, &wanted, &project.spec.detector.bands, &mut |d, t| {
+                progress(&cam.name, d, t)
+            })?;
+        let path = layout.detections_dir.join(format!("{}_bands.csv", cam.name));
+        readings.save(&path)?;
+        let boxes = detections.frames.values().map(|v| v.len()).sum();
+        done.push(CameraBands { camera: cam.name.clone(), path, readings, boxes });
+    }
+    Ok(done)
 }
 
 #[cfg(test)]

@@ -560,9 +560,7 @@ impl AviaryApp {
             }
             Event::ProxyProgress { camera, done, total } => {
                 if let Some(job) = self.session.as_mut().and_then(|s| s.proxy_job.as_mut()) {
-                    job.camera = camera;
-                    job.done = done;
-                    job.total = total;
+                    job.heard(camera, done, total);
                 }
             }
             Event::ProxiesFinished { root, result, cancelled } => {
@@ -579,6 +577,25 @@ impl AviaryApp {
                         };
                     }
                     Err(e) => self.say(format!("a seeking proxy could not be made: {e}")),
+                }
+            }
+            Event::BandsProgress { camera, done, total } => {
+                if let Some(job) = self.session.as_mut().and_then(|s| s.bands_job.as_mut()) {
+                    job.heard(camera, done, total);
+                }
+            }
+            Event::BandsFinished { root, result, cancelled } => {
+                let Some(s) = self.session.as_mut().filter(|s| s.doc.project.root == root) else { return };
+                s.bands_job = None;
+                match result {
+                    Ok(_) if cancelled => {
+                        self.status = "reading leg bands was cancelled (cameras finished before are kept)".into();
+                    }
+                    Ok(lines) => {
+                        self.status =
+                            format!("leg bands read (the next run names its tracks by them): {}", lines.join("; "));
+                    }
+                    Err(e) => self.say(format!("leg bands could not be read: {e}")),
                 }
             }
             Event::DetectProgress { camera: now, done, total } => {
@@ -1126,9 +1143,11 @@ impl AviaryApp {
             project_detector: s.doc.project.spec.detector.kind,
             onnx_model: Some(s.doc.project.spec.detector.onnx.model.as_str()).filter(|m| !m.is_empty()),
             box_counts: s.box_counts(),
+            has_roster: s.doc.project.root.join("birds.csv").exists(),
+            bands_job: s.bands_job.as_ref().map(|j| (j.camera.as_str(), j.done, j.total)),
         };
         let actions = run_panel_ui(ui, &input, &mut self.run_form);
-        if s.run_status.is_running() || s.detect_status.is_running() {
+        if s.run_status.is_running() || s.detect_status.is_running() || s.bands_job.is_some() {
             ui.ctx().request_repaint_after(std::time::Duration::from_millis(250));
         }
         let review = s.run.as_ref().map(|run| {
@@ -1156,6 +1175,12 @@ impl AviaryApp {
                 RunAction::Cancel => self.cancel_run(),
                 RunAction::Detect { cameras, kind } => self.start_detection(cameras, kind),
                 RunAction::CancelDetect => self.cancel_detection(),
+                RunAction::ReadBands => self.read_bands(),
+                RunAction::CancelBands => {
+                    if let Some(job) = self.session.as_ref().and_then(|s| s.bands_job.as_ref()) {
+                        job.cancel.store(true, std::sync::atomic::Ordering::Relaxed);
+                    }
+                }
                 RunAction::ImportBoxes(camera) => self.import_boxes_dialog(camera),
                 RunAction::Open(dir) => self.open_run(dir),
                 RunAction::Refresh => {
@@ -1250,10 +1275,23 @@ impl AviaryApp {
             return;
         }
         let cancel = Arc::new(std::sync::atomic::AtomicBool::new(false));
-        s.proxy_job =
-            Some(super::session::ProxyJobStatus { cancel: cancel.clone(), camera: String::new(), done: 0, total: 0 });
+        s.proxy_job = Some(super::session::CameraJobStatus::new(cancel.clone()));
         self.status = "making seeking proxies...".into();
-        self.worker.job(Job::MakeProxies(Box::new(super::worker::ProxyJob { project: s.doc.project.clone(), cancel })));
+        self.worker
+            .job(Job::MakeProxies(Box::new(super::worker::ProjectJob { project: s.doc.project.clone(), cancel })));
+    }
+
+    /// Starts reading the leg bands in the boxes of every camera with detections (one job at a
+    /// time; the project's roster says which colours to look for).
+    pub fn read_bands(&mut self) {
+        let Some(s) = &mut self.session else { return };
+        if s.bands_job.is_some() {
+            return;
+        }
+        let cancel = Arc::new(std::sync::atomic::AtomicBool::new(false));
+        s.bands_job = Some(super::session::CameraJobStatus::new(cancel.clone()));
+        self.status = "reading leg bands...".into();
+        self.worker.job(Job::ReadBands(Box::new(super::worker::ProjectJob { project: s.doc.project.clone(), cancel })));
     }
 
     // ---- Per-frame bookkeeping ----

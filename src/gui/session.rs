@@ -60,13 +60,24 @@ impl CameraRuntime {
     }
 }
 
-/// Seeking proxies being made from the app.
-pub struct ProxyJobStatus {
+/// A job over the cameras running from the app (seeking proxies, reading leg bands).
+pub struct CameraJobStatus {
     pub cancel: std::sync::Arc<std::sync::atomic::AtomicBool>,
     /// The camera being encoded, frames done and in all (from the last progress report).
     pub camera: String,
     pub done: usize,
     pub total: usize,
+}
+
+impl CameraJobStatus {
+    pub fn new(cancel: std::sync::Arc<std::sync::atomic::AtomicBool>) -> Self {
+        Self { cancel, camera: String::new(), done: 0, total: 0 }
+    }
+
+    /// A progress report from the job.
+    pub fn heard(&mut self, camera: String, done: usize, total: usize) {
+        (self.camera, self.done, self.total) = (camera, done, total);
+    }
 }
 
 /// A view's Voronoi overlay and the landmarks it was built from (or why it could not be).
@@ -104,7 +115,9 @@ pub struct Session {
     generation: u64,
     sent_cameras: Option<Vec<CameraSpec>>,
     /// Seeking proxies being made for this project, if any.
-    pub proxy_job: Option<ProxyJobStatus>,
+    pub proxy_job: Option<CameraJobStatus>,
+    /// Leg bands being read for this project, if so.
+    pub bands_job: Option<CameraJobStatus>,
     /// Whether the status line has said which cameras lack a seeking proxy.
     pub proxy_hint_given: bool,
     /// Whether the frame thread was last told to show the cameras' seeking proxies.
@@ -176,6 +189,7 @@ impl Session {
             sent_use_proxies: false,
             reopen: false,
             proxy_job: None,
+            bands_job: None,
             proxy_hint_given: false,
             derived_dirty: false,
             derived_version: 0,

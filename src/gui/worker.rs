@@ -182,7 +182,11 @@ pub enum Job {
     Detect(Box<DetectJob>),
     /// Makes the seeking proxies of the saved project's cameras that have none (on a thread of
     /// its own; Cancel stops the camera being encoded and leaves it without one).
-    MakeProxies(Box<ProxyJob>),
+    MakeProxies(Box<ProjectJob>),
+    /// Reads the leg bands in every box of each camera with detections (`aviary bands`) and
+    /// writes `detections/<camera>_bands.csv`; Cancel stops the camera being read (those done
+    /// before are kept).
+    ReadBands(Box<ProjectJob>),
     /// Imports another tool's boxes (format guessed from the file) as a camera's detections.
     ImportBoxes {
         project: Box<Project>,
@@ -200,9 +204,10 @@ pub struct DetectJob {
     pub cancel: Arc<AtomicBool>,
 }
 
-/// Seeking proxies made from the app.
+/// A job over the saved project's cameras started from the app (seeking proxies, reading leg
+/// bands).
 #[derive(Debug, Clone)]
-pub struct ProxyJob {
+pub struct ProjectJob {
     pub project: Project,
     /// Set by Cancel.
     pub cancel: Arc<AtomicBool>,
@@ -430,6 +435,18 @@ pub enum Event {
     },
     /// Making proxies ended: a line per camera done, or the error; `cancelled` if stopped.
     ProxiesFinished {
+        root: PathBuf,
+        result: Result<Vec<String>, String>,
+        cancelled: bool,
+    },
+    /// Reading leg bands: frames of the camera being read now.
+    BandsProgress {
+        camera: String,
+        done: usize,
+        total: usize,
+    },
+    /// Reading leg bands ended: a line per camera read, or the error; `cancelled` if stopped.
+    BandsFinished {
         root: PathBuf,
         result: Result<Vec<String>, String>,
         cancelled: bool,
@@ -951,6 +968,12 @@ fn run_job(job: Job, sink: &EventSink) {
                 sink.send(Event::ProxiesFinished { root, result: Err(e), cancelled: false });
             }
         }
+        Job::ReadBands(r) => {
+            let (job_sink, root) = (sink.clone(), r.project.root.clone());
+            if let Err(e) = spawn_named("aviary-bands", move || read_bands_in_background(&r, &job_sink)) {
+                sink.send(Event::BandsFinished { root, result: Err(e), cancelled: false });
+            }
+        }
         Job::ImportBoxes { project, camera, path } => {
             let result = text(import_boxes(&project, &camera, &path));
             sink.send(Event::BoxesImported { root: project.root.clone(), camera, path, result });
@@ -1124,7 +1147,32 @@ fn import_boxes(
     Ok((format, table))
 }
 
-fn make_proxies_in_background(r: &ProxyJob, sink: &EventSink) {
+fn read_bands_in_background(r: &ProjectJob, sink: &EventSink) {
+    use crate::detect::bands::{is_band_reading_cancelled, read_project_bands};
+    let layout = r.project.layout();
+    // The cameras with boxes to read.
+    let cameras: Vec<String> =
+        r.project.spec.cameras.iter().filter(|c| layout.detections(&c.name).exists()).map(|c| c.name.clone()).collect();
+    let mut throttle = ProgressThrottle::new();
+    let mut progress = |camera: &str, done: usize, total: usize| {
+        if throttle.due(done <= 1 || done == total) {
+            sink.send(Event::BandsProgress { camera: camera.to_string(), done, total });
+        }
+        !r.cancel.load(std::sync::atomic::Ordering::Relaxed)
+    };
+    let (result, cancelled) = if cameras.is_empty() {
+        (Err("no camera has detections yet: detect or import boxes first".to_string()), false)
+    } else {
+        match read_project_bands(&r.project, &cameras, &mut progress) {
+            Ok(done) => (Ok(done.iter().map(|c| c.describe()).collect()), false),
+            Err(e) if is_band_reading_cancelled(&e) => (Ok(Vec::new()), true),
+            Err(e) => (Err(format!("{e:#}")), false),
+        }
+    };
+    sink.send(Event::BandsFinished { root: r.project.root.clone(), result, cancelled });
+}
+
+fn make_proxies_in_background(r: &ProjectJob, sink: &EventSink) {
     use crate::video::proxy::{make_project_proxies, ProxyOutcome};
     let mut throttle = ProgressThrottle::new();
     let mut progress = |camera: &str, done: usize, total: usize| {

@@ -67,6 +67,10 @@ pub struct RunPanelInput<'a> {
     pub onnx_model: Option<&'a str>,
     /// Boxes loaded per camera (project order).
     pub box_counts: Vec<usize>,
+    /// Whether the project has a roster (`birds.csv`) to read leg bands for.
+    pub has_roster: bool,
+    /// Leg bands being read: the camera, frames done and in all.
+    pub bands_job: Option<(&'a str, usize, usize)>,
 }
 
 #[derive(Debug, Clone, PartialEq)]
@@ -83,8 +87,45 @@ pub enum RunAction {
         kind: DetectorKind,
     },
     CancelDetect,
+    /// Read the leg bands in the boxes of every camera with detections.
+    ReadBands,
+    CancelBands,
     /// Import another tool's boxes for this camera (a file dialog picks the file).
     ImportBoxes(String),
+}
+
+/// The "Leg bands" row: read the bands in the boxes (what a run names its tracks by), with
+/// progress and Cancel while it reads.
+fn bands_ui(ui: &mut egui::Ui, input: &RunPanelInput<'_>, actions: &mut Vec<RunAction>) {
+    ui.horizontal(|ui| {
+        ui.label("Leg bands");
+        if let Some((camera, done, total)) = input.bands_job {
+            let fraction = if total > 0 { done as f32 / total as f32 } else { 0.0 };
+            ui.add(
+                egui::ProgressBar::new(fraction).desired_width(140.0).text(format!("{camera} {done}/{total} frames")),
+            );
+            if ui.small_button("Cancel reading").on_hover_text("stop; the cameras read before are kept").clicked() {
+                actions.push(RunAction::CancelBands);
+            }
+        } else if !input.has_roster {
+            ui.label(
+                RichText::new("add birds.csv (bird_id,band_left,band_right) to name tracks by their bands").weak(),
+            );
+        } else {
+            let any_boxes = input.box_counts.iter().any(|&n| n > 0);
+            let busy = input.status.is_running() || input.detect.is_running();
+            let hover = if any_boxes {
+                "read the band colours in every box of each camera with boxes (the video is decoded on a \
+                 worker thread) and save them as detections/<camera>_bands.csv; the next run names its \
+                 tracks after the roster's birds"
+            } else {
+                "detect or import boxes first: the bands are read inside them"
+            };
+            if ui.add_enabled(any_boxes && !busy, egui::Button::new("Read leg bands")).on_hover_text(hover).clicked() {
+                actions.push(RunAction::ReadBands);
+            }
+        }
+    });
 }
 
 /// The detector's name in the panel.
@@ -369,6 +410,7 @@ pub fn run_panel_ui(ui: &mut egui::Ui, input: &RunPanelInput<'_>, form: &mut Run
         }
     }
     detect_ui(ui, input, form, &mut actions);
+    bands_ui(ui, input, &mut actions);
     match input.status {
         RunStatus::Idle => {}
         RunStatus::Running { frames_done, frames_total, vote_passes, .. } => {
