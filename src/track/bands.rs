@@ -19,16 +19,21 @@
 //!    when the other one's blue is seen (birds whose readable colours are the same are listed as
 //!    indistinguishable);
 //! 4. names pieces after birds, the most decided first (the log-likelihood margin over the
-//!    next bird at least `band_min_margin`), never two pieces of one bird at the same frame;
+//!    next bird at least `band_min_margin`), never two pieces that observe one bird at the same
+//!    frame (a coasted or bridged frame is a guess, not an observation);
 //!    a piece its readings do not decide goes on with the name of the piece before it on the
 //!    same trajectory (or after it) when that bird is free then;
 //!    then two named pieces at the same time exchange names when their readings favour the
 //!    exchange by `band_swap_margin` (the tracker swapped two birds and back, and the pieces in
 //!    between took their names from their neighbours);
-//! 5. joins each bird's pieces into one trajectory (gaps of up to `gap_close_max_secs` bridged,
-//!    longer ones left as gaps: the bird was not tracked there) whose `track_id` is the
-//!    roster's `bird_id`; pieces no reading names keep ids above the roster's, one per run of
-//!    consecutive unnamed pieces of a trajectory.
+//!    then a piece still unnamed that fills a gap in one bird's observations takes its name
+//!    (`fill_gaps`, `band_fill_gate_m`), after being cut where a bird's observations stop or
+//!    start again beside it;
+//! 5. joins each bird's pieces into one trajectory — per frame an observation before a guess, a
+//!    piece named by readings or neighbours before a filling one — (gaps of up to
+//!    `gap_close_max_secs` bridged, longer ones left as gaps: the bird was not tracked there)
+//!    whose `track_id` is the roster's `bird_id`; pieces no reading names keep ids above the
+//!    roster's, one per run of consecutive unnamed pieces of a trajectory.
 //!
 //! Birds the reader cannot tell apart (the same readable colours, e.g. red–blue and blue–red,
 //! since it does not know the legs apart) are listed in the summary and only named where one of
