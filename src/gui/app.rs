@@ -588,9 +588,7 @@ impl AviaryApp {
                 let Some(s) = self.session.as_mut().filter(|s| s.doc.project.root == root) else { return };
                 s.bands_job = None;
                 match result {
-                    Ok(_) if cancelled => {
-                        self.status = "reading leg bands was cancelled (cameras finished before are kept)".into();
-                    }
+                    Ok(_) if cancelled => self.status = crate::detect::bands::BAND_READING_CANCELLED.into(),
                     Ok(lines) => {
                         self.status =
                             format!("leg bands read (the next run names its tracks by them): {}", lines.join("; "));

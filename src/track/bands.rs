@@ -40,7 +40,7 @@
 //! them is already taken.
 
 use super::gap_closing::GapLink;
-use super::{PointSource, TrackPoint, Trajectory};
+use super::{point_at, PointSource, TrackPoint, Trajectory};
 use crate::config::TrackingConfig;
 use crate::detect::DetectionTable;
 use crate::error::{Error, Result};
@@ -447,33 +447,12 @@ pub fn name_by_bands(
             if naming.name[u].is_some() {
                 continue;
             }
-            let mine = piece_points(&pieces[u]);
-            let (a, z) = span(&pieces[u]);
-            let near = |f: i64, q: &TrackPoint| {
-                mine.get(usize::try_from(f - a).unwrap_or(usize::MAX))
-                    .is_some_and(|p| (p.position_m - q.position_m).norm() <= cfg.band_fill_gate_m)
-            };
-            let mut cuts: Vec<i64> = Vec::new();
-            for held in naming.taken.iter() {
-                for &j in held {
-                    let theirs = piece_points(&pieces[j]);
-                    let point = |f: i64| theirs.get(usize::try_from(f - theirs[0].frame).ok()?);
-                    for &(start, end) in &observed_runs[j] {
-                        if start > a + 2 && start < z - 1 && point(start).is_some_and(|q| near(start, q)) {
-                            cuts.push(start);
-                        }
-                        if end > a + 1 && end < z - 2 && point(end).is_some_and(|q| near(end + 1, q)) {
-                            cuts.push(end + 1);
-                        }
-                    }
-                }
-            }
-            cuts.sort_unstable();
-            cuts.dedup_by(|x, y| *x - *y < 3);
+            let cuts = handover_cuts(u, &pieces, &observed_runs, naming.taken, &piece_points, cfg.band_fill_gate_m);
             if cuts.is_empty() {
                 continue;
             }
             split = true;
+            let a = span(&pieces[u]).0;
             let (t, first, last) = (pieces[u].traj, pieces[u].first, pieces[u].last);
             let mut bounds: Vec<usize> = vec![first];
             bounds.extend(cuts.iter().map(|&f| first + (f - a) as usize));
@@ -684,6 +663,42 @@ fn fill_gaps<'t>(
     }
 }
 
+/// Step 4d: the frames where unnamed piece `u` is to be cut — where a named bird's observations
+/// start again (or stop, the frame after) within `gate` metres of it, at least three frames
+/// from its ends and from each other.
+fn handover_cuts<'t>(
+    u: usize,
+    pieces: &[Piece],
+    runs: &[Vec<(i64, i64)>],
+    taken: &[Vec<usize>],
+    points: &impl Fn(&Piece) -> &'t [TrackPoint],
+    gate: f64,
+) -> Vec<i64> {
+    let mine = points(&pieces[u]);
+    let (Some(a), Some(z)) = (mine.first().map(|p| p.frame), mine.last().map(|p| p.frame)) else { return Vec::new() };
+    let mut cuts: Vec<i64> = Vec::new();
+    for &j in taken.iter().flatten() {
+        let theirs = points(&pieces[j]);
+        // Piece `u` at frame `f` within the gate of the bird's observation at frame `g`.
+        let beside = |f: i64, g: i64| {
+            point_at(mine, f)
+                .zip(point_at(theirs, g))
+                .is_some_and(|(p, q)| (p.position_m - q.position_m).norm() <= gate)
+        };
+        for &(start, end) in &runs[j] {
+            if start > a + 2 && start < z - 1 && beside(start, start) {
+                cuts.push(start);
+            }
+            if end > a + 1 && end < z - 2 && beside(end + 1, end) {
+                cuts.push(end + 1);
+            }
+        }
+    }
+    cuts.sort_unstable();
+    cuts.dedup_by(|x, y| *x - *y < 3);
+    cuts
+}
+
 /// Runs of consecutive frames with an observation (triangulated or single-view).
 fn observation_runs(points: &[TrackPoint]) -> Vec<(i64, i64)> {
     let mut runs: Vec<(i64, i64)> = Vec::new();
@@ -737,10 +752,8 @@ fn fill_fit<'t>(
     fps: f64,
 ) -> Option<f64> {
     let mine = points(&pieces[u]);
-    let at = |pts: &'t [TrackPoint], f: i64| -> Option<&'t TrackPoint> {
-        let p = pts.get(usize::try_from(f - pts.first()?.frame).ok()?)?;
-        (p.frame == f && source_rank(p.source) == 0).then_some(p)
-    };
+    // The observation at frame `f`, if that frame is one.
+    let at = |pts: &'t [TrackPoint], f: i64| point_at(pts, f).filter(|p| source_rank(p.source) == 0);
     // Frames the bird is observed in during the piece: few (the bird's own observations are
     // kept there).
     let shared: i64 = held.iter().map(|&j| overlap_frames(&runs[u], &runs[j])).sum();

@@ -20,7 +20,7 @@
 //! `ENCOUNTER_MIN_POINTS` points in either window (it starts or ends inside).
 
 use super::imm::{ImmFilter, ModeModels};
-use super::{PointSource, TrackPoint, Trajectory};
+use super::{point_at, PointSource, TrackPoint, Trajectory};
 use crate::config::TrackingConfig;
 use serde::{Deserialize, Serialize};
 
@@ -57,10 +57,6 @@ struct Encounter {
     min_distance_m: f64,
 }
 
-fn point_at(t: &Trajectory, frame: i64) -> Option<&TrackPoint> {
-    t.points.binary_search_by_key(&frame, |p| p.frame).ok().map(|i| &t.points[i])
-}
-
 /// Every encounter of every pair, in order of closest approach.
 fn find_encounters(trajectories: &[Trajectory], distance_m: f64, merge_gap_frames: i64) -> Vec<Encounter> {
     let mut out = Vec::new();
@@ -72,7 +68,7 @@ fn find_encounters(trajectories: &[Trajectory], distance_m: f64, merge_gap_frame
             let last = ta.last_frame().min(tb.last_frame());
             let mut current: Option<Encounter> = None;
             for frame in first..=last {
-                let (Some(pa), Some(pb)) = (point_at(ta, frame), point_at(tb, frame)) else { continue };
+                let (Some(pa), Some(pb)) = (point_at(&ta.points, frame), point_at(&tb.points, frame)) else { continue };
                 let d = (pa.position_m - pb.position_m).norm();
                 if d >= distance_m {
                     continue;

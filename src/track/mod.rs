@@ -194,6 +194,11 @@ pub struct Trajectory {
     pub points: Vec<TrackPoint>,
 }
 
+/// The point of `frame` in points sorted by frame.
+pub fn point_at(points: &[TrackPoint], frame: i64) -> Option<&TrackPoint> {
+    points.binary_search_by_key(&frame, |p| p.frame).ok().map(|i| &points[i])
+}
+
 impl Trajectory {
     pub fn first_frame(&self) -> i64 {
         self.points.first().map(|p| p.frame).unwrap_or(0)
