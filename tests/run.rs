@@ -194,8 +194,8 @@ fn band_readings_name_each_track_after_its_bird_and_mend_identities() {
          without: {idf1_plain:.3}, {sw_plain}; claiming off with bands: {idf1_poor:.3}, {sw_poor}, {named_poor:.3} named, \
          {on_bird_poor:.4} on their bird; claiming off without: {idf1_poor_plain:.3}, {sw_poor_plain}"
     );
-    // Measured (seed 3): IDF1 0.982 and 2 switches against 0.979 and 4 without bands; all the
-    // rows named, 0.984 of them on their bird.
+    // Measured (seed 3): IDF1 0.986 and 0 switches against 0.979 and 4 without bands; all the
+    // rows named, 0.988 of them on their bird.
     let b = &summary["tracking"]["bands"];
     assert_eq!(b["roster_birds"].as_u64(), Some(20));
     assert_eq!(b["indistinguishable"].as_array().map(|a| a.len()), Some(0));
@@ -204,7 +204,7 @@ fn band_readings_name_each_track_after_its_bird_and_mend_identities() {
     assert!(on_bird > 0.98, "{on_bird} of the named rows on their bird");
     assert!(idf1 >= idf1_plain, "IDF1 {idf1} with bands, {idf1_plain} without");
     assert!(sw <= sw_plain, "{sw} switches with bands, {sw_plain} without");
-    // Measured: 0.909 of the named rows on their bird, IDF1 0.760 against 0.455 (its tracks
+    // Measured: 0.930 of the named rows on their bird, IDF1 0.753 against 0.455 (its tracks
     // also change birds away from the places where two tracks meet, inside a named piece).
     assert!(on_bird_poor > 0.8, "claiming off: {on_bird_poor} of the named rows on their bird");
     assert!(idf1_poor > idf1_poor_plain + 0.1, "claiming off: IDF1 {idf1_poor} with bands, {idf1_poor_plain} without");

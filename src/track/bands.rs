@@ -11,7 +11,8 @@
 //!    in (the one whose centre is nearest when boxes overlap); a box only one track falls in
 //!    lends that track its readings (a merged box's colours could be either bird's);
 //! 2. cuts each trajectory where it meets another (closer than `band_cut_distance_m`), at the
-//!    frame they came closest — where identities are passed on when they are;
+//!    frame the two came closest — where identities are passed on when they are —, both at
+//!    the same frame, once for every track it meets;
 //! 3. scores each piece against every roster bird: each reading scores ln(1 − ε) for a bird
 //!    wearing its colour and ln ε for one that does not (ε = `band_misread_share`); colours not
 //!    seen count for nothing, because a leg can stay hidden from a camera for a whole perch — so
@@ -264,23 +265,10 @@ pub fn name_by_bands(
     let indistinguishable = indistinguishable_groups(inputs.roster, &colours);
 
     // 1. Readings and the nearest other track, per point.
-    let mut by_frame: BTreeMap<i64, Vec<(usize, usize)>> = BTreeMap::new();
-    for (t, traj) in trajectories.iter().enumerate() {
-        for (i, p) in traj.points.iter().enumerate() {
-            by_frame.entry(p.frame).or_default().push((t, i));
-        }
-    }
+    let by_frame = points_by_frame(&trajectories);
     let mut readings: Vec<Vec<Vec<(usize, usize)>>> =
         trajectories.iter().map(|t| vec![Vec::new(); t.points.len()]).collect();
-    let mut nearest: Vec<Vec<f64>> = trajectories.iter().map(|t| vec![f64::INFINITY; t.points.len()]).collect();
     for (&frame, here) in &by_frame {
-        for (a, &(ta, ia)) in here.iter().enumerate() {
-            for &(tb, ib) in &here[a + 1..] {
-                let d = (trajectories[ta].points[ia].position_m - trajectories[tb].points[ib].position_m).norm();
-                nearest[ta][ia] = nearest[ta][ia].min(d);
-                nearest[tb][ib] = nearest[tb][ib].min(d);
-            }
-        }
         for (c, cam) in inputs.cameras.iter().enumerate() {
             let Some(read) = inputs.readings.get(c).and_then(|r| r.as_ref()) else { continue };
             let Ok(cam_frame) = usize::try_from(frame + inputs.frame_offsets.get(c).copied().unwrap_or(0)) else {
@@ -321,8 +309,9 @@ pub fn name_by_bands(
 
     // 2–3. Pieces and their scores.
     let mut pieces: Vec<Piece> = Vec::new();
+    let mut cuts_of = meeting_cuts(&trajectories, &by_frame, cfg.band_cut_distance_m);
     for (t, traj) in trajectories.iter().enumerate() {
-        let cuts = cut_points(&nearest[t], cfg.band_cut_distance_m);
+        let cuts = std::mem::take(&mut cuts_of[t]);
         let mut starts = vec![0];
         starts.extend(cuts);
         starts.push(traj.points.len());
@@ -823,22 +812,65 @@ fn margin(score: &[f64]) -> f64 {
     }
 }
 
-/// Where a trajectory is cut: for every run of points closer than `cut_m` to another track
-/// that ends before the trajectory does, the point of the closest approach.
-fn cut_points(nearest: &[f64], cut_m: f64) -> Vec<usize> {
-    let mut cuts = Vec::new();
-    let mut run: Option<(usize, f64)> = None;
-    for (i, &d) in nearest.iter().enumerate() {
-        if d < cut_m {
-            run = match run {
-                Some((k, best)) if best <= d => Some((k, best)),
-                _ => Some((i, d)),
-            };
-        } else if let Some((k, _)) = run.take() {
-            if k > 0 {
-                cuts.push(k);
+/// Every trajectory point by frame: (trajectory, point index).
+fn points_by_frame(trajectories: &[Trajectory]) -> BTreeMap<i64, Vec<(usize, usize)>> {
+    let mut by_frame: BTreeMap<i64, Vec<(usize, usize)>> = BTreeMap::new();
+    for (t, traj) in trajectories.iter().enumerate() {
+        for (i, p) in traj.points.iter().enumerate() {
+            by_frame.entry(p.frame).or_default().push((t, i));
+        }
+    }
+    by_frame
+}
+
+/// Where each trajectory is cut (point indices, sorted): for every run of consecutive frames
+/// two trajectories stay closer than `cut_m`, both at the (first) frame of their closest
+/// approach — the same frame for both, so that the pieces of two birds swapped there begin
+/// and end together (with one nearest-track distance per point, each was cut where it came
+/// closest to anyone, and two swapped tracks could be cut frames apart) — each only if it goes
+/// on after the run, and not at its first point.
+fn meeting_cuts(
+    trajectories: &[Trajectory],
+    by_frame: &BTreeMap<i64, Vec<(usize, usize)>>,
+    cut_m: f64,
+) -> Vec<Vec<usize>> {
+    // Per pair of trajectories, the frames they are closer than `cut_m` at: (frame, their
+    // points' indices there, the distance).
+    type Close = (i64, (usize, usize), f64);
+    let mut close: BTreeMap<(usize, usize), Vec<Close>> = BTreeMap::new();
+    for (&frame, here) in by_frame {
+        for (a, &(ta, ia)) in here.iter().enumerate() {
+            for &(tb, ib) in &here[a + 1..] {
+                let d = (trajectories[ta].points[ia].position_m - trajectories[tb].points[ib].position_m).norm();
+                if d < cut_m {
+                    let (pair, at) = if ta < tb { ((ta, tb), (ia, ib)) } else { ((tb, ta), (ib, ia)) };
+                    close.entry(pair).or_default().push((frame, at, d));
+                }
             }
         }
+    }
+    let mut cuts: Vec<Vec<usize>> = vec![Vec::new(); trajectories.len()];
+    for (&(ta, tb), frames) in &close {
+        let mut start = 0;
+        for end in 1..=frames.len() {
+            if end < frames.len() && frames[end].0 == frames[end - 1].0 + 1 {
+                continue;
+            }
+            let run = &frames[start..end];
+            let last = run[run.len() - 1].0;
+            let lowest = run.iter().fold(&run[0], |low, c| if c.2 < low.2 { c } else { low });
+            let (ia, ib) = lowest.1;
+            for (t, i) in [(ta, ia), (tb, ib)] {
+                if i > 0 && trajectories[t].last_frame() > last {
+                    cuts[t].push(i);
+                }
+            }
+            start = end;
+        }
+    }
+    for c in &mut cuts {
+        c.sort_unstable();
+        c.dedup();
     }
     cuts
 }
@@ -863,10 +895,38 @@ mod tests {
 
     #[test]
     fn cuts_fall_where_tracks_came_closest() {
-        let d = [1.0, 0.3, 0.2, 0.1, 0.15, 0.4, 1.0, 0.2, 0.22];
-        // The second run lasts to the end: no cut there.
-        assert_eq!(cut_points(&d, 0.25), vec![3]);
-        assert_eq!(cut_points(&[0.1, 0.2, 0.5], 0.25), Vec::<usize>::new());
+        let line = |id, first: i64, xs: &[f64]| Trajectory {
+            track_id: id,
+            points: xs
+                .iter()
+                .enumerate()
+                .map(|(k, &x)| TrackPoint {
+                    frame: first + k as i64,
+                    position_m: nalgebra::Point3::new(x, 0.0, 0.0),
+                    velocity_m_per_s: nalgebra::Vector3::zeros(),
+                    n_views: 2,
+                    reproj_px: Some(0.5),
+                    source: PointSource::Triangulated,
+                    observed: Vec::new(),
+                })
+                .collect(),
+        };
+        // a and b meet over frames 4–5, closest at frame 4 (0.05 m); c comes closer still to a,
+        // 0.03 m, a frame before (and at its first point), then within 0.2 m of a at frames
+        // 7–8 and ends there.
+        let a = line(1, 0, &[0.0; 10]);
+        let b = line(2, 2, &[0.3, 0.26, 0.05, 0.1, 0.6, 0.7]);
+        let c = line(3, 3, &[-0.03, -0.3, -0.3, -0.3, -0.2, -0.2]);
+        let trajectories = vec![a.clone(), b, c];
+        let cuts = meeting_cuts(&trajectories, &points_by_frame(&trajectories), 0.25);
+        // a at frame 3 (met c) and at 4 with b (b's third point): one cut per meeting, not only
+        // where a came closest to anyone; c is not cut at its first point, nor where its run
+        // with a lasts to its end (a is, at frame 7).
+        assert_eq!(cuts, vec![vec![3, 4, 7], vec![2], vec![]]);
+        // d starts closest to a: a is cut there, d not at its first point.
+        let pair = vec![a, line(4, 4, &[0.02, 0.1, 0.5])];
+        assert_eq!(meeting_cuts(&pair, &points_by_frame(&pair), 0.25), vec![vec![4], vec![]]);
+        assert_eq!(meeting_cuts(&trajectories, &points_by_frame(&trajectories), 0.01), vec![Vec::<usize>::new(); 3]);
     }
 
     #[test]
