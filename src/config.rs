@@ -558,7 +558,9 @@ pub struct TrackingConfig {
     /// is below this). Default 9 (with the default margin, two cameras must agree).
     pub band_camera_cap: f64,
     /// Band identity: two named pieces at the same time exchange names when their readings
-    /// favour the exchange by at least this, nats; 0 never. Default 3.
+    /// favour the exchange by at least this, nats; and where two tracks' names are exchanged
+    /// across a meeting, the exchange moves to the frame of the meeting their readings favour
+    /// when that betters the names as they stand by more than this; 0 never. Default 3.
     pub band_swap_margin: f64,
     /// Band identity: a piece no reading names takes the name of the one bird whose
     /// observations stop where it starts and start again where it stops (the tracker lost the

@@ -76,7 +76,8 @@ pub fn run_opened(
         if let Some(b) = &outcome.bands {
             println!(
                 "  named by leg bands: {} of {} birds of the roster; {} of {} pieces named by their readings, {} after \
-                 a neighbouring piece, {} filling a gap in a bird's track, {} unnamed; {:.1} % of the rows under a bird's id",
+                 a neighbouring piece, {} filling a gap in a bird's track, {} unnamed; {} exchanges of names moved by the \
+                 readings; {:.1} % of the rows under a bird's id",
                 b.birds_named,
                 b.roster_birds,
                 b.named_by_readings,
@@ -84,6 +85,7 @@ pub fn run_opened(
                 b.named_by_neighbour,
                 b.named_by_fill,
                 b.unnamed,
+                b.moved_exchanges,
                 100.0 * b.named_points as f64 / b.points.max(1) as f64
             );
             for group in &b.indistinguishable {

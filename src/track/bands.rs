@@ -30,6 +30,9 @@
 //!    then a piece still unnamed that fills a gap in one bird's observations takes its name
 //!    (`fill_gaps`, `band_fill_gate_m`), after being cut where a bird's observations stop or
 //!    start again beside it;
+//!    then where two tracks' names are exchanged across a meeting, the exchange moves to the
+//!    frame of the meeting their readings favour (by more than `band_swap_margin`; the tracker
+//!    swaps two birds where they meet, not always where they come closest);
 //! 5. joins each bird's pieces into one trajectory — per frame an observation before a guess, a
 //!    piece named by readings or neighbours before a filling one — (gaps of up to
 //!    `gap_close_max_secs` bridged, longer ones left as gaps: the bird was not tracked there)
@@ -190,6 +193,10 @@ pub struct BandSummary {
     /// Pairs of pieces whose names were exchanged (`band_swap_margin`).
     #[serde(default)]
     pub swapped_pairs: usize,
+    /// Exchanges of names at a meeting of two tracks that the readings moved away from the
+    /// closest approach (`band_swap_margin`).
+    #[serde(default)]
+    pub moved_exchanges: usize,
     /// Rows written under a roster bird's id.
     pub named_points: usize,
     /// Roster birds with at least one named row.
@@ -309,7 +316,7 @@ pub fn name_by_bands(
 
     // 2–3. Pieces and their scores.
     let mut pieces: Vec<Piece> = Vec::new();
-    let mut cuts_of = meeting_cuts(&trajectories, &by_frame, cfg.band_cut_distance_m);
+    let (mut cuts_of, meetings) = meeting_cuts(&trajectories, &by_frame, cfg.band_cut_distance_m);
     for (t, traj) in trajectories.iter().enumerate() {
         let cuts = std::mem::take(&mut cuts_of[t]);
         let mut starts = vec![0];
@@ -469,6 +476,78 @@ pub fn name_by_bands(
     }
     let named_by_fill = filled.iter().filter(|&&f| f).count();
 
+    // 4e. Where two tracks exchanged names across a meeting, the exchange moves to the frame of
+    // the meeting their readings place it best (`swap_frame`): the tracker may have swapped the
+    // birds as they came together, not where they came closest (two birds that meet and then
+    // sit side by side), nor where one of them met a third bird, and the frames between would
+    // carry the wrong names.
+    let mut moved_exchanges = 0;
+    for m in meetings.iter().filter(|_| cfg.band_swap_margin > 0.0) {
+        let (ta, tb) = m.tracks;
+        // A track's pieces from the one holding the frame before the meeting to the one holding
+        // the frame after it (positions in `by_traj`).
+        let across = |t: usize| {
+            let list = &by_traj[t];
+            let holding = |f: i64| list.iter().position(|&i| span(&pieces[i]).0 <= f && f <= span(&pieces[i]).1);
+            Some((holding(m.first - 1)?, holding(m.last + 1)?))
+        };
+        let (Some((a0, a1)), Some((b0, b1))) = (across(ta), across(tb)) else { continue };
+        let (la, lb) = (&by_traj[ta], &by_traj[tb]);
+        let (Some(x), Some(y)) = (name[la[a0]], name[la[a1]]) else { continue };
+        if x == y || name[lb[b0]] != Some(y) || name[lb[b1]] != Some(x) {
+            continue;
+        }
+        let between_named = |list: &[usize], k0: usize, k1: usize| {
+            list[k0..=k1].iter().all(|&i| name[i] == Some(x) || name[i] == Some(y))
+        };
+        if !between_named(la, a0, a1) || !between_named(lb, b0, b1) {
+            continue;
+        }
+        // The frames the exchange may move to (the first frame with the names exchanged): in
+        // the meeting or just after it, each outer piece keeping a point of its own.
+        let lo = m.first.max(span(&pieces[la[a0]]).0 + 1).max(span(&pieces[lb[b0]]).0 + 1);
+        let hi = (m.last + 1).min(span(&pieces[la[a1]]).1).min(span(&pieces[lb[b1]]).1);
+        let point = |t: usize, f: i64| trajectories[t].points.binary_search_by_key(&f, |p| p.frame).ok();
+        let reading_gain = |t: usize, keep: usize, took: usize, f: i64| {
+            let Some(i) = point(t, f) else { return 0.0 };
+            readings[t][i].iter().map(|&(_, c)| log_p[keep][c] - log_p[took][c]).sum::<f64>()
+        };
+        let name_at = |list: &[usize], f: i64| {
+            list.iter().find(|&&i| span(&pieces[i]).0 <= f && f <= span(&pieces[i]).1).and_then(|&i| name[i])
+        };
+        // gain[k]: what keeping the names of before the exchange at frame lo + k (a still x,
+        // b still y) is worth by the readings there, against exchanging them already; and
+        // what the names as they stand are worth by the same measure.
+        let (mut gain, mut now) = (Vec::new(), 0.0);
+        for f in lo..hi {
+            let (ga, gb) = (reading_gain(ta, x, y, f), reading_gain(tb, y, x, f));
+            gain.push(ga + gb);
+            now += if name_at(la, f) == Some(x) { ga } else { 0.0 } + if name_at(lb, f) == Some(y) { gb } else { 0.0 };
+        }
+        let Some(best) = swap_frame(&gain, lo, m, now, cfg.band_swap_margin) else { continue };
+        for (t, k0, k1, before, after) in [(ta, a0, a1, x, y), (tb, b0, b1, y, x)] {
+            let list = &by_traj[t];
+            let Some(at) = point(t, best) else { continue };
+            // Move the boundary nearest the new frame there: the piece holding it starts there,
+            // or (the first piece holding it) ends just before it.
+            if let Some(k) = (k0..=k1).find(|&k| pieces[list[k]].first <= at && at <= pieces[list[k]].last) {
+                if pieces[list[k]].first < at {
+                    if k == k0 {
+                        pieces[list[k0]].last = at - 1;
+                        pieces[list[k0 + 1]].first = at;
+                    } else {
+                        pieces[list[k - 1]].last = at - 1;
+                        pieces[list[k]].first = at;
+                    }
+                }
+            }
+            for &i in &list[k0..=k1] {
+                name[i] = Some(if span(&pieces[i]).1 < best { before } else { after });
+            }
+        }
+        moved_exchanges += 1;
+    }
+
     // 5. One trajectory per bird; unnamed runs of pieces keep ids of their own.
     let max_id = inputs.roster.birds.iter().map(|b| b.bird_id).max().unwrap_or(0);
     let mut groups: BTreeMap<(u8, usize), Vec<usize>> = BTreeMap::new();
@@ -560,6 +639,7 @@ pub fn name_by_bands(
             named_by_fill,
             unnamed,
             swapped_pairs: swapped,
+            moved_exchanges,
             named_points,
             birds_named,
             indistinguishable,
@@ -812,6 +892,31 @@ fn margin(score: &[f64]) -> f64 {
     }
 }
 
+/// The frame at which two tracks meeting in `m` best exchange their names: of the frames `s`
+/// in `lo..=lo + gain.len()` (`gain[k]` is what keeping the names of before the exchange at
+/// frame `lo + k` is worth by its readings, against exchanging them there), the one the
+/// readings favour most — of those they favour equally, the one where the tracks came closest —
+/// when it betters the names as they stand (worth `now` by the same measure) by more than
+/// `min_gain` nats. `None` when it does not.
+fn swap_frame(gain: &[f64], lo: i64, m: &Meeting, now: f64, min_gain: f64) -> Option<i64> {
+    let distance = |f: i64| {
+        let k = usize::try_from(f - m.first).ok();
+        k.and_then(|k| m.close.get(k)).copied().unwrap_or(f64::INFINITY)
+    };
+    let mut score = vec![0.0];
+    for g in gain {
+        score.push(score[score.len() - 1] + g);
+    }
+    let top = score.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+    if top - now <= min_gain {
+        return None;
+    }
+    (0..score.len())
+        .filter(|&k| score[k] >= top - 1e-9)
+        .map(|k| lo + k as i64)
+        .min_by(|&a, &b| distance(a).total_cmp(&distance(b)))
+}
+
 /// Every trajectory point by frame: (trajectory, point index).
 fn points_by_frame(trajectories: &[Trajectory]) -> BTreeMap<i64, Vec<(usize, usize)>> {
     let mut by_frame: BTreeMap<i64, Vec<(usize, usize)>> = BTreeMap::new();
@@ -833,7 +938,7 @@ fn meeting_cuts(
     trajectories: &[Trajectory],
     by_frame: &BTreeMap<i64, Vec<(usize, usize)>>,
     cut_m: f64,
-) -> Vec<Vec<usize>> {
+) -> (Vec<Vec<usize>>, Vec<Meeting>) {
     // Per pair of trajectories, the frames they are closer than `cut_m` at: (frame, their
     // points' indices there, the distance).
     type Close = (i64, (usize, usize), f64);
@@ -850,6 +955,7 @@ fn meeting_cuts(
         }
     }
     let mut cuts: Vec<Vec<usize>> = vec![Vec::new(); trajectories.len()];
+    let mut meetings = Vec::new();
     for (&(ta, tb), frames) in &close {
         let mut start = 0;
         for end in 1..=frames.len() {
@@ -860,10 +966,17 @@ fn meeting_cuts(
             let last = run[run.len() - 1].0;
             let lowest = run.iter().fold(&run[0], |low, c| if c.2 < low.2 { c } else { low });
             let (ia, ib) = lowest.1;
+            let mut both = true;
             for (t, i) in [(ta, ia), (tb, ib)] {
                 if i > 0 && trajectories[t].last_frame() > last {
                     cuts[t].push(i);
+                } else {
+                    both = false;
                 }
+            }
+            if both {
+                let close = run.iter().map(|c| c.2).collect();
+                meetings.push(Meeting { tracks: (ta, tb), first: run[0].0, last, close });
             }
             start = end;
         }
@@ -872,7 +985,16 @@ fn meeting_cuts(
         c.sort_unstable();
         c.dedup();
     }
-    cuts
+    (cuts, meetings)
+}
+
+/// A meeting of two trajectories both were cut at ([`meeting_cuts`]): their indices, the
+/// run's first and last frame and their distance at every frame of the run.
+struct Meeting {
+    tracks: (usize, usize),
+    first: i64,
+    last: i64,
+    close: Vec<f64>,
 }
 
 /// Roster birds whose readings would look alike — the same readable colours, each worn once or
@@ -918,15 +1040,15 @@ mod tests {
         let b = line(2, 2, &[0.3, 0.26, 0.05, 0.1, 0.6, 0.7]);
         let c = line(3, 3, &[-0.03, -0.3, -0.3, -0.3, -0.2, -0.2]);
         let trajectories = vec![a.clone(), b, c];
-        let cuts = meeting_cuts(&trajectories, &points_by_frame(&trajectories), 0.25);
+        let (cuts, _) = meeting_cuts(&trajectories, &points_by_frame(&trajectories), 0.25);
         // a at frame 3 (met c) and at 4 with b (b's third point): one cut per meeting, not only
         // where a came closest to anyone; c is not cut at its first point, nor where its run
         // with a lasts to its end (a is, at frame 7).
         assert_eq!(cuts, vec![vec![3, 4, 7], vec![2], vec![]]);
         // d starts closest to a: a is cut there, d not at its first point.
         let pair = vec![a, line(4, 4, &[0.02, 0.1, 0.5])];
-        assert_eq!(meeting_cuts(&pair, &points_by_frame(&pair), 0.25), vec![vec![4], vec![]]);
-        assert_eq!(meeting_cuts(&trajectories, &points_by_frame(&trajectories), 0.01), vec![Vec::<usize>::new(); 3]);
+        assert_eq!(meeting_cuts(&pair, &points_by_frame(&pair), 0.25).0, vec![vec![4], vec![]]);
+        assert_eq!(meeting_cuts(&trajectories, &points_by_frame(&trajectories), 0.01).0, vec![Vec::<usize>::new(); 3]);
     }
 
     #[test]
@@ -987,12 +1109,17 @@ mod tests {
 
     /// A trajectory following `bird(frame)` (0 or 1, or 2 for 1 m off to the side) over `frames`.
     fn track(id: u64, frames: std::ops::RangeInclusive<i64>, bird: impl Fn(i64) -> usize) -> Trajectory {
+        path(id, frames, |f| (BIRD_X.get(bird(f)).copied().unwrap_or(1.0), 0.0))
+    }
+
+    /// A trajectory at (x, y) = `at(frame)`, 5 m in front of the cameras, over `frames`.
+    fn path(id: u64, frames: std::ops::RangeInclusive<i64>, at: impl Fn(i64) -> (f64, f64)) -> Trajectory {
         let points = frames
             .map(|f| {
-                let x = BIRD_X.get(bird(f)).copied().unwrap_or(1.0);
+                let (x, y) = at(f);
                 TrackPoint {
                     frame: f,
-                    position_m: nalgebra::Point3::new(x, 0.0, 5.0),
+                    position_m: nalgebra::Point3::new(x, y, 5.0),
                     velocity_m_per_s: nalgebra::Vector3::zeros(),
                     n_views: 2,
                     reproj_px: Some(0.5),
@@ -1026,6 +1153,44 @@ mod tests {
             .iter()
             .map(|p| (p.frame, BIRD_X.iter().position(|&x| (x - p.position_m.x).abs() < 1e-9).unwrap_or(2)))
             .collect()
+    }
+
+    #[test]
+    fn two_tracks_that_exchanged_birds_before_they_came_closest_exchange_names_where_the_readings_say() {
+        let s = scene();
+        // The tracks come from afar (0–19), sit on the birds (20–29: each on its own bird until
+        // the tracker swaps them at 27, read there), come closest off the birds (30–40, 2 cm
+        // apart, no readings), part (41–84) and sit on the other bird each (85–99, read).
+        let at = |side: f64| {
+            move |f: i64| match f {
+                0..=19 => (-0.5 * side, 0.0),
+                20..=26 => (BIRD_X[0] * side, 0.0),
+                27..=29 => (BIRD_X[1] * side, 0.0),
+                30..=40 => (0.0, -0.01 * side),
+                41..=84 => (0.5 * side, 0.0),
+                _ => (BIRD_X[1] * side, 0.0),
+            }
+        };
+        let tracks = vec![path(1, 0..=99, at(1.0)), path(2, 0..=99, at(-1.0))];
+        // They meet (closer than 0.15 m) over frames 20–40, closest at 30: cut there, the
+        // pieces after it named after the other bird than those before.
+        let cfg = TrackingConfig { band_cut_distance_m: 0.15, ..TrackingConfig::default() };
+        let named = name_with(&s, tracks.clone(), &cfg);
+        assert_eq!(named.summary.named_by_readings, 4);
+        assert_eq!(named.summary.moved_exchanges, 1);
+        let bird_at = |named: &Named, id: u64, f: i64| on(named, id).into_iter().find(|p| p.0 == f).map(|p| p.1);
+        for f in 20..=29 {
+            assert_eq!(bird_at(&named, 1, f), Some(0), "frame {f}");
+            assert_eq!(bird_at(&named, 2, f), Some(1), "frame {f}");
+        }
+        assert_eq!(bird_at(&named, 1, 90), Some(0));
+        // Exchanged at the closest approach instead (an exchange margin the readings cannot
+        // reach), frames 27–29 are on the wrong birds.
+        let cfg = TrackingConfig { band_swap_margin: 1e9, ..cfg };
+        let named = name_with(&s, tracks, &cfg);
+        assert_eq!(named.summary.moved_exchanges, 0);
+        assert_eq!(bird_at(&named, 1, 26), Some(0));
+        assert_eq!(bird_at(&named, 1, 27), Some(1));
     }
 
     #[test]

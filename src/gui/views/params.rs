@@ -747,7 +747,7 @@ fn tracking_ui(ui: &mut Ui, config: &mut EngineConfig) -> bool {
         &mut t.band_swap_margin,
         0.0..=1000.0,
         "nats",
-        "two named pieces at the same time exchange names when their readings favour it by this much; 0 never",
+        "two named pieces at the same time exchange names when their readings favour it by this much, and an exchange of names across a meeting of two tracks moves to the frame the readings favour by more than this; 0 never",
     );
     changed |= number(
         ui,
