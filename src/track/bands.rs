@@ -44,7 +44,7 @@
 //! them is already taken.
 
 use super::gap_closing::GapLink;
-use super::{point_at, PointSource, TrackPoint, Trajectory};
+use super::{index_at, point_at, PointSource, TrackPoint, Trajectory};
 use crate::config::TrackingConfig;
 use crate::detect::DetectionTable;
 use crate::error::{Error, Result};
@@ -271,7 +271,7 @@ pub fn name_by_bands(
         .collect();
     let indistinguishable = indistinguishable_groups(inputs.roster, &colours);
 
-    // 1. Readings and the nearest other track, per point.
+    // 1. Readings, per point.
     let by_frame = points_by_frame(&trajectories);
     let mut readings: Vec<Vec<Vec<(usize, usize)>>> =
         trajectories.iter().map(|t| vec![Vec::new(); t.points.len()]).collect();
@@ -484,15 +484,14 @@ pub fn name_by_bands(
     let mut moved_exchanges = 0;
     for m in meetings.iter().filter(|_| cfg.band_swap_margin > 0.0) {
         let (ta, tb) = m.tracks;
-        // A track's pieces from the one holding the frame before the meeting to the one holding
-        // the frame after it (positions in `by_traj`).
-        let across = |t: usize| {
-            let list = &by_traj[t];
-            let holding = |f: i64| list.iter().position(|&i| span(&pieces[i]).0 <= f && f <= span(&pieces[i]).1);
-            Some((holding(m.first - 1)?, holding(m.last + 1)?))
-        };
-        let (Some((a0, a1)), Some((b0, b1))) = (across(ta), across(tb)) else { continue };
         let (la, lb) = (&by_traj[ta], &by_traj[tb]);
+        // The position in a track's pieces of the one holding frame `f`.
+        let holding =
+            |list: &[usize], f: i64| list.iter().position(|&i| span(&pieces[i]).0 <= f && f <= span(&pieces[i]).1);
+        // A track's pieces from the one holding the frame before the meeting to the one holding
+        // the frame after it.
+        let across = |list: &[usize]| Some((holding(list, m.first - 1)?, holding(list, m.last + 1)?));
+        let (Some((a0, a1)), Some((b0, b1))) = (across(la), across(lb)) else { continue };
         let (Some(x), Some(y)) = (name[la[a0]], name[la[a1]]) else { continue };
         if x == y || name[lb[b0]] != Some(y) || name[lb[b1]] != Some(x) {
             continue;
@@ -507,14 +506,11 @@ pub fn name_by_bands(
         // the meeting or just after it, each outer piece keeping a point of its own.
         let lo = m.first.max(span(&pieces[la[a0]]).0 + 1).max(span(&pieces[lb[b0]]).0 + 1);
         let hi = (m.last + 1).min(span(&pieces[la[a1]]).1).min(span(&pieces[lb[b1]]).1);
-        let point = |t: usize, f: i64| trajectories[t].points.binary_search_by_key(&f, |p| p.frame).ok();
         let reading_gain = |t: usize, keep: usize, took: usize, f: i64| {
-            let Some(i) = point(t, f) else { return 0.0 };
+            let Some(i) = index_at(&trajectories[t].points, f) else { return 0.0 };
             readings[t][i].iter().map(|&(_, c)| log_p[keep][c] - log_p[took][c]).sum::<f64>()
         };
-        let name_at = |list: &[usize], f: i64| {
-            list.iter().find(|&&i| span(&pieces[i]).0 <= f && f <= span(&pieces[i]).1).and_then(|&i| name[i])
-        };
+        let name_at = |list: &[usize], f: i64| holding(list, f).and_then(|k| name[list[k]]);
         // gain[k]: what keeping the names of before the exchange at frame lo + k (a still x,
         // b still y) is worth by the readings there, against exchanging them already; and
         // what the names as they stand are worth by the same measure.
@@ -527,19 +523,13 @@ pub fn name_by_bands(
         let Some(best) = swap_frame(&gain, lo, m, now, cfg.band_swap_margin) else { continue };
         for (t, k0, k1, before, after) in [(ta, a0, a1, x, y), (tb, b0, b1, y, x)] {
             let list = &by_traj[t];
-            let Some(at) = point(t, best) else { continue };
+            let Some(at) = index_at(&trajectories[t].points, best) else { continue };
             // Move the boundary nearest the new frame there: the piece holding it starts there,
             // or (the first piece holding it) ends just before it.
-            if let Some(k) = (k0..=k1).find(|&k| pieces[list[k]].first <= at && at <= pieces[list[k]].last) {
-                if pieces[list[k]].first < at {
-                    if k == k0 {
-                        pieces[list[k0]].last = at - 1;
-                        pieces[list[k0 + 1]].first = at;
-                    } else {
-                        pieces[list[k - 1]].last = at - 1;
-                        pieces[list[k]].first = at;
-                    }
-                }
+            if let Some(k) = (k0..=k1).find(|&k| pieces[list[k]].first < at && at <= pieces[list[k]].last) {
+                let j = if k == k0 { k0 } else { k - 1 };
+                pieces[list[j]].last = at - 1;
+                pieces[list[j + 1]].first = at;
             }
             for &i in &list[k0..=k1] {
                 name[i] = Some(if span(&pieces[i]).1 < best { before } else { after });

@@ -196,7 +196,12 @@ pub struct Trajectory {
 
 /// The point of `frame` in points sorted by frame.
 pub fn point_at(points: &[TrackPoint], frame: i64) -> Option<&TrackPoint> {
-    points.binary_search_by_key(&frame, |p| p.frame).ok().map(|i| &points[i])
+    index_at(points, frame).map(|i| &points[i])
+}
+
+/// The index of the point at `frame` in `points` (sorted by frame), if there is one.
+pub fn index_at(points: &[TrackPoint], frame: i64) -> Option<usize> {
+    points.binary_search_by_key(&frame, |p| p.frame).ok()
 }
 
 impl Trajectory {
